@@ -1,0 +1,121 @@
+"""The exceptions of chester_qp.
+
+Every error the framework raises on purpose derives from :class:`ChesterError`, so a
+user can catch them all in one place. Messages name the offending input and, where
+there is a fixed set of valid choices, list them.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable
+
+__all__ = [
+    "ChesterError",
+    "UnknownNameError",
+    "InvalidInputError",
+    "ConstraintConflictError",
+    "TaskDefinitionError",
+    "InfeasibleStep",
+    "SolverError",
+    "ScenarioError",
+]
+
+
+class ChesterError(Exception):
+    """Root of every exception raised by chester_qp."""
+
+
+class UnknownNameError(ChesterError, KeyError):
+    """A joint, frame, solver, mode or other name that does not exist.
+
+    Parameters
+    ----------
+    kind
+        What the name stands for (``"joint"``, ``"frame"``, ``"solver"``, ...).
+    name
+        The name that was given.
+    choices
+        The valid names; the closest ones are suggested in the message.
+    show_all
+        List every valid choice rather than only the close matches (for short lists
+        such as modes or solvers).
+    """
+
+    def __init__(
+        self, kind: str, name: object, choices: Iterable[str], show_all: bool = False
+    ) -> None:
+        self.kind = kind
+        self.name = name
+        self.choices = sorted(choices)
+        close = difflib.get_close_matches(str(name), self.choices, n=3, cutoff=0.5)
+        message = f"unknown {kind} {name!r}"
+        if show_all:
+            message += f"; valid choices: {', '.join(self.choices)}"
+        elif close:
+            message += f"; did you mean {' or '.join(repr(c) for c in close)}?"
+        else:
+            message += f" ({len(self.choices)} {kind}s exist, e.g. {self.choices[:4]})"
+        super().__init__(message)
+
+    def __str__(self) -> str:  # KeyError would quote the whole message otherwise
+        return str(self.args[0])
+
+
+class InvalidInputError(ChesterError, ValueError):
+    """A value of the wrong shape, a non-finite number, or one out of its range."""
+
+
+class TaskDefinitionError(ChesterError, ValueError):
+    """A task that cannot be built as given (axes, gains, targets, joints)."""
+
+
+class ConstraintConflictError(ChesterError, ValueError):
+    """Constraints that contradict each other or the model."""
+
+
+class InfeasibleStep(ChesterError):
+    """The hard constraints of a step cannot all hold at once.
+
+    Parameters
+    ----------
+    message
+        What cannot hold.
+    constraints
+        Names of the constraints involved.
+    """
+
+    def __init__(self, message: str, constraints: Iterable[str] = ()) -> None:
+        self.constraints = list(constraints)
+        super().__init__(message)
+
+
+class SolverError(ChesterError):
+    """A QP backend that is unknown, not installed, or failed on a problem.
+
+    Parameters
+    ----------
+    message
+        What went wrong.
+    solver
+        The backend's name.
+    level
+        The priority level whose QP failed, if any.
+    """
+
+    def __init__(self, message: str, solver: str = "", level: int | None = None) -> None:
+        self.solver = solver
+        self.level = level
+        super().__init__(message)
+
+
+class ScenarioError(ChesterError, ValueError):
+    """A scenario file that cannot be read or does not describe a valid scenario."""
+
+
+def check_name(kind: str, name: str, choices: Iterable[str], show_all: bool = False) -> str:
+    """Return ``name`` if it is one of ``choices``, else raise :class:`UnknownNameError`."""
+    pool = choices if isinstance(choices, (set, frozenset, dict)) else set(choices)
+    if name not in pool:
+        raise UnknownNameError(kind, name, pool, show_all=show_all)
+    return name

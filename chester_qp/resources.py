@@ -1,0 +1,33 @@
+"""Where the shipped robot models and scenarios live.
+
+An installed wheel carries ``models/`` and ``tasks/`` inside the package; a source
+checkout (or an editable install) keeps them at the repository's root. Both are found.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .errors import ChesterError
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def _shipped(folder: str) -> Path:
+    for candidate in (_PACKAGE / folder, _PACKAGE.parent / folder):
+        if candidate.is_dir():
+            return candidate
+    raise ChesterError(
+        f"the {folder}/ folder of chester_qp was not found next to {_PACKAGE}; "
+        "reinstall the package"
+    )
+
+
+def models_dir() -> Path:
+    """Folder of the shipped robot descriptions (``chester.urdf``)."""
+    return _shipped("models")
+
+
+def tasks_dir() -> Path:
+    """Folder of the shipped scenarios (``skate.toml``, ``crouch.toml``, ...)."""
+    return _shipped("tasks")
