@@ -12,13 +12,13 @@ from collections.abc import Iterable
 
 __all__ = [
     "ChesterError",
-    "UnknownNameError",
-    "InvalidInputError",
     "ConstraintConflictError",
-    "TaskDefinitionError",
     "InfeasibleStep",
-    "SolverError",
+    "InvalidInputError",
     "ScenarioError",
+    "SolverError",
+    "TaskDefinitionError",
+    "UnknownNameError",
 ]
 
 

@@ -16,7 +16,7 @@ import pinocchio as pin
 from .errors import InvalidInputError, check_name
 from .resources import models_dir
 
-__all__ = ["Robot", "Chester", "relative_position", "relative_jacobian"]
+__all__ = ["Chester", "Robot", "relative_jacobian", "relative_position"]
 
 # Visual geoms of a URDF come in as group 1; collision shapes as group 0. Collision
 # shapes are kept for distance queries but hidden from the renderer.
@@ -24,9 +24,7 @@ _COLLISION_GROUP = 3
 _VIRTUAL_MASS = 1e-5
 
 
-def relative_position(
-    p_frame: np.ndarray, p_ref: np.ndarray, R_ref: np.ndarray
-) -> np.ndarray:
+def relative_position(p_frame: np.ndarray, p_ref: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
     """Position of a point in a reference frame: ``R_refᵀ (p − p_ref)``."""
     return R_ref.T @ (p_frame - p_ref)
 
@@ -86,7 +84,8 @@ class Robot:
 
         m = self.mj_model
         if m.nq != m.nv or np.any(
-            (m.jnt_type != mujoco.mjtJoint.mjJNT_HINGE) & (m.jnt_type != mujoco.mjtJoint.mjJNT_SLIDE)
+            (m.jnt_type != mujoco.mjtJoint.mjJNT_HINGE)
+            & (m.jnt_type != mujoco.mjtJoint.mjJNT_SLIDE)
         ):
             raise InvalidInputError(
                 f"{self.urdf_path.name}: only revolute and prismatic joints are supported"
@@ -103,7 +102,7 @@ class Robot:
         self.lower.setflags(write=False)
         self.upper.setflags(write=False)
         self.frame_names: list[str] = [m.body(i).name for i in range(1, m.nbody)]
-        self._body_id = {name: i for i, name in enumerate([m.body(0).name] + self.frame_names)}
+        self._body_id = {name: i for i, name in enumerate([m.body(0).name, *self.frame_names])}
         self._pin_frame_id = {
             f.name: i for i, f in enumerate(self.pin_model.frames) if f.type == pin.FrameType.BODY
         }
@@ -146,7 +145,10 @@ class Robot:
                 conaffinity=0,
             )
         world.add_light(
-            name="sun", pos=[0, 0, 4], dir=[0, 0.3, -1], type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL
+            name="sun",
+            pos=[0, 0, 4],
+            dir=[0, 0.3, -1],
+            type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
         )
         world.add_light(name="fill", pos=[2, -2, 3], dir=[-1, 1, -1.5], diffuse=[0.4, 0.4, 0.4])
         spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
@@ -297,7 +299,11 @@ class Robot:
         lines = [f"robot {self.urdf_path.name}: {self.nq} joints, {len(self.frame_names)} frames"]
         lines.append(f"{'#':>3}  {'joint':<22} {'type':<10} {'lower':>8} {'upper':>8}")
         for i, name in enumerate(self.joint_names):
-            kind = "prismatic" if self.mj_model.jnt_type[i] == mujoco.mjtJoint.mjJNT_SLIDE else "revolute"
+            kind = (
+                "prismatic"
+                if self.mj_model.jnt_type[i] == mujoco.mjtJoint.mjJNT_SLIDE
+                else "revolute"
+            )
             lines.append(
                 f"{i:>3}  {name:<22} {kind:<10} {self.lower[i]:>8.3f} {self.upper[i]:>8.3f}"
             )

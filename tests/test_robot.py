@@ -125,7 +125,9 @@ def test_relative_jacobian_matches_finite_differences(robot, rng, frame, relativ
 
 
 def test_moving_joints_are_the_chain_between_two_frames(robot):
-    chain = [robot.joint_names[i] for i in robot.moving_joints("front_left_toe_link", "world_yaw_d")]
+    chain = [
+        robot.joint_names[i] for i in robot.moving_joints("front_left_toe_link", "world_yaw_d")
+    ]
     assert chain == [
         "base_vert", "base_roll", "base_pitch",
         "front_left_shoulder", "front_left_leg", "front_left_foot",

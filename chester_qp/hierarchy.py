@@ -1,0 +1,177 @@
+r"""Strict and weighted priorities over least-squares levels, with hard inequalities.
+
+The unknown is :math:`y`; level :math:`k` asks :math:`M_k y \approx b_k`; every level
+must satisfy :math:`l \le C y \le h`.
+
+**Strict** (:func:`solve_cascade`): level :math:`k` is solved only among the
+solutions that keep what every higher level achieved. The freedom left is kept as
+:math:`y = y_p + N u` with :math:`N` an orthonormal basis, so that each level's QP is
+
+.. math:: \min_u \tfrac12\|M_k (y_p + N u) - b_k\|^2 + \tfrac12 \varepsilon_k \|u\|^2
+          \quad\text{s.t.}\quad l - C y_p \le C N u \le h - C y_p
+
+after which :math:`N` shrinks to the null space of :math:`M_k N` (an SVD with a
+tolerance): the task value :math:`M_k y` is what is kept, not :math:`y`, so a
+direction that level :math:`k` cannot use (a singular Jacobian) stays free for the
+levels below. There are never dependent equalities for a backend to refuse, and
+every QP is feasible once the first is (:math:`u = 0`).
+
+**Weighted** (:func:`solve_weighted`): one QP with :math:`\sum_k w_k^2 \|M_k y - b_k\|^2`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import SolverError
+from .solvers import QPBackend
+
+__all__ = ["HierarchyResult", "Level", "solve_cascade", "solve_weighted"]
+
+
+@dataclass
+class Level:
+    """One priority level: rows ``M`` and wanted values ``b`` of ``M y ≈ b``."""
+
+    M: np.ndarray
+    b: np.ndarray
+
+
+@dataclass
+class HierarchyResult:
+    """Solution of a hierarchy: ``y``, the residual ``‖M_k y − b_k‖`` of every level,
+    the dimension of the freedom each level was solved in, and time spent in QPs."""
+
+    y: np.ndarray
+    residuals: np.ndarray
+    freedom: list[int] = field(default_factory=list)
+    solve_times: list[float] = field(default_factory=list)
+    fallback_used: str | None = None
+
+
+def _solve_qp(
+    backends: Sequence[QPBackend],
+    level: int,
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray | None,
+    lower: np.ndarray | None,
+    upper: np.ndarray | None,
+) -> tuple[np.ndarray, str | None]:
+    """Solve with the first backend; on failure try the others in turn."""
+    failures = []
+    for i, backend in enumerate(backends):
+        try:
+            u = backend.solve(H, g, C, lower, upper)
+        except Exception as error:  # a backend's own error is reported with its name
+            failures.append(f"{backend.name} raised {type(error).__name__}: {error}")
+            continue
+        if u is not None and u.shape == g.shape and np.all(np.isfinite(u)):
+            return u, (backend.name if i > 0 else None)
+        failures.append(
+            f"{backend.name} returned {'nothing' if u is None else 'a non-finite point'}"
+        )
+    raise SolverError(
+        f"the QP of priority level {level} was not solved: " + "; ".join(failures),
+        solver=backends[0].name,
+        level=level,
+    )
+
+
+def solve_cascade(
+    levels: Sequence[Level],
+    C: np.ndarray | None,
+    lower: np.ndarray | None,
+    upper: np.ndarray | None,
+    backends: Sequence[QPBackend],
+    damping: Sequence[float],
+    sv_tolerance: float = 1e-9,
+    singular_threshold: Sequence[float] | None = None,
+) -> HierarchyResult:
+    """Lexicographic least squares: level 0 first, each next level in what is left.
+
+    Parameters
+    ----------
+    levels
+        The levels, highest priority first.
+    C, lower, upper
+        Hard inequalities ``lower ≤ C y ≤ upper`` (``C=None`` for none).
+    backends
+        The QP backend, then fall-backs tried in order if it fails.
+    damping
+        ``ε_k`` of every level: picks the smallest step among equally good ones and
+        bounds the step near singular rows.
+    sv_tolerance
+        Singular values of a level's rows at or below ``sv_tolerance · max(1, σ_max)``
+        count as zero: their directions remain free for lower levels.
+    """
+    ny = levels[0].M.shape[1] if levels else (C.shape[1] if C is not None else 0)
+    y = np.zeros(ny)
+    N: np.ndarray | None = None  # None stands for the identity (nothing fixed yet)
+    residuals = np.zeros(len(levels))
+    freedom: list[int] = []
+    times: list[float] = []
+    fallback = None
+    for k, level in enumerate(levels):
+        dim = ny if N is None else N.shape[1]
+        freedom.append(dim)
+        if dim == 0:
+            residuals[k] = np.linalg.norm(level.M @ y - level.b)
+            times.append(0.0)
+            continue
+        MN = level.M if N is None else level.M @ N
+        r = level.b - level.M @ y
+        H = MN.T @ MN
+        H.flat[:: dim + 1] += damping[k]
+        g = -(MN.T @ r)
+        if C is not None:
+            CN = C if N is None else C @ N
+            slack = C @ y
+            lo, hi = lower - slack, upper - slack
+        else:
+            CN = lo = hi = None
+        start = time.perf_counter()
+        u, used = _solve_qp(backends, k, H, g, CN, lo, hi)
+        times.append(time.perf_counter() - start)
+        fallback = fallback or used
+        y = y + (u if N is None else N @ u)
+        residuals[k] = np.linalg.norm(level.M @ y - level.b)
+        if k + 1 < len(levels) and MN.shape[0]:
+            _, s, vt = np.linalg.svd(MN, full_matrices=True)
+            # Directions the damping suppressed (σ² ≤ ε) are left to lower levels, so
+            # that the damping does not fix task values nobody below can then use.
+            floor = np.sqrt(damping[k]) if singular_threshold is None else singular_threshold[k]
+            threshold = max(floor, sv_tolerance * (s[0] if s.size else 0.0))
+            rank = int(np.count_nonzero(s > threshold))
+            kept = vt[rank:].T
+            N = kept if N is None else N @ kept
+    return HierarchyResult(y, residuals, freedom, times, fallback)
+
+
+def solve_weighted(
+    levels: Sequence[Level],
+    weights: Sequence[float],
+    C: np.ndarray | None,
+    lower: np.ndarray | None,
+    upper: np.ndarray | None,
+    backends: Sequence[QPBackend],
+    damping: float,
+) -> HierarchyResult:
+    r"""One QP: :math:`\min \sum_k \tfrac12 w_k^2\|M_k y - b_k\|^2 + \tfrac12\varepsilon\|y\|^2`."""
+    ny = levels[0].M.shape[1]
+    H = np.zeros((ny, ny))
+    g = np.zeros(ny)
+    for level, w in zip(levels, weights):
+        WM = w * level.M
+        H += WM.T @ WM
+        g -= WM.T @ (w * level.b)
+    H.flat[:: ny + 1] += damping
+    start = time.perf_counter()
+    y, fallback = _solve_qp(backends, 0, H, g, C, lower, upper)
+    elapsed = time.perf_counter() - start
+    residuals = np.array([np.linalg.norm(level.M @ y - level.b) for level in levels])
+    return HierarchyResult(y, residuals, [ny] * len(levels), [elapsed], fallback)
