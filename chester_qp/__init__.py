@@ -1,5 +1,22 @@
-"""chester_qp: QP-based task-priority control of legged robots, built around Chester."""
+"""chester_qp: QP-based task-priority control of legged robots, built around Chester.
 
+The public face::
+
+    import chester_qp as cq
+
+    robot = cq.Chester()
+    toe = cq.PointTask("front_right_toe_link", relative_to="world_yaw_d", gain=20.0)
+    elbow = cq.PostureTask({"front_right_foot": -1.5708}, gain=10.0)
+    ctrl = cq.Controller(robot, levels=[[toe], [elbow]],
+                         constraints=[cq.JointLimits(), cq.JointLock(["front_left_shoulder"])])
+    toe.set_target(position, velocity)
+    q_next, info = ctrl.step(q, dt)
+
+    roll = cq.load_scenario("skate").run(duration=10.0, mode="hqp", solver="daqp")
+"""
+
+from .constraints import Coupling, JointLimits, JointLock, Prescribed, VelocityLimits
+from .controller import MODES, Controller
 from .errors import (
     ChesterError,
     ConstraintConflictError,
@@ -10,19 +27,39 @@ from .errors import (
     TaskDefinitionError,
     UnknownNameError,
 )
+from .records import StepInfo
 from .robot import Chester, Robot
+from .rollout import Rollout
+from .scenario import Scenario, list_scenarios, load_scenario
+from .solvers import installed_solvers
+from .tasks import PointTask, PostureTask
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "MODES",
     "Chester",
     "ChesterError",
     "ConstraintConflictError",
+    "Controller",
+    "Coupling",
     "InfeasibleStep",
     "InvalidInputError",
+    "JointLimits",
+    "JointLock",
+    "PointTask",
+    "PostureTask",
+    "Prescribed",
     "Robot",
+    "Rollout",
+    "Scenario",
     "ScenarioError",
     "SolverError",
+    "StepInfo",
     "TaskDefinitionError",
     "UnknownNameError",
+    "VelocityLimits",
+    "installed_solvers",
+    "list_scenarios",
+    "load_scenario",
 ]

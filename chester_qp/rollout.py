@@ -1,0 +1,222 @@
+"""A run's record: what happened at every step, its headline figures, and its log."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["Rollout"]
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if x.size else float("nan")
+
+
+@dataclass
+class Rollout:
+    """Everything a run recorded, one row per control step.
+
+    Attributes
+    ----------
+    t
+        ``(N,)`` time at the end of each step, :math:`t_k = k\\,\\Delta t`.
+    q, qdot
+        ``(N, nq)`` configuration after each step and its rate over the step.
+    task_error
+        ``{task: (N,)}`` norm of :math:`p_d(t_k) - p(q_k)` on the task's axes (m), or of
+        :math:`q_d - q_S` for postures (rad).
+    task_residual
+        ``{task: (N,)}`` the part of each task's wanted change the step could not give.
+    out_of_reach
+        ``{task: (N,) bool}`` steps at which the task was out of reach.
+    condition
+        ``{point task: (N,)}`` condition number of its Jacobian over its free joints.
+    step_time
+        ``(N,)`` controller time per step in seconds.
+    coupling_error
+        ``(N,)`` largest coupling error ``|C q − v|`` after each step.
+    limit_excess
+        ``(N,)`` largest distance of any joint beyond its limits (0 inside).
+    infeasible
+        ``(N,)`` True where the controller held its configuration on an infeasible step.
+    clearance
+        ``{"legs": (M,), "right_legs_board": (M,)}`` smallest distances (m) at
+        ``clearance_steps``.
+    """
+
+    scenario: str
+    mode: str
+    solver: str
+    dt: float
+    joint_names: list[str]
+    t: np.ndarray
+    q: np.ndarray
+    qdot: np.ndarray
+    task_error: dict[str, np.ndarray]
+    task_residual: dict[str, np.ndarray]
+    out_of_reach: dict[str, np.ndarray]
+    condition: dict[str, np.ndarray]
+    step_time: np.ndarray
+    coupling_error: np.ndarray
+    limit_excess: np.ndarray
+    infeasible: np.ndarray
+    clearance_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    clearance: dict[str, np.ndarray] = field(default_factory=dict)
+    report: dict = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        """Number of steps recorded."""
+        return int(self.t.size)
+
+    def joint(self, name: str) -> np.ndarray:
+        """``(N,)`` trajectory of one joint."""
+        return self.q[:, self.joint_names.index(name)]
+
+    def _window_rms(self, names: list[str], start: float, stop: float) -> float:
+        mask = (self.t > start + 1e-9) & (self.t <= stop + 1e-9)
+        return _rms(np.concatenate([self.task_error[n][mask] for n in names])) * 1e3
+
+    def summary(self) -> dict:
+        """The headline figures of the run, as plain numbers (JSON-ready).
+
+        Tracking errors are in mm, distances in m, times in µs.
+        """
+        report = self.report
+        left = [n for n in report.get("left_toes", []) if n in self.task_error]
+        right = [n for n in report.get("right_toes", []) if n in self.task_error]
+        points = list(self.condition)
+        toes = {
+            name: {
+                "rms_mm": _rms(self.task_error[name]) * 1e3,
+                "max_mm": float(np.max(self.task_error[name])) * 1e3,
+                "out_of_reach_steps": int(np.count_nonzero(self.out_of_reach[name])),
+                "worst_residual_mm": float(np.max(self.task_residual[name])) * 1e3,
+            }
+            for name in points
+        }
+        groups = {"left": left, "right": right} if left or right else {"all": points}
+        tracking = {}
+        for group, names in groups.items():
+            if not names:
+                continue
+            windows = {"all": self._window_rms(names, 0.0, float(self.t[-1]))}
+            for start, stop in report.get("windows", []):
+                windows[f"{start:g}-{stop:g}s"] = self._window_rms(names, start, stop)
+            cond = np.concatenate([self.condition[n] for n in names])
+            finite = cond[np.isfinite(cond)]
+            tracking[group] = {
+                "rms_mm": windows,
+                "condition_median": float(np.median(finite)) if finite.size else float("inf"),
+                "condition_max": float(np.max(cond)),
+            }
+        elbow = {}
+        joints = [j for j in report.get("elbow_joints", []) if j in self.joint_names]
+        if joints:
+            after = self.t > report.get("elbow_after", 0.0) + 1e-9
+            feet = np.stack([self.joint(j) for j in joints], axis=1)
+            signs = np.sign(feet[after])
+            flips = int(np.count_nonzero(np.diff(signs, axis=0) != 0))
+            elbow = {
+                "held": bool(np.all(feet[after] < 0.0)),
+                "max_foot_rad": float(np.max(feet[after])) if after.any() else float("nan"),
+                "flips": flips,
+            }
+        times = self.step_time * 1e6
+        summary = {
+            "scenario": self.scenario,
+            "mode": self.mode,
+            "solver": self.solver,
+            "steps": self.steps,
+            "duration_s": float(self.t[-1]) if self.steps else 0.0,
+            "toes": toes,
+            "tracking": tracking,
+            "joint_limits": {
+                "max_excess": float(np.max(self.limit_excess)),
+                "steps_outside": int(np.count_nonzero(self.limit_excess > 1e-9)),
+            },
+            "elbow_down": elbow,
+            "board": {"max_coupling_error": float(np.max(self.coupling_error))},
+            "clearance": {k: float(np.min(v)) for k, v in self.clearance.items() if v.size},
+            "timing": {
+                "median_us": float(np.median(times)),
+                "p99_us": float(np.percentile(times, 99)),
+                "real_time_factor": float(self.dt / np.median(self.step_time)),
+            },
+            "infeasible_steps": int(np.count_nonzero(self.infeasible)),
+        }
+        return summary
+
+    # -- files -----------------------------------------------------------------------
+
+    def save(self, path: str | Path) -> Path:
+        """Write the log as ``.npz`` (arrays) with the metadata inside."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {
+            "t": self.t,
+            "q": self.q,
+            "qdot": self.qdot,
+            "step_time": self.step_time,
+            "coupling_error": self.coupling_error,
+            "limit_excess": self.limit_excess,
+            "infeasible": self.infeasible,
+            "clearance_steps": self.clearance_steps,
+        }
+        for prefix, table in (
+            ("task_error", self.task_error),
+            ("task_residual", self.task_residual),
+            ("out_of_reach", self.out_of_reach),
+            ("condition", self.condition),
+            ("clearance", self.clearance),
+        ):
+            for name, values in table.items():
+                arrays[f"{prefix}/{name}"] = values
+        meta = {
+            "scenario": self.scenario,
+            "mode": self.mode,
+            "solver": self.solver,
+            "dt": self.dt,
+            "joint_names": self.joint_names,
+            "report": self.report,
+        }
+        np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Rollout:
+        """Read a log written by :meth:`save`."""
+        from .errors import InvalidInputError
+
+        try:
+            data = np.load(Path(path), allow_pickle=False)
+            meta = json.loads(str(data["meta"]))
+        except (OSError, KeyError, ValueError) as error:
+            raise InvalidInputError(f"{path}: not a chester_qp log ({error})") from None
+        tables: dict[str, dict[str, np.ndarray]] = {
+            k: {} for k in ("task_error", "task_residual", "out_of_reach", "condition", "clearance")
+        }
+        for key in data.files:
+            if "/" in key:
+                prefix, name = key.split("/", 1)
+                tables[prefix][name] = data[key]
+        return cls(
+            scenario=meta["scenario"],
+            mode=meta["mode"],
+            solver=meta["solver"],
+            dt=float(meta["dt"]),
+            joint_names=list(meta["joint_names"]),
+            t=data["t"],
+            q=data["q"],
+            qdot=data["qdot"],
+            step_time=data["step_time"],
+            coupling_error=data["coupling_error"],
+            limit_excess=data["limit_excess"],
+            infeasible=data["infeasible"],
+            clearance_steps=data["clearance_steps"],
+            report=meta["report"],
+            **tables,
+        )

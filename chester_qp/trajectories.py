@@ -1,0 +1,245 @@
+r"""Goal trajectories with exact time derivatives.
+
+Two families:
+
+- **joint motions** (scalars, for prescribed joints): :class:`Constant`,
+  :class:`Sine` (:math:`a \sin(\omega t + \varphi) + c`), :class:`SineSquared`
+  (:math:`a \sin^2(\omega t) + c`), :class:`Ramp` (:math:`v_0 + \rho t`, optionally
+  clamped);
+- **point goals** (3-vectors in a task's reference frame): :class:`Hold`,
+  :class:`Ellipse` and :class:`Relative`, each optionally rotated by a prescribed
+  joint's value about an axis, :math:`p(t) = b(t) + R_a(\theta(t))\,e(t)`.
+
+Every trajectory returns ``(value, velocity)`` at a time, the velocity being the exact
+derivative, so that a point task's feedforward is exact.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from .errors import InvalidInputError
+
+__all__ = [
+    "JOINT_MOTIONS",
+    "POINT_GOALS",
+    "Constant",
+    "Ellipse",
+    "Hold",
+    "JointMotion",
+    "PointGoal",
+    "Ramp",
+    "Relative",
+    "Rotation",
+    "Sine",
+    "SineSquared",
+]
+
+
+class JointMotion:
+    """A scalar function of time with its derivative."""
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        """``(value, rate)`` at time ``t``."""
+        raise NotImplementedError
+
+
+class Constant(JointMotion):
+    """:math:`q(t) = c`."""
+
+    def __init__(self, value: float) -> None:
+        self.value = float(value)
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        return self.value, 0.0
+
+
+class Sine(JointMotion):
+    r""":math:`q(t) = a \sin(\omega t + \varphi) + c`."""
+
+    def __init__(
+        self, amplitude: float, omega: float, phase: float = 0.0, offset: float = 0.0
+    ) -> None:
+        self.amplitude, self.omega = float(amplitude), float(omega)
+        self.phase, self.offset = float(phase), float(offset)
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        angle = self.omega * t + self.phase
+        return (
+            self.amplitude * np.sin(angle) + self.offset,
+            self.amplitude * self.omega * np.cos(angle),
+        )
+
+
+class SineSquared(JointMotion):
+    r""":math:`q(t) = a \sin^2(\omega t) + c`, rate :math:`a\,\omega \sin(2\omega t)`."""
+
+    def __init__(self, amplitude: float, omega: float, offset: float = 0.0) -> None:
+        self.amplitude, self.omega, self.offset = float(amplitude), float(omega), float(offset)
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        s = np.sin(self.omega * t)
+        return (
+            self.amplitude * s * s + self.offset,
+            self.amplitude * self.omega * np.sin(2.0 * self.omega * t),
+        )
+
+
+class Ramp(JointMotion):
+    r""":math:`q(t) = \mathrm{clip}(v_0 + \rho t,\ lo,\ hi)`."""
+
+    def __init__(
+        self, start: float, rate: float, minimum: float = -np.inf, maximum: float = np.inf
+    ) -> None:
+        self.start, self.rate = float(start), float(rate)
+        self.minimum, self.maximum = float(minimum), float(maximum)
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        value = self.start + self.rate * t
+        if value < self.minimum:
+            return self.minimum, 0.0
+        if value > self.maximum:
+            return self.maximum, 0.0
+        return value, self.rate
+
+
+JOINT_MOTIONS: dict[str, type[JointMotion]] = {
+    "constant": Constant,
+    "sin": Sine,
+    "sin2": SineSquared,
+    "ramp": Ramp,
+}
+
+
+def _axis_rotation(axis: str, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation matrix about a coordinate axis and its derivative by the angle."""
+    c, s = np.cos(angle), np.sin(angle)
+    if axis == "x":
+        R = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+        dR = np.array([[0, 0, 0], [0, -s, -c], [0, c, -s]])
+    elif axis == "y":
+        R = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+        dR = np.array([[-s, 0, c], [0, 0, 0], [-c, 0, -s]])
+    elif axis == "z":
+        R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+        dR = np.array([[-s, -c, 0], [c, -s, 0], [0, 0, 0]])
+    else:
+        raise InvalidInputError(f"rotation axis must be 'x', 'y' or 'z', got {axis!r}")
+    return R, dR
+
+
+class Rotation:
+    r"""A rotation about a coordinate axis by the value of a joint motion,
+    :math:`R_a(\theta(t))`, with :math:`\dot R = R'_a(\theta)\,\dot\theta`."""
+
+    def __init__(self, motion: JointMotion, axis: str) -> None:
+        _axis_rotation(axis, 0.0)  # checks the axis
+        self.motion, self.axis = motion, axis
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        angle, rate = self.motion(t)
+        R, dR = _axis_rotation(self.axis, angle)
+        return R, dR * rate
+
+
+class PointGoal:
+    r"""A point goal :math:`p(t) = b(t) + R(t)\,e(t)`; subclasses give :math:`b` and
+    :math:`e`, and an optional :class:`Rotation` gives :math:`R` (else the identity)."""
+
+    def __init__(self, rotation: Rotation | None = None) -> None:
+        self.rotation = rotation
+
+    def _base(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def _shape(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(3), np.zeros(3)
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(position, velocity)``, both ``(3,)``, at time ``t``."""
+        b, db = self._base(t)
+        e, de = self._shape(t)
+        if self.rotation is None:
+            return b + e, db + de
+        R, dR = self.rotation(t)
+        return b + R @ e, db + dR @ e + R @ de
+
+
+class Hold(PointGoal):
+    """A fixed point: :math:`p(t) = p_0`."""
+
+    def __init__(self, position: np.ndarray) -> None:
+        super().__init__()
+        self.position = np.asarray(position, dtype=float)
+
+    def _base(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.position, np.zeros(3)
+
+
+class Ellipse(PointGoal):
+    r"""An ellipse about a centre, rotated by a joint:
+    :math:`p(t) = c + R(t)\,\big(s \sin(\omega t) + k \cos(\omega t) + o\big)`.
+
+    Parameters
+    ----------
+    center
+        :math:`c`, the point the ellipse is drawn around (before the offset).
+    sin, cos
+        The vectors :math:`s` and :math:`k` (the semi-axes, with their signs).
+    omega
+        Angular rate :math:`\omega` in rad/s.
+    offset
+        Constant shift :math:`o` inside the rotation.
+    rotation
+        :math:`R(t)`, or ``None`` for none.
+    """
+
+    def __init__(
+        self,
+        center: np.ndarray,
+        sin: np.ndarray,
+        cos: np.ndarray,
+        omega: float,
+        offset: np.ndarray | None = None,
+        rotation: Rotation | None = None,
+    ) -> None:
+        super().__init__(rotation)
+        self.center = np.asarray(center, dtype=float)
+        self.sin, self.cos = np.asarray(sin, dtype=float), np.asarray(cos, dtype=float)
+        self.omega = float(omega)
+        self.offset = np.zeros(3) if offset is None else np.asarray(offset, dtype=float)
+
+    def _base(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.center, np.zeros(3)
+
+    def _shape(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        s, c = np.sin(self.omega * t), np.cos(self.omega * t)
+        return (
+            self.sin * s + self.cos * c + self.offset,
+            self.omega * (self.sin * c - self.cos * s),
+        )
+
+
+class Relative(PointGoal):
+    r"""A point kept at a fixed vector from another goal, the vector rotated by a joint:
+    :math:`p(t) = p_{other}(t) + R(t)\,d`."""
+
+    def __init__(self, other: PointGoal, vector: np.ndarray, rotation: Rotation | None = None):
+        super().__init__(rotation)
+        self.other = other
+        self.vector = np.asarray(vector, dtype=float)
+
+    def _base(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.other(t)
+
+    def _shape(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.vector, np.zeros(3)
+
+
+POINT_GOALS: Mapping[str, type[PointGoal]] = {
+    "hold": Hold,
+    "ellipse": Ellipse,
+    "relative": Relative,
+}
