@@ -96,7 +96,9 @@ class Controller:
         unchanged and say why in the record; ``"relax"`` let a prescription pass its
         limit (couplings still raise).
     reach_tolerance
-        A task whose step residual exceeds it is reported out of reach.
+        A task whose step residual ``‖J Δq − r‖`` exceeds it (m or rad per step, after
+        the task's cost) is reported out of reach. The default, 0.5 mm per step, is
+        above what the damping alone leaves undone on a reachable goal.
     sv_tolerance
         Relative singular-value threshold of the strict hierarchy's null spaces.
     solver_settings
@@ -115,7 +117,7 @@ class Controller:
         dls_damping: float = 0.1,
         fallback_solvers: Sequence[str] = (),
         on_infeasible: str = "raise",
-        reach_tolerance: float = 1e-5,
+        reach_tolerance: float = 5e-4,
         sv_tolerance: float = 1e-9,
         singular_threshold: float | Sequence[float] | None = None,
         solver_settings: Mapping[str, object] | None = None,

@@ -32,6 +32,10 @@ from .solvers import QPBackend
 
 __all__ = ["HierarchyResult", "Level", "solve_cascade", "solve_weighted"]
 
+# Keeps every level's Hessian positive definite when ε = 0 (a backend may refuse a
+# semi-definite one); far below any task's scale.
+_REGULARISATION = 1e-12
+
 
 @dataclass
 class Level:
@@ -106,9 +110,18 @@ def solve_cascade(
         ``ε_k`` of every level: picks the smallest step among equally good ones and
         bounds the step near singular rows.
     sv_tolerance
-        Singular values of a level's rows at or below ``sv_tolerance · max(1, σ_max)``
-        count as zero: their directions remain free for lower levels.
+        Relative floor of the singular threshold: ``σ ≤ sv_tolerance · σ_max`` is
+        always weak.
+    singular_threshold
+        ``σ₀`` of every level (default ``√ε_k``, where the damping halves a
+        direction's gain): directions whose singular value is at or below it are left
+        free for lower levels.
     """
+    threshold = (
+        np.sqrt(np.asarray(damping, dtype=float))
+        if singular_threshold is None
+        else np.asarray(singular_threshold, dtype=float)
+    )
     ny = levels[0].M.shape[1] if levels else (C.shape[1] if C is not None else 0)
     y = np.zeros(ny)
     N: np.ndarray | None = None  # None stands for the identity (nothing fixed yet)
@@ -126,7 +139,7 @@ def solve_cascade(
         MN = level.M if N is None else level.M @ N
         r = level.b - level.M @ y
         H = MN.T @ MN
-        H.flat[:: dim + 1] += damping[k]
+        H.flat[:: dim + 1] += damping[k] + _REGULARISATION
         g = -(MN.T @ r)
         if C is not None:
             CN = C if N is None else C @ N
@@ -141,12 +154,13 @@ def solve_cascade(
         y = y + (u if N is None else N @ u)
         residuals[k] = np.linalg.norm(level.M @ y - level.b)
         if k + 1 < len(levels) and MN.shape[0]:
+            # The task value is kept along the directions the damping let through;
+            # the weak ones (σ ≤ σ₀, which the damping suppressed) stay free for the
+            # levels below, so the damping does not decide task values nobody can
+            # then use.
             _, s, vt = np.linalg.svd(MN, full_matrices=True)
-            # Directions the damping suppressed (σ² ≤ ε) are left to lower levels, so
-            # that the damping does not fix task values nobody below can then use.
-            floor = np.sqrt(damping[k]) if singular_threshold is None else singular_threshold[k]
-            threshold = max(floor, sv_tolerance * (s[0] if s.size else 0.0))
-            rank = int(np.count_nonzero(s > threshold))
+            sigma0 = max(threshold[k], sv_tolerance * (s[0] if s.size else 0.0))
+            rank = int(np.count_nonzero(s > sigma0))
             kept = vt[rank:].T
             N = kept if N is None else N @ kept
     return HierarchyResult(y, residuals, freedom, times, fallback)

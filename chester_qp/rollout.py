@@ -105,7 +105,8 @@ class Rollout:
                 continue
             windows = {"all": self._window_rms(names, 0.0, float(self.t[-1]))}
             for start, stop in report.get("windows", []):
-                windows[f"{start:g}-{stop:g}s"] = self._window_rms(names, start, stop)
+                if start < self.t[-1]:  # windows the run did not reach are left out
+                    windows[f"{start:g}-{stop:g}s"] = self._window_rms(names, start, stop)
             cond = np.concatenate([self.condition[n] for n in names])
             finite = cond[np.isfinite(cond)]
             tracking[group] = {

@@ -114,7 +114,8 @@ class _Table:
 
     def table(self, key: str, default: Any = ...) -> _Table:
         value = self.get(key, dict, default)
-        return _Table(value if value is not None else {}, f"{self.where}.{key}", self.file)
+        where = key if self.where == "top level" else f"{self.where}.{key}"
+        return _Table(value if value is not None else {}, where, self.file)
 
     def choice(self, key: str, choices: tuple[str, ...] | list[str], default: Any = ...) -> str:
         value = self.get(key, str, default)
@@ -671,8 +672,8 @@ def _joint_motion(table: _Table) -> JointMotion:
     return Ramp(
         table.number("start"),
         table.number("rate"),
-        table.number("min", -np.inf),
-        table.number("max", np.inf),
+        table.number("min", -np.inf) if table.has("min") else -np.inf,
+        table.number("max", np.inf) if table.has("max") else np.inf,
     )
 
 
