@@ -118,12 +118,12 @@ class Rollout:
         joints = [j for j in report.get("elbow_joints", []) if j in self.joint_names]
         if joints:
             after = self.t > report.get("elbow_after", 0.0) + 1e-9
-            feet = np.stack([self.joint(j) for j in joints], axis=1)
-            signs = np.sign(feet[after])
-            flips = int(np.count_nonzero(np.diff(signs, axis=0) != 0))
+            feet = np.stack([self.joint(j) for j in joints], axis=1)[after]
+            # A foot joint changing sign is the leg flipping between elbow down and up.
+            flips = int(np.count_nonzero(np.diff(np.sign(feet), axis=0) != 0))
             elbow = {
-                "held": bool(np.all(feet[after] < 0.0)),
-                "max_foot_rad": float(np.max(feet[after])) if after.any() else float("nan"),
+                "held": bool(np.all(feet < 0.0)) if feet.size else None,
+                "max_foot_rad": float(np.max(feet)) if feet.size else None,
                 "flips": flips,
             }
         times = self.step_time * 1e6

@@ -438,9 +438,13 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
     path = _resolve(name_or_path)
     file = path.name
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
-        raise ScenarioError(f"{file}: not valid TOML: {error}") from None
+        message = str(error)
+        if "end of document" in message:  # a truncated file: name its last line
+            message += f" (line {text.count(chr(10)) + 1}, the last: the file ends too early)"
+        raise ScenarioError(f"{file}: not valid TOML: {message}") from None
     except (OSError, UnicodeDecodeError) as error:
         raise ScenarioError(f"{file}: cannot be read: {error}") from None
     top = _Table(raw, "top level", file)
@@ -679,6 +683,10 @@ def _joint_motion(table: _Table) -> JointMotion:
 
 def _task(table: _Table, name: str, joint_name, frame_name) -> tuple[_TaskSpec, _Table | None]:
     kind = table.choice("type", ["point", "posture"])
+    if kind == "point":
+        table.allow("type", "level", "frame", "relative_to", "axes", "gain", "cost", "goal")
+    else:
+        table.allow("type", "level", "gain", "cost", "targets")
     level = table.get("level", int)
     if level < 0:
         raise table.error("level", f"must be >= 0, got {level}")
@@ -686,7 +694,6 @@ def _task(table: _Table, name: str, joint_name, frame_name) -> tuple[_TaskSpec, 
     if gain < 0:
         raise table.error("gain", f"must be >= 0 (a rate in 1/s), got {gain:g}")
     if kind == "point":
-        table.allow("type", "level", "frame", "relative_to", "axes", "gain", "cost", "goal")
         frame = frame_name(table, "frame", table.get("frame", str))
         relative_to = table.get("relative_to", str, None)
         if relative_to is not None:
@@ -698,7 +705,6 @@ def _task(table: _Table, name: str, joint_name, frame_name) -> tuple[_TaskSpec, 
         cost = table.number("cost", 1.0, minimum=0.0)
         task = PointTask(frame, relative_to, axes=axes, gain=gain, cost=cost, name=name)
         return _TaskSpec(name, level, task), table.table("goal")
-    table.allow("type", "level", "gain", "cost", "targets")
     targets = table.table("targets")
     if not targets.data:
         raise targets.error("targets", "give at least one {joint = value}")
@@ -722,6 +728,8 @@ def _point_goal(
 ) -> PointGoal:
     kind = table.choice("kind", list(POINT_GOALS))
     common = ("kind", "at", "rotate_by", "axis")
+    extra = {"hold": (), "ellipse": ("omega", "sin", "cos", "offset"), "relative": ("to",)}
+    table.allow(*common, *extra[kind])
     at = table.get("at", (str, list), "zero")
 
     def position_at(t: PointTask) -> np.ndarray:
@@ -745,12 +753,10 @@ def _point_goal(
     elif table.has("axis"):
         raise table.error("axis", "goes with rotate_by")
     if kind == "hold":
-        table.allow(*common)
         if rotation is not None:
             raise table.error("rotate_by", "a hold goal has nothing to rotate")
         return Hold(position_at(task))
     if kind == "ellipse":
-        table.allow(*common, "omega", "sin", "cos", "offset")
         return Ellipse(
             position_at(task),
             table.vector("sin"),
@@ -759,7 +765,6 @@ def _point_goal(
             table.vector("offset", default=None),
             rotation,
         )
-    table.allow(*common, "to")
     other = table.get("to", str)
     if other not in specs or not isinstance(specs[other].task, PointTask):
         points = [n for n, s in specs.items() if isinstance(s.task, PointTask)]
