@@ -110,7 +110,7 @@ def write(tmp_path: Path, text: str, name: str = "bad.toml") -> Path:
                 'rotate_by = "base_roll", axis = "q" }\n\n[tasks.front_right',
             ),
             ["axis", "'q'"],
-        ),  # noqa: E501
+        ),
     ],
 )
 def test_bad_scenarios_name_the_file_key_and_choices(tmp_path, change, expected):
@@ -140,7 +140,7 @@ def test_truncated_toml_is_refused_with_its_line(tmp_path):
 
 def test_start_outside_limits_is_refused_or_clipped_on_request(tmp_path):
     text = SKATE_TEXT.replace("world_vert = 0.4\n", "world_vert = 0.4\nfront_left_foot = 0.5\n")
-    with pytest.raises(cq.ScenarioError, match="front_left_foot.*outside the joint limits"):
+    with pytest.raises(cq.ScenarioError, match=r"front_left_foot.*outside the joint limits"):
         cq.load_scenario(write(tmp_path, text))
     clipped = text.replace("joint_limits = true", "joint_limits = true\nclip_start = true")
     scenario = cq.load_scenario(write(tmp_path, clipped, "clipped.toml"))
@@ -157,7 +157,7 @@ def test_rotation_by_a_joint_without_time_function_is_refused(tmp_path):
         'goal = { kind = "relative", to = "front_left_toe", rotate_by = "base_roll"',
         'goal = { kind = "relative", to = "front_left_toe", rotate_by = "front_left_leg"',
     )
-    with pytest.raises(cq.ScenarioError, match="rotate_by.*front_left_leg"):
+    with pytest.raises(cq.ScenarioError, match=r"rotate_by.*front_left_leg"):
         cq.load_scenario(write(tmp_path, text))
 
 
