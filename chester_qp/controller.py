@@ -32,10 +32,11 @@ from .errors import (
     check_name,
 )
 from .hierarchy import Level, solve_cascade, solve_weighted
-from .records import StepInfo
+from .records import StepDetails, StepInfo
 from .robot import Robot
 from .solvers import make_backend
-from .tasks import PointTask, PostureTask, task_name, task_rows, validate_task
+from .stack import TaskStack
+from .tasks import PointTask, PostureTask, task_name, validate_task
 
 __all__ = ["MODES", "ON_INFEASIBLE", "Controller"]
 
@@ -162,7 +163,13 @@ class Controller:
             for i, (name, t) in enumerate(zip(self.task_names, self.tasks))
             if isinstance(t, PointTask)
         ]
+        self._point_names = [name for name, *_ in self._point_tasks]
+        self._stack = TaskStack(
+            self.levels, robot.mj_model, [cols for _, _, cols, _ in self._point_tasks]
+        )
         self._dls = ReportDLS(self, dls_damping) if self.mode == "dls" else None
+        self._weighted_damping = float(self.damping[0])
+        self._dt: float | None = None
 
     # -- construction ----------------------------------------------------------------
 
@@ -268,6 +275,7 @@ class Controller:
             )
         self._Z, self._C_pinv = _null_space(C_F, self._free.size)
         self._has_couplings = bool(self.couplings)
+        self._C_fixed = C[:, self._fixed]
         self._coupled_free = np.zeros(n, dtype=bool)
         if self.couplings:
             self._coupled_free[self._free[np.any(C_F != 0, axis=0)]] = True
@@ -276,10 +284,36 @@ class Controller:
         if self.joint_limits is not None:
             lo, hi = self.joint_limits.bounds(robot)
         self._q_lower, self._q_upper = lo, hi
+        # The range each coupling's free joints can sum to within their limits.
+        with np.errstate(invalid="ignore"):  # 0 · inf for joints outside a coupling
+            ends = np.stack([C_F * lo[self._free], C_F * hi[self._free]])
+        ends = np.nan_to_num(ends, nan=0.0)
+        self._C_reach = np.stack([ends.min(axis=0).sum(axis=1), ends.max(axis=0).sum(axis=1)])
+        over_fixed = np.any(self._C_fixed != 0, axis=1)
+        self._moving_couplings = np.flatnonzero(over_fixed)
+        if self.joint_limits is not None:
+            still = np.flatnonzero(~over_fixed)
+            problem = self._reach_problem(still, self._C_value[still])
+            if problem is not None:
+                raise ConstraintConflictError(problem)
+        self._prescriptions = [
+            (c, idx, lo[idx], hi[idx]) for c, idx in zip(self.prescribed, self._prescribed_idx)
+        ]
         speed = np.full(n, np.inf)
         for v in self.velocity_limits:
             speed = np.minimum(speed, v.speeds(robot))
         self._speed = speed
+        # Z as a map from y to the whole Δq (zero rows for fixed joints), and the rows
+        # of the free joints that have a position or speed bound.
+        self._Z_full = np.zeros((n, self._Z.shape[1]))
+        self._Z_full[self._free] = self._Z
+        bounded = ~fixed & (np.isfinite(lo) | np.isfinite(hi) | np.isfinite(speed))
+        self._bounded = np.flatnonzero(bounded)
+        self._C_bounds = self._Z_full[self._bounded]
+        self._speed_bounded = bool(np.isfinite(speed[self._bounded]).any())
+        self._lower_b, self._upper_b = lo[self._bounded], hi[self._bounded]
+        clip = np.flatnonzero(~fixed & ~self._coupled_free)
+        self._clip = (clip, lo[clip], hi[clip]) if self.joint_limits is not None else None
 
     def _task_columns(self, task: PointTask) -> np.ndarray:
         """Free joints that move a point task's frame relative to its reference."""
@@ -321,52 +355,73 @@ class Controller:
         """``Δq`` of the fixed joints (zero elsewhere), and why it is infeasible, if so."""
         dq = np.zeros(self.robot.nq)
         problem = None
-        for c, idx in zip(self.prescribed, self._prescribed_idx):
-            if c.values is None:
+        for c, idx, lower, upper in self._prescriptions:
+            values = c.values
+            if values is None:
                 raise InvalidInputError(
                     f"Prescribed({c.joints}): call set_values() before the step"
                 )
-            dq[idx] = c.values - q[idx]
-            beyond = (c.values < self._q_lower[idx]) | (c.values > self._q_upper[idx])
-            if np.any(beyond) and problem is None:
+            dq[idx] = values - q[idx]
+            if problem is None and ((values < lower).any() or (values > upper).any()):
                 bad = [
-                    f"{c.joints[i]} = {c.values[i]:.6g} outside "
-                    f"[{self._q_lower[idx][i]:.6g}, {self._q_upper[idx][i]:.6g}]"
-                    for i in np.flatnonzero(beyond)
+                    f"{c.joints[i]} = {values[i]:.6g} outside [{lower[i]:.6g}, {upper[i]:.6g}]"
+                    for i in np.flatnonzero((values < lower) | (values > upper))
                 ]
                 problem = f"Prescribed and JointLimits cannot both hold: {'; '.join(bad)}"
         return dq, problem
 
     def _coupling_problem(self, q: np.ndarray, dq_fixed: np.ndarray) -> str | None:
-        """A coupling that no free joint values within their limits can satisfy."""
-        q_next_fixed = q + dq_fixed
-        for c, row in zip(self.couplings, self._C):
-            free = (row != 0) & ~self._is_fixed
-            fixed = (row != 0) & self._is_fixed
-            target = c.value - row[fixed] @ q_next_fixed[fixed]
-            ends = np.stack([row[free] * self._q_lower[free], row[free] * self._q_upper[free]])
-            low, high = np.min(ends, axis=0).sum(), np.max(ends, axis=0).sum()
-            if not low - 1e-12 <= target <= high + 1e-12:
-                return (
-                    f"{c.name} {c.coefficients} = {c.value} and JointLimits cannot both hold: "
-                    f"the free joints reach [{low:.6g}, {high:.6g}], need {target:.6g}"
-                )
-        return None
+        """A coupling over fixed joints that no free joint values within their limits
+        can then satisfy (couplings over free joints only are checked once, when the
+        controller is built)."""
+        if not self._moving_couplings.size:
+            return None
+        # What the free joints of each coupling must sum to, against what they can.
+        rows = self._moving_couplings
+        need = self._C_value[rows] - self._C_fixed[rows] @ (q + dq_fixed)[self._fixed]
+        return self._reach_problem(rows, need)
+
+    def _reach_problem(self, rows: np.ndarray, need: np.ndarray) -> str | None:
+        low, high = self._C_reach[0, rows], self._C_reach[1, rows]
+        bad = np.flatnonzero((need < low - 1e-12) | (need > high + 1e-12))
+        if bad.size == 0:
+            return None
+        i = int(bad[0])
+        c = self.couplings[rows[i]]
+        return (
+            f"Coupling {c.name!r} {c.coefficients} = {c.value} and JointLimits cannot both "
+            f"hold: its free joints reach [{low[i]:.6g}, {high[i]:.6g}], need {need[i]:.6g}"
+        )
 
     def _check_step_input(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, float]:
-        q = self.robot.check_configuration(q)
-        try:
-            dt = float(dt)
-        except (TypeError, ValueError):
-            raise InvalidInputError(f"dt must be a number of seconds > 0, got {dt!r}") from None
-        if not np.isfinite(dt) or dt <= 0:
+        if type(q) is not np.ndarray or q.dtype != np.float64:
+            try:
+                q = np.asarray(q, dtype=float)
+            except (TypeError, ValueError):
+                raise InvalidInputError(
+                    f"q must be {self.robot.nq} numbers (one per joint), got {q!r}"
+                ) from None
+        if q.shape != (self.robot.nq,) or not np.isfinite(q).all():
+            self.robot.check_configuration(q)  # raises with the joints named
+        if not isinstance(dt, float):
+            try:
+                dt = float(dt)
+            except (TypeError, ValueError):
+                raise InvalidInputError(f"dt must be a number of seconds > 0, got {dt!r}") from None
+        if not dt > 0 or dt == float("inf"):
             raise InvalidInputError(f"dt must be a finite number of seconds > 0, got {dt!r}")
+        if dt != self._dt:
+            for task in self.tasks:
+                if hasattr(task, "set_dt"):
+                    task.set_dt(dt)
+            self._dt = dt
+        return q, dt
+
+    def _missing_target(self) -> TaskDefinitionError:
         for name, task in zip(self.task_names, self.tasks):
             if isinstance(task, PointTask) and task.target_position is None:
-                raise TaskDefinitionError(f"task {name!r}: set_target() was never called")
-            if hasattr(task, "set_dt"):
-                task.set_dt(dt)
-        return q, dt
+                return TaskDefinitionError(f"task {name!r}: set_target() was never called")
+        return TaskDefinitionError("a task's target is missing")
 
     def step(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         """Advance one control step.
@@ -382,77 +437,83 @@ class Controller:
         -------
         q_next, info
             The configuration after the step, and its :class:`StepInfo`.
+
+        Raises
+        ------
+        InvalidInputError
+            ``q`` of the wrong length or not finite, ``dt`` not a finite number > 0, a
+            prescription without values.
+        InfeasibleStep
+            The hard constraints cannot all hold (unless ``on_infeasible`` says
+            otherwise).
+        SolverError
+            Every backend failed on a level.
         """
         start = time.perf_counter()
         q, dt = self._check_step_input(q, dt)
         dq_fixed, problem = self._fixed_change(q)
-        if problem is None or self.on_infeasible == "relax":
-            problem = self._coupling_problem(q, dq_fixed) if self.joint_limits else None
-            relax_failed = problem is not None
-        else:
-            relax_failed = False
+        if self.on_infeasible == "relax":
+            problem = None  # the prescription wins over the joint's limits
+        if problem is None and self.joint_limits is not None:
+            problem = self._coupling_problem(q, dq_fixed)
         if problem is not None:
-            if self.on_infeasible == "hold" or (self.on_infeasible == "relax" and not relax_failed):
+            if self.on_infeasible == "hold":
                 return q.copy(), self._held_info(problem, start)
-            raise InfeasibleStep(
-                problem, [w for w in ("Prescribed", "Coupling", "JointLimits") if w in problem]
-            )
-        if self._dls is not None:
-            q_next, info = self._dls.step(q, dq_fixed, dt)
-        else:
-            q_next, info = self._step_qp(q, dq_fixed, dt)
+            # Every message starts with the constraint that meets the joint limits.
+            raise InfeasibleStep(problem, [problem.split(" ", 1)[0], "JointLimits"])
+        try:
+            if self._dls is not None:
+                q_next, info = self._dls.step(q, dq_fixed, dt)
+            else:
+                q_next, info = self._step_qp(q, dq_fixed, dt)
+        except (TypeError, ValueError) as error:
+            if any(isinstance(t, PointTask) and t.target_position is None for t in self.tasks):
+                raise self._missing_target() from None
+            raise error
         info.timings["total"] = time.perf_counter() - start
         return q_next, info
 
     def _held_info(self, problem: str, start: float) -> StepInfo:
-        n = len(self.levels)
         return StepInfo(
             mode=self.mode,
             solver=self.solver,
-            level_residuals=np.full(n, np.nan),
-            task_residuals={},
-            out_of_reach={},
-            condition={},
+            level_residuals=np.full(len(self.levels), np.nan),
             timings={"total": time.perf_counter() - start},
             infeasible=problem,
         )
 
-    def _condition_numbers(self, jacobians: dict[str, np.ndarray]) -> dict[str, float]:
-        return {
-            name: condition_number(jacobians[name][:, columns])
-            for name, _, columns, _ in self._point_tasks
-        }
+    def _details(
+        self, A: np.ndarray, r: np.ndarray, dq: np.ndarray, q_next: np.ndarray, cond: np.ndarray
+    ) -> StepDetails:
+        """Per-task figures of a step, from copies of its matrices (computed on demand)."""
+        norms = self._stack.task_norms(A @ dq - r)
+        return StepDetails(
+            task_residuals=dict(zip(self.task_names, norms.tolist())),
+            out_of_reach={
+                self.task_names[i]: float(norms[i])
+                for i in np.flatnonzero(norms > self.reach_tolerance)
+            },
+            condition=dict(zip(self._point_names, cond.tolist())),
+            active=self._active(q_next),
+        )
 
     def _step_qp(
         self, q: np.ndarray, dq_fixed: np.ndarray, dt: float
     ) -> tuple[np.ndarray, StepInfo]:
         t0 = time.perf_counter()
         self.configuration.update(q)
-        rows = [task_rows(task, self.configuration, dt) for task in self.tasks]
+        A, r = self._stack.evaluate(self.configuration, dt)
         t1 = time.perf_counter()
-        free, fixed = self._free, self._fixed
-        # Affine part of Δq_F forced by the couplings.
+        # The known part of Δq: fixed joints, and the share of the free ones that the
+        # couplings force (x₀); the free rest is Δq_F = x₀ + Z y.
+        known = dq_fixed
         if self._has_couplings:
-            rhs = self._C_value - self._C @ q - self._C[:, fixed] @ dq_fixed[fixed]
-            x0 = self._C_pinv @ rhs
-        else:
-            x0 = np.zeros(free.size)
-        Z = self._Z
-        known = dq_fixed.copy()
-        known[free] = x0
-        levels = []
-        jacobians = {}
-        i = 0
-        for level in self.levels:
-            A = np.vstack([rows[i + j][0] for j in range(len(level))])
-            r = np.concatenate([rows[i + j][1] for j in range(len(level))])
-            i += len(level)
-            M = A[:, free] @ Z if self._has_couplings else A[:, free]
-            levels.append(Level(M, r - A @ known))
-        for name, task, _, index in self._point_tasks:
-            # Condition numbers are of the task's own Jacobian, before its cost.
-            jacobians[name] = rows[index][0] / np.where(task.cost > 0, task.cost, 1.0)[:, None]
-        C, lower, upper = self._inequalities(q, x0, dq_fixed, dt)
+            known = dq_fixed.copy()
+            known[self._free] = self._C_pinv @ (self._C_value - self._C @ (q + dq_fixed))
+        b = r - A @ known
+        M = A @ self._Z_full
+        levels = [Level(M[s], b[s]) for s in self._stack.level_slices]
+        C, lower, upper = self._inequalities(q, known, dt)
         t2 = time.perf_counter()
         if self.mode == "hqp":
             result = solve_cascade(
@@ -467,53 +528,51 @@ class Controller:
             )
         else:
             result = solve_weighted(
-                levels, self.level_weights, C, lower, upper, self._backends, float(self.damping[0])
+                levels, self.level_weights, C, lower, upper, self._backends, self._weighted_damping
             )
         t3 = time.perf_counter()
-        dq = known
-        dq[free] = x0 + (Z @ result.y if self._has_couplings else result.y)
+        dq = known + self._Z_full @ result.y
         q_next = self._finish(q, dq)
-        task_res = {}
-        for name, (J, r) in zip(self.task_names, rows):
-            task_res[name] = float(np.linalg.norm(J @ dq - r))
+        # The stack's buffers are reused by the next step: the details keep copies.
+        A, r, jac = A.copy(), r.copy(), self._stack.snapshot()
         info = StepInfo(
             mode=self.mode,
             solver=self.solver,
             level_residuals=result.residuals,
-            task_residuals=task_res,
-            out_of_reach={n: v for n, v in task_res.items() if v > self.reach_tolerance},
-            condition=self._condition_numbers(jacobians),
-            active=self._active(q_next),
-            freedom=result.freedom,
             timings={
                 "kinematics": t1 - t0,
                 "assembly": t2 - t1,
                 "solve": t3 - t2,
-                "qp": float(sum(result.solve_times)),
+                "qp": sum(result.solve_times),
             },
+            freedom=result.freedom,
             fallback_solver=result.fallback_used,
+            details=lambda: self._details(A, r, dq, q_next, self._stack.condition_numbers(jac)),
         )
         return q_next, info
 
     def _inequalities(
-        self, q: np.ndarray, x0: np.ndarray, dq_fixed: np.ndarray, dt: float
+        self, q: np.ndarray, known: np.ndarray, dt: float
     ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
-        free = self._free
-        lo = np.maximum(self._q_lower[free] - q[free], -self._speed[free] * dt) - x0
-        hi = np.minimum(self._q_upper[free] - q[free], self._speed[free] * dt) - x0
-        bounded = np.isfinite(lo) | np.isfinite(hi)
-        Z = self._Z
-        C = Z[bounded]
-        lower, upper = lo[bounded], hi[bounded]
+        """``l ≤ C y ≤ h`` from the joint and speed limits of the free joints, and any
+        mink limits."""
+        b = self._bounded
+        start = q[b] + known[b]
+        if self._speed_bounded:
+            step = self._speed[b] * dt
+            lower = np.maximum(self._q_lower[b] - q[b], -step) - known[b]
+            upper = np.minimum(self._q_upper[b] - q[b], step) - known[b]
+        else:
+            lower = self._lower_b - start
+            upper = self._upper_b - start
+        C = self._C_bounds
         if self.mink_limits:
             Cs, ls, us = [C], [lower], [upper]
-            known = dq_fixed.copy()
-            known[free] = x0
             for limit in self.mink_limits:
                 ineq = limit.compute_qp_inequalities(self.configuration, dt)
                 if ineq.inactive:
                     continue
-                Cs.append(ineq.G[:, free] @ Z)
+                Cs.append(ineq.G @ self._Z_full)
                 us.append(ineq.h - ineq.G @ known)
                 ls.append(np.full(ineq.h.shape, -np.inf))
             C, lower, upper = np.vstack(Cs), np.concatenate(ls), np.concatenate(us)
@@ -527,24 +586,21 @@ class Controller:
         q_next[self._locked] = q[self._locked]
         for c, idx in zip(self.prescribed, self._prescribed_idx):
             q_next[idx] = c.values
-        if self.joint_limits is not None:
+        if self._clip is not None:
             # Uncoupled free joints may sit a round-off past a limit; clipping them
             # cannot break an equality.
-            clip = ~self._is_fixed & ~self._coupled_free
-            q_next[clip] = np.clip(q_next[clip], self._q_lower[clip], self._q_upper[clip])
-        if not np.all(np.isfinite(q_next)):
+            clip, lower, upper = self._clip
+            q_next[clip] = np.minimum(np.maximum(q_next[clip], lower), upper)
+        if not np.isfinite(q_next).all():
             raise InvalidInputError("the step produced a non-finite configuration")
         return q_next
 
     def _active(self, q_next: np.ndarray, tol: float = 1e-9) -> list[str]:
+        free = self._free
         names = self.robot.joint_names
-        active = []
-        for j in self._free:
-            if q_next[j] <= self._q_lower[j] + tol:
-                active.append(f"{names[j]}>=lower")
-            elif q_next[j] >= self._q_upper[j] - tol:
-                active.append(f"{names[j]}<=upper")
-        return active
+        at_lower = free[q_next[free] <= self._q_lower[free] + tol]
+        at_upper = free[q_next[free] >= self._q_upper[free] - tol]
+        return [f"{names[j]}>=lower" for j in at_lower] + [f"{names[j]}<=upper" for j in at_upper]
 
     def coupling_errors(self, q: np.ndarray) -> np.ndarray:
         """``C q − v`` of every coupling at ``q``."""

@@ -21,11 +21,14 @@ every QP is feasible once the first is (:math:`u = 0`).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.linalg.lapack import dpotrf as _cholesky
+from scipy.linalg.lapack import dsyevd as _eigh
 
 from .errors import SolverError
 from .solvers import QPBackend
@@ -74,7 +77,7 @@ def _solve_qp(
         except Exception as error:  # a backend's own error is reported with its name
             failures.append(f"{backend.name} raised {type(error).__name__}: {error}")
             continue
-        if u is not None and u.shape == g.shape and np.all(np.isfinite(u)):
+        if u is not None and u.shape == g.shape and np.isfinite(u).all():
             return u, (backend.name if i > 0 else None)
         failures.append(
             f"{backend.name} returned {'nothing' if u is None else 'a non-finite point'}"
@@ -84,6 +87,32 @@ def _solve_qp(
         solver=backends[0].name,
         level=level,
     )
+
+
+def _norm(v: np.ndarray) -> float:
+    return math.sqrt(v @ v)
+
+
+def _weak_directions(
+    MN: np.ndarray, sigma0: float, sv_tolerance: float, N: np.ndarray | None
+) -> np.ndarray:
+    """Basis (in the original coordinates) of the directions of ``N`` along which
+    ``MN`` has a singular value at or below the threshold."""
+    G = MN.T @ MN
+    dim = G.shape[0]
+    # σ² and the right singular vectors come from MNᵀMN: the thresholds are far above
+    # where squaring loses precision. Most steps have no weak direction at all, which
+    # a Cholesky factorisation of G − σ₀²I tells at a fraction of an eigensolve.
+    if MN.shape[0] >= dim:
+        shifted = G - (sigma0 * sigma0) * np.eye(dim)
+        if _cholesky(shifted)[1] == 0:
+            return np.zeros((G.shape[0] if N is None else N.shape[0], 0))
+    sigma2, V, info = _eigh(G)
+    if info != 0:  # the divide-and-conquer driver failed: let numpy try
+        sigma2, V = np.linalg.eigh(G)
+    floor = max(sigma0, sv_tolerance * math.sqrt(max(sigma2[-1], 0.0)))
+    kept = V[:, sigma2 <= floor * floor]
+    return kept if N is None else N @ kept
 
 
 def solve_cascade(
@@ -111,17 +140,13 @@ def solve_cascade(
         bounds the step near singular rows.
     sv_tolerance
         Relative floor of the singular threshold: ``σ ≤ sv_tolerance · σ_max`` is
-        always weak.
+        always weak (in effect at least 1e-8, the precision of σ from σ²).
     singular_threshold
         ``σ₀`` of every level (default ``√ε_k``, where the damping halves a
         direction's gain): directions whose singular value is at or below it are left
         free for lower levels.
     """
-    threshold = (
-        np.sqrt(np.asarray(damping, dtype=float))
-        if singular_threshold is None
-        else np.asarray(singular_threshold, dtype=float)
-    )
+    threshold = np.sqrt(damping) if singular_threshold is None else singular_threshold
     ny = levels[0].M.shape[1] if levels else (C.shape[1] if C is not None else 0)
     y = np.zeros(ny)
     N: np.ndarray | None = None  # None stands for the identity (nothing fixed yet)
@@ -133,7 +158,7 @@ def solve_cascade(
         dim = ny if N is None else N.shape[1]
         freedom.append(dim)
         if dim == 0:
-            residuals[k] = np.linalg.norm(level.M @ y - level.b)
+            residuals[k] = _norm(level.M @ y - level.b)
             times.append(0.0)
             continue
         MN = level.M if N is None else level.M @ N
@@ -142,9 +167,15 @@ def solve_cascade(
         H.flat[:: dim + 1] += damping[k] + _REGULARISATION
         g = -(MN.T @ r)
         if C is not None:
-            CN = C if N is None else C @ N
-            slack = C @ y
-            lo, hi = lower - slack, upper - slack
+            if N is None:
+                CN, lo, hi = C, lower, upper
+            else:
+                # y satisfies the bounds up to round-off; widening them by that much
+                # keeps u = 0 feasible, also on rows that N has made zero.
+                CN = C @ N
+                slack = C @ y
+                lo = np.minimum(lower - slack, 0.0)
+                hi = np.maximum(upper - slack, 0.0)
         else:
             CN = lo = hi = None
         start = time.perf_counter()
@@ -152,17 +183,14 @@ def solve_cascade(
         times.append(time.perf_counter() - start)
         fallback = fallback or used
         y = y + (u if N is None else N @ u)
-        residuals[k] = np.linalg.norm(level.M @ y - level.b)
+        residuals[k] = _norm(level.M @ y - level.b)
         if k + 1 < len(levels) and MN.shape[0]:
             # The task value is kept along the directions the damping let through;
             # the weak ones (σ ≤ σ₀, which the damping suppressed) stay free for the
             # levels below, so the damping does not decide task values nobody can
-            # then use.
-            _, s, vt = np.linalg.svd(MN, full_matrices=True)
-            sigma0 = max(threshold[k], sv_tolerance * (s[0] if s.size else 0.0))
-            rank = int(np.count_nonzero(s > sigma0))
-            kept = vt[rank:].T
-            N = kept if N is None else N @ kept
+            # then use. σ² and the right singular vectors come from MNᵀMN (the
+            # thresholds are far above where squaring loses precision).
+            N = _weak_directions(MN, threshold[k], sv_tolerance, N)
     return HierarchyResult(y, residuals, freedom, times, fallback)
 
 
@@ -176,16 +204,19 @@ def solve_weighted(
     damping: float,
 ) -> HierarchyResult:
     r"""One QP: :math:`\min \sum_k \tfrac12 w_k^2\|M_k y - b_k\|^2 + \tfrac12\varepsilon\|y\|^2`."""
-    ny = levels[0].M.shape[1]
-    H = np.zeros((ny, ny))
-    g = np.zeros(ny)
-    for level, w in zip(levels, weights):
-        WM = w * level.M
-        H += WM.T @ WM
-        g -= WM.T @ (w * level.b)
-    H.flat[:: ny + 1] += damping
+    M = np.concatenate([level.M for level in levels]) if len(levels) > 1 else levels[0].M
+    b = np.concatenate([level.b for level in levels]) if len(levels) > 1 else levels[0].b
+    sizes = [level.b.size for level in levels]
+    w = np.repeat(weights, sizes)
+    WM = M * w[:, None]
+    H = WM.T @ WM
+    ny = H.shape[0]
+    H.flat[:: ny + 1] += damping + _REGULARISATION
+    g = -(WM.T @ (w * b))
     start = time.perf_counter()
     y, fallback = _solve_qp(backends, 0, H, g, C, lower, upper)
     elapsed = time.perf_counter() - start
-    residuals = np.array([np.linalg.norm(level.M @ y - level.b) for level in levels])
+    misfit = M @ y - b
+    ends = np.cumsum(sizes)
+    residuals = np.array([_norm(misfit[e - n : e]) for e, n in zip(ends, sizes)])
     return HierarchyResult(y, residuals, [ny] * len(levels), [elapsed], fallback)

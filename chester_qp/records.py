@@ -1,12 +1,30 @@
-"""What a controller step reports."""
+"""What a controller step reports.
+
+The figures every step needs (residuals per level, timings) are computed during the
+step; the per-task details (residuals, reach, condition numbers, active limits) are
+derived from copies of the step's matrices the first time they are read, so a loop
+that does not read them does not pay for them.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
-__all__ = ["StepInfo"]
+__all__ = ["StepDetails", "StepInfo"]
+
+
+@dataclass
+class StepDetails:
+    """Per-task details of a step (see :class:`StepInfo`)."""
+
+    task_residuals: dict[str, float] = field(default_factory=dict)
+    out_of_reach: dict[str, float] = field(default_factory=dict)
+    condition: dict[str, float] = field(default_factory=dict)
+    active: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -19,8 +37,17 @@ class StepInfo:
         How the step was solved.
     level_residuals
         ``‖A_k Δq − r_k‖`` of every priority level (cost-weighted task units).
+    timings
+        Seconds spent in ``kinematics``, ``assembly``, ``solve`` (and ``qp``, the time
+        inside the backends) and ``total``.
+    freedom
+        Dimension of the space each level was solved in (strict priority).
+    fallback_solver
+        The backend that solved a level after the chosen one failed, if any.
+    infeasible
+        Why the step was not taken, when the controller holds on infeasible steps.
     task_residuals
-        The same per task: how much of its wanted change the step could not give.
+        ``{task: ‖J Δq − r‖}``: how much of its wanted change the step could not give.
     out_of_reach
         The tasks whose residual exceeded the controller's ``reach_tolerance``, with
         that residual: the goal cannot be met within the constraints and higher levels.
@@ -29,29 +56,38 @@ class StepInfo:
         (``inf`` where it has fewer such joints than rows, or lost rank).
     active
         The joints that end the step on a limit, as ``"joint>=lower"``/``"joint<=upper"``.
-    freedom
-        Dimension of the space each level was solved in (strict priority).
-    timings
-        Seconds spent in ``kinematics``, ``assembly``, ``solve`` and ``total``.
-    fallback_solver
-        The backend that solved a level after the chosen one failed, if any.
-    infeasible
-        Why the step was not taken, when the controller holds on infeasible steps.
     """
 
     mode: str
     solver: str
     level_residuals: np.ndarray
-    task_residuals: dict[str, float]
-    out_of_reach: dict[str, float]
-    condition: dict[str, float]
-    active: list[str] = field(default_factory=list)
-    freedom: list[int] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
+    freedom: list[int] = field(default_factory=list)
     fallback_solver: str | None = None
     infeasible: str | None = None
+    details: Callable[[], StepDetails] | None = field(default=None, repr=False, compare=False)
+
+    @cached_property
+    def _details(self) -> StepDetails:
+        return self.details() if self.details is not None else StepDetails()
+
+    @property
+    def task_residuals(self) -> dict[str, float]:
+        return self._details.task_residuals
+
+    @property
+    def out_of_reach(self) -> dict[str, float]:
+        return self._details.out_of_reach
+
+    @property
+    def condition(self) -> dict[str, float]:
+        return self._details.condition
+
+    @property
+    def active(self) -> list[str]:
+        return self._details.active
 
     @property
     def solve_time(self) -> float:
-        """Seconds spent in the QP backends (or the pseudoinverse, in ``dls``)."""
+        """Seconds spent solving (the QPs, or the pseudoinverse in ``dls``)."""
         return self.timings.get("solve", 0.0)

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidInputError, check_name
+from .kinematics import skew
 from .resources import models_dir
 
 __all__ = ["Chester", "Robot", "relative_jacobian", "relative_position"]
@@ -44,10 +45,7 @@ def relative_jacobian(
     which is the derivative of :math:`R_{ref}^T (p - p_{ref})`, since
     :math:`\dot R_{ref}^T = -R_{ref}^T [\omega_{ref}]_\times`.
     """
-    d = p_frame - p_ref
-    # [d]x J_w, written out: cross product of d with every column of J_w.
-    cross = np.cross(d, jacr_ref, axis=0)
-    return R_ref.T @ (jac_frame - jacp_ref + cross)
+    return R_ref.T @ (jac_frame - jacp_ref + skew(p_frame - p_ref) @ jacr_ref)
 
 
 class Robot:

@@ -69,8 +69,11 @@ class DaqpBackend(QPBackend):
         import daqp
 
         self._solve = daqp.solve
-        self.settings = {"primal_tol": 1e-12, **settings}
-        self._empty = np.zeros((0, 0))
+        self.settings = {"primal_tol": 1e-10, **settings}
+        # DAQP can call a degenerate problem (many constraints active at one point)
+        # infeasible at a very tight primal tolerance; it is then asked once more with
+        # a looser one.
+        self._retry = {**self.settings, "primal_tol": max(1e-7, self.settings["primal_tol"])}
         self._sense_cache: dict[int, np.ndarray] = {}
 
     def solve(self, H, g, C, lower, upper, warm_start=None):
@@ -82,9 +85,10 @@ class DaqpBackend(QPBackend):
         sense = self._sense_cache.get(m)
         if sense is None:
             sense = self._sense_cache[m] = np.zeros(m, dtype=ctypes.c_int)
-        x, _, exitflag, _ = self._solve(
-            np.ascontiguousarray(H), g, np.ascontiguousarray(C_), hi, lo, sense, **self.settings
-        )
+        H, C_ = np.ascontiguousarray(H), np.ascontiguousarray(C_)
+        x, _, exitflag, _ = self._solve(H, g, C_, hi, lo, sense, **self.settings)
+        if exitflag == -1:
+            x, _, exitflag, _ = self._solve(H, g, C_, hi, lo, sense, **self._retry)
         return x if exitflag > 0 else None
 
 

@@ -21,6 +21,7 @@ import numpy as np
 from mink.exceptions import IntegrationTimestepNotSet
 
 from .errors import InvalidInputError, TaskDefinitionError, UnknownNameError
+from .kinematics import skew
 from .robot import Robot
 
 __all__ = ["PointTask", "PostureTask", "task_name", "task_rows"]
@@ -206,7 +207,7 @@ class PointTask(mink.Task):
         R_ref = data.xmat[ref].reshape(3, 3)
         d = data.xpos[body] - data.xpos[ref]
         # d/dt R_refᵀ(p − p_ref) = R_refᵀ(ṗ − ṗ_ref + (p − p_ref) × ω_ref)
-        world = self._jacp - self._jacp_ref + np.cross(d, self._jacr_ref, axis=0)
+        world = self._jacp - self._jacp_ref + skew(d) @ self._jacr_ref
         return R_ref.T[self._rows] @ world
 
     def rows(self, configuration: mink.Configuration, dt: float) -> tuple[np.ndarray, np.ndarray]:

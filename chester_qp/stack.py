@@ -1,0 +1,161 @@
+"""The task stack's rows, laid out once and filled in place at every step.
+
+A controller's levels are stacked into one matrix ``A`` (rows × joints) and one vector
+``r``; each task owns a fixed slice of rows and each level a fixed range. Point tasks
+are evaluated together (:class:`~chester_qp.kinematics.FrameBatch`), any other task by
+its own :func:`~chester_qp.tasks.task_rows`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mink
+import numpy as np
+
+from .kinematics import FrameBatch
+from .tasks import PointTask, PostureTask, task_rows
+
+__all__ = ["TaskStack"]
+
+
+class TaskStack:
+    """Row layout and evaluation of a controller's levels.
+
+    Parameters
+    ----------
+    levels
+        The tasks, by level.
+    model
+        The MuJoCo model the tasks run on.
+    columns
+        For every point task (in stack order), the joints it may move; condition
+        numbers are taken over those columns.
+    """
+
+    def __init__(
+        self,
+        levels: Sequence[Sequence[mink.Task]],
+        model,
+        columns: Sequence[np.ndarray],
+    ) -> None:
+        self.tasks = [t for level in levels for t in level]
+        self.nv = model.nv
+        sizes = []
+        configuration = mink.Configuration(model)
+        for task in self.tasks:
+            dim = getattr(task, "dim", None)
+            if dim is None:  # a mink task: ask it once for its number of rows
+                dim = task.compute_jacobian(configuration).shape[0]
+            sizes.append(int(dim))
+        self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)
+        self.sizes = np.array(sizes, dtype=int)
+        self.rows = int(np.sum(sizes))
+        self.task_slices = [slice(s, s + n) for s, n in zip(self.starts, self.sizes)]
+        self.level_slices = []
+        first = 0
+        for level in levels:
+            last = first + len(level)
+            self.level_slices.append(
+                slice(int(self.starts[first]), int(self.starts[last - 1] + self.sizes[last - 1]))
+            )
+            first = last
+        self.A = np.zeros((self.rows, self.nv))
+        self.r = np.zeros(self.rows)
+        # Point tasks: which rows of the batch's (n, 3) output go where in A.
+        self.points = [i for i, t in enumerate(self.tasks) if isinstance(t, PointTask)]
+        # Postures: their rows are a constant selection; only the wanted change moves.
+        self.postures = [
+            (i, self.starts[i] + np.arange(t.dim), t.dofs(model))
+            for i, t in enumerate(self.tasks)
+            if isinstance(t, PostureTask)
+        ]
+        self.others = [
+            i for i, t in enumerate(self.tasks) if not isinstance(t, (PointTask, PostureTask))
+        ]
+        self.batch = None
+        if self.points:
+            points = [self.tasks[i] for i in self.points]
+            bodies, refs = zip(*(t._ids(model) for t in points))
+            self.batch = FrameBatch(model, bodies, refs)
+            self._point_tasks = points
+            self._batch_rows = np.concatenate(
+                [3 * k + t._rows for k, t in enumerate(points)]
+            )  # rows of the (n·3, nv) batch output
+            self._stack_rows = np.concatenate(
+                [np.arange(self.starts[i], self.starts[i] + self.sizes[i]) for i in self.points]
+            )
+            self._row_task = np.repeat(np.arange(len(points)), [t.dim for t in points])
+            self._condition_groups = self._group_for_condition(points, columns)
+
+    @staticmethod
+    def _group_for_condition(points: Sequence[PointTask], columns: Sequence[np.ndarray]):
+        """Point tasks grouped by (rows, columns) shape, for one batched SVD per group."""
+        groups: dict[tuple[int, int], list[int]] = {}
+        for k, (task, cols) in enumerate(zip(points, columns)):
+            groups.setdefault((task.dim, len(cols)), []).append(k)
+        result = []
+        for (m, c), members in groups.items():
+            tasks = np.array(members)
+            rows = np.array([points[k]._rows for k in members]).reshape(len(members), m)
+            cols = np.array([columns[k] for k in members], dtype=int).reshape(len(members), c)
+            result.append((m, c, tasks, rows, cols))
+        return result
+
+    def evaluate(
+        self, configuration: mink.Configuration, dt: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        r"""Fill and return ``(A, r)``: every task's cost-weighted rows and wanted change."""
+        A, r = self.A, self.r
+        if self.batch is not None:
+            positions, jacobians = self.batch.evaluate(configuration.data)
+            tasks = self._point_tasks
+            target = np.concatenate([t.target_position for t in tasks])
+            velocity = np.concatenate([t.target_velocity for t in tasks])
+            error = positions.reshape(-1)[self._batch_rows] - target
+            # Gains and costs are read at every step: a user may retune a task live.
+            costs = np.concatenate([t.cost for t in tasks])
+            gains = np.array([t.gain for t in tasks])[self._row_task]
+            A[self._stack_rows] = costs[:, None] * jacobians.reshape(-1, self.nv)[self._batch_rows]
+            r[self._stack_rows] = costs * (dt * (velocity - gains * error))
+        qpos = configuration.data.qpos
+        for i, rows, dofs in self.postures:
+            task = self.tasks[i]
+            A[rows, dofs] = task.cost
+            r[rows] = task.cost * (
+                dt * (task.target_velocity - task.gain * (qpos[dofs] - task.target))
+            )
+        for i in self.others:
+            jac, wanted = task_rows(self.tasks[i], configuration, dt)
+            A[self.task_slices[i]] = jac
+            r[self.task_slices[i]] = wanted
+        return A, r
+
+    def task_norms(self, values: np.ndarray) -> np.ndarray:
+        """Norm of every task's slice of a stacked vector."""
+        return np.sqrt(np.add.reduceat(values * values, self.starts))
+
+    def snapshot(self) -> np.ndarray | None:
+        """A copy of the point tasks' Jacobians as last evaluated."""
+        return None if self.batch is None else self.batch.jacobians.copy()
+
+    def condition_numbers(self, jacobians: np.ndarray | None = None) -> np.ndarray:
+        """Condition number of every point task's Jacobian over its columns:
+        ``σ_max/σ_min``, ``inf`` if it has fewer columns than rows or no rank.
+
+        ``jacobians`` is a :meth:`snapshot`; by default the last evaluation.
+        """
+        cond = np.full(len(self.points), np.inf)
+        if self.batch is None:
+            return cond
+        if jacobians is None:
+            jacobians = self.batch.jacobians
+        for m, c, tasks, rows, cols in self._condition_groups:
+            if c < m or c == 0:
+                continue
+            J = jacobians[tasks[:, None, None], rows[:, :, None], cols[:, None, :]]
+            # σ² are the eigenvalues of J Jᵀ (m × m, m ≤ c): cheaper than an SVD here.
+            sigma2 = np.linalg.eigvalsh(J @ J.transpose(0, 2, 1))
+            ok = sigma2[:, 0] > 1e-16 * sigma2[:, -1]
+            cond[tasks[ok]] = np.sqrt(sigma2[ok, -1] / sigma2[ok, 0])
+        return cond
