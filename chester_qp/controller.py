@@ -31,7 +31,7 @@ from .errors import (
     TaskDefinitionError,
     check_name,
 )
-from .hierarchy import Level, solve_cascade, solve_weighted
+from .hierarchy import Level, solve_cascade, solve_weighted_rows
 from .records import StepDetails, StepInfo
 from .robot import Robot
 from .solvers import make_backend
@@ -169,6 +169,9 @@ class Controller:
         )
         self._dls = ReportDLS(self, dls_damping) if self.mode == "dls" else None
         self._weighted_damping = float(self.damping[0])
+        self._row_weights = np.repeat(
+            self.level_weights, [s.stop - s.start for s in self._stack.level_slices]
+        )
         self._dt: float | None = None
 
     # -- construction ----------------------------------------------------------------
@@ -512,12 +515,11 @@ class Controller:
             known[self._free] = self._C_pinv @ (self._C_value - self._C @ (q + dq_fixed))
         b = r - A @ known
         M = A @ self._Z_full
-        levels = [Level(M[s], b[s]) for s in self._stack.level_slices]
         C, lower, upper = self._inequalities(q, known, dt)
         t2 = time.perf_counter()
         if self.mode == "hqp":
             result = solve_cascade(
-                levels,
+                [Level(M[s], b[s]) for s in self._stack.level_slices],
                 C,
                 lower,
                 upper,
@@ -527,8 +529,16 @@ class Controller:
                 self.singular_threshold,
             )
         else:
-            result = solve_weighted(
-                levels, self.level_weights, C, lower, upper, self._backends, self._weighted_damping
+            result = solve_weighted_rows(
+                M,
+                b,
+                self._row_weights,
+                self._stack.level_slices,
+                C,
+                lower,
+                upper,
+                self._backends,
+                self._weighted_damping,
             )
         t3 = time.perf_counter()
         dq = known + self._Z_full @ result.y

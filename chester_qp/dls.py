@@ -14,17 +14,21 @@ values:
 with :math:`\dot q_s = \dot q_d + \lambda_s (q_d - q)` on the joints of level 1's
 postures (zero elsewhere), then :math:`q \mathrel{+}= \Delta t\,\dot q` on the chain,
 and couplings set exactly by their joints that no chain moves. Joint limits are
-ignored, as the report did. Every task is padded to the same rows × columns and the
-linear algebra runs once over the whole batch: zero rows and columns change neither
-:math:`J^+` on the others nor the projector on them.
+ignored, as the report did. No joint moves two tasks, so the tasks' Jacobians over
+the union of their chains form one block-diagonal matrix whose damped pseudoinverse
+is each task's own, block by block: the whole step is one small Cholesky solve,
+:math:`\dot q = \dot q_s + J^T (J J^T + \gamma^2 I)^{-1} (v - J \dot q_s)`.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.linalg.lapack import dpotrf as _cholesky
+from scipy.linalg.lapack import dpotrs as _cholesky_solve
 
 from .errors import TaskDefinitionError
 from .records import StepDetails, StepInfo
@@ -77,24 +81,23 @@ class ReportDLS:
                     )
                 moved[j] = name
         self._postures: list[PostureTask] = list(levels[1]) if len(levels) == 2 else []
-        # Gather indices of the padded batch: rows of the stack, columns of q.
-        T = len(self.tasks)
-        R = max(t.dim for t in self.tasks)
-        K = max(c.size for c in self.columns)
-        self._row = np.zeros((T, R), dtype=int)
-        self._col = np.zeros((T, K), dtype=int)
-        self._row_mask = np.zeros((T, R))
-        self._col_mask = np.zeros((T, K))
-        for i, (task, cols) in enumerate(zip(self.tasks, self.columns)):
-            self._row[i, : task.dim] = np.arange(stack.starts[i], stack.starts[i] + task.dim)
-            self._row_mask[i, : task.dim] = 1.0
-            self._col[i, : cols.size] = cols
-            self._col_mask[i, : cols.size] = 1.0
-        self._mask = self._row_mask[:, :, None] * self._col_mask[:, None, :]
-        self._used = self._col_mask.astype(bool)
-        self._targets = self._col[self._used]  # the joints q̇ is added to, in batch order
-        self._eye_rows = np.eye(R)
-        self._eye_cols = np.eye(K)
+        # No joint moves two tasks, so the point rows over the union of the chains'
+        # columns form a block-diagonal J whose damped pseudoinverse is, block by
+        # block, each task's own: the whole batch is one small SPD solve.
+        self._rows = np.concatenate(
+            [np.arange(stack.starts[i], stack.starts[i] + t.dim) for i, t in enumerate(self.tasks)]
+        )
+        self._cols = np.concatenate(self.columns)
+        self._blocks = [
+            (slice(int(a), int(a) + t.dim), slice(int(b), int(b) + c.size))
+            for t, c, a, b in zip(
+                self.tasks,
+                self.columns,
+                np.cumsum([0] + [t.dim for t in self.tasks])[:-1],
+                np.cumsum([0] + [c.size for c in self.columns])[:-1],
+            )
+        ]
+        self._gram_diagonal = (self.gamma**2) * np.eye(self._rows.size)
         # Couplings are set by their joints that no chain moves.
         self._coupling_solvers = []
         for c, row in zip(controller.couplings, controller._C):
@@ -120,47 +123,51 @@ class ReportDLS:
         q_eval = q + dq_fixed
         controller.configuration.update(q_eval)
         A, r = controller._stack.evaluate(controller.configuration, dt)
-        costs = np.concatenate([t.cost for t in self.tasks])
-        row_cost = np.where(costs > 0, costs, 1.0)[self._row - self._row[0, 0]]
         # The stack holds cost·J and cost·Δt·(v_d + λ(p_d − p)); the report has no cost.
-        J = A[self._row[:, :, None], self._col[:, None, :]] * (self._mask / row_cost[:, :, None])
-        rhs = r[self._row] * (self._row_mask / (dt * row_cost))
-        qdot_s = self._posture_velocity(q_eval)[self._col] * self._col_mask
+        scale = 1.0 / np.concatenate([np.where(t.cost > 0, t.cost, 1.0) for t in self.tasks])
+        J = A[self._rows[:, None], self._cols] * scale[:, None]
+        rhs = r[self._rows] * (scale / dt)
+        qdot_s = self._posture_velocity(q_eval)[self._cols]
         t1 = time.perf_counter()
-        Jt = J.transpose(0, 2, 1)
-        J_pinv = Jt @ np.linalg.inv(J @ Jt + (self.gamma**2) * self._eye_rows)
-        projector = self._eye_cols - J_pinv @ J
-        qdot = (J_pinv @ rhs[..., None] + projector @ qdot_s[..., None])[..., 0]
+        # q̇ = J⁺ rhs + (I − J⁺J) q̇_s = q̇_s + Jᵀ (JJᵀ + γ²I)⁻¹ (rhs − J q̇_s)
+        gram = J @ J.T + self._gram_diagonal
+        factor, info = _cholesky(gram)
+        if info == 0:
+            x, _ = _cholesky_solve(factor, rhs - J @ qdot_s)
+        else:  # γ = 0 at a singular J: the pseudoinverse's limit
+            x = np.linalg.lstsq(gram, rhs - J @ qdot_s, rcond=None)[0]
+        qdot = qdot_s + J.T @ x
         t2 = time.perf_counter()
         q_next = q_eval
-        q_next[self._targets] += dt * qdot[self._used]
+        q_next[self._cols] += dt * qdot
         for row, value, dependent, share in self._coupling_solvers:
             q_next[dependent] -= share * (row @ q_next - value)
+        misfit = J @ qdot - rhs
         info = StepInfo(
             mode="dls",
             solver="dls",
-            level_residuals=np.array([dt * np.linalg.norm(np.einsum("tij,tj->ti", J, qdot) - rhs)]),
+            level_residuals=np.array([dt * math.sqrt(misfit @ misfit)]),
             timings={"kinematics": t1 - t0, "assembly": 0.0, "solve": t2 - t1},
-            details=lambda: self._details(J, qdot, rhs, dt, q_next),
+            details=lambda: self._details(J, misfit, dt, q_next),
         )
         return q_next, info
 
     def _details(
-        self, J: np.ndarray, qdot: np.ndarray, rhs: np.ndarray, dt: float, q_next: np.ndarray
+        self, J: np.ndarray, misfit: np.ndarray, dt: float, q_next: np.ndarray
     ) -> StepDetails:
         from .controller import condition_number
 
         controller = self.controller
         # How far each damped step falls short of its wanted change.
-        achieved = np.einsum("tij,tj->ti", J, qdot)
-        residual = dt * np.linalg.norm(achieved - rhs, axis=1)
-        condition = {}
-        for i, (name, task, cols) in enumerate(zip(self.names, self.tasks, self.columns)):
-            condition[name] = condition_number(J[i, : task.dim, : cols.size])
+        residual = [dt * float(np.linalg.norm(misfit[rows])) for rows, _ in self._blocks]
+        condition = {
+            name: condition_number(J[rows, cols])
+            for name, (rows, cols) in zip(self.names, self._blocks)
+        }
         tolerance = controller.reach_tolerance
         return StepDetails(
-            task_residuals=dict(zip(self.names, residual.tolist())),
-            out_of_reach={n: float(v) for n, v in zip(self.names, residual) if v > tolerance},
+            task_residuals=dict(zip(self.names, residual)),
+            out_of_reach={n: v for n, v in zip(self.names, residual) if v > tolerance},
             condition=condition,
             active=controller._active(q_next) if controller.joint_limits else [],
         )

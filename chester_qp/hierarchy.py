@@ -94,19 +94,26 @@ def _norm(v: np.ndarray) -> float:
 
 
 def _weak_directions(
-    MN: np.ndarray, sigma0: float, sv_tolerance: float, N: np.ndarray | None
+    MN: np.ndarray,
+    H: np.ndarray,
+    shift: float,
+    sigma0: float,
+    sv_tolerance: float,
+    N: np.ndarray | None,
 ) -> np.ndarray:
     """Basis (in the original coordinates) of the directions of ``N`` along which
-    ``MN`` has a singular value at or below the threshold."""
-    G = MN.T @ MN
-    dim = G.shape[0]
+    ``MN`` has a singular value at or below ``sigma0``; ``H = MNᵀMN + shift·I``."""
+    dim = H.shape[0]
     # σ² and the right singular vectors come from MNᵀMN: the thresholds are far above
     # where squaring loses precision. Most steps have no weak direction at all, which
-    # a Cholesky factorisation of G − σ₀²I tells at a fraction of an eigensolve.
+    # a Cholesky factorisation of MNᵀMN − σ₀²I tells at a fraction of an eigensolve.
     if MN.shape[0] >= dim:
-        shifted = G - (sigma0 * sigma0) * np.eye(dim)
-        if _cholesky(shifted)[1] == 0:
-            return np.zeros((G.shape[0] if N is None else N.shape[0], 0))
+        shifted = H.copy()
+        shifted.flat[:: dim + 1] -= shift + sigma0 * sigma0
+        if _cholesky(shifted, overwrite_a=1)[1] == 0:
+            return np.zeros((dim if N is None else N.shape[0], 0))
+    G = H.copy()
+    G.flat[:: dim + 1] -= shift
     sigma2, V, info = _eigh(G)
     if info != 0:  # the divide-and-conquer driver failed: let numpy try
         sigma2, V = np.linalg.eigh(G)
@@ -164,7 +171,8 @@ def solve_cascade(
         MN = level.M if N is None else level.M @ N
         r = level.b - level.M @ y
         H = MN.T @ MN
-        H.flat[:: dim + 1] += damping[k] + _REGULARISATION
+        shift = damping[k] + _REGULARISATION
+        H.flat[:: dim + 1] += shift
         g = -(MN.T @ r)
         if C is not None:
             if N is None:
@@ -190,7 +198,7 @@ def solve_cascade(
             # levels below, so the damping does not decide task values nobody can
             # then use. σ² and the right singular vectors come from MNᵀMN (the
             # thresholds are far above where squaring loses precision).
-            N = _weak_directions(MN, threshold[k], sv_tolerance, N)
+            N = _weak_directions(MN, H, shift, threshold[k], sv_tolerance, N)
     return HierarchyResult(y, residuals, freedom, times, fallback)
 
 
@@ -204,19 +212,42 @@ def solve_weighted(
     damping: float,
 ) -> HierarchyResult:
     r"""One QP: :math:`\min \sum_k \tfrac12 w_k^2\|M_k y - b_k\|^2 + \tfrac12\varepsilon\|y\|^2`."""
-    M = np.concatenate([level.M for level in levels]) if len(levels) > 1 else levels[0].M
-    b = np.concatenate([level.b for level in levels]) if len(levels) > 1 else levels[0].b
     sizes = [level.b.size for level in levels]
-    w = np.repeat(weights, sizes)
-    WM = M * w[:, None]
+    ends = np.cumsum(sizes)
+    return solve_weighted_rows(
+        np.concatenate([level.M for level in levels]),
+        np.concatenate([level.b for level in levels]),
+        np.repeat(np.asarray(weights, dtype=float), sizes),
+        [slice(int(e - n), int(e)) for e, n in zip(ends, sizes)],
+        C,
+        lower,
+        upper,
+        backends,
+        damping,
+    )
+
+
+def solve_weighted_rows(
+    M: np.ndarray,
+    b: np.ndarray,
+    row_weights: np.ndarray,
+    level_slices: Sequence[slice],
+    C: np.ndarray | None,
+    lower: np.ndarray | None,
+    upper: np.ndarray | None,
+    backends: Sequence[QPBackend],
+    damping: float,
+) -> HierarchyResult:
+    """:func:`solve_weighted` on the levels stacked in ``M`` and ``b``, with one weight
+    per row (what a controller whose layout does not change passes at every step)."""
+    WM = M * row_weights[:, None]
     H = WM.T @ WM
     ny = H.shape[0]
     H.flat[:: ny + 1] += damping + _REGULARISATION
-    g = -(WM.T @ (w * b))
+    g = -(WM.T @ (row_weights * b))
     start = time.perf_counter()
     y, fallback = _solve_qp(backends, 0, H, g, C, lower, upper)
     elapsed = time.perf_counter() - start
     misfit = M @ y - b
-    ends = np.cumsum(sizes)
-    residuals = np.array([_norm(misfit[e - n : e]) for e, n in zip(ends, sizes)])
-    return HierarchyResult(y, residuals, [ny] * len(levels), [elapsed], fallback)
+    residuals = np.array([_norm(misfit[s]) for s in level_slices])
+    return HierarchyResult(y, residuals, [ny] * len(level_slices), [elapsed], fallback)

@@ -101,8 +101,9 @@ class FrameBatch:
                 mujoco.mj_jacBody(m, data, self._jacp[i], None, body)
             if self._single_ref is not None:
                 ref = self._single_ref
+                xpos = data.xpos
                 R = data.xmat[ref].reshape(3, 3)
-                d = data.xpos[self.bodies] - data.xpos[ref]
+                d = xpos[self.bodies] - xpos[ref]
                 np.matmul(d, R, out=self.positions)  # rows of Rᵀ d
                 np.matmul(R.T, self._jacp * self._below, out=self.jacobians)
                 return self.positions, self.jacobians

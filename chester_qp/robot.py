@@ -95,8 +95,10 @@ class Robot:
                 f"{self.urdf_path.name}: MuJoCo and pinocchio order the joints differently"
             )
         self._joint_index = {name: i for i, name in enumerate(self.joint_names)}
-        self.lower: np.ndarray = m.jnt_range[:, 0].copy()
-        self.upper: np.ndarray = m.jnt_range[:, 1].copy()
+        # A joint without limits has range (0, 0) in MuJoCo: it is unbounded.
+        limited = m.jnt_limited.astype(bool)
+        self.lower: np.ndarray = np.where(limited, m.jnt_range[:, 0], -np.inf)
+        self.upper: np.ndarray = np.where(limited, m.jnt_range[:, 1], np.inf)
         self.lower.setflags(write=False)
         self.upper.setflags(write=False)
         self.frame_names: list[str] = [m.body(i).name for i in range(1, m.nbody)]
