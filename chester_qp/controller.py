@@ -79,7 +79,8 @@ class Controller:
         mink and pink do) or ``"dls"`` (the report's damped pseudoinverse, which
         ignores joint limits).
     solver
-        Any installed :mod:`qpsolvers` backend; ``"daqp"`` is called directly.
+        Any installed :mod:`qpsolvers` backend (:func:`~chester_qp.installed_solvers`);
+        ``"daqp"`` is called directly.
     damping
         ``ε`` of every level (a number, or one per level): the weight of
         ``½‖Δy‖²`` that picks the smallest among equally good steps.
@@ -104,6 +105,19 @@ class Controller:
         Relative singular-value threshold of the strict hierarchy's null spaces.
     solver_settings
         Extra keyword arguments for the backend.
+    outside_limits
+        What a step does with a ``q`` outside the joint limits (by more than 1e-9,
+        with :class:`JointLimits` and a QP mode): ``"raise"``
+        :class:`~chester_qp.InvalidInputError` naming the joints, or ``"clip"`` it
+        into the limits first.
+
+    Notes
+    -----
+    A task that can never move is refused when the controller is built: a point
+    task whose every moving joint is locked or prescribed, a posture whose every
+    joint is. A posture with only some of its joints fixed is accepted with a
+    warning (those rows stay as they are). ``solver`` and ``fallback_solvers`` may
+    also be :class:`~chester_qp.solvers.QPBackend` instances.
     """
 
     def __init__(
@@ -122,15 +136,19 @@ class Controller:
         sv_tolerance: float = 1e-9,
         singular_threshold: float | Sequence[float] | None = None,
         solver_settings: Mapping[str, object] | None = None,
+        outside_limits: str = "raise",
     ) -> None:
         self.robot = robot
         self.mode = check_name("mode", mode, MODES, show_all=True)
         self.on_infeasible = check_name(
             "on_infeasible policy", on_infeasible, ON_INFEASIBLE, show_all=True
         )
-        self.solver = solver
         self._backends = [make_backend(solver, **dict(solver_settings or {}))]
         self._backends += [make_backend(name) for name in fallback_solvers]
+        self.solver = self._backends[0].name
+        self.outside_limits = check_name(
+            "outside_limits policy", outside_limits, ("raise", "clip"), show_all=True
+        )
         self.levels = self._check_levels(levels)
         self.tasks = [task for level in self.levels for task in level]
         self.task_names = [task_name(t, i) for i, t in enumerate(self.tasks)]
@@ -315,6 +333,13 @@ class Controller:
         self._C_bounds = self._Z_full[self._bounded]
         self._speed_bounded = bool(np.isfinite(speed[self._bounded]).any())
         self._lower_b, self._upper_b = lo[self._bounded], hi[self._bounded]
+        # q's free joints must start within their limits (a QP mode keeps them there).
+        check = np.flatnonzero(~fixed & np.isfinite(lo) & np.isfinite(hi))
+        self._limit_check = (
+            (check, lo[check] - 1e-9, hi[check] + 1e-9)
+            if self.joint_limits is not None and self.mode != "dls"
+            else None
+        )
         clip = np.flatnonzero(~fixed & ~self._coupled_free)
         self._clip = (clip, lo[clip], hi[clip]) if self.joint_limits is not None else None
 
@@ -420,6 +445,27 @@ class Controller:
             self._dt = dt
         return q, dt
 
+    def _within_limits(self, q: np.ndarray) -> np.ndarray:
+        index, lower, upper = self._limit_check
+        values = q[index]
+        if (values >= lower).all() and (values <= upper).all():
+            return q
+        if self.outside_limits == "clip":
+            q = q.copy()
+            q[index] = np.clip(values, self._q_lower[index], self._q_upper[index])
+            return q
+        names = self.robot.joint_names
+        bad = [
+            f"{names[j]} = {q[j]:.6g} not in [{self._q_lower[j]:.6g}, {self._q_upper[j]:.6g}]"
+            for j, v, lo, hi in zip(index, values, lower, upper)
+            if not lo <= v <= hi
+        ]
+        raise InvalidInputError(
+            "q is outside the joint limits: "
+            + "; ".join(bad)
+            + " (pass outside_limits='clip' to clip it into them)"
+        )
+
     def _missing_target(self) -> TaskDefinitionError:
         for name, task in zip(self.task_names, self.tasks):
             if isinstance(task, PointTask) and task.target_position is None:
@@ -454,6 +500,8 @@ class Controller:
         """
         start = time.perf_counter()
         q, dt = self._check_step_input(q, dt)
+        if self._limit_check is not None:
+            q = self._within_limits(q)
         dq_fixed, problem = self._fixed_change(q)
         if self.on_infeasible == "relax":
             problem = None  # the prescription wins over the joint's limits
@@ -475,6 +523,18 @@ class Controller:
             raise error
         info.timings["total"] = time.perf_counter() - start
         return q_next, info
+
+    def _non_finite_task(self, r: np.ndarray) -> InvalidInputError:
+        """The error for tasks whose gain, cost or target became non-finite."""
+        bad = [
+            name
+            for name, rows in zip(self.task_names, self._stack.task_slices)
+            if not np.isfinite(r[rows]).all()
+        ]
+        return InvalidInputError(
+            f"tasks {bad} have a non-finite gain, cost or target: set finite ones "
+            "(set_target and the task constructors check them)"
+        )
 
     def _held_info(self, problem: str, start: float) -> StepInfo:
         return StepInfo(
@@ -506,6 +566,8 @@ class Controller:
         t0 = time.perf_counter()
         self.configuration.update(q)
         A, r = self._stack.evaluate(self.configuration, dt)
+        if not np.isfinite(r).all():
+            raise self._non_finite_task(r)
         t1 = time.perf_counter()
         # The known part of Δq: fixed joints, and the share of the free ones that the
         # couplings force (x₀); the free rest is Δq_F = x₀ + Z y.

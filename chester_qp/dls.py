@@ -30,7 +30,7 @@ import numpy as np
 from scipy.linalg.lapack import dpotrf as _cholesky
 from scipy.linalg.lapack import dpotrs as _cholesky_solve
 
-from .errors import TaskDefinitionError
+from .errors import InvalidInputError, TaskDefinitionError
 from .records import StepDetails, StepInfo
 from .tasks import PointTask, PostureTask
 
@@ -123,6 +123,8 @@ class ReportDLS:
         q_eval = q + dq_fixed
         controller.configuration.update(q_eval)
         A, r = controller._stack.evaluate(controller.configuration, dt)
+        if not np.isfinite(r).all():
+            raise controller._non_finite_task(r)
         # The stack holds cost·J and cost·Δt·(v_d + λ(p_d − p)); the report has no cost.
         scale = 1.0 / np.concatenate([np.where(t.cost > 0, t.cost, 1.0) for t in self.tasks])
         J = A[self._rows[:, None], self._cols] * scale[:, None]
@@ -142,6 +144,8 @@ class ReportDLS:
         q_next[self._cols] += dt * qdot
         for row, value, dependent, share in self._coupling_solvers:
             q_next[dependent] -= share * (row @ q_next - value)
+        if not np.isfinite(q_next).all():
+            raise InvalidInputError("the dls step produced a non-finite configuration")
         misfit = J @ qdot - rhs
         info = StepInfo(
             mode="dls",

@@ -115,8 +115,14 @@ class QpsolversBackend(QPBackend):
         return np.asarray(solution.x, dtype=float)
 
 
-def make_backend(name: str, **settings: Any) -> QPBackend:
-    """The backend called ``name``; :class:`UnknownNameError` lists the installed ones."""
+def make_backend(name: str | QPBackend, **settings: Any) -> QPBackend:
+    """The backend called ``name``; :class:`UnknownNameError` lists the installed ones.
+
+    A :class:`QPBackend` instance is returned as it is, so a user's own backend can
+    stand wherever a solver name can.
+    """
+    if isinstance(name, QPBackend):
+        return name
     installed = installed_solvers()
     if name not in installed:
         raise UnknownNameError("QP solver", name, installed, show_all=True)
