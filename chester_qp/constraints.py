@@ -129,8 +129,11 @@ class Prescribed(_JointSet):
                     f"missing {missing}, not prescribed {extra}"
                 )
             values = [values[j] for j in self.joints]
-        array = np.asarray(values, dtype=float).reshape(-1)
-        if array.shape != (len(self.joints),) or not np.all(np.isfinite(array)):
+        try:
+            array = np.array(values, dtype=float)  # a copy: the caller may reuse its own
+        except (TypeError, ValueError):
+            array = np.full(len(self.joints) + 1, np.nan)
+        if array.shape != (len(self.joints),) or not np.isfinite(array).all():
             raise InvalidInputError(
                 f"Prescribed.set_values: need {len(self.joints)} finite values for "
                 f"{self.joints}, got {values!r}"

@@ -138,7 +138,10 @@ class PointTask(mink.Task):
         super().__init__(cost=_check_cost(cost, len(axes), f"PointTask {self.name!r}"))
         self.gain = _check_gain(gain, f"PointTask {self.name!r}")
         self.target_position: np.ndarray | None = None
-        self.target_velocity = np.zeros(len(axes))
+        self._shape = (len(axes),)
+        self._zero = np.zeros(len(axes))
+        self._zero.setflags(write=False)
+        self.target_velocity = self._zero
         self.dt: float | None = None
         self._names = _ModelNames()
         self._jacp = self._jacp_ref = self._jacr_ref = None
@@ -156,20 +159,31 @@ class PointTask(mink.Task):
         Both are given either on the task's axes only or as full ``(3,)`` vectors, of
         which the task's axes are taken. ``velocity=None`` means a still target.
         """
-        self.target_position = self._on_axes(position, "target position")
-        self.target_velocity = (
-            np.zeros(self.dim) if velocity is None else self._on_axes(velocity, "target velocity")
-        )
+        p = self._on_axes(position, "target position")
+        v = self._zero if velocity is None else self._on_axes(velocity, "target velocity")
+        if not (np.isfinite(p).all() and np.isfinite(v).all()):
+            what, value = ("position", p) if not np.isfinite(p).all() else ("velocity", v)
+            raise InvalidInputError(f"{self.name}: target {what} must be finite, got {value}")
+        self.target_position, self.target_velocity = p, v
 
     def set_dt(self, dt: float) -> None:
         """Time step used when mink's own solver asks this task for its residual."""
         self.dt = float(dt)
 
     def _on_axes(self, value: Sequence[float], what: str) -> np.ndarray:
-        size = np.size(value)
-        if size == 3 and self.dim != 3:
-            return _finite_vector(value, 3, f"{self.name}: {what}")[self._rows]
-        return _finite_vector(value, self.dim, f"{self.name}: {what} (axes {self.axes!r})")
+        """A new array of ``value`` on the task's axes (given on them or as a 3-vector)."""
+        try:
+            array = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"{self.name}: {what} must be numbers, got {value!r}") from None
+        if array.shape == self._shape:
+            return array
+        if array.shape == (3,):
+            return array[self._rows]
+        raise InvalidInputError(
+            f"{self.name}: {what} must have {self.dim} values (axes {self.axes!r}) or 3, "
+            f"got shape {array.shape}"
+        )
 
     # -- kinematics ------------------------------------------------------------------
 
