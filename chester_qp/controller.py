@@ -306,10 +306,8 @@ class Controller:
             lo, hi = self.joint_limits.bounds(robot)
         self._q_lower, self._q_upper = lo, hi
         # The range each coupling's free joints can sum to within their limits.
-        with np.errstate(invalid="ignore"):  # 0 · inf for joints outside a coupling
-            ends = np.stack([C_F * lo[self._free], C_F * hi[self._free]])
-        ends = np.nan_to_num(ends, nan=0.0)
-        self._C_reach = np.stack([ends.min(axis=0).sum(axis=1), ends.max(axis=0).sum(axis=1)])
+        self._C_F = C_F
+        self._C_reach = self._coupling_reach(lo[self._free], hi[self._free])
         over_fixed = np.any(self._C_fixed != 0, axis=1)
         self._moving_couplings = np.flatnonzero(over_fixed)
         if self.joint_limits is not None:
@@ -402,6 +400,17 @@ class Controller:
         """A coupling over fixed joints that no free joint values within their limits
         can then satisfy (couplings over free joints only are checked once, when the
         controller is built)."""
+        if self._speed_bounded and self.couplings:
+            # Speed limits bound how far the free joints get in this step.
+            free = self._free
+            step = self._speed[free] * self._dt
+            reach = self._coupling_reach(
+                np.maximum(self._q_lower[free], q[free] - step),
+                np.minimum(self._q_upper[free], q[free] + step),
+            )
+            rows = np.arange(len(self.couplings))
+            need = self._C_value - self._C_fixed @ (q + dq_fixed)[self._fixed]
+            return self._reach_problem(rows, need, reach)
         if not self._moving_couplings.size:
             return None
         # What the free joints of each coupling must sum to, against what they can.
@@ -409,8 +418,20 @@ class Controller:
         need = self._C_value[rows] - self._C_fixed[rows] @ (q + dq_fixed)[self._fixed]
         return self._reach_problem(rows, need)
 
-    def _reach_problem(self, rows: np.ndarray, need: np.ndarray) -> str | None:
-        low, high = self._C_reach[0, rows], self._C_reach[1, rows]
+    def _coupling_reach(self, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+        """``(2, couplings)``: the least and greatest sum each coupling's free joints
+        reach with values in ``[lower, upper]`` (±inf for unbounded joints)."""
+        C = self._C_F
+        with np.errstate(invalid="ignore", over="ignore"):
+            ends = np.stack([C * lower, C * upper])
+            ends = np.where(C != 0, ends, 0.0)  # 0 · inf: a joint outside the coupling
+            return np.stack([ends.min(axis=0).sum(axis=1), ends.max(axis=0).sum(axis=1)])
+
+    def _reach_problem(
+        self, rows: np.ndarray, need: np.ndarray, reach: np.ndarray | None = None
+    ) -> str | None:
+        reach = self._C_reach if reach is None else reach
+        low, high = reach[0, rows], reach[1, rows]
         bad = np.flatnonzero((need < low - 1e-12) | (need > high + 1e-12))
         if bad.size == 0:
             return None
@@ -605,8 +626,9 @@ class Controller:
         t3 = time.perf_counter()
         dq = known + self._Z_full @ result.y
         q_next = self._finish(q, dq)
-        # The stack's buffers are reused by the next step: the details keep copies.
-        A, r, jac = A.copy(), r.copy(), self._stack.snapshot()
+        # The stack's buffers are reused by the next step, and q_next is the caller's:
+        # the details keep copies.
+        A, r, jac, q_seen = A.copy(), r.copy(), self._stack.snapshot(), q_next.copy()
         info = StepInfo(
             mode=self.mode,
             solver=self.solver,
@@ -619,7 +641,8 @@ class Controller:
             },
             freedom=result.freedom,
             fallback_solver=result.fallback_used,
-            details=lambda: self._details(A, r, dq, q_next, self._stack.condition_numbers(jac)),
+            unsolved_levels=result.unsolved,
+            details=lambda: self._details(A, r, dq, q_seen, self._stack.condition_numbers(jac)),
         )
         return q_next, info
 

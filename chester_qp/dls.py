@@ -147,12 +147,13 @@ class ReportDLS:
         if not np.isfinite(q_next).all():
             raise InvalidInputError("the dls step produced a non-finite configuration")
         misfit = J @ qdot - rhs
+        q_seen = q_next.copy()  # q_next is the caller's; the details keep their own
         info = StepInfo(
             mode="dls",
             solver="dls",
             level_residuals=np.array([dt * math.sqrt(misfit @ misfit)]),
             timings={"kinematics": t1 - t0, "assembly": 0.0, "solve": t2 - t1},
-            details=lambda: self._details(J, misfit, dt, q_next),
+            details=lambda: self._details(J, misfit, dt, q_seen),
         )
         return q_next, info
 

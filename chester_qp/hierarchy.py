@@ -51,13 +51,16 @@ class Level:
 @dataclass
 class HierarchyResult:
     """Solution of a hierarchy: ``y``, the residual ``‖M_k y − b_k‖`` of every level,
-    the dimension of the freedom each level was solved in, and time spent in QPs."""
+    the dimension of the freedom each level was solved in, time spent in QPs, the
+    backend that took over from the first, and the levels no backend solved (they
+    kept the higher levels' answer)."""
 
     y: np.ndarray
     residuals: np.ndarray
     freedom: list[int] = field(default_factory=list)
     solve_times: list[float] = field(default_factory=list)
     fallback_used: str | None = None
+    unsolved: list[int] = field(default_factory=list)
 
 
 def _solve_qp(
@@ -157,7 +160,7 @@ def solve_cascade(
     ny = levels[0].M.shape[1] if levels else (C.shape[1] if C is not None else 0)
     y = np.zeros(ny)
     N: np.ndarray | None = None  # None stands for the identity (nothing fixed yet)
-    residuals = np.zeros(len(levels))
+    unsolved: list[int] = []
     freedom: list[int] = []
     times: list[float] = []
     fallback = None
@@ -165,7 +168,6 @@ def solve_cascade(
         dim = ny if N is None else N.shape[1]
         freedom.append(dim)
         if dim == 0:
-            residuals[k] = _norm(level.M @ y - level.b)
             times.append(0.0)
             continue
         MN = level.M if N is None else level.M @ N
@@ -187,11 +189,20 @@ def solve_cascade(
         else:
             CN = lo = hi = None
         start = time.perf_counter()
-        u, used = _solve_qp(backends, k, H, g, CN, lo, hi)
+        try:
+            u, used = _solve_qp(backends, k, H, g, CN, lo, hi)
+        except SolverError:
+            if k == 0:
+                raise
+            # Below level 0, u = 0 is feasible: the levels above keep what they
+            # achieved and this level gets nothing, which the record says. (An active
+            # set solver may call the sliver of freedom left when level 0 ends on a
+            # vertex of the bounds infeasible.)
+            u, used = np.zeros(dim), None
+            unsolved.append(k)
         times.append(time.perf_counter() - start)
         fallback = fallback or used
         y = y + (u if N is None else N @ u)
-        residuals[k] = _norm(level.M @ y - level.b)
         if k + 1 < len(levels) and MN.shape[0]:
             # The task value is kept along the directions the damping let through;
             # the weak ones (σ ≤ σ₀, which the damping suppressed) stay free for the
@@ -199,7 +210,10 @@ def solve_cascade(
             # then use. σ² and the right singular vectors come from MNᵀMN (the
             # thresholds are far above where squaring loses precision).
             N = _weak_directions(MN, H, shift, threshold[k], sv_tolerance, N)
-    return HierarchyResult(y, residuals, freedom, times, fallback)
+    # Residuals of the final y: lower levels may have moved along directions a level
+    # left free (its weak ones), so each level's residual is only known at the end.
+    residuals = np.array([_norm(level.M @ y - level.b) for level in levels])
+    return HierarchyResult(y, residuals, freedom, times, fallback, unsolved)
 
 
 def solve_weighted(

@@ -46,6 +46,9 @@ class StepInfo:
         The backend that solved a level after the chosen one failed, if any.
     infeasible
         Why the step was not taken, when the controller holds on infeasible steps.
+    unsolved_levels
+        Levels below the first whose QP no backend solved: they kept the step of the
+        levels above (always feasible), and got nothing of their own.
     task_residuals
         ``{task: ‖J Δq − r‖}``: how much of its wanted change the step could not give.
     out_of_reach
@@ -65,6 +68,7 @@ class StepInfo:
     freedom: list[int] = field(default_factory=list)
     fallback_solver: str | None = None
     infeasible: str | None = None
+    unsolved_levels: list[int] = field(default_factory=list)
     details: Callable[[], StepDetails] | None = field(default=None, repr=False, compare=False)
 
     @cached_property

@@ -27,7 +27,7 @@ _BIG = 1e30
 # Tolerances per backend, so that an iterative solver agrees with DAQP's exact
 # active-set answer to about 1e-8 and constraints hold to about 1e-10.
 DEFAULT_SETTINGS: dict[str, dict[str, Any]] = {
-    "osqp": {"eps_abs": 1e-10, "eps_rel": 0.0, "polish": True, "max_iter": 20000},
+    "osqp": {"eps_abs": 1e-10, "eps_rel": 0.0, "polishing": True, "max_iter": 20000},
     "proxqp": {"eps_abs": 1e-10, "eps_rel": 0.0},
     "clarabel": {"tol_feas": 1e-10, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10},
     "piqp": {"eps_abs": 1e-10, "eps_rel": 1e-10},

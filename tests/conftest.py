@@ -22,3 +22,82 @@ def random_configuration(robot: cq.Robot, rng: np.random.Generator) -> np.ndarra
     lower = np.maximum(robot.lower, -2.0)
     upper = np.minimum(robot.upper, 2.0)
     return rng.uniform(lower, upper)
+
+
+# -- shared scenery for the controller tests --------------------------------------------
+
+# The 7 joints of the world and the base, which the skate prescribes.
+WORLD_BASE = [
+    "world_horiz", "world_vert", "world_y", "world_yaw", "base_vert", "base_roll", "base_pitch",
+]  # fmt: skip
+TOES = {
+    # frame: axes it is controlled on (the left toes stand on the board: x, z only)
+    "front_left_toe_link": "xz",
+    "rear_left_toe_link": "xz",
+    "front_right_toe_link": "xyz",
+    "rear_right_toe_link": "xyz",
+}
+BOARD_COUPLING = {"attach-board": 1.0, "front_left_leg": 1.0, "front_left_foot": 1.0}
+LOCKED_SHOULDERS = ["front_left_shoulder", "rear_left_shoulder"]
+
+
+def set_joints(robot: cq.Robot, q: np.ndarray, values: dict[str, float]) -> np.ndarray:
+    """A copy of ``q`` with the named joints set."""
+    q = np.array(q, dtype=float)
+    for joint, value in values.items():
+        q[robot.joint_index(joint)] = value
+    return q
+
+
+def bent_configuration(robot: cq.Robot) -> np.ndarray:
+    """Every leg bent (leg 0.5, foot -1.0), the board parallel to the body, world_vert 0.4:
+    far from the straight-leg singularity of q = 0."""
+    values = {"world_vert": 0.4}
+    for leg in cq.Chester.LEGS:
+        values[f"{leg}_leg"] = 0.5
+        values[f"{leg}_foot"] = -1.0
+    values["attach-board"] = 0.5  # = -(front_left_leg + front_left_foot)
+    return set_joints(robot, np.zeros(robot.nq), values)
+
+
+def skate_stack(robot: cq.Robot, q: np.ndarray, offset=(0.02, -0.01, -0.03), speed=(0.1, 0, 0.2)):
+    """The skate's stack as the report has it, with toe targets a few cm from where the toes
+    are at ``q``: four toes (left x, z; right x, y, z; relative to world_yaw_d, gain 20) in
+    level 0, elbow down (every foot toward -π/2, gain 10) in level 1; the shoulders of the
+    left legs locked, the world and base prescribed (to their values at ``q`` plus a small
+    move), the board coupled. Returns ``(levels, constraints)``."""
+    from chester_qp.constraints import Coupling, JointLimits, JointLock, Prescribed
+    from chester_qp.tasks import PointTask, PostureTask
+
+    toes = []
+    for frame, axes in TOES.items():
+        task = PointTask(frame, relative_to="world_yaw_d", axes=axes, gain=20.0)
+        p = robot.frame_position(q, frame, "world_yaw_d")
+        task.set_target(p + np.asarray(offset), np.asarray(speed, dtype=float))
+        toes.append(task)
+    elbow = PostureTask({f"{leg}_foot": -np.pi / 2 for leg in cq.Chester.LEGS}, gain=10.0)
+    prescribed = Prescribed(WORLD_BASE)
+    # A small move of the world and base during the step, as the skate's prescription.
+    move = np.array([0.005, 0.0, 0.001, 0.002, -0.001, 0.003, 0.002])
+    prescribed.set_values(q[[robot.joint_index(j) for j in WORLD_BASE]] + move)
+    constraints = [JointLimits(), JointLock(LOCKED_SHOULDERS), prescribed, Coupling(BOARD_COUPLING)]
+    return [toes, [elbow]], constraints
+
+
+SKATE_DAMPING = [2e-4, 1e-6]
+
+
+# -- hypothesis profiles ------------------------------------------------------------------
+# "ci" (the default) keeps the fuzzing to a few hundred examples in all; run the larger
+# profile by hand with HYPOTHESIS_PROFILE=thorough pytest tests/test_fuzz.py.
+import os  # noqa: E402
+
+from hypothesis import HealthCheck, settings  # noqa: E402
+
+settings.register_profile(
+    "ci", max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.register_profile(
+    "thorough", max_examples=3000, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))

@@ -1,0 +1,271 @@
+"""Tasks: Jacobians against finite differences of their own errors, the wanted change
+of a step, mink compatibility, and the checks of their inputs."""
+
+import math
+
+import mink
+import numpy as np
+import pytest
+from conftest import bent_configuration, random_configuration
+from mink.exceptions import IntegrationTimestepNotSet
+
+import chester_qp as cq
+from chester_qp.tasks import PointTask, PostureTask, task_rows
+
+FD_STEP = 1e-6  # central differences: truncation ~h², round-off ~eps/h, both << 1e-6
+JACOBIAN_TOL = 1e-6  # the brief's tolerance for analytic vs finite-difference Jacobians
+N_CONFIGURATIONS = 20
+DT = 0.01
+
+
+def finite_difference_jacobian(task, configuration, q, h=FD_STEP):
+    """Central differences of ``task.compute_error`` in every joint."""
+    columns = []
+    for i in range(q.size):
+        dq = np.zeros(q.size)
+        dq[i] = h
+        configuration.update(q + dq)
+        plus = task.compute_error(configuration)
+        configuration.update(q - dq)
+        minus = task.compute_error(configuration)
+        columns.append((plus - minus) / (2 * h))
+    configuration.update(q)
+    return np.stack(columns, axis=1)
+
+
+POINT_CASES = [
+    ("front_right_toe_link", "x", None),
+    ("front_right_toe_link", "xz", "world_yaw_d"),
+    ("front_right_toe_link", "xyz", "world_yaw_d"),
+    ("rear_left_toe_link", "xz", None),
+    ("rear_right_toe_link", "xyz", "base_link"),  # the reference moves with the base
+    ("board", "yz", "base_link"),
+    ("front_left_toe_link", "xyz", "rear_right_foot_link"),  # the reference turns with a leg
+    ("world_yaw_d", "xyz", "front_right_foot_link"),
+]
+
+
+@pytest.mark.parametrize(("frame", "axes", "relative_to"), POINT_CASES)
+def test_point_task_jacobian_matches_finite_differences(robot, rng, frame, axes, relative_to):
+    task = PointTask(frame, relative_to=relative_to, axes=axes, gain=5.0)
+    task.set_target(rng.uniform(-0.3, 0.3, 3))
+    configuration = mink.Configuration(robot.mj_model)
+    for _ in range(N_CONFIGURATIONS):
+        q = random_configuration(robot, rng)
+        configuration.update(q)
+        jac = task.compute_jacobian(configuration)
+        assert jac.shape == (len(axes), robot.nq)
+        fd = finite_difference_jacobian(task, configuration, q)
+        np.testing.assert_allclose(jac, fd, atol=JACOBIAN_TOL, rtol=0)
+
+
+@pytest.mark.parametrize(("frame", "axes", "relative_to"), POINT_CASES)
+def test_point_task_error_and_jacobian_agree_with_the_robot(robot, rng, frame, axes, relative_to):
+    """A second opinion: the Robot's own frame kinematics, on the task's axes."""
+    rows = ["xyz".index(a) for a in axes]
+    task = PointTask(frame, relative_to=relative_to, axes=axes)
+    target = rng.uniform(-0.3, 0.3, 3)
+    task.set_target(target)
+    configuration = mink.Configuration(robot.mj_model)
+    for _ in range(5):
+        q = random_configuration(robot, rng)
+        configuration.update(q)
+        p = robot.frame_position(q, frame, relative_to)
+        # Same kinematics on both sides: agreement to round-off.
+        np.testing.assert_allclose(
+            task.compute_error(configuration), (p - target)[rows], atol=1e-12, rtol=0
+        )
+        np.testing.assert_allclose(
+            task.compute_jacobian(configuration),
+            robot.frame_jacobian(q, frame, relative_to)[rows],
+            atol=1e-12,
+            rtol=0,
+        )
+
+
+def test_posture_task_jacobian_matches_finite_differences(robot, rng):
+    task = PostureTask(
+        {"front_right_foot": -1.5, "world_yaw": 0.3, "attach-board": 0.0, "base_vert": 0.1},
+        gain=10.0,
+    )
+    configuration = mink.Configuration(robot.mj_model)
+    for _ in range(N_CONFIGURATIONS):
+        q = random_configuration(robot, rng)
+        configuration.update(q)
+        fd = finite_difference_jacobian(task, configuration, q)
+        np.testing.assert_allclose(
+            task.compute_jacobian(configuration), fd, atol=JACOBIAN_TOL, rtol=0
+        )
+
+
+def test_point_task_rows_are_the_feedforward_plus_feedback_change(robot, rng):
+    """r = dt W (v_d − λ e), rows W J: the definition in the task's docstring."""
+    cost = np.array([2.0, 0.5])
+    task = PointTask("rear_right_toe_link", relative_to="world_yaw_d", axes="xz", gain=20.0)
+    task.cost = cost
+    configuration = mink.Configuration(robot.mj_model)
+    q = random_configuration(robot, rng)
+    configuration.update(q)
+    p = robot.frame_position(q, "rear_right_toe_link", "world_yaw_d")
+    target, velocity = p + [0.01, 0.02, -0.03], np.array([0.1, -0.2, 0.3])
+    task.set_target(target, velocity)
+    jac, wanted = task_rows(task, configuration, DT)
+    expected = DT * (velocity[[0, 2]] - 20.0 * (p - target)[[0, 2]])
+    np.testing.assert_allclose(wanted, cost * expected, atol=1e-14, rtol=0)
+    np.testing.assert_allclose(
+        jac, cost[:, None] * task.compute_jacobian(configuration), atol=0, rtol=0
+    )
+
+
+def test_posture_task_rows(robot, rng):
+    task = PostureTask({"front_left_foot": -1.0, "rear_right_leg": 0.5}, gain=10.0)
+    task.set_target([-1.2, 0.4], velocity=[0.5, -0.5])
+    configuration = mink.Configuration(robot.mj_model)
+    q = random_configuration(robot, rng)
+    configuration.update(q)
+    _, wanted = task.rows(configuration, DT)
+    current = q[[robot.joint_index("front_left_foot"), robot.joint_index("rear_right_leg")]]
+    expected = DT * (np.array([0.5, -0.5]) - 10.0 * (current - [-1.2, 0.4]))
+    np.testing.assert_allclose(wanted, expected, atol=1e-14, rtol=0)
+
+
+# -- inside mink -------------------------------------------------------------------------
+
+
+def test_point_task_is_a_mink_task_that_mink_solve_ik_serves(robot):
+    q = bent_configuration(robot)
+    configuration = mink.Configuration(robot.mj_model, q)
+    task = PointTask("front_right_toe_link", relative_to="world_yaw_d", gain=20.0)
+    assert isinstance(task, mink.Task)
+    start = robot.frame_position(q, task.frame, task.relative_to)
+    goal = start + np.array([0.01, -0.005, 0.008])
+    task.set_target(goal)
+    task.set_dt(DT)
+    velocity = mink.solve_ik(configuration, [task], DT, solver="daqp", damping=1e-10)
+    q_next = configuration.integrate(velocity, DT)
+    # One step of gain 20 at dt 0.01 removes 20 % of the error to first order; the
+    # error left is 80 % of it plus a second-order term of about |Δq|², here < 1e-5 m.
+    before = np.linalg.norm(start - goal)
+    after = np.linalg.norm(robot.frame_position(q_next, task.frame, task.relative_to) - goal)
+    assert after == pytest.approx(0.8 * before, abs=1e-5)
+    # The linear model is met: J Δq = r to the damping's relative size (1e-10 / σ²).
+    jac, wanted = task.rows(configuration, DT)
+    np.testing.assert_allclose(jac @ (velocity * DT), wanted, atol=1e-9, rtol=0)
+
+
+def test_mink_without_set_dt_raises_its_own_error(robot):
+    configuration = mink.Configuration(robot.mj_model, bent_configuration(robot))
+    point = PointTask("front_right_toe_link", relative_to="world_yaw_d")
+    point.set_target([0.1, -0.1, -0.2])
+    posture = PostureTask({"front_right_foot": -1.5})
+    for task in (point, posture):
+        with pytest.raises(IntegrationTimestepNotSet):
+            mink.solve_ik(configuration, [task], DT, solver="daqp")
+
+
+def test_mink_without_a_target_names_set_target(robot):
+    configuration = mink.Configuration(robot.mj_model, bent_configuration(robot))
+    task = PointTask("front_right_toe_link")
+    task.set_dt(DT)
+    with pytest.raises(cq.ChesterError, match=r"'front_right_toe'.*set_target\(\)"):
+        mink.solve_ik(configuration, [task], DT, solver="daqp")
+
+
+# -- targets -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("axes", "rows"), [("x", [0]), ("y", [1]), ("xz", [0, 2]), ("yz", [1, 2])])
+def test_set_target_takes_the_axes_values_or_a_full_vector(axes, rows):
+    full_p, full_v = np.array([0.1, 0.2, 0.3]), np.array([-1.0, -2.0, -3.0])
+    a = PointTask("board", axes=axes)
+    a.set_target(full_p, full_v)
+    b = PointTask("board", axes=axes)
+    b.set_target(full_p[rows], full_v[rows])
+    for task in (a, b):
+        np.testing.assert_array_equal(task.target_position, full_p[rows])
+        np.testing.assert_array_equal(task.target_velocity, full_v[rows])
+
+
+def test_set_target_without_velocity_means_a_still_target():
+    task = PointTask("board", axes="xyz")
+    task.set_target([0.1, 0.2, 0.3], [1.0, 1.0, 1.0])
+    task.set_target([0.1, 0.2, 0.3])
+    np.testing.assert_array_equal(task.target_velocity, np.zeros(3))
+
+
+def test_set_target_of_the_wrong_size_names_the_axes():
+    task = PointTask("board", axes="xyz", name="plank")
+    with pytest.raises(cq.InvalidInputError, match=r"plank.*target position.*'xyz'"):
+        task.set_target([0.1, 0.2])
+    with pytest.raises(cq.InvalidInputError, match=r"target velocity"):
+        PointTask("board", axes="xz").set_target([0.1, 0.2], [1.0, 2.0, 3.0, 4.0])
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf])
+def test_non_finite_targets_are_refused(bad):
+    with pytest.raises(cq.ChesterError, match=r"board: target position .*finite"):
+        PointTask("board").set_target([0.1, bad, 0.3])
+    with pytest.raises(cq.ChesterError, match=r"board: target .*velocity.*finite"):
+        PointTask("board").set_target([0.1, 0.2, 0.3], [0.0, bad, 0.0])
+    with pytest.raises(cq.ChesterError, match=r"elbow: targets .*finite"):
+        PostureTask({"front_left_foot": bad}, name="elbow")
+    posture = PostureTask({"front_left_foot": -1.0}, name="elbow")
+    with pytest.raises(cq.ChesterError, match=r"elbow: targets .*finite"):
+        posture.set_target([bad])
+
+
+def test_posture_set_target_by_name_keeps_the_others():
+    task = PostureTask({"front_left_foot": -1.0, "rear_left_foot": -2.0})
+    task.set_target({"rear_left_foot": -0.5})
+    np.testing.assert_array_equal(task.target, [-1.0, -0.5])
+    with pytest.raises(cq.UnknownNameError, match="'front_right_foot'"):
+        task.set_target({"front_right_foot": 0.0})
+
+
+# -- definitions -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("axes", ["zx", "", "xw", "xx", "XYZ", "yx"])
+def test_bad_axes_are_refused_naming_them(axes):
+    with pytest.raises(cq.ChesterError) as info:
+        PointTask("front_right_toe_link", axes=axes)
+    assert isinstance(info.value, cq.TaskDefinitionError)
+    assert repr(axes) in str(info.value)
+    assert "front_right_toe_link" in str(info.value)
+
+
+@pytest.mark.parametrize("gain", [-1.0, -1e-9, math.nan, math.inf])
+def test_bad_gains_are_refused_naming_them(gain):
+    for make in (
+        lambda: PointTask("front_right_toe_link", gain=gain),
+        lambda: PostureTask({"front_right_foot": -1.5}, gain=gain),
+    ):
+        with pytest.raises(cq.TaskDefinitionError) as info:
+            make()
+        assert "gain" in str(info.value)
+        assert repr(gain) in str(info.value)
+
+
+@pytest.mark.parametrize("cost", [-1.0, math.nan, [1.0, 2.0]])
+def test_bad_costs_are_refused(cost):
+    with pytest.raises(cq.TaskDefinitionError, match="cost"):
+        PointTask("front_right_toe_link", axes="xyz", cost=cost)
+
+
+def test_posture_needs_joints():
+    with pytest.raises(cq.TaskDefinitionError, match="non-empty"):
+        PostureTask({})
+
+
+def test_default_names_drop_the_link_suffix():
+    assert PointTask("front_right_toe_link").name == "front_right_toe"
+    assert PointTask("board").name == "board"
+    assert PointTask("board", name="plank").name == "plank"
+
+
+def test_unknown_frame_is_named_when_the_task_first_meets_a_model(robot):
+    configuration = mink.Configuration(robot.mj_model)
+    task = PointTask("front_right_toe")
+    task.set_target([0.0, 0.0, 0.0])
+    with pytest.raises(cq.UnknownNameError, match="'front_right_toe'"):
+        task.compute_error(configuration)
