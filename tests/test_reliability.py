@@ -1,0 +1,293 @@
+"""Reliability: every kind of bad input is refused before anything is solved, with a
+ChesterError subclass whose message names the input (and the valid choices where there
+is a fixed set); infeasible steps and failing backends are reported, or handled by a
+fallback the user chose, never answered silently."""
+
+import numpy as np
+import pytest
+from conftest import LOCKED_SHOULDERS, WORLD_BASE, bent_configuration
+
+import chester_qp as cq
+from chester_qp.solvers import QPBackend, installed_solvers
+
+DT = 0.01
+
+
+def toe(robot, q, name="front_right_toe_link", **kwargs):
+    task = cq.PointTask(name, relative_to="world_yaw_d", gain=20.0, **kwargs)
+    task.set_target(robot.frame_position(q, name, "world_yaw_d") + [0.01, 0.0, -0.01])
+    return task
+
+
+def controller(robot, q, **kwargs):
+    return cq.Controller(robot, [[toe(robot, q)]], [cq.JointLimits()], **kwargs)
+
+
+def bad_q(robot):
+    q = bent_configuration(robot)
+    q[robot.joint_index("rear_left_leg")] = np.nan
+    return q
+
+
+def infinite_q(robot):
+    q = bent_configuration(robot)
+    q[robot.joint_index("base_roll")] = np.inf
+    return q
+
+
+STEP_INPUTS = [
+    # (what, q, dt, error type, words the message must contain)
+    ("NaN in q", bad_q, DT, cq.InvalidInputError, ["rear_left_leg"]),
+    ("inf in q", infinite_q, DT, cq.InvalidInputError, ["base_roll"]),
+    ("q too short", lambda r: np.zeros(19), DT, cq.InvalidInputError, ["(20,)", "(19,)"]),
+    ("q not numbers", lambda r: ["a"] * 20, DT, cq.InvalidInputError, ["20 numbers"]),
+    ("dt = 0", bent_configuration, 0.0, cq.InvalidInputError, ["dt", "> 0"]),
+    ("dt < 0", bent_configuration, -0.01, cq.InvalidInputError, ["dt", "-0.01"]),
+    ("dt NaN", bent_configuration, float("nan"), cq.InvalidInputError, ["dt", "nan"]),
+    ("dt inf", bent_configuration, float("inf"), cq.InvalidInputError, ["dt", "inf"]),
+    ("dt text", bent_configuration, "fast", cq.InvalidInputError, ["dt", "fast"]),
+]
+
+
+@pytest.mark.parametrize(
+    ("make_q", "dt", "error", "words"),
+    [c[1:] for c in STEP_INPUTS],
+    ids=[c[0] for c in STEP_INPUTS],
+)
+@pytest.mark.parametrize("mode", ["hqp", "weighted", "dls"])
+def test_bad_step_input_is_refused_naming_it(robot, mode, make_q, dt, error, words):
+    ctrl = controller(robot, bent_configuration(robot), mode=mode)
+    with pytest.raises(error) as info:
+        ctrl.step(make_q(robot), dt)
+    for word in words:
+        assert word in str(info.value), (word, str(info.value))
+
+
+def test_a_gain_made_non_finite_after_construction_is_refused_at_the_step(robot):
+    q = bent_configuration(robot)
+    task = toe(robot, q)
+    ctrl = cq.Controller(robot, [[task]], [cq.JointLimits()])
+    task.gain = float("nan")
+    with pytest.raises(cq.InvalidInputError, match="front_right_toe"):
+        ctrl.step(q, DT)
+
+
+BUILD_INPUTS = [
+    # (what, builder, error type, words)
+    (
+        "unknown frame",
+        lambda r, q: cq.Controller(r, [[cq.PointTask("front_right_toe")]]),
+        cq.UnknownNameError,
+        ["front_right_toe", "front_right_toe_link"],
+    ),
+    (
+        "unknown reference frame",
+        lambda r, q: cq.Controller(r, [[cq.PointTask("board", relative_to="world_yaw")]]),
+        cq.UnknownNameError,
+        ["world_yaw", "world_yaw_d"],
+    ),
+    (
+        "unknown posture joint",
+        lambda r, q: cq.Controller(r, [[cq.PostureTask({"front_right_fot": 0.0})]]),
+        cq.UnknownNameError,
+        ["front_right_fot", "front_right_foot"],
+    ),
+    (
+        "unknown locked joint",
+        lambda r, q: cq.Controller(r, [[toe(r, q)]], [cq.JointLock(["rear_left_shouldr"])]),
+        cq.UnknownNameError,
+        ["rear_left_shouldr"],
+    ),
+    (
+        "unknown coupled joint",
+        lambda r, q: cq.Controller(r, [[toe(r, q)]], [cq.Coupling({"attach_board": 1.0})]),
+        cq.UnknownNameError,
+        ["attach_board", "attach-board"],
+    ),
+    (
+        "unknown mode",
+        lambda r, q: controller(r, q, mode="qp"),
+        cq.UnknownNameError,
+        ["'qp'", "dls, hqp, weighted"],
+    ),
+    (
+        "unknown solver",
+        lambda r, q: controller(r, q, solver="gurobi"),
+        cq.UnknownNameError,
+        ["gurobi", *installed_solvers()],
+    ),
+    (
+        "empty level",
+        lambda r, q: cq.Controller(r, [[toe(r, q)], []]),
+        cq.TaskDefinitionError,
+        ["level 1", "empty"],
+    ),
+    (
+        "no levels",
+        lambda r, q: cq.Controller(r, []),
+        cq.TaskDefinitionError,
+        ["levels"],
+    ),
+    (
+        "locked and prescribed",
+        lambda r, q: controller(r, q).__class__(
+            r, [[toe(r, q)]], [cq.JointLock(["base_vert"]), cq.Prescribed(["base_vert"])]
+        ),
+        cq.ConstraintConflictError,
+        ["base_vert", "JointLock", "Prescribed"],
+    ),
+    (
+        "coupling out of the limits",
+        lambda r, q: cq.Controller(
+            r, [[toe(r, q)]], [cq.JointLimits(), cq.Coupling({"attach-board": 1.0}, value=3.5)]
+        ),
+        cq.ConstraintConflictError,
+        ["attach-board", "3.5", "JointLimits"],
+    ),
+    (
+        "posture on locked joints only",
+        lambda r, q: cq.Controller(
+            r,
+            [[toe(r, q)], [cq.PostureTask({"front_left_shoulder": 0.2}, name="shoulder")]],
+            [cq.JointLock(LOCKED_SHOULDERS)],
+        ),
+        cq.TaskDefinitionError,
+        ["shoulder", "front_left_shoulder", "never move"],
+    ),
+    (
+        "point task on fixed joints only",
+        lambda r, q: cq.Controller(
+            r,
+            [[cq.PointTask("base_link", relative_to="world_yaw_d")]],
+            [cq.Prescribed(["base_vert", "base_roll", "base_pitch"])],
+        ),
+        cq.TaskDefinitionError,
+        ["base_link", "never move"],
+    ),
+    (
+        "bad axes",
+        lambda r, q: cq.PointTask("board", axes="xw"),
+        cq.TaskDefinitionError,
+        ["'xw'", "xyz"],
+    ),
+    (
+        "negative gain",
+        lambda r, q: cq.PointTask("board", gain=-1.0),
+        cq.TaskDefinitionError,
+        ["gain", "-1.0"],
+    ),
+    (
+        "NaN gain",
+        lambda r, q: cq.PostureTask({"front_left_foot": 0.0}, gain=float("nan")),
+        cq.TaskDefinitionError,
+        ["gain", "nan"],
+    ),
+    (
+        "NaN target",
+        lambda r, q: cq.PointTask("board").set_target([0.0, np.nan, 0.0]),
+        cq.InvalidInputError,
+        ["board", "finite"],
+    ),
+    (
+        "unknown outside-limits policy",
+        lambda r, q: controller(r, q, outside_limits="ignore"),
+        cq.UnknownNameError,
+        ["ignore", "clip, raise"],
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("build", "error", "words"), [c[1:] for c in BUILD_INPUTS], ids=[c[0] for c in BUILD_INPUTS]
+)
+def test_bad_stacks_and_constraints_are_refused_naming_them(robot, build, error, words):
+    with pytest.raises(error) as info:
+        build(robot, bent_configuration(robot))
+    for word in words:
+        assert word in str(info.value), (word, str(info.value))
+
+
+def test_a_configuration_outside_the_limits_is_refused_or_clipped_on_request(robot):
+    q = bent_configuration(robot)
+    q[robot.joint_index("front_right_foot")] = 2.5  # limit 2.0
+    with pytest.raises(cq.InvalidInputError, match=r"front_right_foot = 2\.5.*clip"):
+        controller(robot, q).step(q, DT)
+    q_next, _ = controller(robot, q, outside_limits="clip").step(q, DT)
+    assert q_next[robot.joint_index("front_right_foot")] <= 2.0 + 1e-9
+
+
+# ---- infeasible steps -------------------------------------------------------------------
+
+
+def prescribed_past_limit(robot, **kwargs):
+    q = bent_configuration(robot)
+    prescribed = cq.Prescribed(WORLD_BASE)
+    values = q[[robot.joint_index(j) for j in WORLD_BASE]]
+    values[WORLD_BASE.index("base_vert")] = 0.7  # limit 0.5
+    prescribed.set_values(values)
+    ctrl = cq.Controller(robot, [[toe(robot, q)]], [cq.JointLimits(), prescribed], **kwargs)
+    return ctrl, q
+
+
+def test_a_prescription_past_a_limit_is_an_infeasible_step_naming_both(robot):
+    ctrl, q = prescribed_past_limit(robot)
+    with pytest.raises(cq.InfeasibleStep) as info:
+        ctrl.step(q, DT)
+    assert info.value.constraints == ["Prescribed", "JointLimits"]
+    assert "base_vert = 0.7" in str(info.value)
+
+
+def test_hold_keeps_the_configuration_and_says_why(robot):
+    ctrl, q = prescribed_past_limit(robot, on_infeasible="hold")
+    q_next, info = ctrl.step(q, DT)
+    np.testing.assert_array_equal(q_next, q)
+    assert "base_vert" in info.infeasible
+
+
+def test_relax_lets_the_prescription_pass_its_limit(robot):
+    ctrl, q = prescribed_past_limit(robot, on_infeasible="relax")
+    q_next, info = ctrl.step(q, DT)
+    assert q_next[robot.joint_index("base_vert")] == 0.7
+    assert info.infeasible is None
+
+
+# ---- failing backends -------------------------------------------------------------------
+
+
+class Broken(QPBackend):
+    """A backend that finds nothing, as a backend might on a bad day."""
+
+    name = "broken"
+
+    def solve(self, H, g, C, lower, upper, warm_start=None):
+        return None
+
+
+class Raising(QPBackend):
+    name = "raising"
+
+    def solve(self, H, g, C, lower, upper, warm_start=None):
+        raise RuntimeError("workspace corrupted")
+
+
+@pytest.mark.parametrize("backend", [Broken(), Raising()])
+def test_a_failing_backend_is_named_with_its_level(robot, backend):
+    q = bent_configuration(robot)
+    ctrl = cq.Controller(robot, [[toe(robot, q)]], [cq.JointLimits()], solver=backend)
+    with pytest.raises(cq.SolverError) as info:
+        ctrl.step(q, DT)
+    assert info.value.solver == backend.name and info.value.level == 0
+    assert backend.name in str(info.value) and "level 0" in str(info.value)
+
+
+@pytest.mark.parametrize("mode", ["hqp", "weighted"])
+def test_a_fallback_backend_takes_over(robot, mode):
+    q = bent_configuration(robot)
+    task = toe(robot, q)
+    ctrl = cq.Controller(
+        robot, [[task]], [cq.JointLimits()], mode=mode, solver=Broken(), fallback_solvers=["daqp"]
+    )
+    reference = cq.Controller(robot, [[task]], [cq.JointLimits()], mode=mode)
+    q_next, info = ctrl.step(q, DT)
+    assert info.fallback_solver == "daqp"
+    np.testing.assert_allclose(q_next, reference.step(q, DT)[0], atol=1e-12)
