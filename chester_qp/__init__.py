@@ -15,6 +15,18 @@ The public face::
     roll = cq.load_scenario("skate").run(duration=10.0, mode="hqp", solver="daqp")
 """
 
+import os as _os
+import sys as _sys
+
+# MuJoCo picks its OpenGL backend when it is first imported: without a display, EGL
+# (offscreen, on the CPU with Mesa) is the one that can render.
+if (
+    _sys.platform.startswith("linux")
+    and not _os.environ.get("DISPLAY")
+    and "MUJOCO_GL" not in _os.environ
+):
+    _os.environ["MUJOCO_GL"] = "egl"
+
 from .constraints import Coupling, JointLimits, JointLock, Prescribed, VelocityLimits
 from .controller import MODES, Controller
 from .errors import (

@@ -1,12 +1,28 @@
-"""The ``chester-qp`` command line."""
+"""The ``chester-qp`` command line.
+
+::
+
+    chester-qp info                              the model's joints, limits and frames
+    chester-qp scenarios                         the shipped scenarios
+    chester-qp run [SCENARIO] [--mode hqp|weighted|dls] [--solver NAME]
+                   [--duration S] [--out DIR] [--video] [--no-plots]
+    chester-qp compare [SCENARIO] [--modes hqp,dls] [--out DIR] [--video] [--no-plots]
+    chester-qp render LOG.npz [--scenario NAME] [--out FILE.mp4] [--fps N] [--floor fixed|follow]
+
+Errors of chester_qp (an unknown scenario, mode or solver, a malformed file) print
+one line on stderr and exit with code 2, as command-line mistakes do.
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
-from .errors import ChesterError
+from .errors import ChesterError, check_name
+
+_DEFAULT_SCENARIO = "skate"
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -14,6 +30,139 @@ def _info(args: argparse.Namespace) -> int:
 
     print(Chester().describe())
     return 0
+
+
+def _scenarios(args: argparse.Namespace) -> int:
+    from .scenario import list_scenarios, load_scenario
+
+    names = list_scenarios()
+    width = max((len(n) for n in names), default=0)
+    for name in names:
+        scenario = load_scenario(name)
+        print(f"{name:<{width}}  {scenario.duration:5.1f} s  {scenario.description}")
+    return 0
+
+
+def _check_run_choices(modes: Sequence[str], solver: str | None) -> None:
+    """Refuse an unknown mode or solver before any run starts."""
+    from .controller import MODES
+    from .solvers import installed_solvers
+
+    for mode in modes:
+        check_name("mode", mode, MODES, show_all=True)
+    if solver is not None:
+        check_name("QP solver", solver, installed_solvers(), show_all=True)
+
+
+def _run(scenario, mode: str, solver: str | None, duration: float | None):
+    """One run of ``scenario``, with a progress bar on stderr when it is slow."""
+    from .progress import ProgressBar
+
+    with ProgressBar(f"{scenario.name} {mode}") as bar:
+        return scenario.run(duration=duration, mode=mode, solver=solver, progress=bar)
+
+
+def _render(rollout, scenario, path: Path, floor: str | None, fps: float | None = None) -> Path:
+    from .progress import ProgressBar
+    from .render import render_rollout
+
+    with ProgressBar(f"render {path.name}", delay=0.5) as bar:
+        return render_rollout(rollout, scenario, path, fps=fps, floor=floor, progress=bar)
+
+
+def _print_written(paths: Sequence[Path]) -> None:
+    print("\nwritten:")
+    for path in paths:
+        print(f"  {path}")
+
+
+def _run_command(args: argparse.Namespace) -> int:
+    from .plots import save_report_figures
+    from .report import format_summary, save_summary
+    from .scenario import load_scenario
+
+    _check_run_choices([args.mode] if args.mode else [], args.solver)
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("runs") / scenario.name
+    mode = args.mode or scenario.controller_settings.get("mode", "hqp")
+    rollout = _run(scenario, mode, args.solver, args.duration)
+    summary = rollout.summary()
+    print(format_summary(summary))
+    written = [save_summary(summary, out / "summary.json"), rollout.save(out / "log.npz")]
+    if not args.no_plots:
+        written += save_report_figures(rollout, out)
+    if args.video:
+        written.append(_render(rollout, scenario, out / f"{scenario.name}.mp4", args.floor))
+    _print_written(written)
+    return 0
+
+
+def _compare_command(args: argparse.Namespace) -> int:
+    from .plots import save_report_figures
+    from .report import format_summary, run_labels, save_summary
+    from .scenario import load_scenario
+
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    if not modes:
+        raise ChesterError(f"--modes needs at least one mode, got {args.modes!r}")
+    _check_run_choices(modes, args.solver)
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else Path("runs") / scenario.name / "compare"
+    rollouts = [_run(scenario, mode, args.solver, args.duration) for mode in modes]
+    summaries = [r.summary() for r in rollouts]
+    labels = run_labels(rollouts)
+    print(format_summary(summaries))
+    written = [save_summary(dict(zip(labels, summaries)), out / "summary.json")]
+    for label, rollout in zip(labels, rollouts):
+        written.append(rollout.save(out / f"log_{_file_part(label)}.npz"))
+    if not args.no_plots:
+        written += save_report_figures(rollouts, out)
+    if args.video:
+        for label, rollout in zip(labels, rollouts):
+            path = out / f"{scenario.name}_{_file_part(label)}.mp4"
+            written.append(_render(rollout, scenario, path, args.floor))
+    _print_written(written)
+    return 0
+
+
+def _file_part(label: str) -> str:
+    """A run label made safe for a file name (``"hqp (osqp)"`` → ``"hqp_osqp"``)."""
+    return "".join(c if c.isalnum() else "_" for c in label).strip("_").replace("__", "_")
+
+
+def _render_command(args: argparse.Namespace) -> int:
+    from .rollout import Rollout
+    from .scenario import load_scenario
+
+    log = Path(args.log)
+    rollout = Rollout.load(log)
+    scenario = load_scenario(args.scenario or rollout.scenario)
+    out = Path(args.out) if args.out else log.with_name(f"{scenario.name}.mp4")
+    _print_written([_render(rollout, scenario, out, args.floor, args.fps)])
+    return 0
+
+
+def _add_run_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "scenario",
+        nargs="?",
+        default=_DEFAULT_SCENARIO,
+        help=f"a scenario name (see 'chester-qp scenarios') or a .toml path; "
+        f"default {_DEFAULT_SCENARIO}",
+    )
+    parser.add_argument(
+        "--solver", help="QP backend (daqp, osqp, proxqp, …); default: the scenario's"
+    )
+    parser.add_argument(
+        "--duration", type=float, help="seconds to run; default: the scenario's duration"
+    )
+    parser.add_argument("--video", action="store_true", help="also render an MP4 video")
+    parser.add_argument(
+        "--floor",
+        choices=("fixed", "follow"),
+        help="video floor: where the scenario puts it (fixed) or just under Chester (follow)",
+    )
+    parser.add_argument("--no-plots", action="store_true", help="do not write the figures")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -25,13 +174,77 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
     info = commands.add_parser("info", help="print the model's joints, limits and frames")
     info.set_defaults(handler=_info)
+
+    scenarios = commands.add_parser("scenarios", help="list the shipped scenarios")
+    scenarios.set_defaults(handler=_scenarios)
+
+    run = commands.add_parser(
+        "run",
+        help="run a scenario; write its figures, summary.json and log.npz",
+        description="Run a scenario, print its summary table and write into --out the "
+        "figures (joint values, condition numbers, tracking errors), summary.json, "
+        "log.npz and, with --video, SCENARIO.mp4.",
+    )
+    _add_run_options(run)
+    run.add_argument("--mode", help="hqp (strict priority), weighted, or dls (the report's)")
+    run.add_argument("--out", help="output folder; default runs/SCENARIO/")
+    run.set_defaults(handler=_run_command)
+
+    compare = commands.add_parser(
+        "compare",
+        help="run several modes and draw them on the same axes",
+        description="Run a scenario in several controller modes, print their summaries "
+        "side by side and write into --out the shared figures, summary.json and one log "
+        "per mode.",
+    )
+    _add_run_options(compare)
+    compare.add_argument(
+        "--modes", default="hqp,dls", help="comma-separated modes; default hqp,dls"
+    )
+    compare.add_argument("--out", help="output folder; default runs/SCENARIO/compare/")
+    compare.set_defaults(handler=_compare_command)
+
+    render = commands.add_parser(
+        "render",
+        help="render a saved log to an MP4 video",
+        description="Render a log written by 'chester-qp run' (log.npz) to an MP4 video.",
+    )
+    render.add_argument("log", help="the log (.npz) to render")
+    render.add_argument(
+        "--scenario", help="scenario name or .toml path; default: the one named in the log"
+    )
+    render.add_argument("--out", help="video file; default SCENARIO.mp4 beside the log")
+    render.add_argument(
+        "--fps", type=float, help="frames per second; default: the scenario's [render] fps"
+    )
+    render.add_argument(
+        "--floor",
+        choices=("fixed", "follow"),
+        help="where the scenario puts the floor (fixed) or just under Chester (follow)",
+    )
+    render.set_defaults(handler=_render_command)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``chester-qp``; returns the process exit code."""
+    """Entry point of ``chester-qp``; returns the process exit code.
+
+    Parameters
+    ----------
+    argv
+        The arguments (without the program name); default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        0 on success; 2 for a usage error or a :class:`~chester_qp.ChesterError`
+        (its message is printed on stderr).
+    """
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:  # argparse exits on usage errors and --help
+        return int(exit_.code or 0) if not isinstance(exit_.code, str) else 2
     if not getattr(args, "handler", None):
         parser.print_help()
         return 0
@@ -40,6 +253,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ChesterError as error:
         print(f"chester-qp: error: {error}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("chester-qp: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

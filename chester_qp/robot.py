@@ -151,7 +151,12 @@ class Robot:
             type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
         )
         world.add_light(name="fill", pos=[2, -2, 3], dir=[-1, 1, -1.5], diffuse=[0.4, 0.4, 0.4])
-        spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+        # A dim headlight: the scene's own lights do the work, and a bright one
+        # washes the pale floor out to white.
+        spec.visual.headlight.ambient = [0.1, 0.1, 0.1]
+        spec.visual.headlight.diffuse = [0.1, 0.1, 0.1]
+        spec.visual.headlight.specular = [0.05, 0.05, 0.05]
+        spec.visual.quality.shadowsize = 1024
         spec.visual.global_.offwidth = 1280
         spec.visual.global_.offheight = 720
         return spec.compile()

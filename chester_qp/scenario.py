@@ -455,7 +455,8 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
     head = top.table("scenario")
     head.allow("name", "description", "model", "dt", "duration")
     render = top.table("render", {})
-    render.allow("floor_height", "fps", "width", "height", "camera")
+    render.allow("floor_height", "floor", "fps", "width", "height", "camera")
+    render.choice("floor", ["fixed", "follow"], "fixed")
     if robot is None:
         model = head.choice("model", list(_MODELS), "chester")
         floor = render.number("floor_height", 0.0)

@@ -1,0 +1,392 @@
+"""The report's figures from a run's record, for one run or several on the same axes.
+
+- :func:`plot_joints`: the joint values over time, one panel per leg and panels for
+  the prescribed base motion;
+- :func:`plot_condition`: condition numbers of the left (or right) toes' Jacobians,
+  on a log scale;
+- :func:`plot_tracking`: the toes' tracking errors over time, in mm;
+- :func:`save_report_figures`: all of them as PNG files.
+
+Every function takes a :class:`~chester_qp.Rollout`, the path of a saved log, or a
+list of them (a comparison: each run gets its own line style and is labelled by its
+mode), returns the :class:`matplotlib.figure.Figure` and saves it when given a path.
+
+Figures are drawn on matplotlib's Agg canvas directly, without :mod:`matplotlib.pyplot`:
+nothing opens a window or needs a display, the global backend a user has chosen is
+left alone, and figures are not kept alive by pyplot's registry (a long batch of
+plots does not pile up open figures).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+
+from .errors import InvalidInputError
+from .report import format_number, run_labels
+from .rollout import Rollout
+
+__all__ = [
+    "BASE_ANGLES",
+    "BASE_HEIGHT",
+    "LEG_JOINTS",
+    "plot_condition",
+    "plot_joints",
+    "plot_tracking",
+    "save_report_figures",
+]
+
+#: The legs and, per leg, the suffixes of its joints, in the order they are drawn.
+LEG_JOINTS = {
+    "front_left": ("shoulder", "leg", "foot"),
+    "front_right": ("shoulder", "leg", "foot"),
+    "rear_left": ("shoulder", "leg", "foot"),
+    "rear_right": ("shoulder", "leg", "foot"),
+}
+#: Prescribed angles of the body drawn together (rad) and its height (m).
+BASE_ANGLES = ("world_yaw", "base_roll", "base_pitch")
+BASE_HEIGHT = ("base_vert",)
+#: Joints drawn in a leg's panel besides its own (the board turns with the front-left toe).
+_EXTRA = {"front_left": ("attach-board",)}
+# The report's names are easy to misread: base_roll turns about y, base_pitch about x.
+_NOTES = {"base_roll": "base_roll (about y)", "base_pitch": "base_pitch (about x)"}
+
+_STYLES = ("-", "--", ":", "-.")
+_DPI = 130
+
+RolloutLike = Rollout | str | Path
+Rollouts = RolloutLike | Sequence[RolloutLike]
+
+
+def _as_list(rollouts: Rollouts) -> list[Rollout]:
+    """One or several rollouts (or paths of saved logs) as a non-empty list."""
+    items = [rollouts] if isinstance(rollouts, (Rollout, str, Path)) else list(rollouts)
+    if not items:
+        raise InvalidInputError("no rollout to plot: give a Rollout or a list of them")
+    out = []
+    for item in items:
+        if isinstance(item, (str, Path)):
+            item = Rollout.load(item)
+        if not isinstance(item, Rollout):
+            raise InvalidInputError(
+                f"cannot plot {type(item).__name__}: give a Rollout or the path of a saved log"
+            )
+        if item.steps == 0:
+            raise InvalidInputError(f"the {item.mode} rollout of {item.scenario!r} has no steps")
+        out.append(item)
+    return out
+
+
+def _labels(rollouts: list[Rollout]) -> list[str]:
+    labels = run_labels(rollouts)
+    if len({r.scenario for r in rollouts}) > 1:
+        labels = [f"{r.scenario} {label}" for r, label in zip(rollouts, labels)]
+    return labels
+
+
+def _figure(width: float, height: float) -> Figure:
+    fig = Figure(figsize=(width, height), layout="constrained", dpi=_DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _title(rollouts: list[Rollout], what: str) -> str:
+    scenarios = ", ".join(dict.fromkeys(r.scenario for r in rollouts))
+    return f"Chester {scenarios}: {what} ({' vs '.join(_labels(rollouts))})"
+
+
+def _style_legend(fig: Figure, rollouts: list[Rollout]) -> None:
+    """A legend of the runs' line styles, when several runs share the axes."""
+    if len(rollouts) < 2:
+        return
+    handles = [
+        Line2D([], [], color="0.2", linestyle=_STYLES[i % len(_STYLES)], label=label)
+        for i, label in enumerate(_labels(rollouts))
+    ]
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), title="run")
+
+
+def _save(fig: Figure, path: str | Path | None) -> None:
+    if path is not None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path)
+
+
+def _time_axis(ax, rollouts: list[Rollout]) -> None:
+    ax.set_xlim(0.0, max(float(r.t[-1]) for r in rollouts))
+    ax.grid(True, alpha=0.3)
+
+
+def plot_joints(
+    rollouts: Rollouts,
+    path: str | Path | None = None,
+    legs: Sequence[str] | None = None,
+) -> Figure:
+    """The joint values over time: one panel per leg, then the prescribed base motion.
+
+    Parameters
+    ----------
+    rollouts
+        One run or several; several share the axes, one line style per run.
+    path
+        Where to save the figure (PNG, PDF, SVG, … by the suffix); not saved if None.
+    legs
+        The legs to draw (default: every leg of :data:`LEG_JOINTS` the runs have).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Panels of the legs (shoulder, leg, foot in rad; the front-left panel also the
+        board joint), of the body's prescribed angles (rad) and of its height
+        ``base_vert`` (m). Each panel holds one line per joint and run.
+    """
+    runs = _as_list(rollouts)
+    names = runs[0].joint_names
+    legs = [leg for leg in (legs or LEG_JOINTS) if f"{leg}_{LEG_JOINTS[leg][0]}" in names]
+    panels: list[tuple[str, list[str], str]] = [
+        (
+            leg.replace("_", " ") + " leg",
+            [f"{leg}_{j}" for j in LEG_JOINTS[leg]]
+            + [j for j in _EXTRA.get(leg, ()) if j in names],
+            "joint value (rad)",
+        )
+        for leg in legs
+    ]
+    angles = [j for j in BASE_ANGLES if j in names]
+    height = [j for j in BASE_HEIGHT if j in names]
+    if angles:
+        panels.append(("prescribed body angles", angles, "angle (rad)"))
+    if height:
+        panels.append(("prescribed body height", height, "base_vert (m)"))
+    if not panels:
+        raise InvalidInputError(f"none of the joints to plot is in the run: {names}")
+    cols = 2
+    rows = -(-len(panels) // cols)
+    fig = _figure(14.0, 2.8 * rows + 1.0)
+    axes = fig.subplots(rows, cols, sharex=True, squeeze=False).ravel()
+    for ax, (title, joints, unit) in zip(axes, panels):
+        for c, joint in enumerate(joints):
+            for i, run in enumerate(runs):
+                ax.plot(
+                    run.t,
+                    run.joint(joint),
+                    color=f"C{c}",
+                    linestyle=_STYLES[i % len(_STYLES)],
+                    linewidth=1.3,
+                    label=_NOTES.get(joint, joint) if i == 0 else "_nolegend_",
+                    gid="data",
+                )
+        ax.set_title(title)
+        ax.set_ylabel(unit)
+        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="small")
+        _time_axis(ax, runs)
+    for ax in axes[len(panels) :]:
+        ax.set_visible(False)
+    # Only the bottom row of visible panels carries the time labels.
+    for k, ax in enumerate(axes[: len(panels)]):
+        if k + cols >= len(panels):
+            ax.set_xlabel("time (s)")
+            ax.xaxis.set_tick_params(labelbottom=True)
+    fig.suptitle(_title(runs, "joint values"))
+    _style_legend(fig, runs)
+    _save(fig, path)
+    return fig
+
+
+def _group(run: Rollout, side: str) -> list[str]:
+    """The point tasks of one side, as the scenario's report names them."""
+    if side == "all":
+        return list(run.condition)
+    key = f"{side}_toes"
+    names = [n for n in run.report.get(key, []) if n in run.condition]
+    if not names:
+        raise InvalidInputError(
+            f"the run of {run.scenario!r} names no {side} toes ([report] {key}); "
+            f"use side='all' to draw every point task: {list(run.condition)}"
+        )
+    return names
+
+
+def _toe_lines(runs: list[Rollout], side: str):
+    """``(colour, style, run, task, label)`` of every toe line of a figure.
+
+    One run: a colour per toe. Several: a colour per run and a line style per toe,
+    since a side's two toes often lie on top of each other and the runs are what
+    the comparison is about.
+    """
+    labels = _labels(runs)
+    lines = []
+    for i, run in enumerate(runs):
+        for k, name in enumerate(_group(run, side)):
+            if len(runs) == 1:
+                lines.append((f"C{k}", "-", run, name, name))
+            else:
+                style = _STYLES[k % len(_STYLES)]
+                lines.append((f"C{i}", style, run, name, f"{labels[i]}: {name}"))
+    return lines
+
+
+def plot_condition(
+    rollouts: Rollouts, side: str = "left", path: str | Path | None = None
+) -> Figure:
+    r"""Condition numbers :math:`\sigma_{max}/\sigma_{min}` of the toes' Jacobians, log scale.
+
+    Parameters
+    ----------
+    rollouts
+        One run or several; several share the axes, one line style per run.
+    side
+        ``"left"`` or ``"right"`` (the toes the scenario's ``[report]`` names
+        ``left_toes``/``right_toes``), or ``"all"`` for every point task.
+    path
+        Where to save the figure; not saved if None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One axes with one line per toe and run. Steps at which a Jacobian lost rank
+        (an infinite condition number) leave a gap; the legend counts them.
+    """
+    if side not in ("left", "right", "all"):
+        raise InvalidInputError(f"side must be 'left', 'right' or 'all', got {side!r}")
+    runs = _as_list(rollouts)
+    fig = _figure(10.0, 4.8)
+    ax = fig.subplots()
+    for color, style, run, name, label in _toe_lines(runs, side):
+        cond = np.asarray(run.condition[name], dtype=float)
+        singular = int(np.count_nonzero(~np.isfinite(cond)))
+        if singular:
+            label += f" ({singular} steps rank-deficient)"
+        ax.plot(
+            run.t,
+            np.where(np.isfinite(cond), cond, np.nan),
+            color=color,
+            linestyle=style,
+            linewidth=1.2,
+            label=label,
+            gid="data",
+        )
+    ax.set_yscale("log")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("condition number (σmax / σmin)")
+    ax.grid(True, which="major", alpha=0.3)
+    ax.grid(True, which="minor", alpha=0.1)
+    ax.set_xlim(0.0, max(float(r.t[-1]) for r in runs))
+    ax.legend(loc="upper left", fontsize="small", framealpha=0.85)
+    toes = {"left": "left toes'", "right": "right toes'", "all": "toe"}[side]
+    fig.suptitle(_title(runs, f"condition numbers of the {toes} Jacobians"))
+    _save(fig, path)
+    return fig
+
+
+def _window_rms(run: Rollout, names: list[str], start: float, stop: float) -> float:
+    """RMS (mm) of the tasks' errors over the steps with ``start < t <= stop``, as in
+    :meth:`Rollout.summary`."""
+    mask = (run.t > start + 1e-9) & (run.t <= stop + 1e-9)
+    errors = np.concatenate([np.asarray(run.task_error[n])[mask] for n in names])
+    return float(np.sqrt(np.mean(np.square(errors)))) * 1e3 if errors.size else float("nan")
+
+
+def plot_tracking(rollouts: Rollouts, path: str | Path | None = None) -> Figure:
+    r"""The toes' tracking errors :math:`\|p_d(t_k) - p(q_k)\|` over time, in mm.
+
+    Parameters
+    ----------
+    rollouts
+        One run or several (one colour per run then).
+    path
+        Where to save the figure; not saved if None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel for the left toes and one for the right (or one for every point task
+        when the scenario names no sides), one line per toe and run. The scenario's
+        report windows are marked, each with the side's RMS error per run.
+    """
+    runs = _as_list(rollouts)
+    labels = _labels(runs)
+    report = runs[0].report
+    sides = [s for s in ("left", "right") if report.get(f"{s}_toes")] or ["all"]
+    fig = _figure(12.0, 3.0 * len(sides) + 0.6)
+    axes = fig.subplots(len(sides), 1, sharex=True, squeeze=False).ravel()
+    end = max(float(r.t[-1]) for r in runs)
+    windows = [(a, min(b, end)) for a, b in report.get("windows", []) if a < end]
+    for ax, side in zip(axes, sides):
+        peak = 0.0
+        for color, style, run, name, label in _toe_lines(runs, side):
+            error = np.asarray(run.task_error[name]) * 1e3
+            peak = max(peak, float(np.nanmax(error)))
+            ax.plot(
+                run.t, error, color=color, linestyle=style, linewidth=1.1, label=label, gid="data"
+            )
+        # Headroom above the data for the windows' RMS figures.
+        ax.set_ylim(0.0, 1.22 * peak if peak > 0 else 1.0)
+        blend = ax.get_xaxis_transform()
+        for start, stop in windows:
+            if start > 0:
+                ax.axvline(start, color="0.5", linewidth=0.8, linestyle=":")
+            rms = [_window_rms(r, _group(r, side), start, stop) for r in runs]
+            text = ", ".join(
+                f"{label} {format_number(value)}" if len(runs) > 1 else format_number(value)
+                for label, value in zip(labels, rms)
+            )
+            ax.text(
+                (start + stop) / 2,
+                0.97,
+                f"{start:g}–{stop:g} s: RMS {text} mm",
+                transform=blend,
+                ha="center",
+                va="top",
+                fontsize="small",
+                color="0.25",
+            )
+        ax.set_title(
+            {"left": "left toes (x, z)", "right": "right toes (x, y, z)", "all": "toes"}[side]
+        )
+        ax.set_ylabel("tracking error (mm)")
+        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="small")
+        _time_axis(ax, runs)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(_title(runs, "toe tracking errors"))
+    _save(fig, path)
+    return fig
+
+
+def save_report_figures(rollouts: Rollouts, folder: str | Path, prefix: str = "") -> list[Path]:
+    """Write the report's figures and the tracking errors as PNG files.
+
+    Parameters
+    ----------
+    rollouts
+        One run or several (drawn on the same axes).
+    folder
+        Where to write; created if missing.
+    prefix
+        Put before every file name (e.g. ``"compare_"``).
+
+    Returns
+    -------
+    list of Path
+        ``joints.png``, ``condition_left.png``, ``condition_right.png`` (or
+        ``condition.png`` when the scenario names no sides) and ``tracking.png``.
+    """
+    runs = _as_list(rollouts)
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = [folder / f"{prefix}joints.png"]
+    plot_joints(runs, paths[-1])
+    sides = [s for s in ("left", "right") if runs[0].report.get(f"{s}_toes")]
+    for side in sides or ["all"]:
+        name = f"condition_{side}.png" if sides else "condition.png"
+        paths.append(folder / f"{prefix}{name}")
+        plot_condition(runs, side, paths[-1])
+    paths.append(folder / f"{prefix}tracking.png")
+    plot_tracking(runs, paths[-1])
+    return paths
