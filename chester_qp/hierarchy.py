@@ -97,32 +97,30 @@ def _norm(v: np.ndarray) -> float:
 
 
 def _weak_directions(
-    MN: np.ndarray,
-    H: np.ndarray,
-    shift: float,
-    sigma0: float,
-    sv_tolerance: float,
-    N: np.ndarray | None,
-) -> np.ndarray:
-    """Basis (in the original coordinates) of the directions of ``N`` along which
-    ``MN`` has a singular value at or below ``sigma0``; ``H = MNᵀMN + shift·I``."""
-    dim = H.shape[0]
-    # σ² and the right singular vectors come from MNᵀMN: the thresholds are far above
+    G: np.ndarray, rows: int, sigma0: float, sv_tolerance: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Orthonormal basis ``W`` of the directions along which ``G = MᵀM`` (``M`` with
+    ``rows`` rows) has ``σ ≤ σ₀``, and those ``σ²``."""
+    dim = G.shape[0]
+    # σ² and the right singular vectors come from MᵀM: the thresholds are far above
     # where squaring loses precision. Most steps have no weak direction at all, which
-    # a Cholesky factorisation of MNᵀMN − σ₀²I tells at a fraction of an eigensolve.
-    if MN.shape[0] >= dim:
-        shifted = H.copy()
-        shifted.flat[:: dim + 1] -= shift + sigma0 * sigma0
+    # a Cholesky factorisation of MᵀM − σ₀²I tells at a fraction of an eigensolve.
+    if rows >= dim:
+        shifted = G.copy()
+        shifted.flat[:: dim + 1] -= sigma0 * sigma0
         if _cholesky(shifted, overwrite_a=1)[1] == 0:
-            return np.zeros((dim if N is None else N.shape[0], 0))
-    G = H.copy()
-    G.flat[:: dim + 1] -= shift
+            return np.zeros((dim, 0)), np.zeros(0)
     sigma2, V, info = _eigh(G)
     if info != 0:  # the divide-and-conquer driver failed: let numpy try
         sigma2, V = np.linalg.eigh(G)
-    floor = max(sigma0, sv_tolerance * math.sqrt(max(sigma2[-1], 0.0)))
-    kept = V[:, sigma2 <= floor * floor]
-    return kept if N is None else N @ kept
+    top = max(sigma2[-1], 0.0)
+    floor = max(sigma0, sv_tolerance * math.sqrt(top))
+    weak = sigma2 <= floor * floor
+    sigma2 = sigma2[weak]
+    # An eigensolver's σ² carries round-off of about 1e-16·σ²_max: below that (and a
+    # margin) a direction is exactly null.
+    sigma2[sigma2 <= 1e-13 * top] = 0.0
+    return V[:, weak], sigma2
 
 
 def solve_cascade(
@@ -161,6 +159,7 @@ def solve_cascade(
     y = np.zeros(ny)
     N: np.ndarray | None = None  # None stands for the identity (nothing fixed yet)
     unsolved: list[int] = []
+    penalty: np.ndarray | None = None  # lower levels' cost of using released directions
     freedom: list[int] = []
     times: list[float] = []
     fallback = None
@@ -172,9 +171,9 @@ def solve_cascade(
             continue
         MN = level.M if N is None else level.M @ N
         r = level.b - level.M @ y
-        H = MN.T @ MN
-        shift = damping[k] + _REGULARISATION
-        H.flat[:: dim + 1] += shift
+        G = MN.T @ MN
+        H = G + penalty if penalty is not None else G.copy()
+        H.flat[:: dim + 1] += damping[k] + _REGULARISATION
         g = -(MN.T @ r)
         if C is not None:
             if N is None:
@@ -209,7 +208,17 @@ def solve_cascade(
             # levels below, so the damping does not decide task values nobody can
             # then use. σ² and the right singular vectors come from MNᵀMN (the
             # thresholds are far above where squaring loses precision).
-            N = _weak_directions(MN, H, shift, threshold[k], sv_tolerance, N)
+            W, sigma2 = _weak_directions(G, MN.shape[0], threshold[k], sv_tolerance)
+            N = W if N is None else N @ W
+            # The levels below pay for what they change of this level's value along
+            # its weak directions, ½ p(σ) u² with p = σ²/(σ₀² − σ²): nothing where
+            # σ = 0, more and more up to the threshold, so a direction passes from
+            # this level to the ones below smoothly, not all at once (which would
+            # make the two take turns, step after step, near a singularity).
+            sigma0_2 = threshold[k] * threshold[k]
+            handover = sigma2 / np.maximum(sigma0_2 - sigma2, 1e-12 * sigma0_2)
+            kept = W.T @ penalty @ W if penalty is not None else None
+            penalty = np.diag(handover) if kept is None else kept + np.diag(handover)
     # Residuals of the final y: lower levels may have moved along directions a level
     # left free (its weak ones), so each level's residual is only known at the end.
     residuals = np.array([_norm(level.M @ y - level.b) for level in levels])
