@@ -1,0 +1,1 @@
+"""Benchmarks of chester_qp: timing and comparison scripts that print markdown tables."""
