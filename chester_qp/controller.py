@@ -15,6 +15,7 @@ Per step, from the configuration :math:`q` and the step :math:`\Delta t`:
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from collections.abc import Mapping, Sequence
@@ -31,7 +32,7 @@ from .errors import (
     TaskDefinitionError,
     check_name,
 )
-from .hierarchy import Level, solve_cascade, solve_weighted_rows
+from .hierarchy import HierarchyResult, Level, solve_cascade, solve_weighted_rows
 from .records import StepDetails, StepInfo
 from .robot import Robot
 from .solvers import make_backend
@@ -187,6 +188,7 @@ class Controller:
         )
         self._dls = ReportDLS(self, dls_damping) if self.mode == "dls" else None
         self._weighted_damping = float(self.damping[0])
+        self._q_shape = (robot.nq,)
         self._row_weights = np.repeat(
             self.level_weights, [s.stop - s.start for s in self._stack.level_slices]
         )
@@ -316,7 +318,8 @@ class Controller:
             if problem is not None:
                 raise ConstraintConflictError(problem)
         self._prescriptions = [
-            (c, idx, lo[idx], hi[idx]) for c, idx in zip(self.prescribed, self._prescribed_idx)
+            (c, idx, lo[idx], hi[idx]) if self.mode != "dls" else (c, idx, None, None)
+            for c, idx in zip(self.prescribed, self._prescribed_idx)
         ]
         speed = np.full(n, np.inf)
         for v in self.velocity_limits:
@@ -388,6 +391,8 @@ class Controller:
                     f"Prescribed({c.joints}): call set_values() before the step"
                 )
             dq[idx] = values - q[idx]
+            if lower is None:  # dls: the report's controller ignores the limits
+                continue
             if problem is None and ((values < lower).any() or (values > upper).any()):
                 bad = [
                     f"{c.joints[i]} = {values[i]:.6g} outside [{lower[i]:.6g}, {upper[i]:.6g}]"
@@ -450,7 +455,9 @@ class Controller:
                 raise InvalidInputError(
                     f"q must be {self.robot.nq} numbers (one per joint), got {q!r}"
                 ) from None
-        if q.shape != (self.robot.nq,) or not np.isfinite(q).all():
+        # q·q is finite exactly when every value is (short of values beyond 1e154,
+        # which the detailed check then reports as the limits' business).
+        if q.shape != self._q_shape or not math.isfinite(q @ q):
             self.robot.check_configuration(q)  # raises with the joints named
         if not isinstance(dt, float):
             try:
@@ -526,7 +533,7 @@ class Controller:
         dq_fixed, problem = self._fixed_change(q)
         if self.on_infeasible == "relax":
             problem = None  # the prescription wins over the joint's limits
-        if problem is None and self.joint_limits is not None:
+        if problem is None and self.joint_limits is not None and self._dls is None:
             problem = self._coupling_problem(q, dq_fixed)
         if problem is not None:
             if self.on_infeasible == "hold":
@@ -558,20 +565,29 @@ class Controller:
         )
 
     def _held_info(self, problem: str, start: float) -> StepInfo:
+        held = StepDetails(level_residuals=np.full(len(self.levels), np.nan))
         return StepInfo(
             mode=self.mode,
             solver=self.solver,
-            level_residuals=np.full(len(self.levels), np.nan),
             timings={"total": time.perf_counter() - start},
             infeasible=problem,
+            details=lambda: held,
         )
 
     def _details(
-        self, A: np.ndarray, r: np.ndarray, dq: np.ndarray, q_next: np.ndarray, cond: np.ndarray
+        self,
+        result: HierarchyResult,
+        A: np.ndarray,
+        r: np.ndarray,
+        dq: np.ndarray,
+        q_next: np.ndarray,
+        jacobians: np.ndarray | None,
     ) -> StepDetails:
         """Per-task figures of a step, from copies of its matrices (computed on demand)."""
         norms = self._stack.task_norms(A @ dq - r)
+        cond = self._stack.condition_numbers(jacobians)
         return StepDetails(
+            level_residuals=result.residuals,
             task_residuals=dict(zip(self.task_names, norms.tolist())),
             out_of_reach={
                 self.task_names[i]: float(norms[i])
@@ -587,7 +603,7 @@ class Controller:
         t0 = time.perf_counter()
         self.configuration.update(q)
         A, r = self._stack.evaluate(self.configuration, dt)
-        if not np.isfinite(r).all():
+        if not math.isfinite(r @ r):
             raise self._non_finite_task(r)
         t1 = time.perf_counter()
         # The known part of Δq: fixed joints, and the share of the free ones that the
@@ -632,7 +648,6 @@ class Controller:
         info = StepInfo(
             mode=self.mode,
             solver=self.solver,
-            level_residuals=result.residuals,
             timings={
                 "kinematics": t1 - t0,
                 "assembly": t2 - t1,
@@ -642,7 +657,7 @@ class Controller:
             freedom=result.freedom,
             fallback_solver=result.fallback_used,
             unsolved_levels=result.unsolved,
-            details=lambda: self._details(A, r, dq, q_seen, self._stack.condition_numbers(jac)),
+            details=lambda: self._details(result, A, r, dq, q_seen, jac),
         )
         return q_next, info
 
@@ -686,7 +701,7 @@ class Controller:
             # cannot break an equality.
             clip, lower, upper = self._clip
             q_next[clip] = np.minimum(np.maximum(q_next[clip], lower), upper)
-        if not np.isfinite(q_next).all():
+        if not math.isfinite(q_next @ q_next):
             raise InvalidInputError("the step produced a non-finite configuration")
         return q_next
 

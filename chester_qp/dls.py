@@ -98,6 +98,9 @@ class ReportDLS:
             )
         ]
         self._gram_diagonal = (self.gamma**2) * np.eye(self._rows.size)
+        self._batch = stack.batch
+        self._batch_rows = stack._batch_rows
+        self._row_task = np.repeat(np.arange(len(self.tasks)), [t.dim for t in self.tasks])
         # Couplings are set by their joints that no chain moves.
         self._coupling_solvers = []
         for c, row in zip(controller.couplings, controller._C):
@@ -121,14 +124,20 @@ class ReportDLS:
         # Step 1: the prescribed joints take their new values before anything is
         # evaluated (the report's order).
         q_eval = q + dq_fixed
-        controller.configuration.update(q_eval)
-        A, r = controller._stack.evaluate(controller.configuration, dt)
-        if not np.isfinite(r).all():
-            raise controller._non_finite_task(r)
-        # The stack holds cost·J and cost·Δt·(v_d + λ(p_d − p)); the report has no cost.
-        scale = 1.0 / np.concatenate([np.where(t.cost > 0, t.cost, 1.0) for t in self.tasks])
-        J = A[self._rows[:, None], self._cols] * scale[:, None]
-        rhs = r[self._rows] * (scale / dt)
+        configuration = controller.configuration
+        configuration.update(q_eval)
+        # The point tasks' own kinematics, without the QP modes' stacked rows.
+        positions, jacobians = self._batch.evaluate(configuration.data)
+        rows = self._batch_rows
+        J = jacobians.reshape(-1, jacobians.shape[-1])[rows][:, self._cols]
+        tasks = self.tasks
+        error = np.concatenate([t.target_position for t in tasks]) - positions.reshape(-1)[rows]
+        gains = np.array([t.gain for t in tasks])[self._row_task]
+        rhs = np.concatenate([t.target_velocity for t in tasks]) + gains * error
+        if not np.isfinite(rhs).all():
+            stacked = np.zeros(controller._stack.rows)
+            stacked[self._rows] = rhs
+            raise controller._non_finite_task(stacked)
         qdot_s = self._posture_velocity(q_eval)[self._cols]
         t1 = time.perf_counter()
         # q̇ = J⁺ rhs + (I − J⁺J) q̇_s = q̇_s + Jᵀ (JJᵀ + γ²I)⁻¹ (rhs − J q̇_s)
@@ -146,14 +155,12 @@ class ReportDLS:
             q_next[dependent] -= share * (row @ q_next - value)
         if not np.isfinite(q_next).all():
             raise InvalidInputError("the dls step produced a non-finite configuration")
-        misfit = J @ qdot - rhs
         q_seen = q_next.copy()  # q_next is the caller's; the details keep their own
         info = StepInfo(
             mode="dls",
             solver="dls",
-            level_residuals=np.array([dt * math.sqrt(misfit @ misfit)]),
             timings={"kinematics": t1 - t0, "assembly": 0.0, "solve": t2 - t1},
-            details=lambda: self._details(J, misfit, dt, q_seen),
+            details=lambda: self._details(J, J @ qdot - rhs, dt, q_seen),
         )
         return q_next, info
 
@@ -171,6 +178,7 @@ class ReportDLS:
         }
         tolerance = controller.reach_tolerance
         return StepDetails(
+            level_residuals=np.array([dt * math.sqrt(misfit @ misfit)]),
             task_residuals=dict(zip(self.names, residual)),
             out_of_reach={n: v for n, v in zip(self.names, residual) if v > tolerance},
             condition=condition,

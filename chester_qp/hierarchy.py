@@ -25,6 +25,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf as _cholesky
@@ -50,17 +51,22 @@ class Level:
 
 @dataclass
 class HierarchyResult:
-    """Solution of a hierarchy: ``y``, the residual ``‖M_k y − b_k‖`` of every level,
-    the dimension of the freedom each level was solved in, time spent in QPs, the
-    backend that took over from the first, and the levels no backend solved (they
-    kept the higher levels' answer)."""
+    """Solution of a hierarchy: ``y``, the dimension of the freedom each level was
+    solved in, time spent in QPs, the backend that took over from the first, the
+    levels no backend solved (they kept the higher levels' answer), and, computed
+    when first read, the residual ``‖M_k y − b_k‖`` of every level."""
 
     y: np.ndarray
-    residuals: np.ndarray
     freedom: list[int] = field(default_factory=list)
     solve_times: list[float] = field(default_factory=list)
     fallback_used: str | None = None
     unsolved: list[int] = field(default_factory=list)
+    levels: Sequence[Level] = field(default_factory=list, repr=False)
+
+    @cached_property
+    def residuals(self) -> np.ndarray:
+        """``‖M_k y − b_k‖`` of every level at the final ``y``."""
+        return np.array([_norm(level.M @ self.y - level.b) for level in self.levels])
 
 
 def _solve_qp(
@@ -80,7 +86,7 @@ def _solve_qp(
         except Exception as error:  # a backend's own error is reported with its name
             failures.append(f"{backend.name} raised {type(error).__name__}: {error}")
             continue
-        if u is not None and u.shape == g.shape and np.isfinite(u).all():
+        if u is not None and u.shape == g.shape and math.isfinite(u @ u):
             return u, (backend.name if i > 0 else None)
         failures.append(
             f"{backend.name} returned {'nothing' if u is None else 'a non-finite point'}"
@@ -169,12 +175,14 @@ def solve_cascade(
         if dim == 0:
             times.append(0.0)
             continue
-        MN = level.M if N is None else level.M @ N
-        r = level.b - level.M @ y
+        if N is None:  # nothing fixed yet, y = 0
+            MN, r = level.M, level.b
+        else:
+            MN, r = level.M @ N, level.b - level.M @ y
         G = MN.T @ MN
         H = G + penalty if penalty is not None else G.copy()
         H.flat[:: dim + 1] += damping[k] + _REGULARISATION
-        g = -(MN.T @ r)
+        g = -(r @ MN)
         if C is not None:
             if N is None:
                 CN, lo, hi = C, lower, upper
@@ -210,6 +218,8 @@ def solve_cascade(
             # thresholds are far above where squaring loses precision).
             W, sigma2 = _weak_directions(G, MN.shape[0], threshold[k], sv_tolerance)
             N = W if N is None else N @ W
+            if not sigma2.size:
+                continue
             # The levels below pay for what they change of this level's value along
             # its weak directions, ½ p(σ) u² with p = σ²/(σ₀² − σ²): nothing where
             # σ = 0, more and more up to the threshold, so a direction passes from
@@ -219,10 +229,9 @@ def solve_cascade(
             handover = sigma2 / np.maximum(sigma0_2 - sigma2, 1e-12 * sigma0_2)
             kept = W.T @ penalty @ W if penalty is not None else None
             penalty = np.diag(handover) if kept is None else kept + np.diag(handover)
-    # Residuals of the final y: lower levels may have moved along directions a level
-    # left free (its weak ones), so each level's residual is only known at the end.
-    residuals = np.array([_norm(level.M @ y - level.b) for level in levels])
-    return HierarchyResult(y, residuals, freedom, times, fallback, unsolved)
+    # Residuals are those of the final y (lower levels may have moved along directions
+    # a level left free), computed when first read.
+    return HierarchyResult(y, freedom, times, fallback, unsolved, levels)
 
 
 def solve_weighted(
@@ -271,6 +280,5 @@ def solve_weighted_rows(
     start = time.perf_counter()
     y, fallback = _solve_qp(backends, 0, H, g, C, lower, upper)
     elapsed = time.perf_counter() - start
-    misfit = M @ y - b
-    residuals = np.array([_norm(misfit[s]) for s in level_slices])
-    return HierarchyResult(y, residuals, [ny] * len(level_slices), [elapsed], fallback)
+    levels = [Level(M[s], b[s]) for s in level_slices]
+    return HierarchyResult(y, [ny] * len(level_slices), [elapsed], fallback, [], levels)

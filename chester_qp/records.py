@@ -21,6 +21,7 @@ __all__ = ["StepDetails", "StepInfo"]
 class StepDetails:
     """Per-task details of a step (see :class:`StepInfo`)."""
 
+    level_residuals: np.ndarray = field(default_factory=lambda: np.zeros(0))
     task_residuals: dict[str, float] = field(default_factory=dict)
     out_of_reach: dict[str, float] = field(default_factory=dict)
     condition: dict[str, float] = field(default_factory=dict)
@@ -63,7 +64,6 @@ class StepInfo:
 
     mode: str
     solver: str
-    level_residuals: np.ndarray
     timings: dict[str, float] = field(default_factory=dict)
     freedom: list[int] = field(default_factory=list)
     fallback_solver: str | None = None
@@ -74,6 +74,10 @@ class StepInfo:
     @cached_property
     def _details(self) -> StepDetails:
         return self.details() if self.details is not None else StepDetails()
+
+    @property
+    def level_residuals(self) -> np.ndarray:
+        return self._details.level_residuals
 
     @property
     def task_residuals(self) -> dict[str, float]:

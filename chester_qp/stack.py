@@ -86,6 +86,11 @@ class TaskStack:
                 [np.arange(self.starts[i], self.starts[i] + self.sizes[i]) for i in self.points]
             )
             self._row_task = np.repeat(np.arange(len(points)), [t.dim for t in points])
+            # The point rows are one block when the point tasks come first in the stack
+            # (as the toes do): a slice is cheaper to fill than an index array.
+            rows = self._stack_rows
+            contiguous = bool(np.all(np.diff(rows) == 1))
+            self._point_rows = slice(int(rows[0]), int(rows[-1]) + 1) if contiguous else rows
             self._condition_groups = self._group_for_condition(points, columns)
 
     @staticmethod
@@ -116,8 +121,13 @@ class TaskStack:
             # Gains and costs are read at every step: a user may retune a task live.
             costs = np.concatenate([t.cost for t in tasks])
             gains = np.array([t.gain for t in tasks])[self._row_task]
-            A[self._stack_rows] = costs[:, None] * jacobians.reshape(-1, self.nv)[self._batch_rows]
-            r[self._stack_rows] = costs * (dt * (velocity - gains * error))
+            rows = self._point_rows
+            jac = jacobians.reshape(-1, self.nv)[self._batch_rows]
+            if isinstance(rows, slice):
+                np.multiply(costs[:, None], jac, out=A[rows])  # A[rows] is a view
+            else:
+                A[rows] = costs[:, None] * jac
+            r[rows] = costs * (dt * (velocity - gains * error))
         qpos = configuration.data.qpos
         for i, rows, dofs in self.postures:
             task = self.tasks[i]
