@@ -8,6 +8,7 @@ unknowns before anything is solved. Inequalities bound :math:`\Delta q`. Any
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
@@ -133,7 +134,7 @@ class Prescribed(_JointSet):
             array = np.array(values, dtype=float)  # a copy: the caller may reuse its own
         except (TypeError, ValueError):
             array = np.full(len(self.joints) + 1, np.nan)
-        if array.shape != (len(self.joints),) or not np.isfinite(array).all():
+        if array.shape != (len(self.joints),) or not math.isfinite(array @ array):
             raise InvalidInputError(
                 f"Prescribed.set_values: need {len(self.joints)} finite values for "
                 f"{self.joints}, got {values!r}"

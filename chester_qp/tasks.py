@@ -13,6 +13,7 @@ Any other :class:`mink.Task` can stand beside them in a level; its rows are
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
 import mink
@@ -161,9 +162,13 @@ class PointTask(mink.Task):
         """
         p = self._on_axes(position, "target position")
         v = self._zero if velocity is None else self._on_axes(velocity, "target velocity")
-        if not (np.isfinite(p).all() and np.isfinite(v).all()):
+        if not math.isfinite(p @ p + v @ v):  # one check for both vectors
             what, value = ("position", p) if not np.isfinite(p).all() else ("velocity", v)
-            raise InvalidInputError(f"{self.name}: target {what} must be finite, got {value}")
+            if np.isfinite(value).all():  # finite, but too large to square
+                what, value = ("position", p) if np.abs(p).max() > 1e150 else ("velocity", v)
+            raise InvalidInputError(
+                f"{self.name}: target {what} must be finite (and below 1e150), got {value}"
+            )
         self.target_position, self.target_velocity = p, v
 
     def set_dt(self, dt: float) -> None:
