@@ -150,6 +150,7 @@ class PointGoal:
 
     def __init__(self, rotation: Rotation | None = None) -> None:
         self.rotation = rotation
+        self._memo: tuple[float, tuple[np.ndarray, np.ndarray]] | None = None
 
     def _base(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
@@ -158,13 +159,25 @@ class PointGoal:
         return np.zeros(3), np.zeros(3)
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """``(position, velocity)``, both ``(3,)``, at time ``t``."""
+        """``(position, velocity)``, both ``(3,)`` and read-only, at time ``t``.
+
+        The last evaluation is remembered: a run asks for each time several times (the
+        target of one step, the velocity of the next, the error, a relative goal's
+        base).
+        """
+        if self._memo is not None and self._memo[0] == t:
+            return self._memo[1]
         b, db = self._base(t)
         e, de = self._shape(t)
         if self.rotation is None:
-            return b + e, db + de
-        R, dR = self.rotation(t)
-        return b + R @ e, db + dR @ e + R @ de
+            position, velocity = b + e, db + de
+        else:
+            R, dR = self.rotation(t)
+            position, velocity = b + R @ e, db + dR @ e + R @ de
+        position.setflags(write=False)
+        velocity.setflags(write=False)
+        self._memo = (t, (position, velocity))
+        return position, velocity
 
 
 class Hold(PointGoal):
