@@ -327,20 +327,23 @@ def plot_tracking(rollouts: Rollouts, path: str | Path | None = None) -> Figure:
                 run.t, error, color=color, linestyle=style, linewidth=1.1, label=label, gid="data"
             )
         # Headroom above the data for the windows' RMS figures.
-        ax.set_ylim(0.0, 1.22 * peak if peak > 0 else 1.0)
+        headroom = 1.15 + 0.12 * (len(runs) + 1)  # one text line per run, and a title
+        ax.set_ylim(0.0, headroom * peak if peak > 0 else 1.0)
         blend = ax.get_xaxis_transform()
         for start, stop in windows:
             if start > 0:
                 ax.axvline(start, color="0.5", linewidth=0.8, linestyle=":")
             rms = [_window_rms(r, _group(r, side), start, stop) for r in runs]
-            text = ", ".join(
+            # One line per run, so that narrow windows' figures do not run into each
+            # other.
+            text = "\n".join(
                 f"{label} {format_number(value)}" if len(runs) > 1 else format_number(value)
                 for label, value in zip(labels, rms)
             )
             ax.text(
                 (start + stop) / 2,
                 0.97,
-                f"{start:g}–{stop:g} s: RMS {text} mm",
+                f"{start:g}–{stop:g} s, RMS mm\n{text}",
                 transform=blend,
                 ha="center",
                 va="top",
