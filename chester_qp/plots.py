@@ -336,14 +336,15 @@ def plot_tracking(rollouts: Rollouts, path: str | Path | None = None) -> Figure:
             rms = [_window_rms(r, _group(r, side), start, stop) for r in runs]
             # One line per run, so that narrow windows' figures do not run into each
             # other.
-            text = "\n".join(
-                f"{label} {format_number(value)}" if len(runs) > 1 else format_number(value)
-                for label, value in zip(labels, rms)
-            )
+            if len(runs) == 1:
+                note = f"{start:g}–{stop:g} s: RMS {format_number(rms[0])} mm"
+            else:
+                lines = [f"{label} {format_number(v)}" for label, v in zip(labels, rms)]
+                note = f"{start:g}–{stop:g} s, RMS mm\n" + "\n".join(lines)
             ax.text(
                 (start + stop) / 2,
                 0.97,
-                f"{start:g}–{stop:g} s, RMS mm\n{text}",
+                note,
                 transform=blend,
                 ha="center",
                 va="top",
