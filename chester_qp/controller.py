@@ -144,13 +144,21 @@ class Controller:
         self.on_infeasible = check_name(
             "on_infeasible policy", on_infeasible, ON_INFEASIBLE, show_all=True
         )
-        self._backends = [make_backend(solver, **dict(solver_settings or {}))]
-        self._backends += [make_backend(name) for name in fallback_solvers]
+
+        def backends() -> list:
+            return [make_backend(solver, **dict(solver_settings or {}))] + [
+                make_backend(name) for name in fallback_solvers
+            ]
+
+        self._backends = backends()
         self.solver = self._backends[0].name
         self.outside_limits = check_name(
             "outside_limits policy", outside_limits, ("raise", "clip"), show_all=True
         )
         self.levels = self._check_levels(levels)
+        # Every level its own backends: those that keep a workspace (OSQP, ProxQP)
+        # then reuse, at every step, the one of their level's last problem.
+        self._level_backends = [self._backends] + [backends() for _ in self.levels[1:]]
         self.tasks = [task for level in self.levels for task in level]
         self.task_names = [task_name(t, i) for i, t in enumerate(self.tasks)]
         if len(set(self.task_names)) != len(self.task_names):
@@ -626,6 +634,7 @@ class Controller:
                 self.damping,
                 self.sv_tolerance,
                 self.singular_threshold,
+                self._level_backends,
             )
         else:
             result = solve_weighted_rows(

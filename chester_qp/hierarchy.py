@@ -138,6 +138,7 @@ def solve_cascade(
     damping: Sequence[float],
     sv_tolerance: float = 1e-9,
     singular_threshold: Sequence[float] | None = None,
+    level_backends: Sequence[Sequence[QPBackend]] | None = None,
 ) -> HierarchyResult:
     """Lexicographic least squares: level 0 first, each next level in what is left.
 
@@ -155,6 +156,9 @@ def solve_cascade(
     sv_tolerance
         Relative floor of the singular threshold: ``σ ≤ sv_tolerance · σ_max`` is
         always weak (in effect at least 1e-8, the precision of σ from σ²).
+    level_backends
+        Backends (and fall-backs) of every level, replacing ``backends``: a backend that
+        keeps a workspace then keeps one per level.
     singular_threshold
         ``σ₀`` of every level (default ``√ε_k``, where the damping halves a
         direction's gain): directions whose singular value is at or below it are left
@@ -197,7 +201,8 @@ def solve_cascade(
             CN = lo = hi = None
         start = time.perf_counter()
         try:
-            u, used = _solve_qp(backends, k, H, g, CN, lo, hi)
+            chosen = backends if level_backends is None else level_backends[k]
+            u, used = _solve_qp(chosen, k, H, g, CN, lo, hi)
         except SolverError:
             if k == 0:
                 raise

@@ -7,7 +7,14 @@ from conftest import SKATE_DAMPING, bent_configuration, set_joints, skate_stack
 
 import chester_qp as cq
 from chester_qp.controller import Controller
-from chester_qp.solvers import DaqpBackend, QpsolversBackend, installed_solvers, make_backend
+from chester_qp.solvers import (
+    DaqpBackend,
+    OsqpBackend,
+    ProxqpBackend,
+    QpsolversBackend,
+    installed_solvers,
+    make_backend,
+)
 
 # Third-party noise: qpsolvers converting dense matrices for sparse backends, OSQP's
 # notice of a future default, clarabel handing unconstrained problems to SciPy.
@@ -20,6 +27,8 @@ pytestmark = [
 
 SOLVERS = installed_solvers()
 OTHERS = [s for s in SOLVERS if s != "daqp"]
+# Called directly, keeping a workspace between calls; the others go through qpsolvers.
+NATIVE = {"daqp": DaqpBackend, "osqp": OsqpBackend, "proxqp": ProxqpBackend}
 DT = 0.01
 
 # Agreement with DAQP on the controller step (rad). The brief's bound is 1e-5 for every
@@ -45,9 +54,25 @@ def test_unknown_solver_lists_the_installed_ones():
 
 
 @pytest.mark.parametrize("name", OTHERS)
-def test_other_backends_go_through_qpsolvers(name):
+def test_other_backends_are_native_or_go_through_qpsolvers(name):
     backend = make_backend(name)
-    assert isinstance(backend, QpsolversBackend) and backend.name == name
+    assert isinstance(backend, NATIVE.get(name, QpsolversBackend)) and backend.name == name
+
+
+@pytest.mark.parametrize("name", ["osqp", "proxqp"])
+def test_a_kept_workspace_answers_a_changed_problem(name):
+    """The second call updates the first call's workspace: it must solve the new
+    problem, not return the old answer (and a new size makes a new workspace)."""
+    if name not in SOLVERS:
+        pytest.skip(f"{name} is not installed here")
+    backend = make_backend(name)
+    H, g, C, lower, upper, expected = box_problem()
+    np.testing.assert_allclose(backend.solve(H, g, C, lower, upper), expected, atol=SMALL_QP_TOL)
+    shifted = backend.solve(2.0 * H, g + 1.0, C, lower - 0.5, upper)
+    reference = make_backend("daqp").solve(2.0 * H, g + 1.0, C, lower - 0.5, upper)
+    np.testing.assert_allclose(shifted, reference, atol=SMALL_QP_TOL)
+    small = backend.solve(np.eye(2), np.array([-3.0, 0.0]), np.eye(2), -np.ones(2), np.ones(2))
+    np.testing.assert_allclose(small, [1.0, 0.0], atol=SMALL_QP_TOL)
 
 
 def box_problem():
@@ -125,3 +150,29 @@ def test_every_backend_gives_the_daqp_step(robot, case, solver):
     assert np.max(np.abs(q_next - reference)) <= STEP_TOL[solver]
     # (Active sets are not compared: an interior-point answer ends ~1e-9 inside a bound,
     # which StepInfo.active, with its 1e-9 tolerance, may not count as on it.)
+
+
+# On 2 s of the skate, the trajectory of every backend against DAQP's (rad). The
+# settings are solvers.DEFAULT_SETTINGS (tolerances 1e-10); measured over the 200
+# steps: quadprog 1e-14, osqp 8e-8, proxqp 2e-7, clarabel 5e-7.
+TRAJECTORY_TOL = dict.fromkeys(SOLVERS, 1e-4)
+
+
+@pytest.fixture(scope="module")
+def skate():
+    return cq.load_scenario("skate")
+
+
+@pytest.fixture(scope="module")
+def daqp_trajectories(skate):
+    return {
+        mode: skate.run(duration=2.0, mode=mode, solver="daqp", clearance=False).q
+        for mode in ("hqp", "weighted")
+    }
+
+
+@pytest.mark.parametrize("mode", ["hqp", "weighted"])
+@pytest.mark.parametrize("solver", OTHERS)
+def test_every_backend_skates_the_daqp_trajectory(skate, daqp_trajectories, mode, solver):
+    q = skate.run(duration=2.0, mode=mode, solver=solver, clearance=False).q
+    assert np.max(np.abs(q - daqp_trajectories[mode])) <= TRAJECTORY_TOL[solver]
