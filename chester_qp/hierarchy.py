@@ -26,6 +26,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg.lapack import dpotrf as _cholesky
@@ -41,8 +42,7 @@ __all__ = ["HierarchyResult", "Level", "solve_cascade", "solve_weighted"]
 _REGULARISATION = 1e-12
 
 
-@dataclass
-class Level:
+class Level(NamedTuple):
     """One priority level: rows ``M`` and wanted values ``b`` of ``M y ≈ b``."""
 
     M: np.ndarray

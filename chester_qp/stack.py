@@ -86,6 +86,7 @@ class TaskStack:
                 [np.arange(self.starts[i], self.starts[i] + self.sizes[i]) for i in self.points]
             )
             self._row_task = np.repeat(np.arange(len(points)), [t.dim for t in points])
+            self._gain_key: tuple[float, ...] | None = None
             # The point rows are one block when the point tasks come first in the stack
             # (as the toes do): a slice is cheaper to fill than an index array.
             rows = self._stack_rows
@@ -120,7 +121,7 @@ class TaskStack:
             error = positions.reshape(-1)[self._batch_rows] - target
             # Gains and costs are read at every step: a user may retune a task live.
             costs = np.concatenate([t.cost for t in tasks])
-            gains = np.array([t.gain for t in tasks])[self._row_task]
+            gains = self._gains(tasks)
             rows = self._point_rows
             jac = jacobians.reshape(-1, self.nv)[self._batch_rows]
             if isinstance(rows, slice):
@@ -140,6 +141,14 @@ class TaskStack:
             A[self.task_slices[i]] = jac
             r[self.task_slices[i]] = wanted
         return A, r
+
+    def _gains(self, tasks) -> np.ndarray:
+        """Every point row's gain; rebuilt only when a task's gain changed."""
+        key = tuple(t.gain for t in tasks)
+        if key != self._gain_key:
+            self._gain_key = key
+            self._gain_rows = np.array(key)[self._row_task]
+        return self._gain_rows
 
     def task_norms(self, values: np.ndarray) -> np.ndarray:
         """Norm of every task's slice of a stacked vector."""
