@@ -86,7 +86,42 @@ class _ModelNames:
         return found
 
 
-class PointTask(mink.Task):
+class RateTask(mink.Task):
+    r"""A mink task whose gain is a rate :math:`\lambda` (1/s) and whose target may
+    move: over a step :math:`\Delta t` it wants :math:`r = \Delta t\,(v_d - \lambda e)`.
+
+    Subclasses give ``compute_error`` and ``compute_jacobian`` (mink's interface) and
+    the attributes ``gain``, ``cost``, ``target_velocity`` and ``dt``.
+    """
+
+    dt: float | None
+    target_velocity: np.ndarray
+
+    def set_dt(self, dt: float) -> None:
+        """Time step used when mink's own solver asks this task for its residual."""
+        self.dt = float(dt)
+
+    def rows(self, configuration: mink.Configuration, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        r"""Cost-weighted rows and wanted change, :math:`(WJ,\ W r)`, for a step of ``dt``."""
+        wanted = dt * (self.target_velocity - self.gain * self.compute_error(configuration))
+        return self.cost[:, None] * self.compute_jacobian(configuration), self.cost * wanted
+
+    def compute_qp_residual(
+        self, configuration: mink.Configuration
+    ) -> tuple[np.ndarray, np.ndarray, float]:
+        """mink's residual ``(W J, W r, 0)``, with the time step given by :meth:`set_dt`."""
+        if self.dt is None:
+            raise IntegrationTimestepNotSet(self.__class__.__name__)
+        jac, wanted = self.rows(configuration, self.dt)
+        return jac, wanted, 0.0
+
+    def compute_qp_objective(self, configuration: mink.Configuration) -> mink.Objective:
+        """mink's objective ``(H, c)`` of this task (see :meth:`compute_qp_residual`)."""
+        jac, wanted, _ = self.compute_qp_residual(configuration)
+        return mink.Objective(jac.T @ jac, -wanted @ jac)
+
+
+class PointTask(RateTask):
     r"""Position of a frame's origin in another frame, on chosen axes.
 
     .. math:: e = S\,(p(q) - p_d),\quad J = S\,\partial p/\partial q,\quad
@@ -171,10 +206,6 @@ class PointTask(mink.Task):
             )
         self.target_position, self.target_velocity = p, v
 
-    def set_dt(self, dt: float) -> None:
-        """Time step used when mink's own solver asks this task for its residual."""
-        self.dt = float(dt)
-
     def _on_axes(self, value: Sequence[float], what: str) -> np.ndarray:
         """A new array of ``value`` on the task's axes (given on them or as a 3-vector)."""
         try:
@@ -233,23 +264,7 @@ class PointTask(mink.Task):
         r"""Cost-weighted rows and wanted change, :math:`(WJ,\ W r)`, for a step of ``dt``."""
         if self.target_position is None:
             raise TaskDefinitionError(f"PointTask {self.name!r}: set_target() was never called")
-        error = self.compute_error(configuration)
-        wanted = dt * (self.target_velocity - self.gain * error)
-        return self.cost[:, None] * self.compute_jacobian(configuration), self.cost * wanted
-
-    def compute_qp_residual(
-        self, configuration: mink.Configuration
-    ) -> tuple[np.ndarray, np.ndarray, float]:
-        """mink's residual ``(W J, W r, 0)``, with the time step given by :meth:`set_dt`."""
-        if self.dt is None:
-            raise IntegrationTimestepNotSet(self.__class__.__name__)
-        jac, wanted = self.rows(configuration, self.dt)
-        return jac, wanted, 0.0
-
-    def compute_qp_objective(self, configuration: mink.Configuration) -> mink.Objective:
-        """mink's objective ``(H, c)`` of this task (see :meth:`compute_qp_residual`)."""
-        jac, wanted, _ = self.compute_qp_residual(configuration)
-        return mink.Objective(jac.T @ jac, -wanted @ jac)
+        return super().rows(configuration, dt)
 
     def __repr__(self) -> str:
         return (
@@ -258,7 +273,7 @@ class PointTask(mink.Task):
         )
 
 
-class PostureTask(mink.Task):
+class PostureTask(RateTask):
     r"""Drive named joints toward values.
 
     .. math:: e = q_S - q_d,\quad J = S,\quad
@@ -324,10 +339,6 @@ class PostureTask(mink.Task):
             else _finite_vector(velocity, self.dim, f"{self.name}: target velocity")
         )
 
-    def set_dt(self, dt: float) -> None:
-        """Time step used when mink's own solver asks this task for its residual."""
-        self.dt = float(dt)
-
     def dofs(self, model: mujoco.MjModel) -> np.ndarray:
         """Indices in ``q`` of the named joints."""
         if self._dofs is None or self._names._model is not model:
@@ -343,25 +354,6 @@ class PostureTask(mink.Task):
         jac = np.zeros((self.dim, configuration.model.nv))
         jac[np.arange(self.dim), self.dofs(configuration.model)] = 1.0
         return jac
-
-    def rows(self, configuration: mink.Configuration, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        r"""Cost-weighted rows and wanted change, :math:`(WS,\ W r)`, for a step of ``dt``."""
-        wanted = dt * (self.target_velocity - self.gain * self.compute_error(configuration))
-        return self.cost[:, None] * self.compute_jacobian(configuration), self.cost * wanted
-
-    def compute_qp_residual(
-        self, configuration: mink.Configuration
-    ) -> tuple[np.ndarray, np.ndarray, float]:
-        """mink's residual ``(W S, W r, 0)``, with the time step given by :meth:`set_dt`."""
-        if self.dt is None:
-            raise IntegrationTimestepNotSet(self.__class__.__name__)
-        jac, wanted = self.rows(configuration, self.dt)
-        return jac, wanted, 0.0
-
-    def compute_qp_objective(self, configuration: mink.Configuration) -> mink.Objective:
-        """mink's objective ``(H, c)`` of this task (see :meth:`compute_qp_residual`)."""
-        jac, wanted, _ = self.compute_qp_residual(configuration)
-        return mink.Objective(jac.T @ jac, -wanted @ jac)
 
     def __repr__(self) -> str:
         return f"PostureTask({dict(zip(self.joints, self.target))}, gain={self.gain})"
