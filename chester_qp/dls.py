@@ -101,21 +101,66 @@ class ReportDLS:
         self._batch = stack.batch
         self._batch_rows = stack._batch_rows
         self._row_task = np.repeat(np.arange(len(self.tasks)), [t.dim for t in self.tasks])
-        # Couplings are set by their joints that no chain moves.
-        self._coupling_solvers = []
-        for c, row in zip(controller.couplings, controller._C):
-            dependent = [
-                j for j in np.flatnonzero(row) if j not in moved and not controller._is_fixed[j]
-            ]
-            if not dependent:
-                raise TaskDefinitionError(
-                    f"mode 'dls': coupling {c.name} {c.coefficients} has no free joint "
-                    "outside the point tasks' chains to hold it"
-                )
-            dependent = np.array(dependent)
-            self._coupling_solvers.append(
-                (row, c.value, dependent, row[dependent] / (row[dependent] @ row[dependent]))
+        # Couplings are set, all together, by their joints that no chain moves.
+        self._coupling = None
+        if controller.couplings:
+            C = controller._C
+            dependent = np.array(
+                [
+                    j
+                    for j in np.flatnonzero(np.any(C != 0, axis=0))
+                    if j not in moved and not controller._is_fixed[j]
+                ],
+                dtype=int,
             )
+            if dependent.size == 0 or np.linalg.matrix_rank(C[:, dependent]) < C.shape[0]:
+                names = ", ".join(f"{c.name} {c.coefficients}" for c in controller.couplings)
+                raise TaskDefinitionError(
+                    f"mode 'dls': the couplings {names} need as many independent free "
+                    "joints outside the point tasks' chains as there are couplings, to hold "
+                    "them"
+                )
+            self._coupling = (C, controller._C_value, dependent, np.linalg.pinv(C[:, dependent]))
+        self._refuse_what_the_report_has_not(controller)
+        # Where the postures' joints sit among the chains' columns.
+        position = {int(j): i for i, j in enumerate(self._cols)}
+        self._posture_columns = np.array(
+            sorted(
+                {
+                    position[robot.joint_index(j)]
+                    for posture in self._postures
+                    for j in posture.joints
+                }
+            ),
+            dtype=int,
+        )
+
+    def _refuse_what_the_report_has_not(self, controller: Controller) -> None:
+        """The report's controller has no speed limits, no other limits, no task costs,
+        and moves posture joints only in a point task's chain: refuse what it would
+        otherwise silently ignore. (Joint limits are accepted and ignored, as the report
+        did: that is what the comparison with the QP modes shows.)"""
+        if controller.velocity_limits or controller.mink_limits:
+            raise TaskDefinitionError(
+                "mode 'dls' (the report's controller) has no VelocityLimits or mink limits: "
+                "remove them, or use mode 'hqp' or 'weighted'"
+            )
+        for name, task in zip(self.names, self.tasks):
+            if np.any(task.cost != 1.0):
+                raise TaskDefinitionError(
+                    f"mode 'dls' has no task costs (the report's controller): task {name!r} "
+                    f"has cost {task.cost.tolist()}; leave it at 1 or use 'hqp' or 'weighted'"
+                )
+        in_chains = set(self._cols.tolist())
+        robot = controller.robot
+        for posture in self._postures:
+            outside = [j for j in posture.joints if robot.joint_index(j) not in in_chains]
+            if outside:
+                raise TaskDefinitionError(
+                    f"mode 'dls': posture {posture.name!r} names {outside}, which no point "
+                    "task's chain moves; the report's controller only moves a posture in a "
+                    "point task's null space"
+                )
 
     def step(self, q: np.ndarray, dq_fixed: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         """One step of the report's controller from ``q``; see the module docstring."""
@@ -151,8 +196,9 @@ class ReportDLS:
         t2 = time.perf_counter()
         q_next = q_eval
         q_next[self._cols] += dt * qdot
-        for row, value, dependent, share in self._coupling_solvers:
-            q_next[dependent] -= share * (row @ q_next - value)
+        if self._coupling is not None:
+            C, value, dependent, pinv = self._coupling
+            q_next[dependent] -= pinv @ (C @ q_next - value)
         if not np.isfinite(q_next).all():
             raise InvalidInputError("the dls step produced a non-finite configuration")
         q_seen = q_next.copy()  # q_next is the caller's; the details keep their own
@@ -160,12 +206,17 @@ class ReportDLS:
             mode="dls",
             solver="dls",
             timings={"kinematics": t1 - t0, "assembly": 0.0, "solve": t2 - t1},
-            details=lambda: self._details(J, J @ qdot - rhs, dt, q_seen),
+            details=lambda: self._details(J, J @ qdot - rhs, qdot - qdot_s, dt, q_seen),
         )
         return q_next, info
 
     def _details(
-        self, J: np.ndarray, misfit: np.ndarray, dt: float, q_next: np.ndarray
+        self,
+        J: np.ndarray,
+        misfit: np.ndarray,
+        posture_misfit: np.ndarray,
+        dt: float,
+        q_next: np.ndarray,
     ) -> StepDetails:
         from .controller import condition_number
 
@@ -177,8 +228,12 @@ class ReportDLS:
             for name, (rows, cols) in zip(self.names, self._blocks)
         }
         tolerance = controller.reach_tolerance
+        levels = [dt * math.sqrt(misfit @ misfit)]
+        if self._postures:  # the posture's wanted change against what the step gave
+            off = posture_misfit[self._posture_columns]
+            levels.append(dt * math.sqrt(off @ off))
         return StepDetails(
-            level_residuals=np.array([dt * math.sqrt(misfit @ misfit)]),
+            level_residuals=np.array(levels),
             task_residuals=dict(zip(self.names, residual)),
             out_of_reach={n: v for n, v in zip(self.names, residual) if v > tolerance},
             condition=condition,

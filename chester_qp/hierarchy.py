@@ -120,7 +120,8 @@ def _weak_directions(
     if info != 0:  # the divide-and-conquer driver failed: let numpy try
         sigma2, V = np.linalg.eigh(G)
     top = max(sigma2[-1], 0.0)
-    floor = max(sigma0, sv_tolerance * math.sqrt(top))
+    # σ from σ² is good to about 1e-8·σ_max: a relative floor below that means nothing.
+    floor = max(sigma0, max(sv_tolerance, 1e-8) * math.sqrt(top))
     weak = sigma2 <= floor * floor
     sigma2 = sigma2[weak]
     # An eigensolver's σ² carries round-off of about 1e-16·σ²_max: below that (and a
@@ -155,7 +156,7 @@ def solve_cascade(
         bounds the step near singular rows.
     sv_tolerance
         Relative floor of the singular threshold: ``σ ≤ sv_tolerance · σ_max`` is
-        always weak (in effect at least 1e-8, the precision of σ from σ²).
+        always weak (at least 1e-8 is used: the precision of σ from σ²).
     level_backends
         Backends (and fall-backs) of every level, replacing ``backends``: a backend that
         keeps a workspace then keeps one per level.
@@ -231,7 +232,12 @@ def solve_cascade(
             # this level to the ones below smoothly, not all at once (which would
             # make the two take turns, step after step, near a singularity).
             sigma0_2 = threshold[k] * threshold[k]
-            handover = sigma2 / np.maximum(sigma0_2 - sigma2, 1e-12 * sigma0_2)
+            gap = sigma0_2 - sigma2
+            # σ at or above σ₀ (only where σ₀ is 0, or σ sits on it): already fixed
+            # by the threshold's floor, so no hand-over term.
+            handover = np.divide(
+                sigma2, gap, out=np.zeros_like(sigma2), where=gap > 1e-12 * sigma0_2
+            )
             kept = W.T @ penalty @ W if penalty is not None else None
             penalty = np.diag(handover) if kept is None else kept + np.diag(handover)
     # Residuals are those of the final y (lower levels may have moved along directions

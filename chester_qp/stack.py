@@ -41,13 +41,9 @@ class TaskStack:
     ) -> None:
         self.tasks = [t for level in levels for t in level]
         self.nv = model.nv
-        sizes = []
-        configuration = mink.Configuration(model)
-        for task in self.tasks:
-            dim = getattr(task, "dim", None)
-            if dim is None:  # a mink task: ask it once for its number of rows
-                dim = task.compute_jacobian(configuration).shape[0]
-            sizes.append(int(dim))
+        # A mink task's cost has one entry per row of its error (and a target need not
+        # be set yet to know it).
+        sizes = [int(getattr(task, "dim", None) or np.size(task.cost)) for task in self.tasks]
         self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)
         self.sizes = np.array(sizes, dtype=int)
         self.rows = int(np.sum(sizes))

@@ -53,7 +53,11 @@ def _check_cost(cost: float | Sequence[float], size: int, task: str) -> np.ndarr
 
 
 def _finite_vector(value: object, size: int, what: str) -> np.ndarray:
-    array = np.asarray(value, dtype=float).reshape(-1)
+    """A new float array of ``size`` finite values (a copy: callers may reuse theirs)."""
+    try:
+        array = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{what} must be {size} numbers, got {value!r}") from None
     if array.shape != (size,):
         raise InvalidInputError(f"{what} must have {size} values, got shape {np.shape(value)}")
     if not np.all(np.isfinite(array)):

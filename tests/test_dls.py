@@ -245,7 +245,9 @@ def test_dls_record(robot):
         task.set_target(robot.frame_position(q, task.frame, REFERENCE) + [0.01, 0.0, 0.01])
     _, info = controller.step(q, DT)
     assert info.mode == "dls" and info.solver == "dls"
-    assert len(info.level_residuals) == 1
+    # One residual per level: the toes, and the posture in their null spaces.
+    assert len(info.level_residuals) == len(controller.levels) == 2
+    assert np.all(np.isfinite(info.level_residuals))
     assert {"kinematics", "assembly", "solve", "total"} <= set(info.timings)
     assert sorted(info.condition) == sorted(t.name for t in toes)
     assert all(1.0 <= c < math.inf for c in info.condition.values())

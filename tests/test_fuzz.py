@@ -93,8 +93,9 @@ def report_stacks(draw, robot):
         offset = np.array(draw(st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3)))
         task.set_target(robot.frame_position(q, task.frame, "world_yaw_d") + offset)
         level0.append(task)
+    # The report's posture acts in the toes' null spaces: on the feet of those legs.
     posture = cq.PostureTask(
-        {f"{leg}_foot": -np.pi / 2 for leg in cq.Chester.LEGS}, gain=draw(st.floats(0.0, 50.0))
+        {f"{leg}_foot": -np.pi / 2 for leg in toes}, gain=draw(st.floats(0.0, 50.0))
     )
     prescribed = cq.Prescribed(WORLD_BASE)
     prescribed.set_values(q[[robot.joint_index(j) for j in WORLD_BASE]])
