@@ -324,7 +324,7 @@ class Controller:
             still = np.flatnonzero(~over_fixed)
             problem = self._reach_problem(still, self._C_value[still])
             if problem is not None:
-                raise ConstraintConflictError(problem)
+                raise ConstraintConflictError(problem[0])
         self._prescriptions = [
             (c, idx, lo[idx], hi[idx]) if self.mode != "dls" else (c, idx, None, None)
             for c, idx in zip(self.prescribed, self._prescribed_idx)
@@ -340,7 +340,7 @@ class Controller:
         bounded = ~fixed & (np.isfinite(lo) | np.isfinite(hi) | np.isfinite(speed))
         self._bounded = np.flatnonzero(bounded)
         self._C_bounds = self._Z_full[self._bounded]
-        self._speed_bounded = bool(np.isfinite(speed[self._bounded]).any())
+        self._speed_bounded = bool(np.isfinite(speed).any())
         self._lower_b, self._upper_b = lo[self._bounded], hi[self._bounded]
         # q's free joints must start within their limits (a QP mode keeps them there).
         check = np.flatnonzero(~fixed & np.isfinite(lo) & np.isfinite(hi))
@@ -388,8 +388,9 @@ class Controller:
         """Joints the controller moves (not locked, not prescribed)."""
         return [self.robot.joint_names[j] for j in self._free]
 
-    def _fixed_change(self, q: np.ndarray) -> tuple[np.ndarray, str | None]:
-        """``Δq`` of the fixed joints (zero elsewhere), and why it is infeasible, if so."""
+    def _fixed_change(self, q: np.ndarray) -> tuple[np.ndarray, tuple[str, list[str]] | None]:
+        """``Δq`` of the fixed joints (zero elsewhere), and why it is infeasible, if so:
+        ``(message, constraints involved)``."""
         dq = np.zeros(self.robot.nq)
         problem = None
         for c, idx, lower, upper in self._prescriptions:
@@ -399,20 +400,38 @@ class Controller:
                     f"Prescribed({c.joints}): call set_values() before the step"
                 )
             dq[idx] = values - q[idx]
-            if lower is None:  # dls: the report's controller ignores the limits
+            if lower is None or problem is not None:  # dls ignores the limits
                 continue
-            if problem is None and ((values < lower).any() or (values > upper).any()):
+            if (values < lower).any() or (values > upper).any():
                 bad = [
                     f"{c.joints[i]} = {values[i]:.6g} outside [{lower[i]:.6g}, {upper[i]:.6g}]"
                     for i in np.flatnonzero((values < lower) | (values > upper))
                 ]
-                problem = f"Prescribed and JointLimits cannot both hold: {'; '.join(bad)}"
+                problem = (
+                    f"Prescribed and JointLimits cannot both hold: {'; '.join(bad)}",
+                    ["Prescribed", "JointLimits"],
+                )
+            elif self._speed_bounded:
+                step = self._speed[idx] * self._dt
+                fast = np.flatnonzero(np.abs(dq[idx]) > step)
+                if fast.size:
+                    bad = [
+                        f"{c.joints[i]} moves {dq[idx][i]:.6g} in one step, at most {step[i]:.6g}"
+                        for i in fast
+                    ]
+                    problem = (
+                        f"Prescribed and VelocityLimits cannot both hold: {'; '.join(bad)}",
+                        ["Prescribed", "VelocityLimits"],
+                    )
         return dq, problem
 
-    def _coupling_problem(self, q: np.ndarray, dq_fixed: np.ndarray) -> str | None:
-        """A coupling over fixed joints that no free joint values within their limits
-        can then satisfy (couplings over free joints only are checked once, when the
-        controller is built)."""
+    def _coupling_problem(
+        self, q: np.ndarray, dq_fixed: np.ndarray
+    ) -> tuple[str, list[str]] | None:
+        """A coupling that no free joint values within their limits (and within their
+        speed, with VelocityLimits) can satisfy at the end of this step. Couplings over
+        free joints only with position limits alone are checked once, when the
+        controller is built."""
         if self._speed_bounded and self.couplings:
             # Speed limits bound how far the free joints get in this step.
             free = self._free
@@ -424,7 +443,7 @@ class Controller:
             rows = np.arange(len(self.couplings))
             need = self._C_value - self._C_fixed @ (q + dq_fixed)[self._fixed]
             return self._reach_problem(rows, need, reach)
-        if not self._moving_couplings.size:
+        if not self._moving_couplings.size or self.joint_limits is None:
             return None
         # What the free joints of each coupling must sum to, against what they can.
         rows = self._moving_couplings
@@ -442,7 +461,9 @@ class Controller:
 
     def _reach_problem(
         self, rows: np.ndarray, need: np.ndarray, reach: np.ndarray | None = None
-    ) -> str | None:
+    ) -> tuple[str, list[str]] | None:
+        """The first of ``rows`` whose needed sum lies outside its reach, if any."""
+        speed = reach is not None
         reach = self._C_reach if reach is None else reach
         low, high = reach[0, rows], reach[1, rows]
         bad = np.flatnonzero((need < low - 1e-12) | (need > high + 1e-12))
@@ -450,9 +471,16 @@ class Controller:
             return None
         i = int(bad[0])
         c = self.couplings[rows[i]]
+        limits = [
+            name
+            for name, on in (("JointLimits", self.joint_limits), ("VelocityLimits", speed))
+            if on
+        ]
         return (
-            f"Coupling {c.name!r} {c.coefficients} = {c.value} and JointLimits cannot both "
-            f"hold: its free joints reach [{low[i]:.6g}, {high[i]:.6g}], need {need[i]:.6g}"
+            f"Coupling {c.name!r} {c.coefficients} = {c.value} and {' and '.join(limits)} "
+            f"cannot all hold: its free joints reach [{low[i]:.6g}, {high[i]:.6g}]"
+            f"{' in this step' if speed else ''}, need {need[i]:.6g}",
+            ["Coupling", *limits],
         )
 
     def _check_step_input(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, float]:
@@ -541,13 +569,13 @@ class Controller:
         dq_fixed, problem = self._fixed_change(q)
         if self.on_infeasible == "relax":
             problem = None  # the prescription wins over the joint's limits
-        if problem is None and self.joint_limits is not None and self._dls is None:
+        if problem is None and self._dls is None:
             problem = self._coupling_problem(q, dq_fixed)
         if problem is not None:
+            message, involved = problem
             if self.on_infeasible == "hold":
-                return q.copy(), self._held_info(problem, start)
-            # Every message starts with the constraint that meets the joint limits.
-            raise InfeasibleStep(problem, [problem.split(" ", 1)[0], "JointLimits"])
+                return q.copy(), self._held_info(message, start)
+            raise InfeasibleStep(message, involved)
         try:
             if self._dls is not None:
                 q_next, info = self._dls.step(q, dq_fixed, dt)

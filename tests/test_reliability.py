@@ -5,7 +5,7 @@ fallback the user chose, never answered silently."""
 
 import numpy as np
 import pytest
-from conftest import LOCKED_SHOULDERS, WORLD_BASE, bent_configuration
+from conftest import BOARD_COUPLING, LOCKED_SHOULDERS, WORLD_BASE, bent_configuration
 
 import chester_qp as cq
 from chester_qp.solvers import QPBackend, installed_solvers
@@ -291,3 +291,52 @@ def test_a_fallback_backend_takes_over(robot, mode):
     q_next, info = ctrl.step(q, DT)
     assert info.fallback_solver == "daqp"
     np.testing.assert_allclose(q_next, reference.step(q, DT)[0], atol=1e-12)
+
+
+# ---- speed limits -------------------------------------------------------------------------
+
+
+def test_a_coupling_out_of_one_steps_reach_names_the_velocity_limits(robot):
+    q = bent_configuration(robot)
+    q[robot.joint_index("attach-board")] = 1.5  # the board coupling is 1.0 off
+    speed = cq.VelocityLimits(dict.fromkeys(BOARD_COUPLING, 0.5))
+    ctrl = cq.Controller(
+        robot, [[toe(robot, q)]], [cq.Coupling(BOARD_COUPLING, name="board"), speed]
+    )
+    with pytest.raises(cq.InfeasibleStep, match=r"board.*VelocityLimits.*in this step") as info:
+        ctrl.step(q, DT)
+    assert info.value.constraints == ["Coupling", "VelocityLimits"]
+
+
+def test_a_prescription_faster_than_its_speed_limit_is_infeasible(robot):
+    q = bent_configuration(robot)
+    prescribed = cq.Prescribed(["base_vert"])
+    prescribed.set_values([q[robot.joint_index("base_vert")] + 0.3])
+    speed = cq.VelocityLimits({"base_vert": 0.1})
+    ctrl = cq.Controller(robot, [[toe(robot, q)]], [prescribed, speed])
+    with pytest.raises(cq.InfeasibleStep, match=r"base_vert moves 0\.3.*at most 0\.001") as info:
+        ctrl.step(q, DT)
+    assert info.value.constraints == ["Prescribed", "VelocityLimits"]
+
+
+# ---- what the report's controller does not have -----------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("extra", "words"),
+    [
+        ({"constraints": [cq.VelocityLimits({"front_right_leg": 5.0})]}, ["VelocityLimits"]),
+        ({"cost": 2.0}, ["cost", "front_right_toe"]),
+        ({"posture": {"rear_right_foot": -1.5}}, ["rear_right_foot", "chain"]),
+    ],
+)
+def test_dls_refuses_what_it_would_silently_ignore(robot, extra, words):
+    q = bent_configuration(robot)
+    task = toe(robot, q, cost=extra.get("cost", 1.0))
+    levels = [[task]]
+    if "posture" in extra:
+        levels.append([cq.PostureTask(extra["posture"])])
+    with pytest.raises(cq.TaskDefinitionError) as info:
+        cq.Controller(robot, levels, extra.get("constraints", []), mode="dls")
+    for word in words:
+        assert word in str(info.value)
