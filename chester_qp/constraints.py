@@ -13,7 +13,7 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .errors import ConstraintConflictError, InvalidInputError
+from .errors import ConstraintConflictError, InvalidInputError, as_number, as_numbers
 from .robot import Robot
 
 __all__ = ["Coupling", "JointLimits", "JointLock", "Prescribed", "VelocityLimits"]
@@ -31,9 +31,7 @@ class JointLimits:
     name = "JointLimits"
 
     def __init__(self, margin: float = 0.0) -> None:
-        if not np.isfinite(margin) or margin < 0:
-            raise InvalidInputError(f"JointLimits: margin must be finite and >= 0, got {margin!r}")
-        self.margin = float(margin)
+        self.margin = as_number(margin, "JointLimits: margin", minimum=0.0)
 
     def bounds(self, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper position bounds of every joint."""
@@ -57,12 +55,15 @@ class VelocityLimits:
     def __init__(self, limits: Mapping[str, float]) -> None:
         if not isinstance(limits, Mapping) or not limits:
             raise InvalidInputError("VelocityLimits: give a non-empty {joint: max speed} mapping")
-        for joint, value in limits.items():
-            if not np.isfinite(value) or value <= 0:
-                raise InvalidInputError(
-                    f"VelocityLimits: the speed of {joint!r} must be finite and > 0, got {value!r}"
-                )
-        self.limits = dict(limits)
+        self.limits = {
+            joint: as_number(value, f"VelocityLimits: the speed of {joint!r}", minimum=0.0)
+            for joint, value in limits.items()
+        }
+        zero = [joint for joint, value in self.limits.items() if value == 0]
+        if zero:
+            raise InvalidInputError(
+                f"VelocityLimits: speeds must be > 0, got 0 for {zero} (lock them instead)"
+            )
 
     def speeds(self, robot: Robot) -> np.ndarray:
         """Max speed of every joint (``inf`` where unbounded)."""
@@ -74,9 +75,12 @@ class VelocityLimits:
 
 class _JointSet:
     def __init__(self, joints: Iterable[str], what: str) -> None:
-        joints = [joints] if isinstance(joints, str) else list(joints)
-        if not joints:
-            raise InvalidInputError(f"{what}: give at least one joint")
+        try:
+            joints = [joints] if isinstance(joints, str) else list(joints)
+        except TypeError:
+            raise InvalidInputError(f"{what}: give joint names, got {joints!r}") from None
+        if not joints or not all(isinstance(j, str) for j in joints):
+            raise InvalidInputError(f"{what}: give at least one joint, by name; got {joints!r}")
         if len(set(joints)) != len(joints):
             raise ConstraintConflictError(f"{what}: a joint is named twice in {joints}")
         self.joints = joints
@@ -163,14 +167,15 @@ class Coupling:
     ) -> None:
         if not isinstance(coefficients, Mapping) or not coefficients:
             raise InvalidInputError(f"{name}: give a non-empty {{joint: coefficient}} mapping")
-        coeffs = np.array(list(coefficients.values()), dtype=float)
-        if not np.all(np.isfinite(coeffs)) or not np.any(coeffs != 0) or not np.isfinite(value):
+        coeffs = as_numbers(
+            list(coefficients.values()), len(coefficients), f"{name}: the coefficients"
+        )
+        if not np.any(coeffs != 0):
             raise InvalidInputError(
-                f"{name}: coefficients and value must be finite, one coefficient non-zero; "
-                f"got {dict(coefficients)} = {value!r}"
+                f"{name}: one coefficient at least must be non-zero, got {dict(coefficients)}"
             )
-        self.coefficients = dict(coefficients)
-        self.value = float(value)
+        self.coefficients = dict(zip(coefficients, coeffs.tolist()))
+        self.value = as_number(value, f"{name}: value")
         self.name = name
 
     @property

@@ -30,12 +30,14 @@ from .errors import (
     InfeasibleStep,
     InvalidInputError,
     TaskDefinitionError,
+    as_number,
+    as_numbers,
     check_name,
 )
 from .hierarchy import HierarchyResult, Level, solve_cascade, solve_weighted_rows
 from .records import StepDetails, StepInfo
 from .robot import Robot
-from .solvers import make_backend
+from .solvers import QPBackend, make_backend
 from .stack import TaskStack
 from .tasks import PointTask, PostureTask, task_name, validate_task
 
@@ -139,6 +141,16 @@ class Controller:
         solver_settings: Mapping[str, object] | None = None,
         outside_limits: str = "raise",
     ) -> None:
+        if not isinstance(robot, Robot):
+            raise InvalidInputError(
+                f"robot must be a chester_qp.Robot (e.g. cq.Chester()), got {robot!r}"
+            )
+        if isinstance(fallback_solvers, (str, QPBackend)):
+            fallback_solvers = [fallback_solvers]
+        if not isinstance(constraints, Sequence) or isinstance(constraints, str):
+            raise ConstraintConflictError(
+                f"constraints must be a list, e.g. [cq.JointLimits()]; got {constraints!r}"
+            )
         self.robot = robot
         self.mode = check_name("mode", mode, MODES, show_all=True)
         self.on_infeasible = check_name(
@@ -174,13 +186,9 @@ class Controller:
             level_weights if level_weights is not None else [1e-2**k for k in range(len(levels))],
             "level_weights",
         )
-        for name, value in (("reach_tolerance", reach_tolerance), ("sv_tolerance", sv_tolerance)):
-            if not np.isfinite(value) or value < 0:
-                raise InvalidInputError(f"{name} must be finite and >= 0, got {value!r}")
-        if not np.isfinite(dls_damping) or dls_damping < 0:
-            raise InvalidInputError(f"dls_damping must be finite and >= 0, got {dls_damping!r}")
-        self.reach_tolerance = float(reach_tolerance)
-        self.sv_tolerance = float(sv_tolerance)
+        self.reach_tolerance = as_number(reach_tolerance, "reach_tolerance", minimum=0.0)
+        self.sv_tolerance = as_number(sv_tolerance, "sv_tolerance", minimum=0.0)
+        dls_damping = as_number(dls_damping, "dls_damping", minimum=0.0)
         self._classify_constraints(constraints)
         self._check_tasks_can_move()
         self.configuration = mink.Configuration(robot.mj_model)
@@ -227,21 +235,13 @@ class Controller:
         return checked
 
     def _per_level(self, value: float | Sequence[float], what: str) -> np.ndarray:
-        array = (
-            np.broadcast_to(np.asarray(value, dtype=float), (len(self.levels),)).copy()
-            if (np.ndim(value) == 0)
-            else np.asarray(value, dtype=float)
-        )
-        if (
-            array.shape != (len(self.levels),)
-            or not np.all(np.isfinite(array))
-            or np.any(array < 0)
-        ):
+        try:
+            return as_numbers(value, len(self.levels), what, minimum=0.0)
+        except InvalidInputError:
             raise InvalidInputError(
-                f"{what} must be one number or one per level ({len(self.levels)}), "
-                f"finite and >= 0; got {value!r}"
-            )
-        return array
+                f"{what} must be one number or one per level ({len(self.levels)}), finite "
+                f"and >= 0; got {value!r}"
+            ) from None
 
     def _classify_constraints(self, constraints: Sequence[object]) -> None:
         robot = self.robot
@@ -314,6 +314,12 @@ class Controller:
         hi = np.full(n, np.inf)
         if self.joint_limits is not None:
             lo, hi = self.joint_limits.bounds(robot)
+            shut = [robot.joint_names[j] for j in np.flatnonzero(lo > hi)]
+            if shut:
+                raise ConstraintConflictError(
+                    f"JointLimits(margin={self.joint_limits.margin:g}) leaves no range to "
+                    f"{shut}: the margin must be below half of every joint's range"
+                )
         self._q_lower, self._q_upper = lo, hi
         # The range each coupling's free joints can sum to within their limits.
         self._C_F = C_F
@@ -485,6 +491,8 @@ class Controller:
 
     def _check_step_input(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, float]:
         if type(q) is not np.ndarray or q.dtype != np.float64:
+            if np.iscomplexobj(q):
+                raise InvalidInputError(f"q must be real numbers, got complex values {q!r}")
             try:
                 q = np.asarray(q, dtype=float)
             except (TypeError, ValueError):

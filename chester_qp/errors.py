@@ -10,6 +10,8 @@ from __future__ import annotations
 import difflib
 from collections.abc import Iterable
 
+import numpy as np
+
 __all__ = [
     "ChesterError",
     "ConstraintConflictError",
@@ -116,6 +118,58 @@ class ScenarioError(ChesterError, ValueError):
 def check_name(kind: str, name: str, choices: Iterable[str], show_all: bool = False) -> str:
     """Return ``name`` if it is one of ``choices``, else raise :class:`UnknownNameError`."""
     pool = choices if isinstance(choices, (set, frozenset, dict)) else set(choices)
-    if name not in pool:
+    try:
+        known = name in pool
+    except TypeError:  # an unhashable value (a list, a dict) is no name at all
+        known = False
+    if not known:
         raise UnknownNameError(kind, name, pool, show_all=show_all)
     return name
+
+
+def as_numbers(
+    value: object,
+    size: int,
+    what: str,
+    error: type[ChesterError] = InvalidInputError,
+    minimum: float | None = None,
+) -> np.ndarray:
+    """``value`` as ``size`` finite floats (one number is repeated), or ``error``.
+
+    Parameters
+    ----------
+    value
+        A number or ``size`` numbers.
+    what
+        How the message names the input (``"PointTask 'toe': gain"``).
+    minimum
+        The least value allowed, if any.
+    """
+    try:
+        array = np.array(value, dtype=float)
+        array = np.full(size, float(array)) if array.ndim == 0 else array.reshape(-1)
+    except (TypeError, ValueError):
+        array = None
+    valid = (
+        array is not None
+        and array.shape == (size,)
+        and bool(np.all(np.isfinite(array)))
+        and (minimum is None or bool(np.all(array >= minimum)))
+    )
+    if not valid:
+        bound = "" if minimum is None else f" and >= {minimum:g}"
+        count = "a number" if size == 1 else f"a number or {size} numbers"
+        raise error(f"{what} must be {count}, finite{bound}; got {value!r}")
+    return array
+
+
+def as_number(
+    value: object,
+    what: str,
+    error: type[ChesterError] = InvalidInputError,
+    minimum: float | None = None,
+) -> float:
+    """``value`` as one finite float (see :func:`as_numbers`)."""
+    if isinstance(value, (list, tuple, np.ndarray)) and np.size(value) != 1:
+        raise error(f"{what} must be a number; got {value!r}")
+    return float(as_numbers(value, 1, what, error, minimum)[0])

@@ -21,7 +21,13 @@ import mujoco
 import numpy as np
 from mink.exceptions import IntegrationTimestepNotSet
 
-from .errors import InvalidInputError, TaskDefinitionError, UnknownNameError
+from .errors import (
+    InvalidInputError,
+    TaskDefinitionError,
+    UnknownNameError,
+    as_number,
+    as_numbers,
+)
 from .kinematics import skew
 from .robot import Robot
 
@@ -31,25 +37,11 @@ _AXES = "xyz"
 
 
 def _check_gain(gain: float, task: str) -> float:
-    gain = float(gain)
-    if not np.isfinite(gain) or gain < 0.0:
-        raise TaskDefinitionError(
-            f"{task}: gain must be a finite number >= 0 (in 1/s), got {gain!r}"
-        )
-    return gain
+    return as_number(gain, f"{task}: gain (a rate in 1/s)", TaskDefinitionError, minimum=0.0)
 
 
 def _check_cost(cost: float | Sequence[float], size: int, task: str) -> np.ndarray:
-    cost = (
-        np.broadcast_to(np.asarray(cost, dtype=float), (size,)).copy()
-        if np.ndim(cost) == 0
-        else np.asarray(cost, dtype=float)
-    )
-    if cost.shape != (size,) or not np.all(np.isfinite(cost)) or np.any(cost < 0):
-        raise TaskDefinitionError(
-            f"{task}: cost must be a number or {size} numbers, finite and >= 0, got {cost!r}"
-        )
-    return cost
+    return as_numbers(cost, size, f"{task}: cost", TaskDefinitionError, minimum=0.0)
 
 
 def _finite_vector(value: object, size: int, what: str) -> np.ndarray:
@@ -160,6 +152,11 @@ class PointTask(RateTask):
         cost: float | Sequence[float] = 1.0,
         name: str | None = None,
     ) -> None:
+        if not isinstance(frame, str) or not (relative_to is None or isinstance(relative_to, str)):
+            raise TaskDefinitionError(
+                f"PointTask: frame and relative_to must be frame names (relative_to may be "
+                f"None, the world); got {frame!r} and {relative_to!r}"
+            )
         if (
             not isinstance(axes, str)
             or not axes
@@ -334,7 +331,7 @@ class PostureTask(RateTask):
                 raise UnknownNameError("joint of this posture", unknown[0], self.joints)
             target = self.target.copy()
             for joint, value in values.items():
-                target[self.joints.index(joint)] = value
+                target[self.joints.index(joint)] = as_number(value, f"{self.name}: {joint}")
             values = target
         self.target = _finite_vector(values, self.dim, f"{self.name}: targets")
         self.target_velocity = (

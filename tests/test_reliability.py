@@ -340,3 +340,83 @@ def test_dls_refuses_what_it_would_silently_ignore(robot, extra, words):
         cq.Controller(robot, levels, extra.get("constraints", []), mode="dls")
     for word in words:
         assert word in str(info.value)
+
+
+WRONG_TYPES = [
+    # (what, call, error type, words the message must contain)
+    ("frame None", lambda r: cq.PointTask(None), cq.TaskDefinitionError, ["frame", "None"]),
+    ("gain text", lambda r: cq.PointTask("board", gain="a"), cq.TaskDefinitionError, ["gain"]),
+    ("cost text", lambda r: cq.PointTask("board", cost="a"), cq.TaskDefinitionError, ["cost"]),
+    (
+        "posture target text",
+        lambda r: cq.PostureTask({"front_right_foot": "x"}),
+        cq.InvalidInputError,
+        ["targets", "'x'"],
+    ),
+    ("margin text", lambda r: cq.JointLimits("a"), cq.InvalidInputError, ["margin"]),
+    (
+        "speed text",
+        lambda r: cq.VelocityLimits({"front_right_leg": "a"}),
+        cq.InvalidInputError,
+        ["front_right_leg"],
+    ),
+    ("lock None", lambda r: cq.JointLock(None), cq.InvalidInputError, ["JointLock", "None"]),
+    (
+        "coupling value None",
+        lambda r: cq.Coupling({"front_right_leg": 1.0}, value=None, name="c"),
+        cq.InvalidInputError,
+        ["c: value"],
+    ),
+    (
+        "mode list",
+        lambda r: controller(r, bent_configuration(r), mode=["hqp"]),
+        cq.UnknownNameError,
+        ["mode"],
+    ),
+    (
+        "damping text",
+        lambda r: controller(r, bent_configuration(r), damping="a"),
+        cq.InvalidInputError,
+        ["damping"],
+    ),
+    (
+        "robot None",
+        lambda r: cq.Controller(None, [[cq.PointTask("board")]]),
+        cq.InvalidInputError,
+        ["robot"],
+    ),
+    (
+        "constraints not a list",
+        lambda r: cq.Controller(r, [[cq.PointTask("board")]], cq.JointLimits()),
+        cq.ConstraintConflictError,
+        ["constraints must be a list"],
+    ),
+    (
+        "margin past half a range",
+        lambda r: cq.Controller(r, [[cq.PointTask("board")]], [cq.JointLimits(margin=5.0)]),
+        cq.ConstraintConflictError,
+        ["margin", "world_yaw"],
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("call", "error", "words"), [c[1:] for c in WRONG_TYPES], ids=[c[0] for c in WRONG_TYPES]
+)
+def test_wrong_types_are_chester_errors_naming_the_input(robot, call, error, words):
+    with pytest.raises(error) as info:
+        call(robot)
+    for word in words:
+        assert word in str(info.value), (word, str(info.value))
+
+
+def test_a_single_fallback_name_is_one_fallback(robot):
+    q = bent_configuration(robot)
+    ctrl = controller(robot, q, solver=Broken(), fallback_solvers="daqp")
+    assert ctrl.step(q, DT)[1].fallback_solver == "daqp"
+
+
+def test_complex_configurations_are_refused(robot):
+    q = bent_configuration(robot).astype(complex)
+    with pytest.raises(cq.InvalidInputError, match="complex"):
+        controller(robot, bent_configuration(robot)).step(q, DT)
