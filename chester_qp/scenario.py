@@ -51,6 +51,17 @@ __all__ = ["Scenario", "list_scenarios", "load_scenario"]
 _MODELS = {"chester": "chester.urdf"}
 
 
+# How a message names the TOML type it wanted.
+_KIND_NAMES = {
+    float: "a number",
+    int: "a whole number",
+    str: "a string",
+    list: "a list",
+    dict: "a table",
+    bool: "true or false",
+}
+
+
 class _Table:
     """One table of the file: typed look-ups that name the file and key on error."""
 
@@ -81,7 +92,7 @@ class _Table:
         if float in kinds and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
-            names = " or ".join(k.__name__ for k in kinds)
+            names = " or ".join(_KIND_NAMES.get(k, k.__name__) for k in kinds)
             raise self.error(key, f"must be {names}, got {value!r}")
         return value
 
@@ -562,11 +573,14 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
         if tr.has("wrap"):
             w = tr.table("wrap")
             w.allow("joint", "at", "to")
-            wrap = (
-                robot.joint_index(joint_name(w, "joint", w.get("joint", str))),
-                w.number("at"),
-                w.number("to"),
-            )
+            wrap_joint = joint_name(w, "joint", w.get("joint", str))
+            travelling = [tr.get(k, str) for k in "xyz"]
+            if wrap_joint not in travelling:
+                raise w.error("joint", f"{wrap_joint!r} is not moved by the travel: {travelling}")
+            at, to = w.number("at"), w.number("to")
+            if not to < at:
+                raise w.error("to", f"must be below at ({at:g}) to jump back, got {to:g}")
+            wrap = (robot.joint_index(wrap_joint), at, to)
         travel = _Travel(tr.number("speed"), (idx["x"], idx["y"], idx["z"]), yaw, pitch, wrap)
         for k in "xyz":
             if joints[idx[k]] in motions:
@@ -615,9 +629,22 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
                 raise report.error(key, f"unknown task {task!r}; tasks: {list(by_name)}")
     for joint in report.get("elbow_joints", list, []):
         joint_name(report, "elbow_joints", joint)
-    render_settings = dict(render.data)
-    render.number("fps", 30.0, positive=True)
-    return Scenario(
+    report.number("elbow_after", 0.0, minimum=0.0)
+    every = report.get("clearance_every", int, 5)
+    if every < 1:
+        raise report.error("clearance_every", f"must be a whole number >= 1, got {every}")
+    for window in report.get("windows", list, []):
+        if (
+            not isinstance(window, list)
+            or len(window) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in window)
+            or not window[0] < window[1]
+        ):
+            raise report.error(
+                "windows", f"each window is [start, stop] in s, start < stop; got {window!r}"
+            )
+    _check_render(render, frame_name)
+    scenario = Scenario(
         name=head.get("name", str, path.stem),
         description=head.get("description", str, ""),
         path=path,
@@ -633,8 +660,32 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
         travel=travel,
         task_specs=specs,
         report=dict(report.data),
-        render=render_settings,
+        render=dict(render.data),
     )
+    try:  # what the controller itself checks: the solver, the per-level numbers, …
+        scenario.build_controller()
+    except ChesterError as error:
+        raise ScenarioError(
+            f"{file}: [controller], [constraints] and [tasks] do not make a controller: {error}"
+        ) from None
+    return scenario
+
+
+def _check_render(render: _Table, frame_name: Callable[[_Table, str, object], str]) -> None:
+    """The video's settings: sizes, rate and camera."""
+    render.number("fps", 30.0, positive=True)
+    for key in ("width", "height"):
+        size = render.get(key, int, 640)
+        if not 16 <= size <= 4096:
+            raise render.error(key, f"must be a whole number of pixels in 16..4096, got {size}")
+    if render.has("camera"):
+        camera = render.table("camera")
+        camera.allow("body", "distance", "azimuth", "elevation")
+        if camera.has("body"):
+            frame_name(camera, "body", camera.get("body", str))
+        camera.number("distance", 1.0, positive=True)
+        camera.number("azimuth", 0.0)
+        camera.number("elevation", 0.0)
 
 
 def _known(table: _Table, key: str, value: object, kind: str, names: list[str]) -> str:
@@ -674,12 +725,11 @@ def _joint_motion(table: _Table) -> JointMotion:
             _angle(table, "amplitude"), table.number("omega"), _angle(table, "offset", 0.0)
         )
     table.allow("kind", "start", "rate", "min", "max")
-    return Ramp(
-        table.number("start"),
-        table.number("rate"),
-        table.number("min", -np.inf) if table.has("min") else -np.inf,
-        table.number("max", np.inf) if table.has("max") else np.inf,
-    )
+    low = table.number("min") if table.has("min") else -np.inf
+    high = table.number("max") if table.has("max") else np.inf
+    if not low <= high:
+        raise table.error("min", f"must not exceed max ({high:g}), got {low:g}")
+    return Ramp(table.number("start"), table.number("rate"), low, high)
 
 
 def _task(table: _Table, name: str, joint_name, frame_name) -> tuple[_TaskSpec, _Table | None]:

@@ -125,6 +125,39 @@ def test_bad_scenarios_name_the_file_key_and_choices(tmp_path, change, expected)
         assert part in message, (part, message)
 
 
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        (('wrap = { joint = "world_horiz"', 'wrap = { joint = "world_yaw"'), ["wrap", "world_yaw"]),
+        (("at = 3.0, to = -3.0", "at = 3.0, to = 4.0"), ["to", "below at"]),
+        (("clearance_every = 5 ", "clearance_every = 0 "), ["clearance_every", ">= 1"]),
+        (("windows = [[0.0, 10.0]", "windows = [[10.0, 0.0]"), ["windows", "start < stop"]),
+        (("width = 640", "width = 0"), ["width", "pixels"]),
+        (('camera = { body = "base_link"', 'camera = { body = "base"'), ["body", "base_link"]),
+        (('solver = "daqp"', 'solver = "gurobi"'), ["do not make a controller", "gurobi"]),
+        (("damping = [2e-4, 1e-6]", "damping = [2e-4]"), ["controller", "one per level (2)"]),
+        (("amplitude = -0.1", 'amplitude = "big"'), ["amplitude", "a number"]),
+    ],
+)
+def test_bad_scenarios_are_caught_when_loaded_not_when_run(tmp_path, change, expected):
+    old, new = change
+    assert old in SKATE_TEXT, old
+    with pytest.raises(cq.ScenarioError) as info:
+        cq.load_scenario(write(tmp_path, SKATE_TEXT.replace(old, new, 1)))
+    for part in expected:
+        assert part in str(info.value), (part, str(info.value))
+
+
+def test_a_ramp_whose_min_exceeds_its_max_is_refused(tmp_path):
+    text = (
+        (tasks_dir() / "reach.toml")
+        .read_text()
+        .replace("rate = 0.02", "rate = 0.02\nmin = 1.0\nmax = 0.0")
+    )
+    with pytest.raises(cq.ScenarioError, match="min: must not exceed max"):
+        cq.load_scenario(write(tmp_path, text))
+
+
 def test_malformed_toml_gives_the_line(tmp_path):
     lines = SKATE_TEXT.splitlines()
     lines[10] = "dt = = 0.01"
