@@ -253,6 +253,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ChesterError as error:
         print(f"chester-qp: error: {error}", file=sys.stderr)
         return 2
+    except OSError as error:  # an output folder that is a file, a disk that is full, …
+        print(f"chester-qp: error: {error}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("chester-qp: interrupted", file=sys.stderr)
         return 130

@@ -189,35 +189,45 @@ class Rollout:
 
     @classmethod
     def load(cls, path: str | Path) -> Rollout:
-        """Read a log written by :meth:`save`."""
+        """Read a log written by :meth:`save`; :class:`InvalidInputError` for anything
+        else."""
         from .errors import InvalidInputError
+
+        def refuse(why: str) -> InvalidInputError:
+            return InvalidInputError(f"{path}: not a chester_qp log ({why})")
 
         try:
             data = np.load(Path(path), allow_pickle=False)
             meta = json.loads(str(data["meta"]))
-        except (OSError, KeyError, ValueError) as error:
-            raise InvalidInputError(f"{path}: not a chester_qp log ({error})") from None
+        except (OSError, KeyError, ValueError, TypeError) as error:
+            raise refuse(str(error)) from None
+        keys = ("scenario", "mode", "solver", "dt", "joint_names", "report")
+        if not isinstance(meta, dict) or any(key not in meta for key in keys):
+            raise refuse(f"its metadata lacks some of {list(keys)}")
+        arrays = ("t", "q", "qdot", "step_time", "coupling_error", "limit_excess", "infeasible")
+        missing = [name for name in (*arrays, "clearance_steps") if name not in data.files]
+        if missing:
+            raise refuse(f"missing arrays {missing}")
         tables: dict[str, dict[str, np.ndarray]] = {
             k: {} for k in ("task_error", "task_residual", "out_of_reach", "condition", "clearance")
         }
         for key in data.files:
             if "/" in key:
                 prefix, name = key.split("/", 1)
+                if prefix not in tables:
+                    raise refuse(f"unknown table {prefix!r}")
                 tables[prefix][name] = data[key]
-        return cls(
-            scenario=meta["scenario"],
-            mode=meta["mode"],
-            solver=meta["solver"],
-            dt=float(meta["dt"]),
-            joint_names=list(meta["joint_names"]),
-            t=data["t"],
-            q=data["q"],
-            qdot=data["qdot"],
-            step_time=data["step_time"],
-            coupling_error=data["coupling_error"],
-            limit_excess=data["limit_excess"],
-            infeasible=data["infeasible"],
-            clearance_steps=data["clearance_steps"],
-            report=meta["report"],
-            **tables,
-        )
+        try:
+            return cls(
+                scenario=str(meta["scenario"]),
+                mode=str(meta["mode"]),
+                solver=str(meta["solver"]),
+                dt=float(meta["dt"]),
+                joint_names=list(meta["joint_names"]),
+                clearance_steps=data["clearance_steps"],
+                report=dict(meta["report"]),
+                **{name: data[name] for name in arrays},
+                **tables,
+            )
+        except (TypeError, ValueError) as error:
+            raise refuse(str(error)) from None

@@ -48,3 +48,27 @@ def test_summary_figures_follow_the_arrays(rollout):
 
 def test_qdot_is_the_rate_over_each_step(rollout):
     np.testing.assert_allclose(rollout.qdot[1:], np.diff(rollout.q, axis=0) / 0.01, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "arrays",
+    [
+        {"meta": np.array('{"scenario": "skate"}')},  # metadata incomplete
+        {"meta": np.array("[1, 2]")},  # metadata not a table
+        {"meta": np.array("not json")},
+    ],
+)
+def test_odd_logs_are_clear_errors(tmp_path, arrays):
+    path = tmp_path / "odd.npz"
+    np.savez(path, **arrays)
+    with pytest.raises(cq.InvalidInputError, match="not a chester_qp log"):
+        cq.Rollout.load(path)
+
+
+def test_a_log_missing_an_array_names_it(rollout, tmp_path):
+    path = rollout.save(tmp_path / "log.npz")
+    data = dict(np.load(path))
+    del data["q"]
+    np.savez(tmp_path / "cut.npz", **data)
+    with pytest.raises(cq.InvalidInputError, match=r"missing arrays \['q'\]"):
+        cq.Rollout.load(tmp_path / "cut.npz")
