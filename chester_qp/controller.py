@@ -86,7 +86,12 @@ class Controller:
         ``"daqp"`` is called directly.
     damping
         ``ε`` of every level (a number, or one per level): the weight of
-        ``½‖Δy‖²`` that picks the smallest among equally good steps.
+        ``½‖Δy‖²`` that picks the smallest among equally good steps and bounds the
+        step near singular rows. ``weighted`` mode solves one QP with level 0's.
+    singular_threshold
+        ``σ₀`` of every level (default ``√ε``): a level's directions whose singular
+        value is below it are handed, smoothly, to the levels below (see
+        :func:`~chester_qp.hierarchy.solve_cascade`).
     level_weights
         ``weighted`` mode: the factor on every level's rows (like mink's cost);
         default ``1, 1e-2, 1e-4, …``.
@@ -105,7 +110,7 @@ class Controller:
         the task's cost) is reported out of reach. The default, 0.5 mm per step, is
         above what the damping alone leaves undone on a reachable goal.
     sv_tolerance
-        Relative singular-value threshold of the strict hierarchy's null spaces.
+        Relative floor of the singular threshold (at least 1e-8 is used).
     solver_settings
         Extra keyword arguments for the backend.
     outside_limits
@@ -199,6 +204,7 @@ class Controller:
             if isinstance(t, PointTask)
         ]
         self._point_names = [name for name, *_ in self._point_tasks]
+        self._targeted = [t for _, t, *_ in self._point_tasks]  # their targets must be set
         self._stack = TaskStack(
             self.levels, robot.mj_model, [cols for _, _, cols, _ in self._point_tasks]
         )
@@ -584,15 +590,13 @@ class Controller:
             if self.on_infeasible == "hold":
                 return q.copy(), self._held_info(message, start)
             raise InfeasibleStep(message, involved)
-        try:
-            if self._dls is not None:
-                q_next, info = self._dls.step(q, dq_fixed, dt)
-            else:
-                q_next, info = self._step_qp(q, dq_fixed, dt)
-        except (TypeError, ValueError) as error:
-            if any(isinstance(t, PointTask) and t.target_position is None for t in self.tasks):
-                raise self._missing_target() from None
-            raise error
+        for task in self._targeted:
+            if task.target_position is None:
+                raise self._missing_target()
+        if self._dls is not None:
+            q_next, info = self._dls.step(q, dq_fixed, dt)
+        else:
+            q_next, info = self._step_qp(q, dq_fixed, dt)
         info.timings["total"] = time.perf_counter() - start
         return q_next, info
 
@@ -712,12 +716,12 @@ class Controller:
         """``l ≤ C y ≤ h`` from the joint and speed limits of the free joints, and any
         mink limits."""
         b = self._bounded
-        start = q[b] + known[b]
         if self._speed_bounded:
             step = self._speed[b] * dt
             lower = np.maximum(self._q_lower[b] - q[b], -step) - known[b]
             upper = np.minimum(self._q_upper[b] - q[b], step) - known[b]
         else:
+            start = q[b] + known[b]
             lower = self._lower_b - start
             upper = self._upper_b - start
         C = self._C_bounds

@@ -10,11 +10,16 @@ solutions that keep what every higher level achieved. The freedom left is kept a
 .. math:: \min_u \tfrac12\|M_k (y_p + N u) - b_k\|^2 + \tfrac12 \varepsilon_k \|u\|^2
           \quad\text{s.t.}\quad l - C y_p \le C N u \le h - C y_p
 
-after which :math:`N` shrinks to the null space of :math:`M_k N` (an SVD with a
-tolerance): the task value :math:`M_k y` is what is kept, not :math:`y`, so a
-direction that level :math:`k` cannot use (a singular Jacobian) stays free for the
-levels below. There are never dependent equalities for a backend to refuse, and
-every QP is feasible once the first is (:math:`u = 0`).
+after which :math:`N` shrinks to the directions along which the level's rows are weak
+(singular values :math:`\sigma \le \sigma_0 = \sqrt{\varepsilon_k}`, found by an
+eigensolve of :math:`(M_k N)^T M_k N`, or ruled out by a Cholesky test): the task value
+:math:`M_k y` is what is kept, not :math:`y`, so a direction that level :math:`k`
+cannot use (a singular Jacobian) stays free for the levels below, which pay
+:math:`\tfrac12 \sigma^2/(\sigma_0^2 - \sigma^2)\,u^2` for using it, so that a direction
+is handed down smoothly as it weakens. Near a singularity, then, a lower level may
+change a higher one's value by up to that price: that is what keeps both from taking
+turns. There are never dependent equalities for a backend to refuse, and every QP
+below the first is feasible (:math:`u = 0`).
 
 **Weighted** (:func:`solve_weighted`): one QP with :math:`\sum_k w_k^2 \|M_k y - b_k\|^2`.
 """

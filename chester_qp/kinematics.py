@@ -23,7 +23,7 @@ import numpy as np
 __all__ = ["FrameBatch", "skew"]
 
 
-def _joint_chain(model: mujoco.MjModel, body: int) -> set[int]:
+def joint_chain(model: mujoco.MjModel, body: int) -> set[int]:
     """Dof indices of every joint between the world and ``body``."""
     dofs: set[int] = set()
     while body > 0:
@@ -71,8 +71,8 @@ class FrameBatch:
         self._below = np.zeros((self.bodies.size, 1, model.nv))
         self.ancestors_only = True
         for i, (body, ref) in enumerate(zip(self.bodies, self.references)):
-            chain = _joint_chain(model, body)
-            above = _joint_chain(model, ref) if ref else set()
+            chain = joint_chain(model, body)
+            above = joint_chain(model, ref) if ref else set()
             if not (_is_ancestor(model, ref, body)):
                 self.ancestors_only = False
             self._below[i, 0, sorted(chain - above)] = 1.0

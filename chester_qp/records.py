@@ -1,9 +1,9 @@
 """What a controller step reports.
 
-The figures every step needs (residuals per level, timings) are computed during the
-step; the per-task details (residuals, reach, condition numbers, active limits) are
-derived from copies of the step's matrices the first time they are read, so a loop
-that does not read them does not pay for them.
+Timings and the solver's account (freedom, fall-backs, unsolved levels) are set during
+the step; the residuals of the levels and of the tasks, reach, condition numbers and
+active limits are derived from copies of the step's matrices the first time they are
+read, so a loop that does not read them does not pay for them.
 """
 
 from __future__ import annotations
@@ -77,22 +77,27 @@ class StepInfo:
 
     @property
     def level_residuals(self) -> np.ndarray:
+        """``‖A_k Δq − r_k‖`` of every level."""
         return self._details.level_residuals
 
     @property
     def task_residuals(self) -> dict[str, float]:
+        """``{task: ‖J Δq − r‖}``."""
         return self._details.task_residuals
 
     @property
     def out_of_reach(self) -> dict[str, float]:
+        """The tasks out of reach this step, with their residual."""
         return self._details.out_of_reach
 
     @property
     def condition(self) -> dict[str, float]:
+        """Condition number of every point task's Jacobian."""
         return self._details.condition
 
     @property
     def active(self) -> list[str]:
+        """The joints that end the step on a limit."""
         return self._details.active
 
     @property

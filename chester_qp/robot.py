@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InvalidInputError, check_name
-from .kinematics import skew
+from .kinematics import joint_chain, skew
 from .resources import models_dir
 
 __all__ = ["Chester", "Robot", "relative_jacobian", "relative_position"]
@@ -163,17 +163,11 @@ class Robot:
 
     def _joint_ancestors(self) -> dict[str, frozenset[int]]:
         """For every frame, the indices of the joints that move it (its ancestors)."""
-        m = self.mj_model
-        result: dict[str, frozenset[int]] = {}
-        for name, body in self._body_id.items():
-            joints: set[int] = set()
-            b = body
-            while b > 0:
-                start, count = m.body_jntadr[b], m.body_jntnum[b]
-                joints.update(range(start, start + count))
-                b = m.body_parentid[b]
-            result[name] = frozenset(joints)
-        return result
+        # Every joint has one dof, so dof indices are joint indices.
+        return {
+            name: frozenset(joint_chain(self.mj_model, body))
+            for name, body in self._body_id.items()
+        }
 
     # -- names -----------------------------------------------------------------------
 

@@ -27,7 +27,7 @@ else:  # pragma: no cover - Python 3.10
 from .constraints import Coupling, JointLimits, JointLock, Prescribed
 from .controller import MODES, Controller
 from .errors import ChesterError, ScenarioError
-from .resources import models_dir, tasks_dir
+from .resources import tasks_dir
 from .robot import Chester, Robot
 from .rollout import Rollout
 from .tasks import PointTask, PostureTask
@@ -48,7 +48,8 @@ from .trajectories import (
 
 __all__ = ["Scenario", "list_scenarios", "load_scenario"]
 
-_MODELS = {"chester": "chester.urdf"}
+# The robots a scenario's [scenario] model may name.
+_MODELS = {"chester": Chester}
 
 
 # How a message names the TOML type it wanted.
@@ -468,14 +469,9 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
     render = top.table("render", {})
     render.allow("floor_height", "floor", "fps", "width", "height", "camera")
     render.choice("floor", ["fixed", "follow"], "fixed")
+    model = head.choice("model", list(_MODELS), "chester")
     if robot is None:
-        model = head.choice("model", list(_MODELS), "chester")
-        floor = render.number("floor_height", 0.0)
-        robot = (
-            Chester(floor_height=floor)
-            if model == "chester"
-            else Robot(models_dir() / _MODELS[model], floor_height=floor)
-        )
+        robot = _MODELS[model](floor_height=render.number("floor_height", 0.0))
     joints = robot.joint_names
     frames = robot.frame_names
 

@@ -76,6 +76,13 @@ class QPBackend:
         raise NotImplementedError
 
 
+def _bounds(g: np.ndarray, C, lower, upper) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``C`` (possibly with no rows) and its bounds clamped to ±1e30."""
+    if C is None or C.shape[0] == 0:
+        return np.zeros((0, g.size)), np.zeros(0), np.zeros(0)
+    return C, np.maximum(lower, -_BIG), np.minimum(upper, _BIG)
+
+
 class DaqpBackend(QPBackend):
     """DAQP, a dual active-set solver: exact on small dense problems, and fast."""
 
@@ -93,10 +100,8 @@ class DaqpBackend(QPBackend):
         self._sense_cache: dict[int, np.ndarray] = {}
 
     def solve(self, H, g, C, lower, upper, warm_start=None):
-        if C is None or C.shape[0] == 0:
-            C_, lo, hi = np.zeros((0, g.size)), np.zeros(0), np.zeros(0)
-        else:
-            C_, lo, hi = C, np.maximum(lower, -_BIG), np.minimum(upper, _BIG)
+        """DAQP's minimiser, or ``None`` (see :meth:`QPBackend.solve`)."""
+        C_, lo, hi = _bounds(g, C, lower, upper)
         m = C_.shape[0]
         sense = self._sense_cache.get(m)
         if sense is None:
@@ -121,6 +126,8 @@ class QpsolversBackend(QPBackend):
             self._sparse = scipy.sparse
 
     def solve(self, H, g, C, lower, upper, warm_start=None):
+        """The backend's minimiser through qpsolvers, or ``None`` (see
+        :meth:`QPBackend.solve`); ``warm_start`` is passed on as ``initvals``."""
         G = h = None
         if C is not None and C.shape[0]:
             finite_up = np.isfinite(upper)
@@ -137,13 +144,6 @@ class QpsolversBackend(QPBackend):
         if not solution.found or solution.x is None:
             return None
         return np.asarray(solution.x, dtype=float)
-
-
-def _bounds(g: np.ndarray, C, lower, upper) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``C`` (possibly with no rows) and its bounds clamped to ±1e30."""
-    if C is None or C.shape[0] == 0:
-        return np.zeros((0, g.size)), np.zeros(0), np.zeros(0)
-    return C, np.maximum(lower, -_BIG), np.minimum(upper, _BIG)
 
 
 class OsqpBackend(QPBackend):
@@ -182,6 +182,8 @@ class OsqpBackend(QPBackend):
         return solver, n, m, (rows, cols)
 
     def solve(self, H, g, C, lower, upper, warm_start=None):
+        """OSQP's minimiser from the kept workspace, or ``None`` (see
+        :meth:`QPBackend.solve`)."""
         C, lo, hi = _bounds(g, C, lower, upper)
         workspace = self._workspace
         if workspace is None or workspace[1] != g.size or workspace[2] != C.shape[0]:
@@ -212,6 +214,8 @@ class ProxqpBackend(QPBackend):
         self._qp: Any = None
 
     def solve(self, H, g, C, lower, upper, warm_start=None):
+        """ProxQP's minimiser from the kept workspace, or ``None`` (see
+        :meth:`QPBackend.solve`)."""
         C, lo, hi = _bounds(g, C, lower, upper)
         n, m = g.size, C.shape[0]
         qp = self._qp

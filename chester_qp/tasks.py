@@ -28,8 +28,7 @@ from .errors import (
     as_number,
     as_numbers,
 )
-from .kinematics import skew
-from .robot import Robot
+from .robot import Robot, relative_jacobian
 
 __all__ = ["PointTask", "PostureTask", "task_name", "task_rows"]
 
@@ -255,11 +254,15 @@ class PointTask(RateTask):
         if ref == 0:
             return self._jacp[self._rows].copy()
         mujoco.mj_jacBody(model, data, self._jacp_ref, self._jacr_ref, ref)
-        R_ref = data.xmat[ref].reshape(3, 3)
-        d = data.xpos[body] - data.xpos[ref]
-        # d/dt R_refᵀ(p − p_ref) = R_refᵀ(ṗ − ṗ_ref + (p − p_ref) × ω_ref)
-        world = self._jacp - self._jacp_ref + skew(d) @ self._jacr_ref
-        return R_ref.T[self._rows] @ world
+        jac = relative_jacobian(
+            data.xpos[body],
+            self._jacp,
+            data.xpos[ref],
+            data.xmat[ref].reshape(3, 3),
+            self._jacp_ref,
+            self._jacr_ref,
+        )
+        return jac[self._rows]
 
     def rows(self, configuration: mink.Configuration, dt: float) -> tuple[np.ndarray, np.ndarray]:
         r"""Cost-weighted rows and wanted change, :math:`(WJ,\ W r)`, for a step of ``dt``."""
