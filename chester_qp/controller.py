@@ -21,6 +21,7 @@ import warnings
 from collections.abc import Mapping, Sequence
 
 import mink
+import mujoco
 import numpy as np
 
 from .constraints import Coupling, JointLimits, JointLock, Prescribed, VelocityLimits
@@ -197,6 +198,7 @@ class Controller:
         self._classify_constraints(constraints)
         self._check_tasks_can_move()
         self.configuration = mink.Configuration(robot.mj_model)
+        self._plain_model = robot.mj_model.neq == 0
         # (name, task, free columns that move it, index in self.tasks)
         self._point_tasks = [
             (name, t, self._task_columns(t), i)
@@ -523,6 +525,18 @@ class Controller:
             self._dt = dt
         return q, dt
 
+    def update_kinematics(self, q: np.ndarray) -> None:
+        """Run forward kinematics at ``q`` on the controller's mink configuration (what
+        ``Configuration.update`` does, without its wrapper when the model has no
+        equality constraints)."""
+        if self._plain_model:
+            data = self.configuration.data
+            data.qpos[:] = q
+            mujoco.mj_kinematics(self.robot.mj_model, data)
+            mujoco.mj_comPos(self.robot.mj_model, data)  # Jacobians need it
+        else:
+            self.configuration.update(q)
+
     def _within_limits(self, q: np.ndarray) -> np.ndarray:
         index, lower, upper = self._limit_check
         values = q[index]
@@ -649,7 +663,7 @@ class Controller:
         self, q: np.ndarray, dq_fixed: np.ndarray, dt: float
     ) -> tuple[np.ndarray, StepInfo]:
         t0 = time.perf_counter()
-        self.configuration.update(q)
+        self.update_kinematics(q)
         A, r = self._stack.evaluate(self.configuration, dt)
         if not math.isfinite(r @ r):
             raise self._non_finite_task(r)

@@ -170,7 +170,7 @@ class ReportDLS:
         # evaluated (the report's order).
         q_eval = q + dq_fixed
         configuration = controller.configuration
-        configuration.update(q_eval)
+        controller.update_kinematics(q_eval)
         # The point tasks' own kinematics, without the QP modes' stacked rows.
         positions, jacobians = self._batch.evaluate(configuration.data)
         rows = self._batch_rows
