@@ -101,6 +101,9 @@ class ReportDLS:
         self._batch = stack.batch
         self._batch_rows = stack._batch_rows
         self._row_task = np.repeat(np.arange(len(self.tasks)), [t.dim for t in self.tasks])
+        # Flat indices into the batch's (tasks, 3, nv) Jacobians of J's (rows, columns).
+        nv = controller.robot.mj_model.nv
+        self._J_index = self._batch_rows[:, None] * nv + self._cols[None, :]
         # Couplings are set, all together, by their joints that no chain moves.
         self._coupling = None
         if controller.couplings:
@@ -174,12 +177,12 @@ class ReportDLS:
         # The point tasks' own kinematics, without the QP modes' stacked rows.
         positions, jacobians = self._batch.evaluate(configuration.data)
         rows = self._batch_rows
-        J = jacobians.reshape(-1, jacobians.shape[-1])[rows][:, self._cols]
+        J = jacobians.reshape(-1)[self._J_index]  # rows of the tasks × the chains' columns
         tasks = self.tasks
         error = np.concatenate([t.target_position for t in tasks]) - positions.reshape(-1)[rows]
         gains = np.array([t.gain for t in tasks])[self._row_task]
         rhs = np.concatenate([t.target_velocity for t in tasks]) + gains * error
-        if not np.isfinite(rhs).all():
+        if not math.isfinite(rhs @ rhs):
             stacked = np.zeros(controller._stack.rows)
             stacked[self._rows] = rhs
             raise controller._non_finite_task(stacked)
@@ -199,7 +202,7 @@ class ReportDLS:
         if self._coupling is not None:
             C, value, dependent, pinv = self._coupling
             q_next[dependent] -= pinv @ (C @ q_next - value)
-        if not np.isfinite(q_next).all():
+        if not math.isfinite(q_next @ q_next):
             raise InvalidInputError("the dls step produced a non-finite configuration")
         q_seen = q_next.copy()  # q_next is the caller's; the details keep their own
         info = StepInfo(
