@@ -103,6 +103,10 @@ class ProblemSpec:
         self.task_index = {name: replay.point_tasks.index(name) for name, *_ in self.toes}
         self._gain = {name: gain for name, _, _, gain, _ in self.toes}
 
+    def position_cost(self, name: str, weight: float) -> list[float]:
+        """Per-axis position cost of toe ``name``: ``weight`` on its axes, 0 elsewhere."""
+        return [weight if a in self.axes[name] else 0.0 for a in "xyz"]
+
     def shifted_goal(self, k: int, name: str) -> np.ndarray:
         """Goal of toe ``name`` at step ``k`` shifted by ``v_d/λ`` (full ``(3,)``)."""
         j = self.task_index[name]
@@ -168,7 +172,7 @@ class MinkPeer:
         self.toe_tasks: list[tuple[str, mink.RelativeFrameTask, str]] = []
         for name, frame, ref, gain, weight in spec.toes:
             axes = spec.axes[name]
-            cost = [weight if a in axes else 0.0 for a in "xyz"]
+            cost = spec.position_cost(name, weight)
             task = mink.RelativeFrameTask(
                 frame_name=frame,
                 frame_type="body",
@@ -265,7 +269,7 @@ class PinkPeer:
         self.toe_tasks: list[tuple[str, FrameTask, str, str]] = []
         for name, frame, ref, gain, weight in spec.toes:
             axes = spec.axes[name]
-            cost = [weight if a in axes else 0.0 for a in "xyz"]
+            cost = spec.position_cost(name, weight)
             task = FrameTask(frame, position_cost=cost, orientation_cost=0.0, gain=gain * spec.dt)
             self.tasks.append(task)
             self.toe_tasks.append((name, task, axes, ref))
