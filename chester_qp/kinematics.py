@@ -9,8 +9,11 @@ For a frame :math:`f` and a reference :math:`r` (both bodies),
     J = R_r^T \big(J_{p,f} - J_{p,r} + [x_f - x_r]_\times J_{\omega,r}\big),
 
 the second being the derivative of the first (:math:`\dot R_r^T = -R_r^T[\omega_r]_\times`).
-The reference's Jacobians are computed once per reference, not once per task, and the
-algebra is batched over all frames.
+On hinge and slide joints this is, column by column, :math:`\pm R_r^T a_j \times (x_f -
+c_j)` (or :math:`\pm R_r^T a_j`) from each joint's world axis and anchor, which one
+compiled kernel evaluates for all frames (:func:`~chester_qp.kernels.relative_frames`);
+models with ball or free joints on a chain use MuJoCo's body Jacobians instead, one
+per frame and one per reference.
 """
 
 from __future__ import annotations
@@ -19,6 +22,8 @@ from collections.abc import Sequence
 
 import mujoco
 import numpy as np
+
+from .kernels import relative_frames
 
 __all__ = ["FrameBatch", "skew"]
 
@@ -31,15 +36,6 @@ def joint_chain(model: mujoco.MjModel, body: int) -> set[int]:
         dofs.update(range(start, start + count))
         body = model.body_parentid[body]
     return dofs
-
-
-def _is_ancestor(model: mujoco.MjModel, ancestor: int, body: int) -> bool:
-    """Whether ``ancestor`` is ``body`` or lies on its path to the world."""
-    while body > 0:
-        if body == ancestor:
-            return True
-        body = model.body_parentid[body]
-    return ancestor == 0
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -64,54 +60,64 @@ class FrameBatch:
         self.model = model
         self.bodies = np.asarray(bodies, dtype=int)
         self.references = np.asarray(references, dtype=int)
-        # When every reference is an ancestor of its frame (toes in world_yaw_d), the
-        # joints above the reference move both rigidly and the others do not move the
-        # reference: J = R_rᵀ J_{p,f} on the frame's own joints below the reference, 0
-        # elsewhere. No reference Jacobian is needed.
-        self._below = np.zeros((self.bodies.size, 1, model.nv))
-        self.ancestors_only = True
+        n, nv = self.bodies.size, model.nv
+        self.positions = np.zeros((n, 3))
+        self.jacobians = np.zeros((n, 3, nv))
+        # Every (frame, joint) pair that moves a frame relative to its reference, with
+        # +1 for a joint on the frame's chain only and -1 on the reference's only;
+        # joints on both chains move the two rigidly.
+        pairs, signs = [], []
         for i, (body, ref) in enumerate(zip(self.bodies, self.references)):
             chain = joint_chain(model, body)
             above = joint_chain(model, ref) if ref else set()
-            if not (_is_ancestor(model, ref, body)):
-                self.ancestors_only = False
-            self._below[i, 0, sorted(chain - above)] = 1.0
-        self._single_ref = (
-            int(self.references[0]) if np.all(self.references == self.references[0]) else None
+            for dof in sorted(chain ^ above):
+                joint = int(model.dof_jntid[dof])
+                hinge = model.jnt_type[joint] == mujoco.mjtJoint.mjJNT_HINGE
+                pairs.append((i, dof, joint, int(hinge)))
+                signs.append(1.0 if dof in chain else -1.0)
+        self._pairs = np.array(pairs, dtype=np.int64).reshape(-1, 4)
+        self._signs = np.array(signs)
+        joints = self._pairs[:, 2]
+        # Hinge and slide joints have one world axis each, which the compiled kernel
+        # reads from MjData; ball and free joints go through mj_jacBody instead.
+        self.compiled = bool(
+            np.all(
+                np.isin(
+                    model.jnt_type[joints],
+                    [mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE],
+                )
+            )
         )
+        self._frames = self.bodies.astype(np.int64)
+        self._refs = self.references.astype(np.int64)
         self.unique_refs, self._ref_index = np.unique(self.references, return_inverse=True)
-        n, nv = self.bodies.size, model.nv
         self._jacp = np.zeros((n, 3, nv))
         self._jacp_ref = np.zeros((self.unique_refs.size, 3, nv))
         self._jacr_ref = np.zeros((self.unique_refs.size, 3, nv))
         self._skew = np.zeros((n, 3, 3))
-        self.positions = np.zeros((n, 3))
-        self.jacobians = np.zeros((n, 3, nv))
 
     def evaluate(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """``(positions (n, 3), jacobians (n, 3, nv))`` at ``data``'s kinematics.
 
-        ``data`` must have run ``mj_kinematics`` and ``mj_comPos`` (as
-        :meth:`mink.Configuration.update` does). The returned arrays are reused by the
-        next call.
+        ``data`` must have run ``mj_kinematics``, and also ``mj_comPos`` unless
+        :attr:`compiled` (both as :meth:`mink.Configuration.update` does). The returned
+        arrays are reused by the next call.
         """
-        m = self.model
-        if self.ancestors_only:
-            for i, body in enumerate(self.bodies):
-                mujoco.mj_jacBody(m, data, self._jacp[i], None, body)
-            if self._single_ref is not None:
-                ref = self._single_ref
-                xpos = data.xpos
-                R = data.xmat[ref].reshape(3, 3)
-                d = xpos[self.bodies] - xpos[ref]
-                np.matmul(d, R, out=self.positions)  # rows of Rᵀ d
-                np.matmul(R.T, self._jacp * self._below, out=self.jacobians)
-                return self.positions, self.jacobians
-            d = data.xpos[self.bodies] - data.xpos[self.references]
-            R_t = data.xmat[self.references].reshape(-1, 3, 3).transpose(0, 2, 1)
-            np.matmul(R_t, self._jacp * self._below, out=self.jacobians)
-            np.matmul(R_t, d[:, :, None], out=self.positions[:, :, None])
+        if self.compiled:
+            relative_frames(
+                data.xpos,
+                data.xmat,
+                data.xanchor,
+                data.xaxis,
+                self._frames,
+                self._refs,
+                self._pairs,
+                self._signs,
+                self.positions,
+                self.jacobians,
+            )
             return self.positions, self.jacobians
+        m = self.model
         for i, ref in enumerate(self.unique_refs):
             if ref:
                 mujoco.mj_jacBody(m, data, self._jacp_ref[i], self._jacr_ref[i], ref)

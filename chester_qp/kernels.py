@@ -1,0 +1,355 @@
+r"""Compiled kernels of the control step's hot path.
+
+A control step on a small robot is a few hundred floating-point operations spread
+over dozens of array operations; called one by one from Python, each costs far more
+to dispatch than to compute. These kernels fuse the fixed parts of a step (frame
+kinematics, the stack's rows, their reduction to the free unknowns, the weighted
+normal equations, the report's pseudoinverse) into single compiled calls, compiled
+with numba on first use and cached on disk.
+
+Every kernel writes into arrays its caller allocates once, reads MuJoCo's ``MjData``
+arrays as they are, and has a NumPy statement of what it computes in its docstring;
+the tests check each one against that statement.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "all_within",
+    "box_bounds",
+    "clamp_bounds",
+    "coupled_change",
+    "damped_pseudoinverse_step",
+    "finish_step",
+    "level_cost",
+    "normal_equations",
+    "point_rows",
+    "positive_definite_after_shift",
+    "posture_rows",
+    "prescribe",
+    "reduce_rows",
+    "relative_frames",
+]
+
+_jit = njit(cache=True, nogil=True)
+
+
+@_jit
+def relative_frames(
+    xpos, xmat, xanchor, xaxis, frames, references, pairs, signs, positions, jacobians
+):
+    r"""Positions and Jacobians of frame origins in their reference frames.
+
+    For frame :math:`i` (body :math:`f`, reference body :math:`r`),
+    :math:`p_i = R_r^T (x_f - x_r)` and the column of joint :math:`j` is
+
+    .. math:: J_{i,j} = s_{ij}\, R_r^T \begin{cases} a_j \times (x_f - c_j) & \text{hinge}\\
+              a_j & \text{slide}\end{cases}
+
+    with :math:`a_j, c_j` the joint's world axis and anchor and :math:`s_{ij} = +1`
+    for a joint on the frame's chain only, :math:`-1` on the reference's only (those
+    on both move the two rigidly and are left out of ``pairs``).
+
+    Parameters
+    ----------
+    xpos, xmat, xanchor, xaxis
+        ``MjData`` arrays after ``mj_kinematics``.
+    frames, references
+        Body of every frame and of its reference, ``(n,)`` ints.
+    pairs
+        ``(P, 4)`` ints: frame index, dof column, joint id, 1 for a hinge (0 slide).
+    signs
+        ``(P,)`` :math:`s_{ij}`.
+    positions, jacobians
+        Outputs, ``(n, 3)`` and ``(n, 3, nv)``; columns not in ``pairs`` are left as
+        they are (zero, once zeroed by the caller).
+    """
+    for i in range(frames.size):
+        f, r = frames[i], references[i]
+        for a in range(3):
+            s = 0.0
+            for b in range(3):
+                s += xmat[r, 3 * b + a] * (xpos[f, b] - xpos[r, b])
+            positions[i, a] = s
+    w = np.empty(3)
+    for k in range(pairs.shape[0]):
+        i, dof, joint, hinge = pairs[k, 0], pairs[k, 1], pairs[k, 2], pairs[k, 3]
+        f, r = frames[i], references[i]
+        ax, ay, az = xaxis[joint, 0], xaxis[joint, 1], xaxis[joint, 2]
+        if hinge:
+            dx = xpos[f, 0] - xanchor[joint, 0]
+            dy = xpos[f, 1] - xanchor[joint, 1]
+            dz = xpos[f, 2] - xanchor[joint, 2]
+            w[0], w[1], w[2] = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
+        else:
+            w[0], w[1], w[2] = ax, ay, az
+        for a in range(3):
+            jacobians[i, a, dof] = signs[k] * (
+                xmat[r, a] * w[0] + xmat[r, 3 + a] * w[1] + xmat[r, 6 + a] * w[2]
+            )
+
+
+@_jit
+def point_rows(positions, jacobians, rows, targets, velocities, costs, gains, dt, A, r):
+    r"""The stack's rows of point tasks: for every row :math:`m` of task :math:`k` on
+    axis :math:`a`,
+
+    .. math:: A_m = c\,J_{k,a},\qquad r_m = c\,\Delta t\,\big(v_d - \lambda (p_{k,a} - p_d)\big)
+
+    with :math:`c, \lambda, p_d, v_d` the task's cost, gain, target and its velocity
+    on that axis.
+
+    Parameters
+    ----------
+    positions, jacobians
+        :func:`relative_frames`'s outputs.
+    rows
+        ``(R, 4)`` ints: task index ``k``, axis ``a``, the axis's index within the
+        task, the row of the stack.
+    targets, velocities, costs
+        Tuples of every task's arrays (one value per axis).
+    gains
+        Tuple of every task's gain.
+    dt
+        The step.
+    A, r
+        The stack, written on the rows named.
+    """
+    nv = A.shape[1]
+    for m in range(rows.shape[0]):
+        k, a, local, row = rows[m, 0], rows[m, 1], rows[m, 2], rows[m, 3]
+        c = costs[k][local]
+        error = positions[k, a] - targets[k][local]
+        r[row] = c * dt * (velocities[k][local] - gains[k] * error)
+        for col in range(nv):
+            A[row, col] = c * jacobians[k, a, col]
+
+
+@_jit
+def posture_rows(qpos, dofs, rows, cost, gain, target, velocity, dt, A, r):
+    r"""The stack's rows of a posture task: row ``rows[i]`` selects joint
+    :math:`s_i` with weight :math:`c_i`, and
+
+    .. math:: r_i = c_i\,\Delta t\,\big(\dot q_{d,i} - \lambda (q_{s_i} - q_{d,i})\big).
+    """
+    for i in range(dofs.size):
+        row = rows[i]
+        A[row, dofs[i]] = cost[i]
+        r[row] = cost[i] * dt * (velocity[i] - gain * (qpos[dofs[i]] - target[i]))
+
+
+@_jit
+def reduce_rows(A, r, known, Z, M, b):
+    r"""The stack in the free unknowns: with :math:`\Delta q = x_k + Z y`,
+    :math:`M = A Z` and :math:`b = r - A x_k`."""
+    rows, nv = A.shape
+    ny = Z.shape[1]
+    for i in range(rows):
+        s = r[i]
+        for j in range(nv):
+            s -= A[i, j] * known[j]
+        b[i] = s
+        for c in range(ny):
+            s = 0.0
+            for j in range(nv):
+                s += A[i, j] * Z[j, c]
+            M[i, c] = s
+
+
+@_jit
+def normal_equations(M, b, weights, damping, H, g):
+    r"""The weighted least-squares QP's cost :math:`\tfrac12 y^T H y + g^T y`:
+    :math:`H = M^T W^2 M + \varepsilon I`, :math:`g = -M^T W^2 b` with :math:`W` the
+    diagonal of ``weights``."""
+    rows, ny = M.shape
+    for i in range(ny):
+        s = 0.0
+        for k in range(rows):
+            s -= weights[k] * weights[k] * M[k, i] * b[k]
+        g[i] = s
+        for j in range(i, ny):
+            s = 0.0
+            for k in range(rows):
+                s += weights[k] * weights[k] * M[k, i] * M[k, j]
+            H[i, j] = s
+            H[j, i] = s
+        H[i, i] += damping
+
+
+@_jit
+def box_bounds(q, known, bounded, lower, upper, lo, hi):
+    r"""Bounds of :math:`C y` for the joints ``bounded``: with :math:`s = q + x_k`,
+    :math:`l - s_b \le C y \le h - s_b`."""
+    for i in range(bounded.size):
+        j = bounded[i]
+        start = q[j] + known[j]
+        lo[i] = lower[i] - start
+        hi[i] = upper[i] - start
+
+
+@_jit
+def damped_pseudoinverse_step(J, rhs, qdot_s, gamma2, qdot):
+    r"""The report's step over a block-diagonal :math:`J` (rows × columns):
+
+    .. math:: \dot q = \dot q_s + J^T (J J^T + \gamma^2 I)^{-1} (v - J \dot q_s),
+
+    which equals :math:`J^+ v + (I - J^+ J)\,\dot q_s` with
+    :math:`J^+ = J^T (J J^T + \gamma^2 I)^{-1}`. Returns ``False`` (and leaves ``qdot``
+    undefined) when :math:`J J^T + \gamma^2 I` is not positive definite (only at
+    :math:`\gamma = 0` with a singular :math:`J`).
+    """
+    m, n = J.shape
+    gram = J @ J.T
+    for i in range(m):
+        gram[i, i] += gamma2
+    residual = rhs - J @ qdot_s
+    # Cholesky by hand: numba's np.linalg.cholesky raises instead of reporting.
+    L = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            s = gram[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if not s > 0.0:
+                    return False
+                L[i, i] = np.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    x = np.empty(m)
+    for i in range(m):  # L z = residual
+        s = residual[i]
+        for k in range(i):
+            s -= L[i, k] * x[k]
+        x[i] = s / L[i, i]
+    for i in range(m - 1, -1, -1):  # Lᵀ x = z
+        s = x[i]
+        for k in range(i + 1, m):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    for c in range(n):
+        s = qdot_s[c]
+        for i in range(m):
+            s += J[i, c] * x[i]
+        qdot[c] = s
+    return True
+
+
+@_jit
+def all_within(q, index, lower, upper):
+    """Whether ``lower ≤ q[index] ≤ upper`` everywhere (``False`` on NaN)."""
+    for i in range(index.size):
+        v = q[index[i]]
+        if not (lower[i] <= v <= upper[i]):
+            return False
+    return True
+
+
+@_jit
+def prescribe(q, index, values, lower, upper, dq):
+    r"""Set :math:`\Delta q_i = v_i - q_i` on the prescribed joints ``index`` and return
+    whether every :math:`v_i` lies in :math:`[l_i, h_i]`."""
+    inside = True
+    for i in range(index.size):
+        j = index[i]
+        dq[j] = values[i] - q[j]
+        if not (lower[i] <= values[i] <= upper[i]):
+            inside = False
+    return inside
+
+
+@_jit
+def coupled_change(q, dq_fixed, C, value, C_pinv, free, known):
+    r"""The known part of the step with couplings :math:`C q = v`:
+    :math:`x_k = \Delta q_X` on the fixed joints and, on the free ones,
+    :math:`C_F^+ (v - C (q + \Delta q_X))`, the least change that holds them."""
+    n = q.size
+    for j in range(n):
+        known[j] = dq_fixed[j]
+    residual = np.empty(C.shape[0])
+    for i in range(C.shape[0]):
+        s = value[i]
+        for j in range(n):
+            s -= C[i, j] * (q[j] + dq_fixed[j])
+        residual[i] = s
+    for k in range(free.size):
+        s = 0.0
+        for i in range(C.shape[0]):
+            s += C_pinv[k, i] * residual[i]
+        known[free[k]] = s
+
+
+@_jit
+def finish_step(q, known, Z, y, locked, clip, clip_lower, clip_upper, dq, q_next):
+    r""":math:`\Delta q = x_k + Z y` and :math:`q^+ = q + \Delta q`, with the locked
+    joints restored exactly and the joints ``clip`` clipped into their limits (solver
+    round-off)."""
+    n, ny = Z.shape
+    for j in range(n):
+        s = known[j]
+        for c in range(ny):
+            s += Z[j, c] * y[c]
+        dq[j] = s
+        q_next[j] = q[j] + s
+    for i in range(locked.size):
+        q_next[locked[i]] = q[locked[i]]
+    for i in range(clip.size):
+        j = clip[i]
+        q_next[j] = min(max(q_next[j], clip_lower[i]), clip_upper[i])
+
+
+@_jit
+def clamp_bounds(lower, upper, big, lo, hi):
+    """``lo, hi = max(lower, -big), min(upper, big)``: infinite bounds as finite ones
+    (NaN stays NaN, for the backend to refuse)."""
+    for i in range(lower.size):
+        lo[i] = -big if lower[i] < -big else lower[i]
+        hi[i] = big if upper[i] > big else upper[i]
+
+
+@_jit
+def level_cost(MN, r, damping, penalty, G, H, g):
+    r"""A priority level's QP cost in its freedom :math:`u`: :math:`G = (MN)^T MN`,
+    :math:`H = G + P + \varepsilon I` and :math:`g = -(MN)^T r`, with :math:`P` the
+    hand-over penalty of the levels above (``penalty`` of shape ``(0, 0)`` for none)."""
+    rows, dim = MN.shape
+    has_penalty = penalty.shape[0] > 0
+    for i in range(dim):
+        s = 0.0
+        for k in range(rows):
+            s -= MN[k, i] * r[k]
+        g[i] = s
+        for j in range(i, dim):
+            s = 0.0
+            for k in range(rows):
+                s += MN[k, i] * MN[k, j]
+            G[i, j] = G[j, i] = s
+            H[i, j] = H[j, i] = s
+            if has_penalty:
+                H[i, j] += penalty[i, j]
+                if j != i:
+                    H[j, i] += penalty[j, i]
+        H[i, i] += damping
+
+
+@_jit
+def positive_definite_after_shift(G, shift):
+    r"""Whether :math:`G - \text{shift}\,I` is positive definite (a Cholesky
+    factorisation succeeds), for symmetric ``G``; ``G`` is left as it is."""
+    n = G.shape[0]
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = G[i, j] - (shift if i == j else 0.0)
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if not s > 0.0:
+                    return False
+                L[i, i] = np.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    return True

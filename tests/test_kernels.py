@@ -1,0 +1,189 @@
+"""Every compiled kernel against the NumPy statement in its docstring, on random
+inputs. Tolerances are a few ulps of the values' scale (1e-12 on values of order 1):
+the kernels sum in a different order than NumPy's BLAS."""
+
+import numpy as np
+import pytest
+
+from chester_qp import kernels
+
+TOL = 1e-12
+
+
+@pytest.fixture
+def gen() -> np.random.Generator:
+    return np.random.default_rng(7)
+
+
+def test_point_rows(gen):
+    n_tasks, nv = 3, 6
+    positions = gen.normal(size=(n_tasks, 3))
+    jacobians = gen.normal(size=(n_tasks, 3, nv))
+    axes = [np.array([0, 2]), np.array([0, 1, 2]), np.array([1])]
+    targets = tuple(gen.normal(size=a.size) for a in axes)
+    velocities = tuple(gen.normal(size=a.size) for a in axes)
+    costs = tuple(gen.uniform(0.5, 2, size=a.size) for a in axes)
+    gains = (20.0, 5.0, 0.0)
+    # stack rows 1.. (row 0 belongs to another task)
+    rows, row = [], 1
+    for k, a in enumerate(axes):
+        for local, axis in enumerate(a):
+            rows.append((k, axis, local, row))
+            row += 1
+    A, r = np.full((row, nv), 7.0), np.full(row, 7.0)
+    dt = 0.01
+    kernels.point_rows(
+        positions, jacobians, np.array(rows), targets, velocities, costs, gains, dt, A, r
+    )
+    for k, a in enumerate(axes):
+        first = 1 + sum(x.size for x in axes[:k])
+        block = slice(first, first + a.size)
+        c = costs[k]
+        expected_r = c * dt * (velocities[k] - gains[k] * (positions[k, a] - targets[k]))
+        np.testing.assert_allclose(r[block], expected_r, rtol=0, atol=TOL)
+        np.testing.assert_allclose(A[block], c[:, None] * jacobians[k, a], rtol=0, atol=TOL)
+    assert A[0, 0] == 7.0 and r[0] == 7.0  # rows not named are left alone
+
+
+def test_posture_rows(gen):
+    nv = 8
+    dofs = np.array([5, 1, 6])
+    rows = np.array([2, 3, 4])
+    cost, target, velocity = gen.uniform(0.5, 2, 3), gen.normal(size=3), gen.normal(size=3)
+    qpos = gen.normal(size=nv)
+    A, r = np.zeros((5, nv)), np.zeros(5)
+    kernels.posture_rows(qpos, dofs, rows, cost, 3.0, target, velocity, 0.01, A, r)
+    expected = np.zeros((5, nv))
+    expected[rows, dofs] = cost
+    np.testing.assert_array_equal(A, expected)
+    expected_r = cost * 0.01 * (velocity - 3.0 * (qpos[dofs] - target))
+    np.testing.assert_allclose(r[rows], expected_r, rtol=0, atol=TOL)
+    assert np.all(r[:2] == 0.0)
+
+
+def test_reduce_rows(gen):
+    A, r = gen.normal(size=(7, 9)), gen.normal(size=7)
+    known, Z = gen.normal(size=9), gen.normal(size=(9, 4))
+    M, b = np.empty((7, 4)), np.empty(7)
+    kernels.reduce_rows(A, r, known, Z, M, b)
+    np.testing.assert_allclose(M, A @ Z, rtol=0, atol=TOL)
+    np.testing.assert_allclose(b, r - A @ known, rtol=0, atol=TOL)
+
+
+def test_normal_equations(gen):
+    M, b, w = gen.normal(size=(7, 4)), gen.normal(size=7), gen.uniform(0.01, 1, 7)
+    H, g = np.empty((4, 4)), np.empty(4)
+    kernels.normal_equations(M, b, w, 1e-3, H, g)
+    W2 = np.diag(w**2)
+    np.testing.assert_allclose(H, M.T @ W2 @ M + 1e-3 * np.eye(4), rtol=0, atol=TOL)
+    np.testing.assert_allclose(g, -M.T @ W2 @ b, rtol=0, atol=TOL)
+
+
+@pytest.mark.parametrize("with_penalty", [False, True])
+def test_level_cost(gen, with_penalty):
+    MN, r = gen.normal(size=(6, 4)), gen.normal(size=6)
+    P = gen.normal(size=(4, 4))
+    P = P @ P.T if with_penalty else np.zeros((0, 0))
+    G, H, g = np.empty((4, 4)), np.empty((4, 4)), np.empty(4)
+    kernels.level_cost(MN, r, 0.5, P, G, H, g)
+    np.testing.assert_allclose(G, MN.T @ MN, rtol=0, atol=TOL)
+    expected = MN.T @ MN + 0.5 * np.eye(4) + (P if with_penalty else 0.0)
+    np.testing.assert_allclose(H, expected, rtol=0, atol=TOL)
+    np.testing.assert_allclose(g, -MN.T @ r, rtol=0, atol=TOL)
+
+
+def test_positive_definite_after_shift(gen):
+    V = np.linalg.qr(gen.normal(size=(5, 5)))[0]
+    G = V @ np.diag([0.1, 0.5, 1.0, 2.0, 3.0]) @ V.T
+    before = G.copy()
+    assert kernels.positive_definite_after_shift(G, 0.09)
+    assert not kernels.positive_definite_after_shift(G, 0.11)
+    assert not kernels.positive_definite_after_shift(np.full((2, 2), np.nan), 0.0)
+    np.testing.assert_array_equal(G, before)
+
+
+def test_box_bounds(gen):
+    q, known = gen.normal(size=6), gen.normal(size=6)
+    bounded = np.array([0, 2, 5])
+    lower, upper = -gen.uniform(1, 2, 3), gen.uniform(1, 2, 3)
+    lo, hi = np.empty(3), np.empty(3)
+    kernels.box_bounds(q, known, bounded, lower, upper, lo, hi)
+    start = q[bounded] + known[bounded]
+    np.testing.assert_allclose(lo, lower - start, rtol=0, atol=TOL)
+    np.testing.assert_allclose(hi, upper - start, rtol=0, atol=TOL)
+
+
+def test_clamp_bounds_keeps_nan():
+    lo, hi = np.empty(3), np.empty(3)
+    kernels.clamp_bounds(
+        np.array([-np.inf, -1.0, np.nan]), np.array([np.inf, 1.0, 2.0]), 1e30, lo, hi
+    )
+    np.testing.assert_array_equal(lo[:2], [-1e30, -1.0])
+    np.testing.assert_array_equal(hi, [1e30, 1.0, 2.0])
+    assert np.isnan(lo[2])
+
+
+def test_all_within():
+    q = np.array([0.0, 1.0, 2.0])
+    index = np.array([0, 2])
+    assert kernels.all_within(q, index, np.array([-1.0, 1.0]), np.array([1.0, 2.0]))
+    assert not kernels.all_within(q, index, np.array([-1.0, 2.5]), np.array([1.0, 3.0]))
+    q[2] = np.nan
+    assert not kernels.all_within(q, index, np.array([-1.0, -np.inf]), np.array([1.0, np.inf]))
+
+
+def test_prescribe():
+    q = np.array([0.5, 1.0, 2.0, 3.0])
+    dq = np.zeros(4)
+    index = np.array([3, 1])
+    values = np.array([2.0, 1.5])
+    assert kernels.prescribe(q, index, values, np.array([0.0, 0.0]), np.array([4.0, 2.0]), dq)
+    np.testing.assert_array_equal(dq, [0.0, 0.5, 0.0, -1.0])
+    assert not kernels.prescribe(q, index, values, np.array([0.0, 0.0]), np.array([4.0, 1.0]), dq)
+
+
+def test_coupled_change(gen):
+    n = 6
+    C = np.zeros((1, n))
+    C[0, [1, 3, 4]] = 1.0  # joint 1 is fixed (its change known), 3 and 4 free
+    free = np.array([0, 2, 3, 4, 5])
+    q, dq_fixed = gen.normal(size=n), np.zeros(n)
+    dq_fixed[1] = 0.2
+    value = np.array([0.3])
+    C_pinv = np.linalg.pinv(C[:, free])
+    known = np.empty(n)
+    kernels.coupled_change(q, dq_fixed, C, value, C_pinv, free, known)
+    assert known[1] == 0.2
+    np.testing.assert_allclose(C @ (q + known), value, rtol=0, atol=TOL)
+    np.testing.assert_allclose(known[free], C_pinv @ (value - C @ (q + dq_fixed)), rtol=0, atol=TOL)
+
+
+def test_finish_step(gen):
+    q, known = gen.normal(size=5), gen.normal(size=5)
+    Z, y = gen.normal(size=(5, 3)), gen.normal(size=3)
+    locked, clip = np.array([0]), np.array([2, 3])
+    lower, upper = np.array([-0.1, -10.0]), np.array([0.1, 10.0])
+    dq, q_next = np.empty(5), np.empty(5)
+    kernels.finish_step(q, known, Z, y, locked, clip, lower, upper, dq, q_next)
+    np.testing.assert_allclose(dq, known + Z @ y, rtol=0, atol=TOL)
+    expected = q + known + Z @ y
+    expected[0] = q[0]
+    expected[clip] = np.clip(expected[clip], lower, upper)
+    np.testing.assert_allclose(q_next, expected, rtol=0, atol=TOL)
+    assert q_next[0] == q[0]
+
+
+@pytest.mark.parametrize("gamma", [0.1, 1e-3])
+def test_damped_pseudoinverse_step(gen, gamma):
+    J, rhs, qdot_s = gen.normal(size=(3, 5)), gen.normal(size=3), gen.normal(size=5)
+    qdot = np.empty(5)
+    assert kernels.damped_pseudoinverse_step(J, rhs, qdot_s, gamma**2, qdot)
+    J_plus = J.T @ np.linalg.inv(J @ J.T + gamma**2 * np.eye(3))
+    expected = J_plus @ rhs + (np.eye(5) - J_plus @ J) @ qdot_s
+    np.testing.assert_allclose(qdot, expected, rtol=0, atol=1e-10)
+
+
+def test_damped_pseudoinverse_step_reports_a_singular_undamped_gram():
+    J = np.array([[1.0, 0.0], [2.0, 0.0]])  # rank 1: JJᵀ is singular
+    qdot = np.empty(2)
+    assert not kernels.damped_pseudoinverse_step(J, np.ones(2), np.zeros(2), 0.0, qdot)
