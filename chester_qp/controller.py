@@ -36,6 +36,7 @@ from .errors import (
     check_name,
 )
 from .hierarchy import HierarchyResult, Level, solve_cascade, solve_weighted_rows
+from .kernels import all_within, box_bounds, coupled_change, finish_step, prescribe, reduce_rows
 from .records import StepDetails, StepInfo
 from .robot import Robot
 from .solvers import QPBackend, make_backend
@@ -210,6 +211,10 @@ class Controller:
         self._stack = TaskStack(
             self.levels, robot.mj_model, [cols for _, _, cols, _ in self._point_tasks]
         )
+        batch = self._stack.batch
+        self._needs_com = bool(
+            self._stack.others or self.mink_limits or (batch is not None and not batch.compiled)
+        )
         self._dls = ReportDLS(self, dls_damping) if self.mode == "dls" else None
         self._weighted_damping = float(self.damping[0])
         self._q_shape = (robot.nq,)
@@ -339,9 +344,10 @@ class Controller:
             problem = self._reach_problem(still, self._C_value[still])
             if problem is not None:
                 raise ConstraintConflictError(problem[0])
+        # dls ignores the limits: its prescriptions are bounded by ±inf.
+        p_lo, p_hi = (lo, hi) if self.mode != "dls" else (np.full(n, -np.inf), np.full(n, np.inf))
         self._prescriptions = [
-            (c, idx, lo[idx], hi[idx]) if self.mode != "dls" else (c, idx, None, None)
-            for c, idx in zip(self.prescribed, self._prescribed_idx)
+            (c, idx, p_lo[idx], p_hi[idx]) for c, idx in zip(self.prescribed, self._prescribed_idx)
         ]
         speed = np.full(n, np.inf)
         for v in self.velocity_limits:
@@ -364,7 +370,9 @@ class Controller:
             else None
         )
         clip = np.flatnonzero(~fixed & ~self._coupled_free)
-        self._clip = (clip, lo[clip], hi[clip]) if self.joint_limits is not None else None
+        if self.joint_limits is None:
+            clip = np.zeros(0, dtype=int)
+        self._clip = (clip, lo[clip], hi[clip])
 
     def _task_columns(self, task: PointTask) -> np.ndarray:
         """Free joints that move a point task's frame relative to its reference."""
@@ -413,10 +421,10 @@ class Controller:
                 raise InvalidInputError(
                     f"Prescribed({c.joints}): call set_values() before the step"
                 )
-            dq[idx] = values - q[idx]
-            if lower is None or problem is not None:  # dls ignores the limits
+            inside = prescribe(q, idx, values, lower, upper, dq)
+            if problem is not None:
                 continue
-            if (values < lower).any() or (values > upper).any():
+            if not inside:
                 bad = [
                     f"{c.joints[i]} = {values[i]:.6g} outside [{lower[i]:.6g}, {upper[i]:.6g}]"
                     for i in np.flatnonzero((values < lower) | (values > upper))
@@ -529,19 +537,26 @@ class Controller:
         """Run forward kinematics at ``q`` on the controller's mink configuration (what
         ``Configuration.update`` does, without its wrapper when the model has no
         equality constraints)."""
-        if self._plain_model:
-            data = self.configuration.data
-            data.qpos[:] = q
-            mujoco.mj_kinematics(self.robot.mj_model, data)
-            mujoco.mj_comPos(self.robot.mj_model, data)  # Jacobians need it
-        else:
+        self._update_kinematics(q, everything=True)
+
+    def _update_kinematics(self, q: np.ndarray, everything: bool = False) -> None:
+        """Forward kinematics at ``q``: only what the step reads unless ``everything``."""
+        if not self._plain_model:
             self.configuration.update(q)
+            return
+        data = self.configuration.data
+        data.qpos[:] = q
+        mujoco.mj_kinematics(self.robot.mj_model, data)
+        if everything or self._needs_com:
+            # MuJoCo's Jacobians (mink's tasks and limits) need it; the compiled frame
+            # kinematics read the joints' axes and anchors only.
+            mujoco.mj_comPos(self.robot.mj_model, data)
 
     def _within_limits(self, q: np.ndarray) -> np.ndarray:
         index, lower, upper = self._limit_check
-        values = q[index]
-        if (values >= lower).all() and (values <= upper).all():
+        if all_within(q, index, lower, upper):
             return q
+        values = q[index]
         if self.outside_limits == "clip":
             q = q.copy()
             q[index] = np.clip(values, self._q_lower[index], self._q_upper[index])
@@ -663,7 +678,7 @@ class Controller:
         self, q: np.ndarray, dq_fixed: np.ndarray, dt: float
     ) -> tuple[np.ndarray, StepInfo]:
         t0 = time.perf_counter()
-        self.update_kinematics(q)
+        self._update_kinematics(q)
         A, r = self._stack.evaluate(self.configuration, dt)
         if not math.isfinite(r @ r):
             raise self._non_finite_task(r)
@@ -672,10 +687,11 @@ class Controller:
         # couplings force (x₀); the free rest is Δq_F = x₀ + Z y.
         known = dq_fixed
         if self._has_couplings:
-            known = dq_fixed.copy()
-            known[self._free] = self._C_pinv @ (self._C_value - self._C @ (q + dq_fixed))
-        b = r - A @ known
-        M = A @ self._Z_full
+            known = np.empty(q.size)
+            coupled_change(q, dq_fixed, self._C, self._C_value, self._C_pinv, self._free, known)
+        M = np.empty((r.size, self._Z_full.shape[1]))
+        b = np.empty(r.size)
+        reduce_rows(A, r, known, self._Z_full, M, b)
         C, lower, upper = self._inequalities(q, known, dt)
         t2 = time.perf_counter()
         if self.mode == "hqp":
@@ -703,11 +719,10 @@ class Controller:
                 self._weighted_damping,
             )
         t3 = time.perf_counter()
-        dq = known + self._Z_full @ result.y
-        q_next = self._finish(q, dq)
-        # The stack's buffers are reused by the next step, and q_next is the caller's:
+        dq, q_next = self._finish(q, known, result.y)
+        # The frame Jacobians are reused by the next step, and q_next is the caller's:
         # the details keep copies.
-        A, r, jac, q_seen = A.copy(), r.copy(), self._stack.snapshot(), q_next.copy()
+        jac, q_seen = self._stack.snapshot(), q_next.copy()
         info = StepInfo(
             mode=self.mode,
             solver=self.solver,
@@ -735,9 +750,8 @@ class Controller:
             lower = np.maximum(self._q_lower[b] - q[b], -step) - known[b]
             upper = np.minimum(self._q_upper[b] - q[b], step) - known[b]
         else:
-            start = q[b] + known[b]
-            lower = self._lower_b - start
-            upper = self._upper_b - start
+            lower, upper = np.empty(b.size), np.empty(b.size)
+            box_bounds(q, known, b, self._lower_b, self._upper_b, lower, upper)
         C = self._C_bounds
         if self.mink_limits:
             Cs, ls, us = [C], [lower], [upper]
@@ -753,20 +767,21 @@ class Controller:
             return None, None, None
         return C, lower, upper
 
-    def _finish(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """``q + Δq`` with exact equalities restored and solver round-off clipped."""
-        q_next = q + dq
-        q_next[self._locked] = q[self._locked]
+    def _finish(
+        self, q: np.ndarray, known: np.ndarray, y: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(Δq, q + Δq)`` from ``Δq = x_k + Z y``, with exact equalities restored and
+        solver round-off clipped."""
+        dq, q_next = np.empty(q.size), np.empty(q.size)
+        # Uncoupled free joints may sit a round-off past a limit; clipping them cannot
+        # break an equality.
+        clip, lower, upper = self._clip
+        finish_step(q, known, self._Z_full, y, self._locked, clip, lower, upper, dq, q_next)
         for c, idx in zip(self.prescribed, self._prescribed_idx):
             q_next[idx] = c.values
-        if self._clip is not None:
-            # Uncoupled free joints may sit a round-off past a limit; clipping them
-            # cannot break an equality.
-            clip, lower, upper = self._clip
-            q_next[clip] = np.minimum(np.maximum(q_next[clip], lower), upper)
         if not math.isfinite(q_next @ q_next):
             raise InvalidInputError("the step produced a non-finite configuration")
-        return q_next
+        return dq, q_next
 
     def _active(self, q_next: np.ndarray, tol: float = 1e-9) -> list[str]:
         free = self._free

@@ -27,10 +27,9 @@ import time
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf as _cholesky
-from scipy.linalg.lapack import dpotrs as _cholesky_solve
 
 from .errors import InvalidInputError, TaskDefinitionError
+from .kernels import damped_pseudoinverse_step, point_rows, posture_rows
 from .records import StepDetails, StepInfo
 from .tasks import PointTask, PostureTask
 
@@ -97,13 +96,17 @@ class ReportDLS:
                 np.cumsum([0] + [c.size for c in self.columns])[:-1],
             )
         ]
-        self._gram_diagonal = (self.gamma**2) * np.eye(self._rows.size)
         self._batch = stack.batch
-        self._batch_rows = stack._batch_rows
-        self._row_task = np.repeat(np.arange(len(self.tasks)), [t.dim for t in self.tasks])
-        # Flat indices into the batch's (tasks, 3, nv) Jacobians of J's (rows, columns).
         nv = controller.robot.mj_model.nv
-        self._J_index = self._batch_rows[:, None] * nv + self._cols[None, :]
+        # The point rows as the stack lays them out, but numbered from 0 and with the
+        # tasks' own gains on v_d + λ (p_d − p) (cost 1, a step of 1 s).
+        row_map = stack._row_map[: self._rows.size].copy()
+        row_map[:, 3] = np.arange(self._rows.size)
+        self._row_map = row_map
+        self._unit_costs = tuple(np.ones(t.dim) for t in self.tasks)
+        self._point_J = np.zeros((self._rows.size, nv))
+        self._rhs = np.zeros(self._rows.size)
+        self._gamma2 = self.gamma**2
         # Couplings are set, all together, by their joints that no chain moves.
         self._coupling = None
         if controller.couplings:
@@ -137,6 +140,20 @@ class ReportDLS:
             ),
             dtype=int,
         )
+
+        # Every posture's joints as positions among the chains' columns, where its
+        # q̇_s = v_d + λ (q_d − q) is written (zero on the other columns).
+        self._posture_scatter = [
+            (
+                posture,
+                posture.dofs(controller.robot.mj_model).astype(np.int64),
+                np.array([position[robot.joint_index(j)] for j in posture.joints], dtype=np.int64),
+                np.ones(posture.dim),
+            )
+            for posture in self._postures
+        ]
+        self._qdot_s = np.zeros(self._cols.size)
+        self._scratch = np.zeros((self._cols.size, nv))
 
     def _refuse_what_the_report_has_not(self, controller: Controller) -> None:
         """The report's controller has no speed limits, no other limits, no task costs,
@@ -172,30 +189,48 @@ class ReportDLS:
         # Step 1: the prescribed joints take their new values before anything is
         # evaluated (the report's order).
         q_eval = q + dq_fixed
-        configuration = controller.configuration
-        controller.update_kinematics(q_eval)
+        controller._update_kinematics(q_eval)
         # The point tasks' own kinematics, without the QP modes' stacked rows.
-        positions, jacobians = self._batch.evaluate(configuration.data)
-        rows = self._batch_rows
-        J = jacobians.reshape(-1)[self._J_index]  # rows of the tasks × the chains' columns
+        positions, jacobians = self._batch.evaluate(controller.configuration.data)
         tasks = self.tasks
-        error = np.concatenate([t.target_position for t in tasks]) - positions.reshape(-1)[rows]
-        gains = np.array([t.gain for t in tasks])[self._row_task]
-        rhs = np.concatenate([t.target_velocity for t in tasks]) + gains * error
+        rhs = self._rhs
+        point_rows(
+            positions,
+            jacobians,
+            self._row_map,
+            tuple([t.target_position for t in tasks]),
+            tuple([t.target_velocity for t in tasks]),
+            self._unit_costs,
+            tuple([t.gain for t in tasks]),
+            1.0,
+            self._point_J,
+            rhs,
+        )
         if not math.isfinite(rhs @ rhs):
             stacked = np.zeros(controller._stack.rows)
             stacked[self._rows] = rhs
             raise controller._non_finite_task(stacked)
-        qdot_s = self._posture_velocity(q_eval)[self._cols]
+        J = self._point_J[:, self._cols]  # rows of the tasks × the chains' columns
+        qdot_s = self._qdot_s
+        for posture, dofs, where, ones in self._posture_scatter:
+            posture_rows(
+                q_eval,
+                dofs,
+                where,
+                ones,
+                posture.gain,
+                posture.target,
+                posture.target_velocity,
+                1.0,
+                self._scratch,
+                qdot_s,
+            )
         t1 = time.perf_counter()
         # q̇ = J⁺ rhs + (I − J⁺J) q̇_s = q̇_s + Jᵀ (JJᵀ + γ²I)⁻¹ (rhs − J q̇_s)
-        gram = J @ J.T + self._gram_diagonal
-        factor, info = _cholesky(gram)
-        if info == 0:
-            x, _ = _cholesky_solve(factor, rhs - J @ qdot_s)
-        else:  # γ = 0 at a singular J: the pseudoinverse's limit
-            x = np.linalg.lstsq(gram, rhs - J @ qdot_s, rcond=None)[0]
-        qdot = qdot_s + J.T @ x
+        qdot = np.empty(self._cols.size)
+        if not damped_pseudoinverse_step(J, rhs, qdot_s, self._gamma2, qdot):
+            # γ = 0 at a singular J: the pseudoinverse's limit
+            qdot = qdot_s + np.linalg.pinv(J) @ (rhs - J @ qdot_s)
         t2 = time.perf_counter()
         q_next = q_eval
         q_next[self._cols] += dt * qdot
@@ -205,6 +240,7 @@ class ReportDLS:
         if not math.isfinite(q_next @ q_next):
             raise InvalidInputError("the dls step produced a non-finite configuration")
         q_seen = q_next.copy()  # q_next is the caller's; the details keep their own
+        rhs, qdot_s = rhs.copy(), qdot_s.copy()  # reused by the next step
         info = StepInfo(
             mode="dls",
             solver="dls",
@@ -242,12 +278,3 @@ class ReportDLS:
             condition=condition,
             active=controller._active(q_next) if controller.joint_limits else [],
         )
-
-    def _posture_velocity(self, q: np.ndarray) -> np.ndarray:
-        """``q̇_s`` over all joints: the postures' ``v + λ (q_d − q)``, zero elsewhere."""
-        qdot = np.zeros(q.size)
-        model = self.controller.configuration.model
-        for posture in self._postures:
-            dofs = posture.dofs(model)
-            qdot[dofs] = posture.target_velocity + posture.gain * (posture.target - q[dofs])
-        return qdot

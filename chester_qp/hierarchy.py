@@ -34,10 +34,10 @@ from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg.lapack import dpotrf as _cholesky
 from scipy.linalg.lapack import dsyevd as _eigh
 
 from .errors import SolverError
+from .kernels import level_cost, normal_equations, positive_definite_after_shift
 from .solvers import QPBackend
 
 __all__ = ["HierarchyResult", "Level", "solve_cascade", "solve_weighted"]
@@ -45,6 +45,22 @@ __all__ = ["HierarchyResult", "Level", "solve_cascade", "solve_weighted"]
 # Keeps every level's Hessian positive definite when ε = 0 (a backend may refuse a
 # semi-definite one); far below any task's scale.
 _REGULARISATION = 1e-12
+
+_NO_PENALTY = np.zeros((0, 0))
+
+
+class _Empty(dict):
+    """``(dim, 0)`` arrays by ``dim``, made once: no direction is weak."""
+
+    def __missing__(self, dim: int) -> np.ndarray:
+        self[dim] = value = np.zeros((dim, 0))
+        value.flags.writeable = False
+        return value
+
+
+_NO_DIRECTIONS = _Empty()
+_NO_SIGMA = np.zeros(0)
+_NO_SIGMA.flags.writeable = False
 
 
 class Level(NamedTuple):
@@ -59,7 +75,8 @@ class HierarchyResult:
     """Solution of a hierarchy: ``y``, the dimension of the freedom each level was
     solved in, time spent in QPs, the backend that took over from the first, the
     levels no backend solved (they kept the higher levels' answer), and, computed
-    when first read, the residual ``‖M_k y − b_k‖`` of every level."""
+    when first read, the residual ``‖M_k y − b_k‖`` of every level (from ``levels``,
+    or from ``stacked``: all levels' ``M`` and ``b`` in one and each level's rows)."""
 
     y: np.ndarray
     freedom: list[int] = field(default_factory=list)
@@ -67,10 +84,15 @@ class HierarchyResult:
     fallback_used: str | None = None
     unsolved: list[int] = field(default_factory=list)
     levels: Sequence[Level] = field(default_factory=list, repr=False)
+    stacked: tuple[np.ndarray, np.ndarray, Sequence[slice]] | None = field(default=None, repr=False)
 
     @cached_property
     def residuals(self) -> np.ndarray:
         """``‖M_k y − b_k‖`` of every level at the final ``y``."""
+        if self.stacked is not None:
+            M, b, slices = self.stacked
+            misfit = M @ self.y - b
+            return np.array([_norm(misfit[s]) for s in slices])
         return np.array([_norm(level.M @ self.y - level.b) for level in self.levels])
 
 
@@ -116,11 +138,8 @@ def _weak_directions(
     # σ² and the right singular vectors come from MᵀM: the thresholds are far above
     # where squaring loses precision. Most steps have no weak direction at all, which
     # a Cholesky factorisation of MᵀM − σ₀²I tells at a fraction of an eigensolve.
-    if rows >= dim:
-        shifted = G.copy()
-        shifted.flat[:: dim + 1] -= sigma0 * sigma0
-        if _cholesky(shifted, overwrite_a=1)[1] == 0:
-            return np.zeros((dim, 0)), np.zeros(0)
+    if rows >= dim and positive_definite_after_shift(G, sigma0 * sigma0):
+        return _NO_DIRECTIONS[dim], _NO_SIGMA
     sigma2, V, info = _eigh(G)
     if info != 0:  # the divide-and-conquer driver failed: let numpy try
         sigma2, V = np.linalg.eigh(G)
@@ -189,10 +208,9 @@ def solve_cascade(
             MN, r = level.M, level.b
         else:
             MN, r = level.M @ N, level.b - level.M @ y
-        G = MN.T @ MN
-        H = G + penalty if penalty is not None else G.copy()
-        H.flat[:: dim + 1] += damping[k] + _REGULARISATION
-        g = -(r @ MN)
+        G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
+        above = _NO_PENALTY if penalty is None else penalty
+        level_cost(MN, r, damping[k] + _REGULARISATION, above, G, H, g)
         if C is not None:
             if N is None:
                 CN, lo, hi = C, lower, upper
@@ -288,13 +306,17 @@ def solve_weighted_rows(
 ) -> HierarchyResult:
     """:func:`solve_weighted` on the levels stacked in ``M`` and ``b``, with one weight
     per row (what a controller whose layout does not change passes at every step)."""
-    WM = M * row_weights[:, None]
-    H = WM.T @ WM
-    ny = H.shape[0]
-    H.flat[:: ny + 1] += damping + _REGULARISATION
-    g = -(WM.T @ (row_weights * b))
+    ny = M.shape[1]
+    H, g = np.empty((ny, ny)), np.empty(ny)
+    normal_equations(M, b, row_weights, damping + _REGULARISATION, H, g)
     start = time.perf_counter()
     y, fallback = _solve_qp(backends, 0, H, g, C, lower, upper)
     elapsed = time.perf_counter() - start
-    levels = [Level(M[s], b[s]) for s in level_slices]
-    return HierarchyResult(y, [ny] * len(level_slices), [elapsed], fallback, [], levels)
+    return HierarchyResult(
+        y,
+        [ny] * len(level_slices),
+        [elapsed],
+        fallback,
+        [],
+        stacked=(M, b, level_slices),
+    )

@@ -20,6 +20,7 @@ import numpy as np
 import qpsolvers
 
 from .errors import UnknownNameError
+from .kernels import clamp_bounds
 
 __all__ = [
     "DaqpBackend",
@@ -80,7 +81,9 @@ def _bounds(g: np.ndarray, C, lower, upper) -> tuple[np.ndarray, np.ndarray, np.
     """``C`` (possibly with no rows) and its bounds clamped to ±1e30."""
     if C is None or C.shape[0] == 0:
         return np.zeros((0, g.size)), np.zeros(0), np.zeros(0)
-    return C, np.maximum(lower, -_BIG), np.minimum(upper, _BIG)
+    lo, hi = np.empty(lower.size), np.empty(upper.size)
+    clamp_bounds(lower, upper, _BIG, lo, hi)
+    return C, lo, hi
 
 
 class DaqpBackend(QPBackend):

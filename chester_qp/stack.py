@@ -1,4 +1,4 @@
-"""The task stack's rows, laid out once and filled in place at every step.
+"""The task stack's rows, laid out once and filled at every step.
 
 A controller's levels are stacked into one matrix ``A`` (rows × joints) and one vector
 ``r``; each task owns a fixed slice of rows and each level a fixed range. Point tasks
@@ -13,6 +13,7 @@ from collections.abc import Sequence
 import mink
 import numpy as np
 
+from .kernels import point_rows, posture_rows
 from .kinematics import FrameBatch
 from .tasks import PointTask, PostureTask, task_rows
 
@@ -56,13 +57,11 @@ class TaskStack:
                 slice(int(self.starts[first]), int(self.starts[last - 1] + self.sizes[last - 1]))
             )
             first = last
-        self.A = np.zeros((self.rows, self.nv))
-        self.r = np.zeros(self.rows)
         # Point tasks: which rows of the batch's (n, 3) output go where in A.
         self.points = [i for i, t in enumerate(self.tasks) if isinstance(t, PointTask)]
         # Postures: their rows are a constant selection; only the wanted change moves.
         self.postures = [
-            (i, self.starts[i] + np.arange(t.dim), t.dofs(model))
+            (i, self.starts[i] + np.arange(t.dim, dtype=np.int64), t.dofs(model).astype(np.int64))
             for i, t in enumerate(self.tasks)
             if isinstance(t, PostureTask)
         ]
@@ -81,13 +80,15 @@ class TaskStack:
             self._stack_rows = np.concatenate(
                 [np.arange(self.starts[i], self.starts[i] + self.sizes[i]) for i in self.points]
             )
-            self._row_task = np.repeat(np.arange(len(points)), [t.dim for t in points])
-            self._gain_key: tuple[float, ...] | None = None
-            # The point rows are one block when the point tasks come first in the stack
-            # (as the toes do): a slice is cheaper to fill than an index array.
-            rows = self._stack_rows
-            contiguous = bool(np.all(np.diff(rows) == 1))
-            self._point_rows = slice(int(rows[0]), int(rows[-1]) + 1) if contiguous else rows
+            # Every point row: (task, axis, index on the task's axes, row of the stack).
+            self._row_map = np.array(
+                [
+                    (k, axis, local, self.starts[i] + local)
+                    for k, (i, t) in enumerate(zip(self.points, points))
+                    for local, axis in enumerate(t._rows)
+                ],
+                dtype=np.int64,
+            )
             self._condition_groups = self._group_for_condition(points, columns)
 
     @staticmethod
@@ -107,44 +108,37 @@ class TaskStack:
     def evaluate(
         self, configuration: mink.Configuration, dt: float
     ) -> tuple[np.ndarray, np.ndarray]:
-        r"""Fill and return ``(A, r)``: every task's cost-weighted rows and wanted change."""
-        A, r = self.A, self.r
+        r"""``(A, r)``: every task's cost-weighted rows and wanted change (new arrays at
+        every call, so that a step's record may keep them)."""
+        A, r = np.zeros((self.rows, self.nv)), np.empty(self.rows)
         if self.batch is not None:
             positions, jacobians = self.batch.evaluate(configuration.data)
+            # Targets, gains and costs are read at every step: a user may retune a
+            # task live.
             tasks = self._point_tasks
-            target = np.concatenate([t.target_position for t in tasks])
-            velocity = np.concatenate([t.target_velocity for t in tasks])
-            error = positions.reshape(-1)[self._batch_rows] - target
-            # Gains and costs are read at every step: a user may retune a task live.
-            costs = np.concatenate([t.cost for t in tasks])
-            gains = self._gains(tasks)
-            rows = self._point_rows
-            jac = jacobians.reshape(-1, self.nv)[self._batch_rows]
-            if isinstance(rows, slice):
-                np.multiply(costs[:, None], jac, out=A[rows])  # A[rows] is a view
-            else:
-                A[rows] = costs[:, None] * jac
-            r[rows] = costs * (dt * (velocity - gains * error))
+            point_rows(
+                positions,
+                jacobians,
+                self._row_map,
+                tuple([t.target_position for t in tasks]),
+                tuple([t.target_velocity for t in tasks]),
+                tuple([t.cost for t in tasks]),
+                tuple([t.gain for t in tasks]),
+                dt,
+                A,
+                r,
+            )
         qpos = configuration.data.qpos
         for i, rows, dofs in self.postures:
             task = self.tasks[i]
-            A[rows, dofs] = task.cost
-            r[rows] = task.cost * (
-                dt * (task.target_velocity - task.gain * (qpos[dofs] - task.target))
+            posture_rows(
+                qpos, dofs, rows, task.cost, task.gain, task.target, task.target_velocity, dt, A, r
             )
         for i in self.others:
             jac, wanted = task_rows(self.tasks[i], configuration, dt)
             A[self.task_slices[i]] = jac
             r[self.task_slices[i]] = wanted
         return A, r
-
-    def _gains(self, tasks) -> np.ndarray:
-        """Every point row's gain; rebuilt only when a task's gain changed."""
-        key = tuple(t.gain for t in tasks)
-        if key != self._gain_key:
-            self._gain_key = key
-            self._gain_rows = np.array(key)[self._row_task]
-        return self._gain_rows
 
     def task_norms(self, values: np.ndarray) -> np.ndarray:
         """Norm of every task's slice of a stacked vector."""
