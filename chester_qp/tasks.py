@@ -85,12 +85,34 @@ class RateTask(mink.Task):
     r"""A mink task whose gain is a rate :math:`\lambda` (1/s) and whose target may
     move: over a step :math:`\Delta t` it wants :math:`r = \Delta t\,(v_d - \lambda e)`.
 
-    Subclasses give ``compute_error`` and ``compute_jacobian`` (mink's interface) and
-    the attributes ``gain``, ``cost``, ``target_velocity`` and ``dt``.
+    Subclasses give ``compute_error`` and ``compute_jacobian`` (mink's interface),
+    ``name``, ``dim`` (set before this class's ``__init__`` runs) and the attributes
+    ``target_velocity`` and ``dt``. ``gain`` and ``cost`` are checked whenever they
+    are set, also live between steps: a gain is one number ≥ 0, a cost one number or
+    ``dim`` numbers ≥ 0 (kept as ``dim`` floats).
     """
 
     dt: float | None
     target_velocity: np.ndarray
+    name: str
+
+    @property
+    def gain(self) -> float:
+        r"""Feedback rate :math:`\lambda` in 1/s."""
+        return self._gain
+
+    @gain.setter
+    def gain(self, value: float) -> None:
+        self._gain = _check_gain(value, f"{type(self).__name__} {self.name!r}")
+
+    @property
+    def cost(self) -> np.ndarray:
+        """Weight of every row, ``(dim,)``."""
+        return self._cost
+
+    @cost.setter
+    def cost(self, value: float | Sequence[float]) -> None:
+        self._cost = _check_cost(value, self.dim, f"{type(self).__name__} {self.name!r}")
 
     def set_dt(self, dt: float) -> None:
         """Time step used when mink's own solver asks this task for its residual."""
@@ -173,11 +195,11 @@ class PointTask(RateTask):
         self._rows = np.array([_AXES.index(a) for a in axes])
         super().__init__(cost=_check_cost(cost, len(axes), f"PointTask {self.name!r}"))
         self.gain = _check_gain(gain, f"PointTask {self.name!r}")
-        self.target_position: np.ndarray | None = None
+        self._target_position: np.ndarray | None = None
         self._shape = (len(axes),)
         self._zero = np.zeros(len(axes))
         self._zero.setflags(write=False)
-        self.target_velocity = self._zero
+        self._target_velocity = self._zero
         self.dt: float | None = None
         self._names = _ModelNames()
         self._jacp = self._jacp_ref = self._jacr_ref = None
@@ -204,7 +226,31 @@ class PointTask(RateTask):
             raise InvalidInputError(
                 f"{self.name}: target {what} must be finite (and below 1e150), got {value}"
             )
-        self.target_position, self.target_velocity = p, v
+        self._target_position, self._target_velocity = p, v
+
+    @property
+    def target_position(self) -> np.ndarray | None:
+        """The goal :math:`p_d` on the task's axes (``None`` until set)."""
+        return self._target_position
+
+    @target_position.setter
+    def target_position(self, value: Sequence[float]) -> None:
+        self._target_position = self._finite_on_axes(value, "target position")
+
+    @property
+    def target_velocity(self) -> np.ndarray:
+        """The goal's velocity :math:`v_d` on the task's axes."""
+        return self._target_velocity
+
+    @target_velocity.setter
+    def target_velocity(self, value: Sequence[float]) -> None:
+        self._target_velocity = self._finite_on_axes(value, "target velocity")
+
+    def _finite_on_axes(self, value: Sequence[float], what: str) -> np.ndarray:
+        array = self._on_axes(value, what)
+        if not np.all(np.isfinite(array)):
+            raise InvalidInputError(f"{self.name}: {what} must be finite, got {array}")
+        return array
 
     def _on_axes(self, value: Sequence[float], what: str) -> np.ndarray:
         """A new array of ``value`` on the task's axes (given on them or as a 3-vector)."""
@@ -313,8 +359,8 @@ class PostureTask(RateTask):
         self.joints = list(targets)
         super().__init__(cost=_check_cost(cost, len(self.joints), f"PostureTask {name!r}"))
         self.gain = _check_gain(gain, f"PostureTask {name!r}")
-        self.target = _finite_vector(list(targets.values()), len(self.joints), f"{name}: targets")
-        self.target_velocity = np.zeros(len(self.joints))
+        self.target = list(targets.values())
+        self._target_velocity = np.zeros(len(self.joints))
         self.dt: float | None = None
         self._names = _ModelNames()
         self._dofs: np.ndarray | None = None
@@ -336,12 +382,26 @@ class PostureTask(RateTask):
             for joint, value in values.items():
                 target[self.joints.index(joint)] = as_number(value, f"{self.name}: {joint}")
             values = target
-        self.target = _finite_vector(values, self.dim, f"{self.name}: targets")
-        self.target_velocity = (
-            np.zeros(self.dim)
-            if velocity is None
-            else _finite_vector(velocity, self.dim, f"{self.name}: target velocity")
-        )
+        self.target = values
+        self.target_velocity = np.zeros(self.dim) if velocity is None else velocity
+
+    @property
+    def target(self) -> np.ndarray:
+        """The target values :math:`q_d`, one per joint."""
+        return self._target
+
+    @target.setter
+    def target(self, values: Sequence[float]) -> None:
+        self._target = _finite_vector(values, self.dim, f"{self.name}: targets")
+
+    @property
+    def target_velocity(self) -> np.ndarray:
+        r"""The targets' velocities :math:`\dot q_d`, one per joint."""
+        return self._target_velocity
+
+    @target_velocity.setter
+    def target_velocity(self, values: Sequence[float]) -> None:
+        self._target_velocity = _finite_vector(values, self.dim, f"{self.name}: target velocity")
 
     def dofs(self, model: mujoco.MjModel) -> np.ndarray:
         """Indices in ``q`` of the named joints."""

@@ -63,11 +63,33 @@ def test_bad_step_input_is_refused_naming_it(robot, mode, make_q, dt, error, wor
         assert word in str(info.value), (word, str(info.value))
 
 
-def test_a_gain_made_non_finite_after_construction_is_refused_at_the_step(robot):
+@pytest.mark.parametrize(
+    ("attribute", "value"), [("gain", float("nan")), ("gain", -1.0), ("cost", [1.0, 2.0])]
+)
+def test_a_gain_or_cost_set_live_is_checked_when_set(robot, attribute, value):
+    task = toe(robot, bent_configuration(robot))
+    with pytest.raises(cq.TaskDefinitionError, match=f"front_right_toe.*{attribute}"):
+        setattr(task, attribute, value)
+
+
+@pytest.mark.parametrize("mode", ["hqp", "weighted", "dls"])
+def test_gains_and_costs_retuned_live_as_ints_or_scalars_take_effect(robot, mode):
+    q = bent_configuration(robot)
+    task = toe(robot, q)
+    ctrl = cq.Controller(robot, [[task]], [cq.JointLimits()], mode=mode)
+    task.set_target(task.target_position + 0.01)
+    before, _ = ctrl.step(q, DT)
+    task.gain, task.cost = 40, 1  # ints: stored as floats, cost as one per axis
+    assert isinstance(task.gain, float) and task.cost.shape == (3,)
+    after, _ = ctrl.step(q, DT)
+    assert np.all(np.isfinite(after)) and not np.allclose(after, before)
+
+
+def test_a_target_made_non_finite_in_place_is_refused_at_the_step(robot):
     q = bent_configuration(robot)
     task = toe(robot, q)
     ctrl = cq.Controller(robot, [[task]], [cq.JointLimits()])
-    task.gain = float("nan")
+    task.target_position[0] = np.nan  # the array itself, past set_target's check
     with pytest.raises(cq.InvalidInputError, match="front_right_toe"):
         ctrl.step(q, DT)
 

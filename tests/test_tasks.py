@@ -269,3 +269,20 @@ def test_unknown_frame_is_named_when_the_task_first_meets_a_model(robot):
     task.set_target([0.0, 0.0, 0.0])
     with pytest.raises(cq.UnknownNameError, match="'front_right_toe'"):
         task.compute_error(configuration)
+
+
+def test_targets_assigned_directly_are_checked_like_set_target():
+    task = PointTask("rear_right_toe_link", relative_to="world_yaw_d", axes="xz")
+    task.target_position = [0.1, 0.2, 0.3]  # a full 3-vector: its x and z are taken
+    np.testing.assert_array_equal(task.target_position, [0.1, 0.3])
+    with pytest.raises(cq.InvalidInputError, match="target position must be finite"):
+        task.target_position = [np.nan, 0.0]
+    with pytest.raises(cq.InvalidInputError, match="target velocity must have 2 values"):
+        task.target_velocity = [1.0, 2.0, 3.0, 4.0]
+    posture = PostureTask({"front_left_foot": -1.0, "rear_left_foot": -1.0})
+    posture.target = [-1.5, -1.2]
+    assert posture.target.dtype == np.float64
+    with pytest.raises(cq.InvalidInputError, match="targets must have 2 values"):
+        posture.target = [-1.5]
+    with pytest.raises(cq.InvalidInputError, match="target velocity must be finite"):
+        posture.target_velocity = [np.inf, 0.0]
