@@ -197,9 +197,7 @@ class PointTask(RateTask):
         self.gain = _check_gain(gain, f"PointTask {self.name!r}")
         self._target_position: np.ndarray | None = None
         self._shape = (len(axes),)
-        self._zero = np.zeros(len(axes))
-        self._zero.setflags(write=False)
-        self._target_velocity = self._zero
+        self._target_velocity = np.zeros(len(axes))
         self.dt: float | None = None
         self._names = _ModelNames()
         self._jacp = self._jacp_ref = self._jacr_ref = None
@@ -218,7 +216,9 @@ class PointTask(RateTask):
         which the task's axes are taken. ``velocity=None`` means a still target.
         """
         p = self._on_axes(position, "target position")
-        v = self._zero if velocity is None else self._on_axes(velocity, "target velocity")
+        # Every task's arrays are alike (new, writable, contiguous float64): the stack's
+        # kernel takes them together.
+        v = np.zeros(self.dim) if velocity is None else self._on_axes(velocity, "target velocity")
         if not math.isfinite(p @ p + v @ v):  # one check for both vectors
             what, value = ("position", p) if not np.isfinite(p).all() else ("velocity", v)
             if np.isfinite(value).all():  # finite, but too large to square
