@@ -172,6 +172,12 @@ def run(steps: int, every: int, mode: str, solver: str, trace: bool, echo: bool 
     result = LongRun(mode, solver, steps)
     drift = coupling = excess = 0.0
     dt = sc.dt
+    # One step before tracing starts loads the compiled kernels (and their caches),
+    # so that the traced size is the steady state's.
+    if prescribed is not None:
+        prescribed.set_values(sc.prescribed_values(dt, q))
+    sc.set_targets(0.0, dt)
+    ctrl.step(q, dt)
     if trace:
         tracemalloc.start()
     if echo:

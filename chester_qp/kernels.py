@@ -32,6 +32,7 @@ __all__ = [
     "prescribe",
     "reduce_rows",
     "relative_frames",
+    "target_on_axes",
 ]
 
 _jit = njit(cache=True, nogil=True)
@@ -353,3 +354,38 @@ def positive_definite_after_shift(G, shift):
             else:
                 L[i, j] = s / L[j, j]
     return True
+
+
+_TARGET_BOUND = 1e150  # far above any position; squares of the values stay finite
+
+
+@_jit
+def _take_axes(value, rows, out):
+    """``out = value`` (given on the axes) or ``value[rows]`` (a 3-vector); whether the
+    size fitted and every value is finite and within ±1e150."""
+    if value.size == rows.size:
+        for i in range(rows.size):
+            out[i] = value[i]
+    elif value.size == 3:
+        for i in range(rows.size):
+            out[i] = value[rows[i]]
+    else:
+        return False
+    for i in range(rows.size):
+        if not abs(out[i]) <= _TARGET_BOUND:  # NaN fails too
+            return False
+    return True
+
+
+@_jit
+def target_on_axes(position, velocity, rows, p, v):
+    r"""A point task's target and its velocity on its axes ``rows``: each given on the
+    axes or as a 3-vector (``velocity`` of size 0: a still target, :math:`v = 0`).
+    Returns ``False`` when a size does not fit or a value is not finite (or beyond
+    ±1e150); ``p`` and ``v`` are then undefined."""
+    if not _take_axes(position, rows, p):
+        return False
+    if velocity.size == 0:
+        v[:] = 0.0
+        return True
+    return _take_axes(velocity, rows, v)

@@ -28,11 +28,19 @@ from .errors import (
     as_number,
     as_numbers,
 )
+from .kernels import target_on_axes
 from .robot import Robot, relative_jacobian
 
 __all__ = ["PointTask", "PostureTask", "task_name", "task_rows"]
 
 _AXES = "xyz"
+_FLOAT = np.dtype(float)
+_STILL = np.zeros(0)  # no velocity given: a still target
+
+
+def _float_vector(value: object) -> bool:
+    """Whether ``value`` is a 1-D float64 NumPy array (what the compiled path takes)."""
+    return type(value) is np.ndarray and value.dtype == _FLOAT and value.ndim == 1
 
 
 def _check_gain(gain: float, task: str) -> float:
@@ -215,11 +223,20 @@ class PointTask(RateTask):
         Both are given either on the task's axes only or as full ``(3,)`` vectors, of
         which the task's axes are taken. ``velocity=None`` means a still target.
         """
+        if _float_vector(position) and (velocity is None or _float_vector(velocity)):
+            # The common call, from float vectors: one compiled pass. Anything else, or
+            # a bad value, takes the general path below, which names the problem.
+            p, v = np.empty(self.dim), np.empty(self.dim)
+            if target_on_axes(position, _STILL if velocity is None else velocity, self._rows, p, v):
+                self._target_position, self._target_velocity = p, v
+                return
         p = self._on_axes(position, "target position")
         # Every task's arrays are alike (new, writable, contiguous float64): the stack's
         # kernel takes them together.
         v = np.zeros(self.dim) if velocity is None else self._on_axes(velocity, "target velocity")
-        if not math.isfinite(p @ p + v @ v):  # one check for both vectors
+        with np.errstate(over="ignore"):  # values beyond 1e154 overflow: refused below
+            finite = math.isfinite(p @ p + v @ v)  # one check for both vectors
+        if not finite:
             what, value = ("position", p) if not np.isfinite(p).all() else ("velocity", v)
             if np.isfinite(value).all():  # finite, but too large to square
                 what, value = ("position", p) if np.abs(p).max() > 1e150 else ("velocity", v)

@@ -286,3 +286,37 @@ def test_targets_assigned_directly_are_checked_like_set_target():
         posture.target = [-1.5]
     with pytest.raises(cq.InvalidInputError, match="target velocity must be finite"):
         posture.target_velocity = [np.inf, 0.0]
+
+
+@pytest.mark.parametrize("axes", ["xz", "xyz", "y"])
+@pytest.mark.parametrize("full", [False, True])
+@pytest.mark.parametrize("still", [False, True])
+def test_set_target_from_arrays_equals_set_target_from_lists(axes, full, still, rng):
+    # Float arrays take a compiled path, lists the general one: same result, exactly.
+    size = 3 if full else len(axes)
+    position, velocity = rng.normal(size=size), rng.normal(size=size)
+    fast = PointTask("rear_right_toe_link", axes=axes)
+    slow = PointTask("rear_right_toe_link", axes=axes)
+    fast.set_target(position, None if still else velocity)
+    slow.set_target(list(position), None if still else list(velocity))
+    np.testing.assert_array_equal(fast.target_position, slow.target_position)
+    np.testing.assert_array_equal(fast.target_velocity, slow.target_velocity)
+    assert fast.target_position is not position  # a copy: the caller may reuse its array
+
+
+@pytest.mark.parametrize(
+    ("position", "velocity", "match"),
+    [
+        (np.array([np.nan, 0.0]), None, "target position must be finite"),
+        (np.array([0.0, 1e200]), None, "target position must be finite"),
+        (np.array([0.0, 0.0]), np.array([np.inf, 0.0, 0.0]), "target velocity must be finite"),
+        (np.zeros(4), None, "target position must have 2 values"),
+        (np.zeros((1, 3)), None, "target position must have 2 values"),
+        (np.zeros(2), np.zeros(1), "target velocity must have 2 values"),
+    ],
+)
+def test_set_target_from_bad_arrays_names_the_problem(position, velocity, match):
+    task = PointTask("rear_right_toe_link", axes="xz")
+    with pytest.raises(cq.InvalidInputError, match=match):
+        task.set_target(position, velocity)
+    assert task.target_position is None  # nothing half-set
