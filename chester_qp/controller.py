@@ -620,7 +620,7 @@ class Controller:
                 return q.copy(), self._held_info(message, start)
             raise InfeasibleStep(message, involved)
         for task in self._targeted:
-            if task.target_position is None:
+            if task._target_position is None:
                 raise self._missing_target()
         if self._dls is not None:
             q_next, info = self._dls.step(q, dq_fixed, dt)

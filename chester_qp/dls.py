@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .errors import InvalidInputError, TaskDefinitionError
-from .kernels import damped_pseudoinverse_step, point_rows, posture_rows
+from .kernels import damped_pseudoinverse_step, integrate_and_couple, point_rows, posture_rows
 from .records import StepDetails, StepInfo
 from .tasks import PointTask, PostureTask
 
@@ -107,26 +107,27 @@ class ReportDLS:
         self._point_J = np.zeros((self._rows.size, nv))
         self._rhs = np.zeros(self._rows.size)
         self._gamma2 = self.gamma**2
-        # Couplings are set, all together, by their joints that no chain moves.
-        self._coupling = None
-        if controller.couplings:
-            C = controller._C
-            dependent = np.array(
-                [
-                    j
-                    for j in np.flatnonzero(np.any(C != 0, axis=0))
-                    if j not in moved and not controller._is_fixed[j]
-                ],
-                dtype=int,
+        # Couplings are set, all together, by their joints that no chain moves:
+        # (C, v, those joints, C_d⁺), with no rows when there are no couplings.
+        C = controller._C
+        dependent = np.array(
+            [
+                j
+                for j in np.flatnonzero(np.any(C != 0, axis=0))
+                if j not in moved and not controller._is_fixed[j]
+            ],
+            dtype=int,
+        )
+        if controller.couplings and (
+            dependent.size == 0 or np.linalg.matrix_rank(C[:, dependent]) < C.shape[0]
+        ):
+            names = ", ".join(f"{c.name} {c.coefficients}" for c in controller.couplings)
+            raise TaskDefinitionError(
+                f"mode 'dls': the couplings {names} need as many independent free "
+                "joints outside the point tasks' chains as there are couplings, to hold "
+                "them"
             )
-            if dependent.size == 0 or np.linalg.matrix_rank(C[:, dependent]) < C.shape[0]:
-                names = ", ".join(f"{c.name} {c.coefficients}" for c in controller.couplings)
-                raise TaskDefinitionError(
-                    f"mode 'dls': the couplings {names} need as many independent free "
-                    "joints outside the point tasks' chains as there are couplings, to hold "
-                    "them"
-                )
-            self._coupling = (C, controller._C_value, dependent, np.linalg.pinv(C[:, dependent]))
+        self._coupling = (C, controller._C_value, dependent, np.linalg.pinv(C[:, dependent]))
         self._refuse_what_the_report_has_not(controller)
         # Where the postures' joints sit among the chains' columns.
         position = {int(j): i for i, j in enumerate(self._cols)}
@@ -194,19 +195,19 @@ class ReportDLS:
         positions, jacobians = self._batch.evaluate(controller.configuration.data)
         tasks = self.tasks
         rhs = self._rhs
-        point_rows(
+        finite = point_rows(
             positions,
             jacobians,
             self._row_map,
-            tuple([t.target_position for t in tasks]),
-            tuple([t.target_velocity for t in tasks]),
+            tuple([t._target_position for t in tasks]),
+            tuple([t._target_velocity for t in tasks]),
             self._unit_costs,
-            tuple([t.gain for t in tasks]),
+            tuple([t._gain for t in tasks]),
             1.0,
             self._point_J,
             rhs,
         )
-        if not math.isfinite(rhs @ rhs):
+        if not finite:
             stacked = np.zeros(controller._stack.rows)
             stacked[self._rows] = rhs
             raise controller._non_finite_task(stacked)
@@ -218,9 +219,9 @@ class ReportDLS:
                 dofs,
                 where,
                 ones,
-                posture.gain,
-                posture.target,
-                posture.target_velocity,
+                posture._gain,
+                posture._target,
+                posture._target_velocity,
                 1.0,
                 self._scratch,
                 qdot_s,
@@ -233,11 +234,7 @@ class ReportDLS:
             qdot = qdot_s + np.linalg.pinv(J) @ (rhs - J @ qdot_s)
         t2 = time.perf_counter()
         q_next = q_eval
-        q_next[self._cols] += dt * qdot
-        if self._coupling is not None:
-            C, value, dependent, pinv = self._coupling
-            q_next[dependent] -= pinv @ (C @ q_next - value)
-        if not math.isfinite(q_next @ q_next):
+        if not integrate_and_couple(q_next, self._cols, qdot, dt, *self._coupling):
             raise InvalidInputError("the dls step produced a non-finite configuration")
         q_seen = q_next.copy()  # q_next is the caller's; the details keep their own
         rhs, qdot_s = rhs.copy(), qdot_s.copy()  # reused by the next step

@@ -24,6 +24,7 @@ __all__ = [
     "coupled_change",
     "damped_pseudoinverse_step",
     "finish_step",
+    "integrate_and_couple",
     "level_cost",
     "normal_equations",
     "point_rows",
@@ -118,15 +119,23 @@ def point_rows(positions, jacobians, rows, targets, velocities, costs, gains, dt
         The step.
     A, r
         The stack, written on the rows named.
+
+    Returns
+    -------
+    bool
+        Whether every ``r`` written is finite.
     """
     nv = A.shape[1]
+    finite = True
     for m in range(rows.shape[0]):
         k, a, local, row = rows[m, 0], rows[m, 1], rows[m, 2], rows[m, 3]
         c = costs[k][local]
         error = positions[k, a] - targets[k][local]
         r[row] = c * dt * (velocities[k][local] - gains[k] * error)
+        finite = finite and np.isfinite(r[row])
         for col in range(nv):
             A[row, col] = c * jacobians[k, a, col]
+    return finite
 
 
 @_jit
@@ -389,3 +398,24 @@ def target_on_axes(position, velocity, rows, p, v):
         v[:] = 0.0
         return True
     return _take_axes(velocity, rows, v)
+
+
+@_jit
+def integrate_and_couple(q, columns, qdot, dt, C, value, dependent, C_pinv):
+    r"""The report's integration, in place: :math:`q_c \mathrel{+}= \Delta t\,\dot q` on
+    ``columns``, then the couplings :math:`C q = v` set by their ``dependent`` joints,
+    :math:`q_d \mathrel{-}= C_d^+ (C q - v)` (``C`` with no rows: none). Returns
+    whether the result is finite."""
+    for i in range(columns.size):
+        q[columns[i]] += dt * qdot[i]
+    if C.shape[0] > 0:
+        residual = C @ q - value
+        for k in range(dependent.size):
+            s = 0.0
+            for i in range(C.shape[0]):
+                s += C_pinv[k, i] * residual[i]
+            q[dependent[k]] -= s
+    for j in range(q.size):
+        if not np.isfinite(q[j]):
+            return False
+    return True

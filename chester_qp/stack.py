@@ -114,16 +114,16 @@ class TaskStack:
         if self.batch is not None:
             positions, jacobians = self.batch.evaluate(configuration.data)
             # Targets, gains and costs are read at every step: a user may retune a
-            # task live.
+            # task live. (Read past the properties, which checked them when set.)
             tasks = self._point_tasks
             point_rows(
                 positions,
                 jacobians,
                 self._row_map,
-                tuple([t.target_position for t in tasks]),
-                tuple([t.target_velocity for t in tasks]),
-                tuple([t.cost for t in tasks]),
-                tuple([t.gain for t in tasks]),
+                tuple([t._target_position for t in tasks]),
+                tuple([t._target_velocity for t in tasks]),
+                tuple([t._cost for t in tasks]),
+                tuple([t._gain for t in tasks]),
                 dt,
                 A,
                 r,
@@ -132,7 +132,16 @@ class TaskStack:
         for i, rows, dofs in self.postures:
             task = self.tasks[i]
             posture_rows(
-                qpos, dofs, rows, task.cost, task.gain, task.target, task.target_velocity, dt, A, r
+                qpos,
+                dofs,
+                rows,
+                task._cost,
+                task._gain,
+                task._target,
+                task._target_velocity,
+                dt,
+                A,
+                r,
             )
         for i in self.others:
             jac, wanted = task_rows(self.tasks[i], configuration, dt)
