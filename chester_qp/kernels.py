@@ -40,6 +40,26 @@ _jit = njit(cache=True, nogil=True)
 
 
 @_jit
+def _cholesky(G, shift, L):
+    r"""The lower Cholesky factor of :math:`G - \text{shift}\,I` into ``L`` (its lower
+    triangle); ``False`` when that matrix is not positive definite (or has a NaN).
+    By hand: numba's ``np.linalg.cholesky`` raises instead of reporting."""
+    n = G.shape[0]
+    for i in range(n):
+        for j in range(i + 1):
+            s = G[i, j] - (shift if i == j else 0.0)
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                if not s > 0.0:
+                    return False
+                L[i, i] = np.sqrt(s)
+            else:
+                L[i, j] = s / L[j, j]
+    return True
+
+
+@_jit
 def relative_frames(
     xpos, xmat, xanchor, xaxis, frames, references, pairs, signs, positions, jacobians
 ):
@@ -212,23 +232,10 @@ def damped_pseudoinverse_step(J, rhs, qdot_s, gamma2, qdot):
     :math:`\gamma = 0` with a singular :math:`J`).
     """
     m, n = J.shape
-    gram = J @ J.T
-    for i in range(m):
-        gram[i, i] += gamma2
+    L = np.empty((m, m))
+    if not _cholesky(J @ J.T, -gamma2, L):
+        return False
     residual = rhs - J @ qdot_s
-    # Cholesky by hand: numba's np.linalg.cholesky raises instead of reporting.
-    L = np.zeros((m, m))
-    for i in range(m):
-        for j in range(i + 1):
-            s = gram[i, j]
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            if i == j:
-                if not s > 0.0:
-                    return False
-                L[i, i] = np.sqrt(s)
-            else:
-                L[i, j] = s / L[j, j]
     x = np.empty(m)
     for i in range(m):  # L z = residual
         s = residual[i]
@@ -350,19 +357,7 @@ def positive_definite_after_shift(G, shift):
     r"""Whether :math:`G - \text{shift}\,I` is positive definite (a Cholesky
     factorisation succeeds), for symmetric ``G``; ``G`` is left as it is."""
     n = G.shape[0]
-    L = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            s = G[i, j] - (shift if i == j else 0.0)
-            for k in range(j):
-                s -= L[i, k] * L[j, k]
-            if i == j:
-                if not s > 0.0:
-                    return False
-                L[i, i] = np.sqrt(s)
-            else:
-                L[i, j] = s / L[j, j]
-    return True
+    return _cholesky(G, shift, np.empty((n, n)))
 
 
 _TARGET_BOUND = 1e150  # far above any position; squares of the values stay finite
