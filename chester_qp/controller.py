@@ -536,7 +536,12 @@ class Controller:
     def update_kinematics(self, q: np.ndarray) -> None:
         """Run forward kinematics at ``q`` on the controller's mink configuration (what
         ``Configuration.update`` does, without its wrapper when the model has no
-        equality constraints)."""
+        equality constraints).
+
+        A step runs only the kinematics its own tasks read (without ``mj_comPos``
+        when every task is a point or posture task on hinge and slide joints): call
+        this before reading MuJoCo Jacobians from :attr:`configuration` yourself.
+        """
         self._update_kinematics(q, everything=True)
 
     def _update_kinematics(self, q: np.ndarray, everything: bool = False) -> None:
