@@ -34,10 +34,9 @@ from functools import cached_property
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg.lapack import dsyevd as _eigh
 
 from .errors import SolverError
-from .kernels import level_cost, normal_equations, positive_definite_after_shift
+from .kernels import hand_down, level_cost, normal_equations, restrict_level
 from .solvers import QPBackend
 
 __all__ = ["HierarchyResult", "Level", "solve_cascade", "solve_weighted"]
@@ -49,18 +48,19 @@ _REGULARISATION = 1e-12
 _NO_PENALTY = np.zeros((0, 0))
 
 
-class _Empty(dict):
-    """``(dim, 0)`` arrays by ``dim``, made once: no direction is weak."""
+_IDENTITY = np.zeros((0, 0))  # stands for N = I (nothing fixed yet) in hand_down
 
-    def __missing__(self, dim: int) -> np.ndarray:
-        self[dim] = value = np.zeros((dim, 0))
-        value.flags.writeable = False
+
+class _NoBounds(dict):
+    """``(0, ny)`` bound matrices by ``ny``, made once: a hierarchy without bounds."""
+
+    def __missing__(self, ny: int) -> np.ndarray:
+        self[ny] = value = np.zeros((0, ny))
         return value
 
 
-_NO_DIRECTIONS = _Empty()
-_NO_SIGMA = np.zeros(0)
-_NO_SIGMA.flags.writeable = False
+_NO_BOUNDS = _NoBounds()
+_NO_VALUES = np.zeros(0)
 
 
 class Level(NamedTuple):
@@ -129,31 +129,6 @@ def _norm(v: np.ndarray) -> float:
     return math.sqrt(v @ v)
 
 
-def _weak_directions(
-    G: np.ndarray, rows: int, sigma0: float, sv_tolerance: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Orthonormal basis ``W`` of the directions along which ``G = MᵀM`` (``M`` with
-    ``rows`` rows) has ``σ ≤ σ₀``, and those ``σ²``."""
-    dim = G.shape[0]
-    # σ² and the right singular vectors come from MᵀM: the thresholds are far above
-    # where squaring loses precision. Most steps have no weak direction at all, which
-    # a Cholesky factorisation of MᵀM − σ₀²I tells at a fraction of an eigensolve.
-    if rows >= dim and positive_definite_after_shift(G, sigma0 * sigma0):
-        return _NO_DIRECTIONS[dim], _NO_SIGMA
-    sigma2, V, info = _eigh(G)
-    if info != 0:  # the divide-and-conquer driver failed: let numpy try
-        sigma2, V = np.linalg.eigh(G)
-    top = max(sigma2[-1], 0.0)
-    # σ from σ² is good to about 1e-8·σ_max: a relative floor below that means nothing.
-    floor = max(sigma0, max(sv_tolerance, 1e-8) * math.sqrt(top))
-    weak = sigma2 <= floor * floor
-    sigma2 = sigma2[weak]
-    # An eigensolver's σ² carries round-off of about 1e-16·σ²_max: below that (and a
-    # margin) a direction is exactly null.
-    sigma2[sigma2 <= 1e-13 * top] = 0.0
-    return V[:, weak], sigma2
-
-
 def solve_cascade(
     levels: Sequence[Level],
     C: np.ndarray | None,
@@ -204,25 +179,25 @@ def solve_cascade(
         if dim == 0:
             times.append(0.0)
             continue
+        CN = lo = hi = None
         if N is None:  # nothing fixed yet, y = 0
             MN, r = level.M, level.b
+            if C is not None:
+                CN, lo, hi = C, lower, upper
         else:
-            MN, r = level.M @ N, level.b - level.M @ y
+            MN, r = np.empty((level.b.size, dim)), np.empty(level.b.size)
+            if C is None:
+                bounds, low, high = _NO_BOUNDS[ny], _NO_VALUES, _NO_VALUES
+            else:
+                bounds, low, high = C, lower, upper
+            m = bounds.shape[0]
+            CN, lo, hi = np.empty((m, dim)), np.empty(m), np.empty(m)
+            restrict_level(level.M, level.b, N, y, bounds, low, high, MN, r, CN, lo, hi)
+            if C is None:
+                CN = lo = hi = None
         G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
         above = _NO_PENALTY if penalty is None else penalty
         level_cost(MN, r, damping[k] + _REGULARISATION, above, G, H, g)
-        if C is not None:
-            if N is None:
-                CN, lo, hi = C, lower, upper
-            else:
-                # y satisfies the bounds up to round-off; widening them by that much
-                # keeps u = 0 feasible, also on rows that N has made zero.
-                CN = C @ N
-                slack = C @ y
-                lo = np.minimum(lower - slack, 0.0)
-                hi = np.maximum(upper - slack, 0.0)
-        else:
-            CN = lo = hi = None
         start = time.perf_counter()
         try:
             chosen = backends if level_backends is None else level_backends[k]
@@ -245,24 +220,19 @@ def solve_cascade(
             # levels below, so the damping does not decide task values nobody can
             # then use. σ² and the right singular vectors come from MNᵀMN (the
             # thresholds are far above where squaring loses precision).
-            W, sigma2 = _weak_directions(G, MN.shape[0], threshold[k], sv_tolerance)
-            N = W if N is None else N @ W
-            if not sigma2.size:
-                continue
             # The levels below pay for what they change of this level's value along
             # its weak directions, ½ p(σ) u² with p = σ²/(σ₀² − σ²): nothing where
             # σ = 0, more and more up to the threshold, so a direction passes from
             # this level to the ones below smoothly, not all at once (which would
             # make the two take turns, step after step, near a singularity).
-            sigma0_2 = threshold[k] * threshold[k]
-            gap = sigma0_2 - sigma2
-            # σ at or above σ₀ (only where σ₀ is 0, or σ sits on it): already fixed
-            # by the threshold's floor, so no hand-over term.
-            handover = np.divide(
-                sigma2, gap, out=np.zeros_like(sigma2), where=gap > 1e-12 * sigma0_2
+            N, penalty = hand_down(
+                G,
+                MN.shape[0],
+                threshold[k],
+                sv_tolerance,
+                _IDENTITY if N is None else N,
+                _NO_PENALTY if penalty is None else penalty,
             )
-            kept = W.T @ penalty @ W if penalty is not None else None
-            penalty = np.diag(handover) if kept is None else kept + np.diag(handover)
     # Residuals are those of the final y (lower levels may have moved along directions
     # a level left free), computed when first read.
     return HierarchyResult(y, freedom, times, fallback, unsolved, levels)

@@ -24,15 +24,16 @@ __all__ = [
     "coupled_change",
     "damped_pseudoinverse_step",
     "finish_step",
+    "hand_down",
     "integrate_and_couple",
     "level_cost",
     "normal_equations",
     "point_rows",
-    "positive_definite_after_shift",
     "posture_rows",
     "prescribe",
     "reduce_rows",
     "relative_frames",
+    "restrict_level",
     "target_on_axes",
 ]
 
@@ -352,14 +353,6 @@ def level_cost(MN, r, damping, penalty, G, H, g):
         H[i, i] += damping
 
 
-@_jit
-def positive_definite_after_shift(G, shift):
-    r"""Whether :math:`G - \text{shift}\,I` is positive definite (a Cholesky
-    factorisation succeeds), for symmetric ``G``; ``G`` is left as it is."""
-    n = G.shape[0]
-    return _cholesky(G, shift, np.empty((n, n)))
-
-
 _TARGET_BOUND = 1e150  # far above any position; squares of the values stay finite
 
 
@@ -414,3 +407,61 @@ def integrate_and_couple(q, columns, qdot, dt, C, value, dependent, C_pinv):
         if not np.isfinite(q[j]):
             return False
     return True
+
+
+@_jit
+def restrict_level(M, b, N, y, C, lower, upper, MN, r, CN, lo, hi):
+    r"""A lower level in the freedom :math:`y = y_p + N u` left by the levels above:
+    :math:`MN = M N`, :math:`r = b - M y_p`, :math:`CN = C N` and the bounds
+    :math:`\min(l - C y_p, 0) \le CN\,u \le \max(h - C y_p, 0)` (``y_p`` satisfies
+    them up to round-off; widening them by that much keeps :math:`u = 0` feasible)."""
+    MN[:] = M @ N
+    r[:] = b - M @ y
+    if C.shape[0] > 0:
+        CN[:] = C @ N
+        slack = C @ y
+        for i in range(slack.size):
+            lo[i] = min(lower[i] - slack[i], 0.0)
+            hi[i] = max(upper[i] - slack[i], 0.0)
+
+
+@_jit
+def hand_down(G, rows, sigma0, sv_tolerance, N, penalty):
+    r"""What a level leaves to the levels below it: its weak directions and their price.
+
+    With :math:`G = (MN)^T MN` (``rows`` rows), the directions :math:`W` (orthonormal
+    columns) along which :math:`\sigma \le \max(\sigma_0, \tau \sigma_{max})` with
+    :math:`\tau = \max(\text{sv\_tolerance}, 10^{-8})` (the precision of σ from σ²)
+    stay free: the new freedom is :math:`N W`, and the levels below pay
+    :math:`\tfrac12 u^T P' u` with :math:`P' = W^T P W + \operatorname{diag}(\sigma^2 /
+    (\sigma_0^2 - \sigma^2))` for using them (no term where :math:`\sigma \ge \sigma_0`;
+    :math:`\sigma = 0` where :math:`\sigma^2 \le 10^{-13} \sigma_{max}^2`, an
+    eigensolver's round-off). Most steps have no weak direction at all, which a
+    Cholesky factorisation of :math:`G - \sigma_0^2 I` tells without an eigensolve.
+
+    ``N`` of shape ``(0, 0)`` stands for the identity, ``penalty`` of shape ``(0, 0)``
+    for none. Returns ``(N W, P')``.
+    """
+    dim = G.shape[0]
+    n = dim if N.shape[0] == 0 else N.shape[0]
+    sigma0_2 = sigma0 * sigma0
+    if rows >= dim and _cholesky(G, sigma0_2, np.empty((dim, dim))):
+        return np.zeros((n, 0)), np.zeros((0, 0))
+    sigma2, V = np.linalg.eigh(G)
+    top = max(sigma2[-1], 0.0)
+    floor = max(sigma0, max(sv_tolerance, 1e-8) * np.sqrt(top))
+    weak = np.flatnonzero(sigma2 <= floor * floor)
+    W = np.empty((dim, weak.size))
+    price = np.zeros(weak.size)
+    for c in range(weak.size):
+        W[:, c] = V[:, weak[c]]
+        s2 = sigma2[weak[c]]
+        if s2 <= 1e-13 * top:
+            s2 = 0.0
+        gap = sigma0_2 - s2
+        if gap > 1e-12 * sigma0_2:
+            price[c] = s2 / gap
+    P = W.T @ penalty @ W if penalty.shape[0] > 0 else np.zeros((weak.size, weak.size))
+    for c in range(weak.size):
+        P[c, c] += price[c]
+    return (W if N.shape[0] == 0 else N @ W), P

@@ -92,13 +92,14 @@ def test_level_cost(gen, with_penalty):
     np.testing.assert_allclose(g, -MN.T @ r, rtol=0, atol=TOL)
 
 
-def test_positive_definite_after_shift(gen):
+def test_cholesky_after_shift(gen):
     V = np.linalg.qr(gen.normal(size=(5, 5)))[0]
     G = V @ np.diag([0.1, 0.5, 1.0, 2.0, 3.0]) @ V.T
-    before = G.copy()
-    assert kernels.positive_definite_after_shift(G, 0.09)
-    assert not kernels.positive_definite_after_shift(G, 0.11)
-    assert not kernels.positive_definite_after_shift(np.full((2, 2), np.nan), 0.0)
+    before, L = G.copy(), np.empty((5, 5))
+    assert kernels._cholesky(G, 0.09, L)
+    np.testing.assert_allclose(np.tril(L) @ np.tril(L).T, G - 0.09 * np.eye(5), atol=TOL)
+    assert not kernels._cholesky(G, 0.11, L)
+    assert not kernels._cholesky(np.full((2, 2), np.nan), 0.0, np.empty((2, 2)))
     np.testing.assert_array_equal(G, before)
 
 
@@ -187,3 +188,60 @@ def test_damped_pseudoinverse_step_reports_a_singular_undamped_gram():
     J = np.array([[1.0, 0.0], [2.0, 0.0]])  # rank 1: JJᵀ is singular
     qdot = np.empty(2)
     assert not kernels.damped_pseudoinverse_step(J, np.ones(2), np.zeros(2), 0.0, qdot)
+
+
+@pytest.mark.parametrize("bounded", [True, False])
+def test_restrict_level(gen, bounded):
+    M, b = gen.normal(size=(5, 8)), gen.normal(size=5)
+    N = np.linalg.qr(gen.normal(size=(8, 3)))[0]
+    y = gen.normal(size=8) * 0.1
+    C = gen.normal(size=(4, 8)) if bounded else np.zeros((0, 8))
+    lower, upper = -np.ones(C.shape[0]), np.ones(C.shape[0])
+    MN, r = np.empty((5, 3)), np.empty(5)
+    CN, lo, hi = np.empty((C.shape[0], 3)), np.empty(C.shape[0]), np.empty(C.shape[0])
+    kernels.restrict_level(M, b, N, y, C, lower, upper, MN, r, CN, lo, hi)
+    np.testing.assert_allclose(MN, M @ N, rtol=0, atol=TOL)
+    np.testing.assert_allclose(r, b - M @ y, rtol=0, atol=TOL)
+    if bounded:
+        np.testing.assert_allclose(CN, C @ N, rtol=0, atol=TOL)
+        np.testing.assert_allclose(lo, np.minimum(lower - C @ y, 0), rtol=0, atol=TOL)
+        np.testing.assert_allclose(hi, np.maximum(upper - C @ y, 0), rtol=0, atol=TOL)
+
+
+def _hand_down_by_numpy(G, sigma0, tolerance, N, P):
+    """The hand-down of the docstring, written with NumPy's eigensolver."""
+    sigma2, V = np.linalg.eigh(G)
+    top = max(sigma2[-1], 0.0)
+    floor = max(sigma0, max(tolerance, 1e-8) * np.sqrt(top))
+    weak = sigma2 <= floor**2
+    W, s2 = V[:, weak], sigma2[weak].copy()
+    s2[s2 <= 1e-13 * top] = 0.0
+    gap = sigma0**2 - s2
+    price = np.where(gap > 1e-12 * sigma0**2, s2 / np.where(gap > 0, gap, 1.0), 0.0)
+    kept = W.T @ P @ W if P.size else np.zeros((W.shape[1],) * 2)
+    return (W if N.size == 0 else N @ W), kept + np.diag(price)
+
+
+@pytest.mark.parametrize("with_basis", [False, True])
+def test_hand_down_keeps_the_weak_directions_and_prices_them(gen, with_basis):
+    # σ² of 0 (null), 1e-6 (weak: below σ0² = 1e-4), 5e-5 (weak), 1, 2 (strong).
+    V = np.linalg.qr(gen.normal(size=(5, 5)))[0]
+    G = V @ np.diag([0.0, 1e-6, 5e-5, 1.0, 2.0]) @ V.T
+    N = np.linalg.qr(gen.normal(size=(7, 5)))[0] if with_basis else np.zeros((0, 0))
+    P = np.eye(5) * 0.3 if with_basis else np.zeros((0, 0))
+    new_N, new_P = kernels.hand_down(G, 3, 1e-2, 1e-9, N, P)
+    ref_N, ref_P = _hand_down_by_numpy(G, 1e-2, 1e-9, N, P)
+    assert new_N.shape == ref_N.shape == ((7 if with_basis else 5), 3)
+    # Eigenvectors are defined up to sign: compare what does not depend on it.
+    np.testing.assert_allclose(new_N @ new_N.T, ref_N @ ref_N.T, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(new_N @ new_P @ new_N.T, ref_N @ ref_P @ ref_N.T, atol=1e-10)
+    assert np.sort(np.diag(new_P) - (0.3 if with_basis else 0.0)) == pytest.approx(
+        [0.0, 1e-6 / (1e-4 - 1e-6), 5e-5 / (1e-4 - 5e-5)], rel=1e-6, abs=1e-9
+    )
+
+
+def test_hand_down_without_weak_directions_leaves_no_freedom(gen):
+    V = np.linalg.qr(gen.normal(size=(4, 4)))[0]
+    G = V @ np.diag([0.5, 1.0, 2.0, 3.0]) @ V.T
+    N, P = kernels.hand_down(G, 6, 1e-2, 1e-9, np.zeros((0, 0)), np.zeros((0, 0)))
+    assert N.shape == (4, 0) and P.shape == (0, 0)
