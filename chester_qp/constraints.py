@@ -121,7 +121,17 @@ class Prescribed(_JointSet):
 
     def __init__(self, joints: Iterable[str]) -> None:
         super().__init__(joints, "Prescribed")
-        self.values: np.ndarray | None = None
+        self._values: np.ndarray | None = None
+
+    @property
+    def values(self) -> np.ndarray | None:
+        """The values the joints take at the end of the next step (``None`` until
+        set); setting them is :meth:`set_values`."""
+        return self._values
+
+    @values.setter
+    def values(self, values: Mapping[str, float] | Sequence[float]) -> None:
+        self.set_values(values)
 
     def set_values(self, values: Mapping[str, float] | Sequence[float]) -> None:
         """The values the joints take at the end of the next step."""
@@ -143,7 +153,7 @@ class Prescribed(_JointSet):
                 f"Prescribed.set_values: need {len(self.joints)} finite values for "
                 f"{self.joints}, got {values!r}"
             )
-        self.values = array
+        self._values = array
 
 
 class Coupling:

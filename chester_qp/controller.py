@@ -15,7 +15,6 @@ Per step, from the configuration :math:`q` and the step :math:`\Delta t`:
 
 from __future__ import annotations
 
-import math
 import time
 import warnings
 from collections.abc import Mapping, Sequence
@@ -36,7 +35,15 @@ from .errors import (
     check_name,
 )
 from .hierarchy import HierarchyResult, Level, solve_cascade, solve_weighted_rows
-from .kernels import all_within, box_bounds, coupled_change, finish_step, prescribe, reduce_rows
+from .kernels import (
+    all_within,
+    box_bounds,
+    coupled_change,
+    finish_step,
+    prescribe,
+    reduce_rows,
+    squares_finite,
+)
 from .records import StepDetails, StepInfo
 from .robot import Robot
 from .solvers import QPBackend, make_backend
@@ -517,7 +524,7 @@ class Controller:
                 ) from None
         # q·q is finite exactly when every value is (short of values beyond 1e154,
         # which the detailed check then reports as the limits' business).
-        if q.shape != self._q_shape or not math.isfinite(q @ q):
+        if q.shape != self._q_shape or not squares_finite(q):
             self.robot.check_configuration(q)  # raises with the joints named
         if not isinstance(dt, float):
             try:
@@ -635,15 +642,16 @@ class Controller:
         return q_next, info
 
     def _non_finite_task(self, r: np.ndarray) -> InvalidInputError:
-        """The error for tasks whose gain, cost or target became non-finite."""
+        """The error for tasks whose wanted change is not finite, or so large that its
+        square is not (a gain, cost or target beyond any robot's scale)."""
         bad = [
             name
             for name, rows in zip(self.task_names, self._stack.task_slices)
-            if not np.isfinite(r[rows]).all()
+            if not squares_finite(r[rows])
         ]
         return InvalidInputError(
-            f"tasks {bad} have a non-finite gain, cost or target: set finite ones "
-            "(set_target and the task constructors check them)"
+            f"tasks {bad} have a non-finite or overflowing gain, cost or target (their "
+            "wanted change squared is not finite): set ones of a robot's scale"
         )
 
     def _held_info(self, problem: str, start: float) -> StepInfo:
@@ -685,7 +693,7 @@ class Controller:
         t0 = time.perf_counter()
         self._update_kinematics(q)
         A, r = self._stack.evaluate(self.configuration, dt)
-        if not math.isfinite(r @ r):
+        if not squares_finite(r):
             raise self._non_finite_task(r)
         t1 = time.perf_counter()
         # The known part of Δq: fixed joints, and the share of the free ones that the
@@ -784,7 +792,7 @@ class Controller:
         finish_step(q, known, self._Z_full, y, self._locked, clip, lower, upper, dq, q_next)
         for c, idx in zip(self.prescribed, self._prescribed_idx):
             q_next[idx] = c.values
-        if not math.isfinite(q_next @ q_next):
+        if not squares_finite(q_next):
             raise InvalidInputError("the step produced a non-finite configuration")
         return dq, q_next
 

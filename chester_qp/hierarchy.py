@@ -225,14 +225,21 @@ def solve_cascade(
             # σ = 0, more and more up to the threshold, so a direction passes from
             # this level to the ones below smoothly, not all at once (which would
             # make the two take turns, step after step, near a singularity).
-            N, penalty = hand_down(
-                G,
-                MN.shape[0],
-                threshold[k],
-                sv_tolerance,
-                _IDENTITY if N is None else N,
-                _NO_PENALTY if penalty is None else penalty,
-            )
+            try:
+                N, penalty = hand_down(
+                    G,
+                    MN.shape[0],
+                    threshold[k],
+                    sv_tolerance,
+                    _IDENTITY if N is None else N,
+                    _NO_PENALTY if penalty is None else penalty,
+                )
+            except np.linalg.LinAlgError as error:  # no eigensolve of G (not finite)
+                raise SolverError(
+                    f"the weak directions of priority level {k} were not found: {error}",
+                    solver="eigh",
+                    level=k,
+                ) from None
     # Residuals are those of the final y (lower levels may have moved along directions
     # a level left free), computed when first read.
     return HierarchyResult(y, freedom, times, fallback, unsolved, levels)

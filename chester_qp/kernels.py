@@ -7,9 +7,11 @@ kinematics, the stack's rows, their reduction to the free unknowns, the weighted
 normal equations, the report's pseudoinverse) into single compiled calls, compiled
 with numba on first use and cached on disk.
 
-Every kernel writes into arrays its caller allocates once, reads MuJoCo's ``MjData``
-arrays as they are, and has a NumPy statement of what it computes in its docstring;
-the tests check each one against that statement.
+Most kernels write into arrays their caller gives (new ones at every step where a
+step's record keeps them), all read MuJoCo's ``MjData`` arrays as they are, and each
+has a NumPy statement of what it computes in its docstring; the tests check each one
+against that statement. Inputs reach them already checked (float64 arrays, floats):
+the tasks and constraints check what they are given when it is set.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import numpy as np
 from numba import njit
 
 __all__ = [
+    "TARGET_BOUND",
     "all_within",
     "box_bounds",
     "clamp_bounds",
@@ -34,6 +37,7 @@ __all__ = [
     "reduce_rows",
     "relative_frames",
     "restrict_level",
+    "squares_finite",
     "target_on_axes",
 ]
 
@@ -353,7 +357,7 @@ def level_cost(MN, r, damping, penalty, G, H, g):
         H[i, i] += damping
 
 
-_TARGET_BOUND = 1e150  # far above any position; squares of the values stay finite
+TARGET_BOUND = 1e150  # far above any position; squares of the values stay finite
 
 
 @_jit
@@ -369,7 +373,7 @@ def _take_axes(value, rows, out):
     else:
         return False
     for i in range(rows.size):
-        if not abs(out[i]) <= _TARGET_BOUND:  # NaN fails too
+        if not abs(out[i]) <= TARGET_BOUND:  # NaN fails too
             return False
     return True
 
@@ -431,13 +435,16 @@ def hand_down(G, rows, sigma0, sv_tolerance, N, penalty):
 
     With :math:`G = (MN)^T MN` (``rows`` rows), the directions :math:`W` (orthonormal
     columns) along which :math:`\sigma \le \max(\sigma_0, \tau \sigma_{max})` with
-    :math:`\tau = \max(\text{sv\_tolerance}, 10^{-8})` (the precision of σ from σ²)
-    stay free: the new freedom is :math:`N W`, and the levels below pay
+    :math:`\tau = \max(\text{sv\_tolerance}, 10^{-8})` (the precision of σ from σ²),
+    or within an eigensolver's round-off of 0, stay free: the new freedom is
+    :math:`N W`, and the levels below pay
     :math:`\tfrac12 u^T P' u` with :math:`P' = W^T P W + \operatorname{diag}(\sigma^2 /
     (\sigma_0^2 - \sigma^2))` for using them (no term where :math:`\sigma \ge \sigma_0`;
     :math:`\sigma = 0` where :math:`\sigma^2 \le 10^{-13} \sigma_{max}^2`, an
     eigensolver's round-off). Most steps have no weak direction at all, which a
-    Cholesky factorisation of :math:`G - \sigma_0^2 I` tells without an eigensolve.
+    Cholesky factorisation of :math:`G - s I` tells without an eigensolve, with
+    :math:`s` at least that threshold (:math:`\sigma_0^2`, or a fraction of
+    :math:`\operatorname{tr} G \ge \sigma_{max}^2`).
 
     ``N`` of shape ``(0, 0)`` stands for the identity, ``penalty`` of shape ``(0, 0)``
     for none. Returns ``(N W, P')``.
@@ -445,12 +452,17 @@ def hand_down(G, rows, sigma0, sv_tolerance, N, penalty):
     dim = G.shape[0]
     n = dim if N.shape[0] == 0 else N.shape[0]
     sigma0_2 = sigma0 * sigma0
-    if rows >= dim and _cholesky(G, sigma0_2, np.empty((dim, dim))):
+    # The test must not miss a weak direction: its shift is at least the threshold
+    # below (trace(G) ≥ σ²_max).
+    relative = max(max(sv_tolerance, 1e-8) ** 2, 1e-13) * np.trace(G)
+    if rows >= dim and _cholesky(G, max(sigma0_2, relative), np.empty((dim, dim))):
         return np.zeros((n, 0)), np.zeros((0, 0))
     sigma2, V = np.linalg.eigh(G)
     top = max(sigma2[-1], 0.0)
     floor = max(sigma0, max(sv_tolerance, 1e-8) * np.sqrt(top))
-    weak = np.flatnonzero(sigma2 <= floor * floor)
+    # At σ₀ = 0 the floor can sit below the eigensolver's round-off: a direction
+    # within it (which is then exactly null, below) is weak whatever the floor.
+    weak = np.flatnonzero(sigma2 <= max(floor * floor, 1e-13 * top))
     W = np.empty((dim, weak.size))
     price = np.zeros(weak.size)
     for c in range(weak.size):
@@ -465,3 +477,13 @@ def hand_down(G, rows, sigma0, sv_tolerance, N, penalty):
     for c in range(weak.size):
         P[c, c] += price[c]
     return (W if N.shape[0] == 0 else N @ W), P
+
+
+@_jit
+def squares_finite(v):
+    r"""Whether :math:`\sum_i v_i^2` is finite: every value finite and none beyond
+    about 1e154 (a sum that overflows raises no floating-point warning here)."""
+    s = 0.0
+    for i in range(v.size):
+        s += v[i] * v[i]
+    return np.isfinite(s)

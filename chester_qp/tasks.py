@@ -13,7 +13,6 @@ Any other :class:`mink.Task` can stand beside them in a level; its rows are
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 
 import mink
@@ -28,7 +27,7 @@ from .errors import (
     as_number,
     as_numbers,
 )
-from .kernels import target_on_axes
+from .kernels import TARGET_BOUND, target_on_axes
 from .robot import Robot, relative_jacobian
 
 __all__ = ["PointTask", "PostureTask", "task_name", "task_rows"]
@@ -223,26 +222,23 @@ class PointTask(RateTask):
         Both are given either on the task's axes only or as full ``(3,)`` vectors, of
         which the task's axes are taken. ``velocity=None`` means a still target.
         """
-        if _float_vector(position) and (velocity is None or _float_vector(velocity)):
+        if _float_vector(position) and (
+            velocity is None or (_float_vector(velocity) and velocity.size > 0)
+        ):
             # The common call, from float vectors: one compiled pass. Anything else, or
             # a bad value, takes the general path below, which names the problem.
             p, v = np.empty(self.dim), np.empty(self.dim)
             if target_on_axes(position, _STILL if velocity is None else velocity, self._rows, p, v):
                 self._target_position, self._target_velocity = p, v
                 return
-        p = self._on_axes(position, "target position")
         # Every task's arrays are alike (new, writable, contiguous float64): the stack's
         # kernel takes them together.
-        v = np.zeros(self.dim) if velocity is None else self._on_axes(velocity, "target velocity")
-        with np.errstate(over="ignore"):  # values beyond 1e154 overflow: refused below
-            finite = math.isfinite(p @ p + v @ v)  # one check for both vectors
-        if not finite:
-            what, value = ("position", p) if not np.isfinite(p).all() else ("velocity", v)
-            if np.isfinite(value).all():  # finite, but too large to square
-                what, value = ("position", p) if np.abs(p).max() > 1e150 else ("velocity", v)
-            raise InvalidInputError(
-                f"{self.name}: target {what} must be finite (and below 1e150), got {value}"
-            )
+        p = self._finite_on_axes(position, "target position")
+        v = (
+            np.zeros(self.dim)
+            if velocity is None
+            else self._finite_on_axes(velocity, "target velocity")
+        )
         self._target_position, self._target_velocity = p, v
 
     @property
@@ -264,9 +260,13 @@ class PointTask(RateTask):
         self._target_velocity = self._finite_on_axes(value, "target velocity")
 
     def _finite_on_axes(self, value: Sequence[float], what: str) -> np.ndarray:
+        """``value`` on the task's axes, refused unless finite and within ±1e150 (the
+        compiled path's bound: far beyond any position, and squares stay finite)."""
         array = self._on_axes(value, what)
-        if not np.all(np.isfinite(array)):
-            raise InvalidInputError(f"{self.name}: {what} must be finite, got {array}")
+        if not np.all(np.abs(array) <= TARGET_BOUND):
+            raise InvalidInputError(
+                f"{self.name}: {what} must be finite (and within ±1e150), got {array}"
+            )
         return array
 
     def _on_axes(self, value: Sequence[float], what: str) -> np.ndarray:

@@ -293,3 +293,13 @@ def test_a_coupling_beyond_the_velocity_limits_is_an_infeasible_step(robot):
     q_next, info = controller.step(q, DT)
     np.testing.assert_array_equal(q_next, q)
     assert info.infeasible is not None and "Coupling" in info.infeasible
+
+
+def test_prescribed_values_assigned_directly_are_checked_like_set_values():
+    a = Prescribed(["base_vert", "base_roll"])
+    a.values = [0, 0.5]  # ints and floats: kept as floats
+    assert a.values.dtype == np.float64 and a.values.tolist() == [0.0, 0.5]
+    for bad in ([0.1], [0.0, math.nan], "ab"):
+        with pytest.raises(cq.InvalidInputError, match="need 2 finite values"):
+            a.values = bad
+    assert a.values.tolist() == [0.0, 0.5]  # unchanged by the refused ones

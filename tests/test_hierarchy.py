@@ -399,3 +399,22 @@ def test_every_backend_failing_raises_solver_error_naming_them():
     assert "raising raised RuntimeError: out of cheese" in message
     assert "refusing returned nothing" in message
     assert info.value.level == 0 and info.value.solver == "raising"
+
+
+def test_exactly_null_directions_are_handed_down_at_zero_damping():
+    # Level 0 is one row in four unknowns with ε = 0 (so σ₀ = 0): its three null
+    # directions must all stay free for level 1, which then gets the projection of its
+    # goal onto level 0's solutions: y = b₁ + M₀⁺(b₀ − M₀ b₁). quadprog solves level 0's
+    # Hessian (rank 1 plus the 1e-12 regularisation) to 1e-11, DAQP only to about 1e-6;
+    # tolerance 1e-9.
+    rng = np.random.default_rng(11)
+    backend = make_backend("quadprog")
+    for _ in range(200):
+        M0, b0 = rng.normal(size=(1, 4)), rng.normal(size=1)
+        b1 = rng.normal(size=4)
+        result = solve_cascade(
+            [Level(M0, b0), Level(np.eye(4), b1)], None, None, None, [backend], [0.0, 0.0]
+        )
+        assert result.freedom == [4, 3]
+        expected = b1 + np.linalg.pinv(M0) @ (b0 - M0 @ b1)
+        np.testing.assert_allclose(result.y, expected, rtol=0, atol=1e-9)

@@ -245,3 +245,10 @@ def test_hand_down_without_weak_directions_leaves_no_freedom(gen):
     G = V @ np.diag([0.5, 1.0, 2.0, 3.0]) @ V.T
     N, P = kernels.hand_down(G, 6, 1e-2, 1e-9, np.zeros((0, 0)), np.zeros((0, 0)))
     assert N.shape == (4, 0) and P.shape == (0, 0)
+
+
+def test_squares_finite():
+    assert kernels.squares_finite(np.array([1.0, -2.0, 1e150]))
+    for bad in (np.nan, np.inf, 1e160):
+        assert not kernels.squares_finite(np.array([1.0, bad]))
+    assert kernels.squares_finite(np.zeros(0))

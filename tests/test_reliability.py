@@ -442,3 +442,13 @@ def test_complex_configurations_are_refused(robot):
     q = bent_configuration(robot).astype(complex)
     with pytest.raises(cq.InvalidInputError, match="complex"):
         controller(robot, bent_configuration(robot)).step(q, DT)
+
+
+def test_a_cost_too_large_to_square_is_refused_naming_the_task(robot):
+    q = bent_configuration(robot)
+    task = toe(robot, q)
+    posture = cq.PostureTask({"front_right_foot": -1.5}, name="elbow")
+    ctrl = cq.Controller(robot, [[task], [posture]], [cq.JointLimits()])
+    posture.cost = 1e200  # finite, but its wanted change squared overflows
+    with pytest.raises(cq.InvalidInputError, match=r"\['elbow'\]"):
+        ctrl.step(q, DT)

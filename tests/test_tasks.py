@@ -320,3 +320,14 @@ def test_set_target_from_bad_arrays_names_the_problem(position, velocity, match)
     with pytest.raises(cq.InvalidInputError, match=match):
         task.set_target(position, velocity)
     assert task.target_position is None  # nothing half-set
+
+
+def test_targets_beyond_the_bound_are_refused_on_every_path():
+    task = PointTask("rear_right_toe_link", axes="xz")
+    with pytest.raises(cq.InvalidInputError, match="within ±1e150"):
+        task.set_target([1e153, 0.0])  # a list: the general path
+    with pytest.raises(cq.InvalidInputError, match="within ±1e150"):
+        task.target_position = [1e300, 0.0]
+    with pytest.raises(cq.InvalidInputError, match="target velocity must have 2 values"):
+        task.set_target(np.zeros(2), np.zeros(0))  # an empty velocity is not "still"
+    assert task.target_position is None
