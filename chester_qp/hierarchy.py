@@ -49,18 +49,7 @@ _NO_PENALTY = np.zeros((0, 0))
 
 
 _IDENTITY = np.zeros((0, 0))  # stands for N = I (nothing fixed yet) in hand_down
-
-
-class _NoBounds(dict):
-    """``(0, ny)`` bound matrices by ``ny``, made once: a hierarchy without bounds."""
-
-    def __missing__(self, ny: int) -> np.ndarray:
-        self[ny] = value = np.zeros((0, ny))
-        return value
-
-
-_NO_BOUNDS = _NoBounds()
-_NO_VALUES = np.zeros(0)
+_NO_VALUES = np.zeros(0)  # the bounds of a hierarchy without bounds
 
 
 class Level(NamedTuple):
@@ -187,7 +176,7 @@ def solve_cascade(
         else:
             MN, r = np.empty((level.b.size, dim)), np.empty(level.b.size)
             if C is None:
-                bounds, low, high = _NO_BOUNDS[ny], _NO_VALUES, _NO_VALUES
+                bounds, low, high = np.zeros((0, ny)), _NO_VALUES, _NO_VALUES
             else:
                 bounds, low, high = C, lower, upper
             m = bounds.shape[0]

@@ -58,8 +58,8 @@ class FrameBatch:
 
     def __init__(self, model: mujoco.MjModel, bodies: Sequence[int], references: Sequence[int]):
         self.model = model
-        self.bodies = np.asarray(bodies, dtype=int)
-        self.references = np.asarray(references, dtype=int)
+        self.bodies = np.asarray(bodies, dtype=np.int64)
+        self.references = np.asarray(references, dtype=np.int64)
         n, nv = self.bodies.size, model.nv
         self.positions = np.zeros((n, 3))
         self.jacobians = np.zeros((n, 3, nv))
@@ -88,8 +88,6 @@ class FrameBatch:
                 )
             )
         )
-        self._frames = self.bodies.astype(np.int64)
-        self._refs = self.references.astype(np.int64)
         self.unique_refs, self._ref_index = np.unique(self.references, return_inverse=True)
         self._jacp = np.zeros((n, 3, nv))
         self._jacp_ref = np.zeros((self.unique_refs.size, 3, nv))
@@ -109,8 +107,8 @@ class FrameBatch:
                 data.xmat,
                 data.xanchor,
                 data.xaxis,
-                self._frames,
-                self._refs,
+                self.bodies,
+                self.references,
                 self._pairs,
                 self._signs,
                 self.positions,

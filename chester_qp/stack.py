@@ -74,12 +74,6 @@ class TaskStack:
             bodies, refs = zip(*(t._ids(model) for t in points))
             self.batch = FrameBatch(model, bodies, refs)
             self._point_tasks = points
-            self._batch_rows = np.concatenate(
-                [3 * k + t._rows for k, t in enumerate(points)]
-            )  # rows of the (n·3, nv) batch output
-            self._stack_rows = np.concatenate(
-                [np.arange(self.starts[i], self.starts[i] + self.sizes[i]) for i in self.points]
-            )
             # Every point row: (task, axis, index on the task's axes, row of the stack).
             self._row_map = np.array(
                 [
