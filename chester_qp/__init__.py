@@ -27,8 +27,11 @@ if (
 ):
     _os.environ["MUJOCO_GL"] = "egl"
 
+from .app.rollout import Rollout
+from .app.scenario import Scenario, list_scenarios, load_scenario
 from .constraints import Coupling, JointLimits, JointLock, Prescribed, VelocityLimits
-from .controller import MODES, Controller
+from .control.controller import MODES, Controller
+from .control.records import StepInfo
 from .errors import (
     ChesterError,
     ConstraintConflictError,
@@ -39,10 +42,7 @@ from .errors import (
     TaskDefinitionError,
     UnknownNameError,
 )
-from .records import StepInfo
-from .robot import Chester, Robot
-from .rollout import Rollout
-from .scenario import Scenario, list_scenarios, load_scenario
+from .model.robot import Chester, Robot
 from .solvers import installed_solvers
 from .tasks import PointTask, PostureTask
 

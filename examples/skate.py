@@ -16,10 +16,10 @@ import sys
 from pathlib import Path
 
 import chester_qp as cq
-from chester_qp.plots import save_report_figures
-from chester_qp.progress import ProgressBar
-from chester_qp.render import render_rollout
-from chester_qp.report import format_summary, save_summary
+from chester_qp.app.plots import save_report_figures
+from chester_qp.app.progress import ProgressBar
+from chester_qp.app.render import render_rollout
+from chester_qp.app.report import format_summary, save_summary
 
 
 def main() -> None:

@@ -4,7 +4,7 @@ distances worked out by hand from the model's tables at q = 0."""
 import numpy as np
 import pytest
 
-from chester_qp.clearance import Clearance
+from chester_qp.app.clearance import Clearance
 
 
 def test_distances_at_zero_match_the_geometry(robot):

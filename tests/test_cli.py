@@ -15,7 +15,7 @@ import imageio.v2 as imageio
 import pytest
 
 import chester_qp as cq
-from chester_qp.cli import main
+from chester_qp.app.cli import main
 
 FIGURES = ["condition_left.png", "condition_right.png", "joints.png", "tracking.png"]
 

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 import chester_qp as cq
 from chester_qp.constraints import Coupling, JointLimits, JointLock, Prescribed, VelocityLimits
-from chester_qp.controller import Controller
+from chester_qp.control.controller import Controller
 from chester_qp.tasks import PointTask, PostureTask
 
 LIMIT_TOL = 1e-9  # joint limits: DAQP's primal tolerance is 1e-12, the step clips round-off

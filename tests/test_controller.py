@@ -20,7 +20,7 @@ from conftest import (
 
 import chester_qp as cq
 from chester_qp.constraints import Coupling, JointLimits, JointLock, Prescribed
-from chester_qp.controller import Controller
+from chester_qp.control.controller import Controller
 from chester_qp.solvers import installed_solvers
 from chester_qp.tasks import PointTask, PostureTask
 

@@ -11,7 +11,7 @@ from conftest import BOARD_COUPLING, LOCKED_SHOULDERS, WORLD_BASE, bent_configur
 
 import chester_qp as cq
 from chester_qp.constraints import Coupling, JointLimits, JointLock, Prescribed
-from chester_qp.controller import Controller
+from chester_qp.control.controller import Controller
 from chester_qp.tasks import PointTask, PostureTask
 
 # -- the scenario of CHESTER.md §2, in one place ------------------------------------------

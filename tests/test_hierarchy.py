@@ -8,7 +8,7 @@ import qpsolvers
 import scipy.linalg
 
 import chester_qp as cq
-from chester_qp.hierarchy import Level, solve_cascade, solve_weighted
+from chester_qp.control.hierarchy import Level, solve_cascade, solve_weighted
 from chester_qp.solvers import DaqpBackend, QPBackend, make_backend
 
 # Third-party noise: qpsolvers converting dense matrices for sparse backends, OSQP's

@@ -5,7 +5,7 @@ import mujoco
 import numpy as np
 from conftest import random_configuration
 
-from chester_qp.kinematics import FrameBatch, joint_chain
+from chester_qp.model.frames import FrameBatch, joint_chain
 
 
 def _evaluate(batch: FrameBatch, model, data, q) -> tuple[np.ndarray, np.ndarray]:

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 
 import chester_qp as cq
-from chester_qp.plots import (
+from chester_qp.app.plots import (
     plot_condition,
     plot_joints,
     plot_tracking,
     save_report_figures,
 )
-from chester_qp.report import format_number
+from chester_qp.app.report import format_number
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 import chester_qp as cq
-from chester_qp.render import (
+from chester_qp.app.render import (
     CameraSettings,
     RenderError,
     SceneRenderer,

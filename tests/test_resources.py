@@ -6,7 +6,7 @@ import sys
 import zipfile
 from pathlib import Path
 
-from chester_qp.resources import models_dir, tasks_dir
+from chester_qp.model.resources import models_dir, tasks_dir
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -25,6 +25,8 @@ def test_the_wheel_carries_the_model_and_the_scenarios(tmp_path):
     )
     (wheel,) = tmp_path.glob("chester_qp-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
-    assert "chester_qp/models/chester.urdf" in names
+    assert "chester_qp/data/models/chester.urdf" in names
     for scenario in ("skate", "crouch", "reach"):
-        assert f"chester_qp/tasks/{scenario}.toml" in names
+        assert f"chester_qp/data/scenarios/{scenario}.toml" in names
+    # The scenario files never stand where the task types' subpackage is.
+    assert not any(n.startswith("chester_qp/tasks/") and n.endswith(".toml") for n in names)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import chester_qp as cq
-from chester_qp.resources import tasks_dir
+from chester_qp.model.resources import tasks_dir
 
 H = 1e-6
 

@@ -6,7 +6,7 @@ import pytest
 from conftest import SKATE_DAMPING, bent_configuration, set_joints, skate_stack
 
 import chester_qp as cq
-from chester_qp.controller import Controller
+from chester_qp.control.controller import Controller
 from chester_qp.solvers import (
     DaqpBackend,
     OsqpBackend,

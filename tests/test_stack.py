@@ -8,7 +8,7 @@ import pytest
 from conftest import random_configuration
 
 import chester_qp as cq
-from chester_qp.stack import TaskStack
+from chester_qp.control.stack import TaskStack
 from chester_qp.tasks import task_rows
 
 TOL = 1e-12  # the same formulas evaluated by a kernel and by NumPy

@@ -35,9 +35,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import SolverError
-from .kernels import hand_down, level_cost, normal_equations, restrict_level
-from .solvers import QPBackend
+from ..errors import SolverError
+from ..kernels import hand_down, level_cost, normal_equations, restrict_level
+from ..solvers import QPBackend
 
 __all__ = ["HierarchyResult", "Level", "solve_cascade", "solve_weighted"]
 

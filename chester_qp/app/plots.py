@@ -27,7 +27,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
-from .errors import InvalidInputError
+from ..errors import InvalidInputError
 from .report import format_number, run_labels
 from .rollout import Rollout
 

@@ -191,7 +191,7 @@ class Rollout:
     def load(cls, path: str | Path) -> Rollout:
         """Read a log written by :meth:`save`; :class:`InvalidInputError` for anything
         else."""
-        from .errors import InvalidInputError
+        from ..errors import InvalidInputError
 
         def refuse(why: str) -> InvalidInputError:
             return InvalidInputError(f"{path}: not a chester_qp log ({why})")

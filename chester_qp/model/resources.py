@@ -1,6 +1,7 @@
 """Where the shipped robot models and scenarios live.
 
-An installed wheel carries ``models/`` and ``tasks/`` inside the package; a source
+An installed wheel carries ``models/`` and ``tasks/`` inside the package, as
+``chester_qp/data/models`` and ``chester_qp/data/scenarios``; a source
 checkout (or an editable install) keeps them at the repository's root. Both are found.
 """
 
@@ -8,13 +9,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .errors import ChesterError
+from ..errors import ChesterError
 
-_PACKAGE = Path(__file__).resolve().parent
+_PACKAGE = Path(__file__).resolve().parent.parent
 
 
-def _shipped(folder: str) -> Path:
-    for candidate in (_PACKAGE / folder, _PACKAGE.parent / folder):
+def _shipped(folder: str, installed: str) -> Path:
+    # A wheel carries the repository's folder as chester_qp/data/<installed>.
+    for candidate in (_PACKAGE / "data" / installed, _PACKAGE.parent / folder):
         if candidate.is_dir():
             return candidate
     raise ChesterError(
@@ -25,9 +27,9 @@ def _shipped(folder: str) -> Path:
 
 def models_dir() -> Path:
     """Folder of the shipped robot descriptions (``chester.urdf``)."""
-    return _shipped("models")
+    return _shipped("models", "models")
 
 
 def tasks_dir() -> Path:
     """Folder of the shipped scenarios (``skate.toml``, ``crouch.toml``, ...)."""
-    return _shipped("tasks")
+    return _shipped("tasks", "scenarios")

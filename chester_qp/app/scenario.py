@@ -24,13 +24,13 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-from .constraints import Coupling, JointLimits, JointLock, Prescribed
-from .controller import MODES, Controller
-from .errors import ChesterError, ScenarioError
-from .resources import tasks_dir
-from .robot import Chester, Robot
+from ..constraints import Coupling, JointLimits, JointLock, Prescribed
+from ..control.controller import MODES, Controller
+from ..errors import ChesterError, ScenarioError
+from ..model.resources import tasks_dir
+from ..model.robot import Chester, Robot
+from ..tasks import PointTask, PostureTask
 from .rollout import Rollout
-from .tasks import PointTask, PostureTask
 from .trajectories import (
     JOINT_MOTIONS,
     POINT_GOALS,

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 import qpsolvers
 
-from .errors import UnknownNameError
-from .kernels import clamp_bounds
+from ..errors import UnknownNameError
+from ..kernels import clamp_bounds
 
 __all__ = [
     "DaqpBackend",

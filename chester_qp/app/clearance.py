@@ -13,7 +13,7 @@ from itertools import combinations
 import mujoco
 import numpy as np
 
-from .robot import Robot
+from ..model.robot import Robot
 
 __all__ = ["Clearance"]
 

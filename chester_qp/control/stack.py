@@ -13,9 +13,9 @@ from collections.abc import Sequence
 import mink
 import numpy as np
 
-from .kernels import point_rows, posture_rows
-from .kinematics import FrameBatch
-from .tasks import PointTask, PostureTask, task_rows
+from ..kernels import point_rows, posture_rows
+from ..model.frames import FrameBatch
+from ..tasks import PointTask, PostureTask, task_rows
 
 __all__ = ["TaskStack"]
 

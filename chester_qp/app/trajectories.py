@@ -20,7 +20,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from .errors import InvalidInputError
+from ..errors import InvalidInputError
 
 __all__ = [
     "JOINT_MOTIONS",

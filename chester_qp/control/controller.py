@@ -23,9 +23,8 @@ import mink
 import mujoco
 import numpy as np
 
-from .constraints import Coupling, JointLimits, JointLock, Prescribed, VelocityLimits
-from .dls import ReportDLS
-from .errors import (
+from ..constraints import Coupling, JointLimits, JointLock, Prescribed, VelocityLimits
+from ..errors import (
     ConstraintConflictError,
     InfeasibleStep,
     InvalidInputError,
@@ -34,8 +33,7 @@ from .errors import (
     as_numbers,
     check_name,
 )
-from .hierarchy import HierarchyResult, Level, solve_cascade, solve_weighted_rows
-from .kernels import (
+from ..kernels import (
     all_within,
     box_bounds,
     coupled_change,
@@ -44,11 +42,13 @@ from .kernels import (
     reduce_rows,
     squares_finite,
 )
+from ..model.robot import Robot
+from ..solvers import QPBackend, make_backend
+from ..tasks import PointTask, PostureTask, task_name, validate_task
+from .dls import ReportDLS
+from .hierarchy import HierarchyResult, Level, solve_cascade, solve_weighted_rows
 from .records import StepDetails, StepInfo
-from .robot import Robot
-from .solvers import QPBackend, make_backend
 from .stack import TaskStack
-from .tasks import PointTask, PostureTask, task_name, validate_task
 
 __all__ = ["MODES", "ON_INFEASIBLE", "Controller"]
 

@@ -20,13 +20,13 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import ChesterError, check_name
+from ..errors import ChesterError, check_name
 
 _DEFAULT_SCENARIO = "skate"
 
 
 def _info(args: argparse.Namespace) -> int:
-    from .robot import Chester
+    from ..model.robot import Chester
 
     print(Chester().describe())
     return 0
@@ -45,8 +45,8 @@ def _scenarios(args: argparse.Namespace) -> int:
 
 def _check_run_choices(modes: Sequence[str], solver: str | None) -> None:
     """Refuse an unknown mode or solver before any run starts."""
-    from .controller import MODES
-    from .solvers import installed_solvers
+    from ..control.controller import MODES
+    from ..solvers import installed_solvers
 
     for mode in modes:
         check_name("mode", mode, MODES, show_all=True)

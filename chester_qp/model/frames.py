@@ -23,7 +23,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from .kernels import relative_frames
+from ..kernels import relative_frames
 
 __all__ = ["FrameBatch", "skew"]
 

@@ -20,17 +20,17 @@ import mujoco
 import numpy as np
 from mink.exceptions import IntegrationTimestepNotSet
 
-from .errors import (
+from ..errors import (
     InvalidInputError,
     TaskDefinitionError,
     UnknownNameError,
     as_number,
     as_numbers,
 )
-from .kernels import TARGET_BOUND, target_on_axes
-from .robot import Robot, relative_jacobian
+from ..kernels import TARGET_BOUND, target_on_axes
+from ..model.robot import Robot, relative_jacobian
 
-__all__ = ["PointTask", "PostureTask", "task_name", "task_rows"]
+__all__ = ["PointTask", "PostureTask", "RateTask", "task_name", "task_rows", "validate_task"]
 
 _AXES = "xyz"
 _FLOAT = np.dtype(float)

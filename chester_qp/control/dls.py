@@ -28,10 +28,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .errors import InvalidInputError, TaskDefinitionError
-from .kernels import damped_pseudoinverse_step, integrate_and_couple, point_rows, posture_rows
+from ..errors import InvalidInputError, TaskDefinitionError
+from ..kernels import damped_pseudoinverse_step, integrate_and_couple, point_rows, posture_rows
+from ..tasks import PointTask, PostureTask
 from .records import StepDetails, StepInfo
-from .tasks import PointTask, PostureTask
 
 if TYPE_CHECKING:
     from .controller import Controller

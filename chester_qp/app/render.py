@@ -60,8 +60,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from .errors import ChesterError, InvalidInputError
-from .robot import Robot
+from ..errors import ChesterError, InvalidInputError
+from ..model.robot import Robot
 from .rollout import Rollout
 
 __all__ = [

@@ -13,8 +13,8 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .errors import ConstraintConflictError, InvalidInputError, as_number, as_numbers
-from .robot import Robot
+from ..errors import ConstraintConflictError, InvalidInputError, as_number, as_numbers
+from ..model.robot import Robot
 
 __all__ = ["Coupling", "JointLimits", "JointLock", "Prescribed", "VelocityLimits"]
 

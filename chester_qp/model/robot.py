@@ -13,8 +13,8 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 
-from .errors import InvalidInputError, check_name
-from .kinematics import joint_chain, skew
+from ..errors import InvalidInputError, check_name
+from .frames import joint_chain, skew
 from .resources import models_dir
 
 __all__ = ["Chester", "Robot", "relative_jacobian", "relative_position"]
