@@ -269,6 +269,10 @@ class PointTask(RateTask):
             )
         return array
 
+    def on_axes(self, vector: Sequence[float]) -> np.ndarray:
+        """The task's axes of a full ``(3,)`` vector (a position or a velocity)."""
+        return np.asarray(vector, dtype=float)[self._rows]
+
     def _on_axes(self, value: Sequence[float], what: str) -> np.ndarray:
         """A new array of ``value`` on the task's axes (given on them or as a 3-vector)."""
         try:
