@@ -11,7 +11,7 @@ from pathlib import Path
 
 import chester_qp as cq
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def run_example(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
