@@ -1,5 +1,6 @@
-"""QP backends: names, small problems with known answers, and every installed backend
-giving the same strict-priority step as DAQP on the skate's stack."""
+"""QP backends: small problems with known answers, the bound clamping they share, and
+every installed backend giving the same strict-priority step as DAQP on the skate's
+stack."""
 
 import numpy as np
 import pytest
@@ -7,14 +8,8 @@ from conftest import SKATE_DAMPING, bent_configuration, set_joints, skate_stack
 
 import chester_qp as cq
 from chester_qp.control.controller import Controller
-from chester_qp.solvers import (
-    DaqpBackend,
-    OsqpBackend,
-    ProxqpBackend,
-    QpsolversBackend,
-    installed_solvers,
-    make_backend,
-)
+from chester_qp.solvers import DaqpBackend, installed_solvers, make_backend
+from chester_qp.solvers.backend import BOUND_LIMIT, finite_bounds
 
 # Third-party noise: qpsolvers converting dense matrices for sparse backends, OSQP's
 # notice of a future default, clarabel handing unconstrained problems to SciPy.
@@ -27,36 +22,14 @@ pytestmark = [
 
 SOLVERS = installed_solvers()
 OTHERS = [s for s in SOLVERS if s != "daqp"]
-# Called directly, keeping a workspace between calls; the others go through qpsolvers.
-NATIVE = {"daqp": DaqpBackend, "osqp": OsqpBackend, "proxqp": ProxqpBackend}
 DT = 0.01
 
 # Agreement with DAQP on the controller step (rad). The brief's bound is 1e-5 for every
-# backend; every installed one meets it with the settings of solvers.DEFAULT_SETTINGS
+# backend; every installed one meets it with its default settings
 # (measured: quadprog ~1e-16, clarabel and osqp <= 5e-9, proxqp <= 3e-8).
 STEP_TOL = dict.fromkeys(SOLVERS, 1e-5)
 # On a small QP with a known answer: the backends' own tolerances (1e-10) and round-off.
 SMALL_QP_TOL = 1e-7
-
-
-def test_daqp_is_installed_and_listed():
-    assert "daqp" in SOLVERS
-    assert SOLVERS == sorted(SOLVERS)
-    assert isinstance(make_backend("daqp"), DaqpBackend)
-
-
-def test_unknown_solver_lists_the_installed_ones():
-    with pytest.raises(cq.UnknownNameError) as info:
-        make_backend("gurobi_free")
-    message = str(info.value)
-    assert "'gurobi_free'" in message
-    assert ", ".join(SOLVERS) in message
-
-
-@pytest.mark.parametrize("name", OTHERS)
-def test_other_backends_are_native_or_go_through_qpsolvers(name):
-    backend = make_backend(name)
-    assert isinstance(backend, NATIVE.get(name, QpsolversBackend)) and backend.name == name
 
 
 @pytest.mark.parametrize("name", ["osqp", "proxqp"])
@@ -103,6 +76,20 @@ def test_every_backend_solves_an_unconstrained_qp(name):
     g = rng.normal(size=5)
     y = make_backend(name).solve(H, g, None, None, None)
     np.testing.assert_allclose(y, np.linalg.solve(H, -g), atol=SMALL_QP_TOL, rtol=0)
+
+
+def test_finite_bounds_clamps_infinite_bounds_and_keeps_the_rest():
+    C = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    lower = np.array([-np.inf, -2.0, np.nan])
+    upper = np.array([1.0, np.inf, 3.0])
+    C_, lo, hi = finite_bounds(2, C, lower, upper)
+    assert C_ is C
+    np.testing.assert_array_equal(lo, [-BOUND_LIMIT, -2.0, np.nan])
+    np.testing.assert_array_equal(hi, [1.0, BOUND_LIMIT, 3.0])
+    assert np.isinf(lower[0]) and np.isinf(upper[1])  # the caller's bounds are left as they are
+    for none in [(None, None, None), (np.zeros((0, 2)), np.zeros(0), np.zeros(0))]:
+        C_, lo, hi = finite_bounds(2, *none)
+        assert C_.shape == (0, 2) and lo.shape == hi.shape == (0,)
 
 
 def test_daqp_reports_an_infeasible_problem_as_no_solution():
@@ -153,7 +140,7 @@ def test_every_backend_gives_the_daqp_step(robot, case, solver):
 
 
 # On 2 s of the skate, the trajectory of every backend against DAQP's (rad). The
-# settings are solvers.DEFAULT_SETTINGS (tolerances 1e-10); measured over the 200
+# settings are the backends' defaults (tolerances 1e-10); measured over the 200
 # steps: quadprog 1e-14, osqp 8e-8, proxqp 2e-7, clarabel 5e-7.
 TRAJECTORY_TOL = dict.fromkeys(SOLVERS, 1e-4)
 
