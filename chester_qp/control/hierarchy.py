@@ -21,7 +21,8 @@ change a higher one's value by up to that price: that is what keeps both from ta
 turns. There are never dependent equalities for a backend to refuse, and every QP
 below the first is feasible (:math:`u = 0`).
 
-**Weighted** (:func:`solve_weighted`): one QP with :math:`\sum_k w_k^2 \|M_k y - b_k\|^2`.
+**Weighted** (:func:`solve_weighted_rows`): one QP with the cost
+:math:`\sum_k \tfrac12 w_k^2 \|M_k y - b_k\|^2 + \tfrac12 \varepsilon \|y\|^2`.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ from ..errors import SolverError
 from ..kernels import hand_down, level_cost, normal_equations, restrict_level
 from ..solvers import QPBackend
 
-__all__ = ["HierarchyResult", "Level", "solve_cascade", "solve_weighted"]
+__all__ = ["HierarchyResult", "Level", "solve_cascade", "solve_weighted_rows"]
 
 # Keeps every level's Hessian positive definite when ε = 0 (a backend may refuse a
 # semi-definite one); far below any task's scale.
@@ -145,22 +146,32 @@ def solve_cascade(
     sv_tolerance
         Relative floor of the singular threshold: ``σ ≤ sv_tolerance · σ_max`` is
         always weak (at least 1e-8 is used: the precision of σ from σ²).
-    level_backends
-        Backends (and fall-backs) of every level, replacing ``backends``: a backend that
-        keeps a workspace then keeps one per level.
     singular_threshold
         ``σ₀`` of every level (default ``√ε_k``, where the damping halves a
         direction's gain): directions whose singular value is at or below it are left
         free for lower levels.
+    level_backends
+        Backends (and fall-backs) of every level, replacing ``backends``: a backend that
+        keeps a workspace then keeps one per level.
+
+    Returns
+    -------
+    HierarchyResult
+        ``y``, with ``unsolved`` the levels below level 0 that no backend solved.
+
+    Raises
+    ------
+    SolverError
+        If no backend solves level 0, or a level's weak directions cannot be found.
     """
     threshold = np.sqrt(damping) if singular_threshold is None else singular_threshold
     ny = levels[0].M.shape[1] if levels else (C.shape[1] if C is not None else 0)
     y = np.zeros(ny)
     N: np.ndarray | None = None  # None stands for the identity (nothing fixed yet)
-    unsolved: list[int] = []
     penalty: np.ndarray | None = None  # lower levels' cost of using released directions
     freedom: list[int] = []
     times: list[float] = []
+    unsolved: list[int] = []
     fallback = None
     for k, level in enumerate(levels):
         dim = ny if N is None else N.shape[1]
@@ -168,95 +179,140 @@ def solve_cascade(
         if dim == 0:
             times.append(0.0)
             continue
-        CN = lo = hi = None
-        if N is None:  # nothing fixed yet, y = 0
-            MN, r = level.M, level.b
-            if C is not None:
-                CN, lo, hi = C, lower, upper
-        else:
-            MN, r = np.empty((level.b.size, dim)), np.empty(level.b.size)
-            if C is None:
-                bounds, low, high = np.zeros((0, ny)), _NO_VALUES, _NO_VALUES
-            else:
-                bounds, low, high = C, lower, upper
-            m = bounds.shape[0]
-            CN, lo, hi = np.empty((m, dim)), np.empty(m), np.empty(m)
-            restrict_level(level.M, level.b, N, y, bounds, low, high, MN, r, CN, lo, hi)
-            if C is None:
-                CN = lo = hi = None
-        G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
-        above = _NO_PENALTY if penalty is None else penalty
-        level_cost(MN, r, damping[k] + _REGULARISATION, above, G, H, g)
+        MN, r, CN, lo, hi = _restrict(level, N, y, C, lower, upper)
+        G, H, g = _level_cost(MN, r, damping[k], penalty)
         start = time.perf_counter()
-        try:
-            chosen = backends if level_backends is None else level_backends[k]
-            u, used = _solve_qp(chosen, k, H, g, CN, lo, hi)
-        except SolverError:
-            if k == 0:
-                raise
-            # Below level 0, u = 0 is feasible: the levels above keep what they
-            # achieved and this level gets nothing, which the record says. (An active
-            # set solver may call the sliver of freedom left when level 0 ends on a
-            # vertex of the bounds infeasible.)
-            u, used = np.zeros(dim), None
-            unsolved.append(k)
+        chosen = backends if level_backends is None else level_backends[k]
+        u, used, solved = _solve_level(chosen, k, H, g, CN, lo, hi)
         times.append(time.perf_counter() - start)
+        if not solved:
+            unsolved.append(k)
         fallback = fallback or used
         y = y + (u if N is None else N @ u)
         if k + 1 < len(levels) and MN.shape[0]:
-            # The task value is kept along the directions the damping let through;
-            # the weak ones (σ ≤ σ₀, which the damping suppressed) stay free for the
-            # levels below, so the damping does not decide task values nobody can
-            # then use. σ² and the right singular vectors come from MNᵀMN (the
-            # thresholds are far above where squaring loses precision).
-            # The levels below pay for what they change of this level's value along
-            # its weak directions, ½ p(σ) u² with p = σ²/(σ₀² − σ²): nothing where
-            # σ = 0, more and more up to the threshold, so a direction passes from
-            # this level to the ones below smoothly, not all at once (which would
-            # make the two take turns, step after step, near a singularity).
-            try:
-                N, penalty = hand_down(
-                    G,
-                    MN.shape[0],
-                    threshold[k],
-                    sv_tolerance,
-                    _IDENTITY if N is None else N,
-                    _NO_PENALTY if penalty is None else penalty,
-                )
-            except np.linalg.LinAlgError as error:  # no eigensolve of G (not finite)
-                raise SolverError(
-                    f"the weak directions of priority level {k} were not found: {error}",
-                    solver="eigh",
-                    level=k,
-                ) from None
+            N, penalty = _hand_down(G, MN.shape[0], threshold[k], sv_tolerance, N, penalty, k)
     # Residuals are those of the final y (lower levels may have moved along directions
     # a level left free), computed when first read.
     return HierarchyResult(y, freedom, times, fallback, unsolved, levels)
 
 
-def solve_weighted(
-    levels: Sequence[Level],
-    weights: Sequence[float],
+def _restrict(
+    level: Level,
+    N: np.ndarray | None,
+    y: np.ndarray,
     C: np.ndarray | None,
     lower: np.ndarray | None,
     upper: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+    r"""A level in the freedom :math:`y + N u` the levels above left it.
+
+    Returns :math:`M N`, :math:`b - M y`, and the inequalities on :math:`u`:
+    :math:`C N` with bounds :math:`\min(l - C y, 0)` and :math:`\max(h - C y, 0)`
+    (``None`` for none). ``N=None`` stands for the identity (nothing fixed yet,
+    :math:`y = 0`): the level and inequalities are returned as they are.
+    """
+    if N is None:
+        if C is None:
+            return level.M, level.b, None, None, None
+        return level.M, level.b, C, lower, upper
+    dim = N.shape[1]
+    MN, r = np.empty((level.b.size, dim)), np.empty(level.b.size)
+    if C is None:
+        bounds, low, high = np.zeros((0, y.size)), _NO_VALUES, _NO_VALUES
+    else:
+        bounds, low, high = C, lower, upper
+    m = bounds.shape[0]
+    CN, lo, hi = np.empty((m, dim)), np.empty(m), np.empty(m)
+    restrict_level(level.M, level.b, N, y, bounds, low, high, MN, r, CN, lo, hi)
+    if C is None:
+        return MN, r, None, None, None
+    return MN, r, CN, lo, hi
+
+
+def _level_cost(
+    MN: np.ndarray, r: np.ndarray, damping: float, penalty: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""The level's QP cost :math:`\tfrac12 u^T H u + g^T u`, and :math:`G = (MN)^T MN`.
+
+    :math:`H = G + P + (\varepsilon_k + 10^{-12}) I` and :math:`g = -(MN)^T r`, with
+    :math:`P` the price the levels above set on their released directions
+    (``penalty``, ``None`` for none).
+    """
+    dim = MN.shape[1]
+    G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
+    above = _NO_PENALTY if penalty is None else penalty
+    level_cost(MN, r, damping + _REGULARISATION, above, G, H, g)
+    return G, H, g
+
+
+def _solve_level(
     backends: Sequence[QPBackend],
-    damping: float,
-) -> HierarchyResult:
-    r"""One QP: :math:`\min \sum_k \tfrac12 w_k^2\|M_k y - b_k\|^2 + \tfrac12\varepsilon\|y\|^2`."""
-    sizes = [level.b.size for level in levels]
-    ends = np.cumsum(sizes)
-    return solve_weighted_rows(
-        np.concatenate([level.M for level in levels]),
-        np.concatenate([level.b for level in levels]),
-        np.repeat(np.asarray(weights, dtype=float), sizes),
-        [slice(int(e - n), int(e)) for e, n in zip(ends, sizes)],
-        C,
-        lower,
-        upper,
-        backends,
-        damping,
-    )
+    level: int,
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray | None,
+    lower: np.ndarray | None,
+    upper: np.ndarray | None,
+) -> tuple[np.ndarray, str | None, bool]:
+    """The level's QP by its backends in turn: ``(u, fall-back used, solved)``.
+
+    Below level 0, ``u = 0`` is feasible: when no backend solves the level, the
+    levels above keep what they achieved and this level gets nothing (``u = 0``,
+    ``solved`` false). (An active-set solver may call the sliver of freedom left when
+    level 0 ends on a vertex of the bounds infeasible.) At level 0 the
+    :class:`SolverError` is raised.
+    """
+    try:
+        u, used = _solve_qp(backends, level, H, g, C, lower, upper)
+    except SolverError:
+        if level == 0:
+            raise
+        return np.zeros(g.size), None, False
+    return u, used, True
+
+
+def _hand_down(
+    G: np.ndarray,
+    rows: int,
+    sigma0: float,
+    sv_tolerance: float,
+    N: np.ndarray | None,
+    penalty: np.ndarray | None,
+    level: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    r"""The freedom and price a level leaves to the levels below it.
+
+    The task value is kept along the directions the damping let through; the weak
+    ones (:math:`\sigma \le \sigma_0`, which the damping suppressed) stay free for the
+    levels below, so the damping does not decide task values nobody can then use.
+    :math:`\sigma^2` and the right singular vectors come from
+    :math:`G = (MN)^T MN` (``rows`` rows; the thresholds are far above where squaring
+    loses precision). The levels below pay for what they change of this level's value
+    along its weak directions, :math:`\tfrac12 p(\sigma) u^2` with
+    :math:`p = \sigma^2/(\sigma_0^2 - \sigma^2)`: nothing where :math:`\sigma = 0`,
+    more and more up to the threshold, so a direction passes from this level to the
+    ones below smoothly, not all at once (which would make the two take turns, step
+    after step, near a singularity).
+
+    Returns the new ``N`` and ``penalty`` (see :func:`chester_qp.kernels.hand_down`);
+    ``None`` stands for the identity and for no penalty. Raises :class:`SolverError`
+    if ``G`` has no eigensolve (it is not finite).
+    """
+    try:
+        return hand_down(
+            G,
+            rows,
+            sigma0,
+            sv_tolerance,
+            _IDENTITY if N is None else N,
+            _NO_PENALTY if penalty is None else penalty,
+        )
+    except np.linalg.LinAlgError as error:
+        raise SolverError(
+            f"the weak directions of priority level {level} were not found: {error}",
+            solver="eigh",
+            level=level,
+        ) from None
 
 
 def solve_weighted_rows(
@@ -270,8 +326,42 @@ def solve_weighted_rows(
     backends: Sequence[QPBackend],
     damping: float,
 ) -> HierarchyResult:
-    """:func:`solve_weighted` on the levels stacked in ``M`` and ``b``, with one weight
-    per row (what a controller whose layout does not change passes at every step)."""
+    r"""Weighted priorities: one QP over all levels, stacked in ``M`` and ``b``.
+
+    .. math:: \min_y \tfrac12 \|W (M y - b)\|^2 + \tfrac12 \varepsilon \|y\|^2
+              \quad\text{s.t.}\quad l \le C y \le h
+
+    with :math:`W` the diagonal of ``row_weights``: with weight :math:`w_k` on every row
+    of level :math:`k`, the cost is :math:`\sum_k \tfrac12 w_k^2 \|M_k y - b_k\|^2
+    + \tfrac12 \varepsilon \|y\|^2`.
+
+    Parameters
+    ----------
+    M, b
+        Every level's rows and wanted values, highest priority first, one level's
+        below the other's.
+    row_weights
+        The weight of every row of ``M`` (its level's weight, repeated over the
+        level's rows).
+    level_slices
+        The rows of every level in ``M``, for the residuals of the result.
+    C, lower, upper
+        Hard inequalities ``lower ≤ C y ≤ upper`` (``C=None`` for none).
+    backends
+        The QP backend, then fall-backs tried in order if it fails.
+    damping
+        ``ε``.
+
+    Returns
+    -------
+    HierarchyResult
+        ``y``, with every level's freedom the full dimension of ``y``.
+
+    Raises
+    ------
+    SolverError
+        If no backend solves the QP.
+    """
     ny = M.shape[1]
     H, g = np.empty((ny, ny)), np.empty(ny)
     normal_equations(M, b, row_weights, damping + _REGULARISATION, H, g)

@@ -8,7 +8,7 @@ import qpsolvers
 import scipy.linalg
 
 import chester_qp as cq
-from chester_qp.control.hierarchy import Level, solve_cascade, solve_weighted
+from chester_qp.control.hierarchy import Level, solve_cascade, solve_weighted_rows
 from chester_qp.solvers import DaqpBackend, QPBackend, make_backend
 
 # Third-party noise: qpsolvers converting dense matrices for sparse backends, OSQP's
@@ -298,7 +298,7 @@ def test_a_failing_level_zero_is_still_an_error():
     class Nothing(QPBackend):
         name = "nothing"
 
-        def solve(self, H, g, C, lower, upper, warm_start=None):
+        def solve(self, H, g, C, lower, upper):
             return None
 
     with pytest.raises(cq.SolverError, match="level 0"):
@@ -330,6 +330,23 @@ def test_reported_residuals_are_final_when_a_level_is_nearly_singular():
 # -- weighted ----------------------------------------------------------------------------
 
 
+def weighted(levels, weights, C, lower, upper, damping):
+    """solve_weighted_rows on the levels stacked, each row with its level's weight."""
+    sizes = [level.b.size for level in levels]
+    ends = np.cumsum(sizes)
+    return solve_weighted_rows(
+        np.concatenate([level.M for level in levels]),
+        np.concatenate([level.b for level in levels]),
+        np.repeat(np.asarray(weights, dtype=float), sizes),
+        [slice(int(e - n), int(e)) for e, n in zip(ends, sizes)],
+        C,
+        lower,
+        upper,
+        daqp(),
+        damping,
+    )
+
+
 @pytest.mark.parametrize("seed", range(5))
 def test_weighted_equals_the_normal_equations(seed):
     rng = np.random.default_rng(500 + seed)
@@ -337,7 +354,7 @@ def test_weighted_equals_the_normal_equations(seed):
     levels = [Level(rng.normal(size=(r, n)), rng.normal(size=r)) for r in (2, 3, 4)]
     weights = [1.0, 0.3, 1e-2]
     damping = 1e-3
-    result = solve_weighted(levels, weights, None, None, None, daqp(), damping)
+    result = weighted(levels, weights, None, None, None, damping)
     H = sum(w**2 * lv.M.T @ lv.M for lv, w in zip(levels, weights)) + damping * np.eye(n)
     g = sum(w**2 * lv.M.T @ lv.b for lv, w in zip(levels, weights))
     # A 6 × 6 system of condition <= 1e4 (ε = 1e-3 where the weights are small): round-off.
@@ -354,7 +371,7 @@ def test_weighted_respects_inequalities_and_matches_quadprog(seed):
     levels, C, lower, upper = random_constrained_problem(rng)
     levels = [Level(M, b) for M, b in levels]
     weights = [1.0, 0.1, 0.01]
-    result = solve_weighted(levels, weights, C, lower, upper, daqp(), DAMPING)
+    result = weighted(levels, weights, C, lower, upper, DAMPING)
     Cy = C @ result.y
     assert np.all(Cy >= lower - CONSTRAINT_TOL) and np.all(Cy <= upper + CONSTRAINT_TOL)
     n = C.shape[1]
@@ -370,14 +387,14 @@ def test_weighted_respects_inequalities_and_matches_quadprog(seed):
 class Refusing(QPBackend):
     name = "refusing"
 
-    def solve(self, H, g, C, lower, upper, warm_start=None):
+    def solve(self, H, g, C, lower, upper):
         return None
 
 
 class Raising(QPBackend):
     name = "raising"
 
-    def solve(self, H, g, C, lower, upper, warm_start=None):
+    def solve(self, H, g, C, lower, upper):
         raise RuntimeError("out of cheese")
 
 
