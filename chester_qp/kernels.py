@@ -2,10 +2,12 @@ r"""Compiled kernels of the control step's hot path.
 
 A control step on a small robot is a few hundred floating-point operations spread
 over dozens of array operations; called one by one from Python, each costs far more
-to dispatch than to compute. These kernels fuse the fixed parts of a step (frame
-kinematics, the stack's rows, their reduction to the free unknowns, the weighted
-normal equations, the report's pseudoinverse) into single compiled calls, compiled
-with numba on first use and cached on disk.
+to dispatch than to compute. These kernels fuse the fixed parts of a step that every
+stack shares (the reduction to the free unknowns, the bounds, the levels' QP costs,
+the weighted normal equations, the report's pseudoinverse) into single compiled
+calls, compiled with numba on first use and cached on disk. Kernels of one task type
+or of the frame kinematics live in that type's module (``chester_qp.tasks.point``,
+``chester_qp.model.frames``).
 
 Most kernels write into arrays their caller gives (new ones at every step where a
 step's record keeps them), all read MuJoCo's ``MjData`` arrays as they are, and each
@@ -20,7 +22,6 @@ import numpy as np
 from numba import njit
 
 __all__ = [
-    "TARGET_BOUND",
     "all_within",
     "box_bounds",
     "clamp_bounds",
@@ -31,14 +32,10 @@ __all__ = [
     "integrate_and_couple",
     "level_cost",
     "normal_equations",
-    "point_rows",
-    "posture_rows",
     "prescribe",
     "reduce_rows",
-    "relative_frames",
     "restrict_level",
     "squares_finite",
-    "target_on_axes",
 ]
 
 _jit = njit(cache=True, nogil=True)
@@ -62,118 +59,6 @@ def _cholesky(G, shift, L):
             else:
                 L[i, j] = s / L[j, j]
     return True
-
-
-@_jit
-def relative_frames(
-    xpos, xmat, xanchor, xaxis, frames, references, pairs, signs, positions, jacobians
-):
-    r"""Positions and Jacobians of frame origins in their reference frames.
-
-    For frame :math:`i` (body :math:`f`, reference body :math:`r`),
-    :math:`p_i = R_r^T (x_f - x_r)` and the column of joint :math:`j` is
-
-    .. math:: J_{i,j} = s_{ij}\, R_r^T \begin{cases} a_j \times (x_f - c_j) & \text{hinge}\\
-              a_j & \text{slide}\end{cases}
-
-    with :math:`a_j, c_j` the joint's world axis and anchor and :math:`s_{ij} = +1`
-    for a joint on the frame's chain only, :math:`-1` on the reference's only (those
-    on both move the two rigidly and are left out of ``pairs``).
-
-    Parameters
-    ----------
-    xpos, xmat, xanchor, xaxis
-        ``MjData`` arrays after ``mj_kinematics``.
-    frames, references
-        Body of every frame and of its reference, ``(n,)`` ints.
-    pairs
-        ``(P, 4)`` ints: frame index, dof column, joint id, 1 for a hinge (0 slide).
-    signs
-        ``(P,)`` :math:`s_{ij}`.
-    positions, jacobians
-        Outputs, ``(n, 3)`` and ``(n, 3, nv)``; columns not in ``pairs`` are left as
-        they are (zero, once zeroed by the caller).
-    """
-    for i in range(frames.size):
-        f, r = frames[i], references[i]
-        for a in range(3):
-            s = 0.0
-            for b in range(3):
-                s += xmat[r, 3 * b + a] * (xpos[f, b] - xpos[r, b])
-            positions[i, a] = s
-    w = np.empty(3)
-    for k in range(pairs.shape[0]):
-        i, dof, joint, hinge = pairs[k, 0], pairs[k, 1], pairs[k, 2], pairs[k, 3]
-        f, r = frames[i], references[i]
-        ax, ay, az = xaxis[joint, 0], xaxis[joint, 1], xaxis[joint, 2]
-        if hinge:
-            dx = xpos[f, 0] - xanchor[joint, 0]
-            dy = xpos[f, 1] - xanchor[joint, 1]
-            dz = xpos[f, 2] - xanchor[joint, 2]
-            w[0], w[1], w[2] = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
-        else:
-            w[0], w[1], w[2] = ax, ay, az
-        for a in range(3):
-            jacobians[i, a, dof] = signs[k] * (
-                xmat[r, a] * w[0] + xmat[r, 3 + a] * w[1] + xmat[r, 6 + a] * w[2]
-            )
-
-
-@_jit
-def point_rows(positions, jacobians, rows, targets, velocities, costs, gains, dt, A, r):
-    r"""The stack's rows of point tasks: for every row :math:`m` of task :math:`k` on
-    axis :math:`a`,
-
-    .. math:: A_m = c\,J_{k,a},\qquad r_m = c\,\Delta t\,\big(v_d - \lambda (p_{k,a} - p_d)\big)
-
-    with :math:`c, \lambda, p_d, v_d` the task's cost, gain, target and its velocity
-    on that axis.
-
-    Parameters
-    ----------
-    positions, jacobians
-        :func:`relative_frames`'s outputs.
-    rows
-        ``(R, 4)`` ints: task index ``k``, axis ``a``, the axis's index within the
-        task, the row of the stack.
-    targets, velocities, costs
-        Tuples of every task's arrays (one value per axis).
-    gains
-        Tuple of every task's gain.
-    dt
-        The step.
-    A, r
-        The stack, written on the rows named.
-
-    Returns
-    -------
-    bool
-        Whether every ``r`` written is finite.
-    """
-    nv = A.shape[1]
-    finite = True
-    for m in range(rows.shape[0]):
-        k, a, local, row = rows[m, 0], rows[m, 1], rows[m, 2], rows[m, 3]
-        c = costs[k][local]
-        error = positions[k, a] - targets[k][local]
-        r[row] = c * dt * (velocities[k][local] - gains[k] * error)
-        finite = finite and np.isfinite(r[row])
-        for col in range(nv):
-            A[row, col] = c * jacobians[k, a, col]
-    return finite
-
-
-@_jit
-def posture_rows(qpos, dofs, rows, cost, gain, target, velocity, dt, A, r):
-    r"""The stack's rows of a posture task: row ``rows[i]`` selects joint
-    :math:`s_i` with weight :math:`c_i`, and
-
-    .. math:: r_i = c_i\,\Delta t\,\big(\dot q_{d,i} - \lambda (q_{s_i} - q_{d,i})\big).
-    """
-    for i in range(dofs.size):
-        row = rows[i]
-        A[row, dofs[i]] = cost[i]
-        r[row] = cost[i] * dt * (velocity[i] - gain * (qpos[dofs[i]] - target[i]))
 
 
 @_jit
@@ -355,41 +240,6 @@ def level_cost(MN, r, damping, penalty, G, H, g):
                 if j != i:
                     H[j, i] += penalty[j, i]
         H[i, i] += damping
-
-
-TARGET_BOUND = 1e150  # far above any position; squares of the values stay finite
-
-
-@_jit
-def _take_axes(value, rows, out):
-    """``out = value`` (given on the axes) or ``value[rows]`` (a 3-vector); whether the
-    size fitted and every value is finite and within ±1e150."""
-    if value.size == rows.size:
-        for i in range(rows.size):
-            out[i] = value[i]
-    elif value.size == 3:
-        for i in range(rows.size):
-            out[i] = value[rows[i]]
-    else:
-        return False
-    for i in range(rows.size):
-        if not abs(out[i]) <= TARGET_BOUND:  # NaN fails too
-            return False
-    return True
-
-
-@_jit
-def target_on_axes(position, velocity, rows, p, v):
-    r"""A point task's target and its velocity on its axes ``rows``: each given on the
-    axes or as a 3-vector (``velocity`` of size 0: a still target, :math:`v = 0`).
-    Returns ``False`` when a size does not fit or a value is not finite (or beyond
-    ±1e150); ``p`` and ``v`` are then undefined."""
-    if not _take_axes(position, rows, p):
-        return False
-    if velocity.size == 0:
-        v[:] = 0.0
-        return True
-    return _take_axes(velocity, rows, v)
 
 
 @_jit

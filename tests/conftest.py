@@ -101,3 +101,24 @@ settings.register_profile(
     "thorough", max_examples=3000, deadline=None, suppress_health_check=[HealthCheck.too_slow]
 )
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+# -- finite differences -------------------------------------------------------------------
+
+FD_STEP = 1e-6  # central differences: truncation ~h², round-off ~eps/h, both << 1e-6
+JACOBIAN_TOL = 1e-6  # analytic against finite-difference Jacobians
+
+
+def finite_difference_jacobian(task, configuration, q, h=FD_STEP):
+    """Central differences of ``task.compute_error`` in every joint."""
+    columns = []
+    for i in range(q.size):
+        dq = np.zeros(q.size)
+        dq[i] = h
+        configuration.update(q + dq)
+        plus = task.compute_error(configuration)
+        configuration.update(q - dq)
+        minus = task.compute_error(configuration)
+        columns.append((plus - minus) / (2 * h))
+    configuration.update(q)
+    return np.stack(columns, axis=1)

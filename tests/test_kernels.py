@@ -15,52 +15,6 @@ def gen() -> np.random.Generator:
     return np.random.default_rng(7)
 
 
-def test_point_rows(gen):
-    n_tasks, nv = 3, 6
-    positions = gen.normal(size=(n_tasks, 3))
-    jacobians = gen.normal(size=(n_tasks, 3, nv))
-    axes = [np.array([0, 2]), np.array([0, 1, 2]), np.array([1])]
-    targets = tuple(gen.normal(size=a.size) for a in axes)
-    velocities = tuple(gen.normal(size=a.size) for a in axes)
-    costs = tuple(gen.uniform(0.5, 2, size=a.size) for a in axes)
-    gains = (20.0, 5.0, 0.0)
-    # stack rows 1.. (row 0 belongs to another task)
-    rows, row = [], 1
-    for k, a in enumerate(axes):
-        for local, axis in enumerate(a):
-            rows.append((k, axis, local, row))
-            row += 1
-    A, r = np.full((row, nv), 7.0), np.full(row, 7.0)
-    dt = 0.01
-    kernels.point_rows(
-        positions, jacobians, np.array(rows), targets, velocities, costs, gains, dt, A, r
-    )
-    for k, a in enumerate(axes):
-        first = 1 + sum(x.size for x in axes[:k])
-        block = slice(first, first + a.size)
-        c = costs[k]
-        expected_r = c * dt * (velocities[k] - gains[k] * (positions[k, a] - targets[k]))
-        np.testing.assert_allclose(r[block], expected_r, rtol=0, atol=TOL)
-        np.testing.assert_allclose(A[block], c[:, None] * jacobians[k, a], rtol=0, atol=TOL)
-    assert A[0, 0] == 7.0 and r[0] == 7.0  # rows not named are left alone
-
-
-def test_posture_rows(gen):
-    nv = 8
-    dofs = np.array([5, 1, 6])
-    rows = np.array([2, 3, 4])
-    cost, target, velocity = gen.uniform(0.5, 2, 3), gen.normal(size=3), gen.normal(size=3)
-    qpos = gen.normal(size=nv)
-    A, r = np.zeros((5, nv)), np.zeros(5)
-    kernels.posture_rows(qpos, dofs, rows, cost, 3.0, target, velocity, 0.01, A, r)
-    expected = np.zeros((5, nv))
-    expected[rows, dofs] = cost
-    np.testing.assert_array_equal(A, expected)
-    expected_r = cost * 0.01 * (velocity - 3.0 * (qpos[dofs] - target))
-    np.testing.assert_allclose(r[rows], expected_r, rtol=0, atol=TOL)
-    assert np.all(r[:2] == 0.0)
-
-
 def test_reduce_rows(gen):
     A, r = gen.normal(size=(7, 9)), gen.normal(size=7)
     known, Z = gen.normal(size=9), gen.normal(size=(9, 4))

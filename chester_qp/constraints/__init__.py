@@ -1,2 +1,21 @@
-from .base import *  # noqa: F403
-from .base import __all__  # noqa: F401
+"""Hard constraints, one type per module; any :class:`mink.Limit` may stand beside them
+(:mod:`.mink_limit`)."""
+
+from .base import Constraint, JointSet
+from .coupling import Coupling
+from .joint_limits import JointLimits
+from .joint_lock import JointLock
+from .mink_limit import MinkLimit
+from .prescribed import Prescribed
+from .velocity_limits import VelocityLimits
+
+__all__ = [
+    "Constraint",
+    "Coupling",
+    "JointLimits",
+    "JointLock",
+    "JointSet",
+    "MinkLimit",
+    "Prescribed",
+    "VelocityLimits",
+]

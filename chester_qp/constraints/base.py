@@ -1,79 +1,110 @@
-r"""Hard constraints: they hold exactly (equalities) or never break (inequalities),
-at every step and every priority level.
+r"""The constraint interface: what a hard constraint contributes to a step's problem.
 
-Equalities fix joints or relate them linearly; the controller removes them from the
-unknowns before anything is solved. Inequalities bound :math:`\Delta q`. Any
-:class:`mink.Limit` (velocity limits, collision avoidance, ...) may stand beside them.
+Hard constraints hold exactly (equalities) or never break (inequalities), at every
+step and every priority level. A constraint type is one file: a :class:`Constraint`
+subclass that overrides the hooks of what it contributes, each a statement about the
+joint change :math:`\Delta q` of a step:
+
+- :meth:`~Constraint.locked_dofs`: joints that keep their values, :math:`\Delta q_S = 0`;
+- :meth:`~Constraint.prescribed_dofs` with :attr:`~Constraint.values`: joints that
+  take given values, :math:`q_S + \Delta q_S = v`;
+- :meth:`~Constraint.equalities`: linear relations :math:`C (q + \Delta q) = v`;
+- :meth:`~Constraint.position_bounds`: :math:`l \le q + \Delta q \le h`;
+- :meth:`~Constraint.speed_bounds`: :math:`|\Delta q| \le \dot q_{max} \Delta t`;
+- :meth:`~Constraint.inequalities`: any rows :math:`G \Delta q \le h`, evaluated at
+  every step (when :attr:`~Constraint.per_step` is true).
+
+The controller's reduction (:class:`~chester_qp.control.reduction.Reduction`) collects
+them through these hooks only: equalities leave the unknowns before anything is
+solved, inequalities bound every level's QP.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable
+from typing import ClassVar
 
+import mink
 import numpy as np
 
-from ..errors import ConstraintConflictError, InvalidInputError, as_number, as_numbers
+from ..errors import ConstraintConflictError, InvalidInputError
 from ..model.robot import Robot
 
-__all__ = ["Coupling", "JointLimits", "JointLock", "Prescribed", "VelocityLimits"]
+__all__ = ["Constraint", "JointSet"]
+
+_NO_DOFS = np.zeros(0, dtype=int)
 
 
-class JointLimits:
-    r"""Position limits as hard inequalities: :math:`q_{lo} \le q + \Delta q \le q_{hi}`.
+class Constraint:
+    """Base of chester_qp's hard constraints; every hook contributes nothing unless a
+    subclass overrides it.
+
+    Attributes
+    ----------
+    name
+        Name used in messages.
+    unique
+        Whether a controller takes at most one constraint of this type.
+    per_step
+        Whether :meth:`inequalities` gives rows at every step.
+    """
+
+    name: str = "Constraint"
+    unique: ClassVar[bool] = False
+    per_step: ClassVar[bool] = False
+
+    @property
+    def label(self) -> str:
+        """How messages name this constraint."""
+        return self.name
+
+    def check(self, robot: Robot) -> None:
+        """Check the constraint's joints against a robot (raises ``ChesterError``)."""
+
+    def locked_dofs(self, robot: Robot) -> np.ndarray:
+        r"""Joints held where they are: :math:`\Delta q_S = 0`."""
+        return _NO_DOFS
+
+    def prescribed_dofs(self, robot: Robot) -> np.ndarray:
+        r"""Joints set to :attr:`values` at the end of every step."""
+        return _NO_DOFS
+
+    @property
+    def values(self) -> np.ndarray | None:
+        """The values of :meth:`prescribed_dofs` for the next step (``None`` if unset)."""
+        return None
+
+    def equalities(self, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+        r"""Rows ``(C (k, nq), v (k,))`` of :math:`C (q + \Delta q) = v`."""
+        return np.zeros((0, robot.nq)), np.zeros(0)
+
+    def position_bounds(self, robot: Robot) -> tuple[np.ndarray, np.ndarray] | None:
+        r"""``(l, h)`` of :math:`l \le q + \Delta q \le h` (``±inf`` where unbounded)."""
+        return None
+
+    def speed_bounds(self, robot: Robot) -> np.ndarray | None:
+        r""":math:`\dot q_{max}` of :math:`|\Delta q| \le \dot q_{max}\,\Delta t`."""
+        return None
+
+    def inequalities(
+        self, configuration: mink.Configuration, dt: float
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        r"""Rows ``(G (m, nv), h (m,))`` of :math:`G \Delta q \le h` at this step, or
+        ``None`` when none are active."""
+        return None
+
+
+class JointSet(Constraint):
+    """A constraint on a set of named joints.
 
     Parameters
     ----------
-    margin
-        Distance kept from every limit (rad or m); 0 uses the model's limits as they are.
+    joints
+        Joint names.
+    what
+        The constraint's name, for messages.
     """
 
-    name = "JointLimits"
-
-    def __init__(self, margin: float = 0.0) -> None:
-        self.margin = as_number(margin, "JointLimits: margin", minimum=0.0)
-
-    def bounds(self, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper position bounds of every joint."""
-        return robot.lower + self.margin, robot.upper - self.margin
-
-
-class VelocityLimits:
-    r"""Joint speed bounds as hard inequalities: :math:`|\Delta q| \le \dot q_{max}\,\Delta t`.
-
-    Off unless added: the model's own velocity limits (0.5–0.7) are far below what the
-    skate asks of the legs.
-
-    Parameters
-    ----------
-    limits
-        ``{joint: max speed}``; joints not named are not bounded.
-    """
-
-    name = "VelocityLimits"
-
-    def __init__(self, limits: Mapping[str, float]) -> None:
-        if not isinstance(limits, Mapping) or not limits:
-            raise InvalidInputError("VelocityLimits: give a non-empty {joint: max speed} mapping")
-        self.limits = {
-            joint: as_number(value, f"VelocityLimits: the speed of {joint!r}", minimum=0.0)
-            for joint, value in limits.items()
-        }
-        zero = [joint for joint, value in self.limits.items() if value == 0]
-        if zero:
-            raise InvalidInputError(
-                f"VelocityLimits: speeds must be > 0, got 0 for {zero} (lock them instead)"
-            )
-
-    def speeds(self, robot: Robot) -> np.ndarray:
-        """Max speed of every joint (``inf`` where unbounded)."""
-        speed = np.full(robot.nq, np.inf)
-        for joint, value in self.limits.items():
-            speed[robot.joint_index(joint)] = value
-        return speed
-
-
-class _JointSet:
     def __init__(self, joints: Iterable[str], what: str) -> None:
         try:
             joints = [joints] if isinstance(joints, str) else list(joints)
@@ -84,122 +115,17 @@ class _JointSet:
         if len(set(joints)) != len(joints):
             raise ConstraintConflictError(f"{what}: a joint is named twice in {joints}")
         self.joints = joints
+        self.name = what
+
+    @property
+    def label(self) -> str:
+        """``Name([joints])``."""
+        return f"{self.name}({self.joints})"
+
+    def check(self, robot: Robot) -> None:
+        """Check that every joint exists."""
+        self.indices(robot)
 
     def indices(self, robot: Robot) -> np.ndarray:
         """Indices in ``q`` of the joints."""
         return np.array([robot.joint_index(j) for j in self.joints], dtype=int)
-
-
-class JointLock(_JointSet):
-    r"""Joints that keep their values exactly: :math:`\Delta q_S = 0`.
-
-    Parameters
-    ----------
-    joints
-        Joint names (the report locks ``front_left_shoulder`` and ``rear_left_shoulder``).
-    """
-
-    name = "JointLock"
-
-    def __init__(self, joints: Iterable[str]) -> None:
-        super().__init__(joints, "JointLock")
-
-
-class Prescribed(_JointSet):
-    r"""Joints moved to given values at every step, exactly: :math:`q_S + \Delta q_S = v`.
-
-    The controller compensates their motion in every task, since their change enters
-    the same QP. Give the values for the step with :meth:`set_values` before each step.
-
-    Parameters
-    ----------
-    joints
-        Joint names (the skate's world and base joints).
-    """
-
-    name = "Prescribed"
-
-    def __init__(self, joints: Iterable[str]) -> None:
-        super().__init__(joints, "Prescribed")
-        self._values: np.ndarray | None = None
-
-    @property
-    def values(self) -> np.ndarray | None:
-        """The values the joints take at the end of the next step (``None`` until
-        set); setting them is :meth:`set_values`."""
-        return self._values
-
-    @values.setter
-    def values(self, values: Mapping[str, float] | Sequence[float]) -> None:
-        self.set_values(values)
-
-    def set_values(self, values: Mapping[str, float] | Sequence[float]) -> None:
-        """The values the joints take at the end of the next step."""
-        if isinstance(values, Mapping):
-            missing = [j for j in self.joints if j not in values]
-            extra = [j for j in values if j not in self.joints]
-            if missing or extra:
-                raise InvalidInputError(
-                    f"Prescribed.set_values: expected values for {self.joints}; "
-                    f"missing {missing}, not prescribed {extra}"
-                )
-            values = [values[j] for j in self.joints]
-        try:
-            array = np.array(values, dtype=float)  # a copy: the caller may reuse its own
-        except (TypeError, ValueError):
-            array = np.full(len(self.joints) + 1, np.nan)
-        if array.shape != (len(self.joints),) or not math.isfinite(array @ array):
-            raise InvalidInputError(
-                f"Prescribed.set_values: need {len(self.joints)} finite values for "
-                f"{self.joints}, got {values!r}"
-            )
-        self._values = array
-
-
-class Coupling:
-    r"""A linear relation between joints, held exactly: :math:`\sum_j c_j q_j = v`.
-
-    Chester's board: ``Coupling({"attach-board": 1, "front_left_leg": 1,
-    "front_left_foot": 1})`` keeps the board parallel to the body.
-
-    Parameters
-    ----------
-    coefficients
-        ``{joint: coefficient}``, at least one non-zero.
-    value
-        The constant :math:`v`.
-    name
-        Name used in messages and records.
-    """
-
-    def __init__(
-        self, coefficients: Mapping[str, float], value: float = 0.0, name: str = "Coupling"
-    ) -> None:
-        if not isinstance(coefficients, Mapping) or not coefficients:
-            raise InvalidInputError(f"{name}: give a non-empty {{joint: coefficient}} mapping")
-        coeffs = as_numbers(
-            list(coefficients.values()), len(coefficients), f"{name}: the coefficients"
-        )
-        if not np.any(coeffs != 0):
-            raise InvalidInputError(
-                f"{name}: one coefficient at least must be non-zero, got {dict(coefficients)}"
-            )
-        self.coefficients = dict(zip(coefficients, coeffs.tolist()))
-        self.value = as_number(value, f"{name}: value")
-        self.name = name
-
-    @property
-    def joints(self) -> list[str]:
-        """The joints the relation involves."""
-        return list(self.coefficients)
-
-    def row(self, robot: Robot) -> np.ndarray:
-        """The relation's coefficients as a row over all joints."""
-        row = np.zeros(robot.nq)
-        for joint, c in self.coefficients.items():
-            row[robot.joint_index(joint)] = c
-        return row
-
-    def error(self, robot: Robot, q: np.ndarray) -> float:
-        r"""How far ``q`` is from the relation: :math:`\sum_j c_j q_j - v`."""
-        return float(self.row(robot) @ q - self.value)

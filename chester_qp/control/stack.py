@@ -1,9 +1,10 @@
 """The task stack's rows, laid out once and filled at every step.
 
 A controller's levels are stacked into one matrix ``A`` (rows × joints) and one vector
-``r``; each task owns a fixed slice of rows and each level a fixed range. Point tasks
-are evaluated together (:class:`~chester_qp.kinematics.FrameBatch`), any other task by
-its own :func:`~chester_qp.tasks.task_rows`.
+``r``; each task owns a fixed slice of rows and each level a fixed range. Tasks of one
+type are evaluated together by their type's :class:`~chester_qp.tasks.TaskRows`, after
+one pass of frame kinematics for all of them
+(:class:`~chester_qp.model.frames.FrameRequests`).
 """
 
 from __future__ import annotations
@@ -11,11 +12,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import mink
+import mujoco
 import numpy as np
 
-from ..kernels import point_rows, posture_rows
-from ..model.frames import FrameBatch
-from ..tasks import PointTask, PostureTask, task_rows
+from ..kernels import squares_finite
+from ..model.frames import FrameRequests
+from ..tasks import TaskRows, row_count, rows_type_of
+from .linalg import condition_numbers
 
 __all__ = ["TaskStack"]
 
@@ -29,22 +32,12 @@ class TaskStack:
         The tasks, by level.
     model
         The MuJoCo model the tasks run on.
-    columns
-        For every point task (in stack order), the joints it may move; condition
-        numbers are taken over those columns.
     """
 
-    def __init__(
-        self,
-        levels: Sequence[Sequence[mink.Task]],
-        model,
-        columns: Sequence[np.ndarray],
-    ) -> None:
+    def __init__(self, levels: Sequence[Sequence[object]], model: mujoco.MjModel) -> None:
         self.tasks = [t for level in levels for t in level]
         self.nv = model.nv
-        # A mink task's cost has one entry per row of its error (and a target need not
-        # be set yet to know it).
-        sizes = [int(getattr(task, "dim", None) or np.size(task.cost)) for task in self.tasks]
+        sizes = [row_count(task, model) for task in self.tasks]
         self.starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)
         self.sizes = np.array(sizes, dtype=int)
         self.rows = int(np.sum(sizes))
@@ -57,117 +50,54 @@ class TaskStack:
                 slice(int(self.starts[first]), int(self.starts[last - 1] + self.sizes[last - 1]))
             )
             first = last
-        # Point tasks: which rows of the batch's (n, 3) output go where in A.
-        self.points = [i for i, t in enumerate(self.tasks) if isinstance(t, PointTask)]
-        # Postures: their rows are a constant selection; only the wanted change moves.
-        self.postures = [
-            (i, self.starts[i] + np.arange(t.dim, dtype=np.int64), t.dofs(model).astype(np.int64))
-            for i, t in enumerate(self.tasks)
-            if isinstance(t, PostureTask)
+        # Tasks of one type are evaluated together, in the order types first appear.
+        by_type: dict[type[TaskRows], list[int]] = {}
+        for i, task in enumerate(self.tasks):
+            by_type.setdefault(rows_type_of(task), []).append(i)
+        self.frames = FrameRequests(model)
+        self.groups = [
+            kind([self.tasks[i] for i in members], self.starts[members], model, self.frames)
+            for kind, members in by_type.items()
         ]
-        self.others = [
-            i for i, t in enumerate(self.tasks) if not isinstance(t, (PointTask, PostureTask))
-        ]
-        self.batch = None
-        if self.points:
-            points = [self.tasks[i] for i in self.points]
-            bodies, refs = zip(*(t._ids(model) for t in points))
-            self.batch = FrameBatch(model, bodies, refs)
-            self._point_tasks = points
-            # Every point row: (task, axis, index on the task's axes, row of the stack).
-            self._row_map = np.array(
-                [
-                    (k, axis, local, self.starts[i] + local)
-                    for k, (i, t) in enumerate(zip(self.points, points))
-                    for local, axis in enumerate(t._rows)
-                ],
-                dtype=np.int64,
-            )
-            self._condition_groups = self._group_for_condition(points, columns)
+        self.frames.build()
 
-    @staticmethod
-    def _group_for_condition(points: Sequence[PointTask], columns: Sequence[np.ndarray]):
-        """Point tasks grouped by (rows, columns) shape, for one batched SVD per group."""
-        groups: dict[tuple[int, int], list[int]] = {}
-        for k, (task, cols) in enumerate(zip(points, columns)):
-            groups.setdefault((task.dim, len(cols)), []).append(k)
-        result = []
-        for (m, c), members in groups.items():
-            tasks = np.array(members)
-            rows = np.array([points[k]._rows for k in members]).reshape(len(members), m)
-            cols = np.array([columns[k] for k in members], dtype=int).reshape(len(members), c)
-            result.append((m, c, tasks, rows, cols))
-        return result
+    @property
+    def needs_com(self) -> bool:
+        """Whether an evaluation reads MuJoCo's own Jacobians (mink tasks, or frames on
+        ball and free joints), which need ``mj_comPos`` after the kinematics."""
+        return self.frames.needs_com or any(group.needs_com for group in self.groups)
 
     def evaluate(
-        self, configuration: mink.Configuration, dt: float
+        self, configuration: mink.Configuration, dt: float, weighted: bool = True
     ) -> tuple[np.ndarray, np.ndarray]:
-        r"""``(A, r)``: every task's cost-weighted rows and wanted change (new arrays at
-        every call, so that a step's record may keep them)."""
-        A, r = np.zeros((self.rows, self.nv)), np.empty(self.rows)
-        if self.batch is not None:
-            positions, jacobians = self.batch.evaluate(configuration.data)
-            # Targets, gains and costs are read at every step: a user may retune a
-            # task live. (Read past the properties, which checked them when set.)
-            tasks = self._point_tasks
-            point_rows(
-                positions,
-                jacobians,
-                self._row_map,
-                tuple([t._target_position for t in tasks]),
-                tuple([t._target_velocity for t in tasks]),
-                tuple([t._cost for t in tasks]),
-                tuple([t._gain for t in tasks]),
-                dt,
-                A,
-                r,
-            )
-        qpos = configuration.data.qpos
-        for i, rows, dofs in self.postures:
-            task = self.tasks[i]
-            posture_rows(
-                qpos,
-                dofs,
-                rows,
-                task._cost,
-                task._gain,
-                task._target,
-                task._target_velocity,
-                dt,
-                A,
-                r,
-            )
-        for i in self.others:
-            jac, wanted = task_rows(self.tasks[i], configuration, dt)
-            A[self.task_slices[i]] = jac
-            r[self.task_slices[i]] = wanted
+        r"""``(A, r)``: every task's rows and wanted change, cost-weighted unless
+        ``weighted`` is false (new arrays at every call, so that a step's record may
+        keep them)."""
+        A, r, E = np.zeros((self.rows, self.nv)), np.empty(self.rows), np.zeros(self.rows)
+        self.frames.evaluate(configuration.data)
+        for group in self.groups:
+            group.evaluate(configuration, self.frames, dt, weighted, A, r, E)
         return A, r
 
     def task_norms(self, values: np.ndarray) -> np.ndarray:
         """Norm of every task's slice of a stacked vector."""
         return np.sqrt(np.add.reduceat(values * values, self.starts))
 
-    def snapshot(self) -> np.ndarray | None:
-        """A copy of the point tasks' Jacobians as last evaluated."""
-        return None if self.batch is None else self.batch.jacobians.copy()
+    def non_finite(self, r: np.ndarray) -> list[int]:
+        """Tasks whose wanted change is not finite, or so large that its square is not."""
+        return [i for i, rows in enumerate(self.task_slices) if not squares_finite(r[rows])]
 
-    def condition_numbers(self, jacobians: np.ndarray | None = None) -> np.ndarray:
-        """Condition number of every point task's Jacobian over its columns:
-        ``σ_max/σ_min``, ``inf`` if it has fewer columns than rows or no rank.
-
-        ``jacobians`` is a :meth:`snapshot`; by default the last evaluation.
-        """
-        cond = np.full(len(self.points), np.inf)
-        if self.batch is None:
-            return cond
-        if jacobians is None:
-            jacobians = self.batch.jacobians
-        for m, c, tasks, rows, cols in self._condition_groups:
-            if c < m or c == 0:
-                continue
-            J = jacobians[tasks[:, None, None], rows[:, :, None], cols[:, None, :]]
-            # σ² are the eigenvalues of J Jᵀ (m × m, m ≤ c): cheaper than an SVD here.
-            sigma2 = np.linalg.eigvalsh(J @ J.transpose(0, 2, 1))
-            ok = sigma2[:, 0] > 1e-16 * sigma2[:, -1]
-            cond[tasks[ok]] = np.sqrt(sigma2[ok, -1] / sigma2[ok, 0])
-        return cond
+    def condition_numbers(
+        self, A: np.ndarray, tasks: Sequence[int], columns: Sequence[np.ndarray]
+    ) -> np.ndarray:
+        """Condition number of the Jacobians of ``tasks`` over their ``columns``, from
+        the stack's cost-weighted rows ``A`` (rows of cost 0 are not controlled and are
+        left out; see :func:`~chester_qp.control.linalg.condition_numbers`)."""
+        blocks = []
+        for i, cols in zip(tasks, columns):
+            rows = A[self.task_slices[i]]
+            cost = np.asarray(getattr(self.tasks[i], "cost", 1.0), dtype=float)
+            cost = np.broadcast_to(cost, (rows.shape[0],))
+            kept = cost > 0
+            blocks.append(rows[kept][:, cols] / cost[kept, None])
+        return condition_numbers(blocks)

@@ -14,38 +14,15 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidInputError, check_name
-from .frames import joint_chain, skew
+from .frames import joint_chain, relative_jacobian, relative_position
 from .resources import models_dir
 
-__all__ = ["Chester", "Robot", "relative_jacobian", "relative_position"]
+__all__ = ["Chester", "Robot"]
 
 # Visual geoms of a URDF come in as group 1; collision shapes as group 0. Collision
 # shapes are kept for distance queries but hidden from the renderer.
 _COLLISION_GROUP = 3
 _VIRTUAL_MASS = 1e-5
-
-
-def relative_position(p_frame: np.ndarray, p_ref: np.ndarray, R_ref: np.ndarray) -> np.ndarray:
-    """Position of a point in a reference frame: ``R_refᵀ (p − p_ref)``."""
-    return R_ref.T @ (p_frame - p_ref)
-
-
-def relative_jacobian(
-    p_frame: np.ndarray,
-    jac_frame: np.ndarray,
-    p_ref: np.ndarray,
-    R_ref: np.ndarray,
-    jacp_ref: np.ndarray,
-    jacr_ref: np.ndarray,
-) -> np.ndarray:
-    r"""Jacobian of :func:`relative_position` from world-frame Jacobians.
-
-    .. math:: J = R_{ref}^T \left(J_p - J_{p,ref} + [p - p_{ref}]_\times J_{\omega,ref}\right)
-
-    which is the derivative of :math:`R_{ref}^T (p - p_{ref})`, since
-    :math:`\dot R_{ref}^T = -R_{ref}^T [\omega_{ref}]_\times`.
-    """
-    return R_ref.T @ (jac_frame - jacp_ref + skew(p_frame - p_ref) @ jacr_ref)
 
 
 class Robot:

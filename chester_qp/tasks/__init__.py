@@ -1,2 +1,24 @@
-from .base import *  # noqa: F403
-from .base import __all__  # noqa: F401
+"""Tasks: what the controller tries to achieve, one type per module.
+
+Every task type is a :class:`Task` (its parameters, targets and checks) with a
+:class:`TaskRows` (the compiled evaluation of its rows); any other :class:`mink.Task`
+may stand in a level too (:mod:`.mink_task`).
+"""
+
+from .base import ModelNames, Task, TaskRows
+from .point import PointTask
+from .posture import PostureTask
+from .stacking import check_task, row_count, rows_type_of, task_name, task_rows
+
+__all__ = [
+    "ModelNames",
+    "PointTask",
+    "PostureTask",
+    "Task",
+    "TaskRows",
+    "check_task",
+    "row_count",
+    "rows_type_of",
+    "task_name",
+    "task_rows",
+]

@@ -1,36 +1,26 @@
-"""Tasks: Jacobians against finite differences of their own errors, the wanted change
-of a step, mink compatibility, and the checks of their inputs."""
+"""PointTask: its Jacobian against finite differences of its own error, the wanted change
+of a step, mink compatibility, and the checks of its inputs (targets, axes, gains,
+costs)."""
 
 import math
 
 import mink
 import numpy as np
 import pytest
-from conftest import bent_configuration, random_configuration
+from conftest import (
+    JACOBIAN_TOL,
+    bent_configuration,
+    finite_difference_jacobian,
+    random_configuration,
+)
 from mink.exceptions import IntegrationTimestepNotSet
 
 import chester_qp as cq
 from chester_qp.tasks import PointTask, PostureTask, task_rows
+from chester_qp.tasks.point import point_rows
 
-FD_STEP = 1e-6  # central differences: truncation ~h², round-off ~eps/h, both << 1e-6
-JACOBIAN_TOL = 1e-6  # the brief's tolerance for analytic vs finite-difference Jacobians
 N_CONFIGURATIONS = 20
 DT = 0.01
-
-
-def finite_difference_jacobian(task, configuration, q, h=FD_STEP):
-    """Central differences of ``task.compute_error`` in every joint."""
-    columns = []
-    for i in range(q.size):
-        dq = np.zeros(q.size)
-        dq[i] = h
-        configuration.update(q + dq)
-        plus = task.compute_error(configuration)
-        configuration.update(q - dq)
-        minus = task.compute_error(configuration)
-        columns.append((plus - minus) / (2 * h))
-    configuration.update(q)
-    return np.stack(columns, axis=1)
 
 
 POINT_CASES = [
@@ -83,21 +73,6 @@ def test_point_task_error_and_jacobian_agree_with_the_robot(robot, rng, frame, a
         )
 
 
-def test_posture_task_jacobian_matches_finite_differences(robot, rng):
-    task = PostureTask(
-        {"front_right_foot": -1.5, "world_yaw": 0.3, "attach-board": 0.0, "base_vert": 0.1},
-        gain=10.0,
-    )
-    configuration = mink.Configuration(robot.mj_model)
-    for _ in range(N_CONFIGURATIONS):
-        q = random_configuration(robot, rng)
-        configuration.update(q)
-        fd = finite_difference_jacobian(task, configuration, q)
-        np.testing.assert_allclose(
-            task.compute_jacobian(configuration), fd, atol=JACOBIAN_TOL, rtol=0
-        )
-
-
 def test_point_task_rows_are_the_feedforward_plus_feedback_change(robot, rng):
     """r = dt W (v_d − λ e), rows W J: the definition in the task's docstring."""
     cost = np.array([2.0, 0.5])
@@ -115,18 +90,6 @@ def test_point_task_rows_are_the_feedforward_plus_feedback_change(robot, rng):
     np.testing.assert_allclose(
         jac, cost[:, None] * task.compute_jacobian(configuration), atol=0, rtol=0
     )
-
-
-def test_posture_task_rows(robot, rng):
-    task = PostureTask({"front_left_foot": -1.0, "rear_right_leg": 0.5}, gain=10.0)
-    task.set_target([-1.2, 0.4], velocity=[0.5, -0.5])
-    configuration = mink.Configuration(robot.mj_model)
-    q = random_configuration(robot, rng)
-    configuration.update(q)
-    _, wanted = task.rows(configuration, DT)
-    current = q[[robot.joint_index("front_left_foot"), robot.joint_index("rear_right_leg")]]
-    expected = DT * (np.array([0.5, -0.5]) - 10.0 * (current - [-1.2, 0.4]))
-    np.testing.assert_allclose(wanted, expected, atol=1e-14, rtol=0)
 
 
 # -- inside mink -------------------------------------------------------------------------
@@ -214,14 +177,6 @@ def test_non_finite_targets_are_refused(bad):
         posture.set_target([bad])
 
 
-def test_posture_set_target_by_name_keeps_the_others():
-    task = PostureTask({"front_left_foot": -1.0, "rear_left_foot": -2.0})
-    task.set_target({"rear_left_foot": -0.5})
-    np.testing.assert_array_equal(task.target, [-1.0, -0.5])
-    with pytest.raises(cq.UnknownNameError, match="'front_right_foot'"):
-        task.set_target({"front_right_foot": 0.0})
-
-
 # -- definitions -------------------------------------------------------------------------
 
 
@@ -250,11 +205,6 @@ def test_bad_gains_are_refused_naming_them(gain):
 def test_bad_costs_are_refused(cost):
     with pytest.raises(cq.TaskDefinitionError, match="cost"):
         PointTask("front_right_toe_link", axes="xyz", cost=cost)
-
-
-def test_posture_needs_joints():
-    with pytest.raises(cq.TaskDefinitionError, match="non-empty"):
-        PostureTask({})
 
 
 def test_default_names_drop_the_link_suffix():
@@ -331,3 +281,40 @@ def test_targets_beyond_the_bound_are_refused_on_every_path():
     with pytest.raises(cq.InvalidInputError, match="target velocity must have 2 values"):
         task.set_target(np.zeros(2), np.zeros(0))  # an empty velocity is not "still"
     assert task.target_position is None
+
+
+# -- the compiled kernel, against its docstring's statement --------------------------
+
+KERNEL_TOL = 1e-12  # a few ulps of values of order 1: the kernel sums in another order
+
+
+def test_point_rows_kernel(rng):
+    n_tasks, nv = 3, 6
+    positions = rng.normal(size=(n_tasks, 3))
+    jacobians = rng.normal(size=(n_tasks, 3, nv))
+    axes = [np.array([0, 2]), np.array([0, 1, 2]), np.array([1])]
+    targets = tuple(rng.normal(size=a.size) for a in axes)
+    velocities = tuple(rng.normal(size=a.size) for a in axes)
+    costs = tuple(rng.uniform(0.5, 2, size=a.size) for a in axes)
+    gains = (20.0, 5.0, 0.0)
+    # stack rows 1.. (row 0 belongs to another task)
+    # Task k reads frame frame_of[k] of the shared kinematics (not its own index).
+    frame_of = [2, 0, 1]
+    rows, row = [], 1
+    for k, a in enumerate(axes):
+        for local, axis in enumerate(a):
+            rows.append((k, axis, local, row, frame_of[k]))
+            row += 1
+    A, r, E = np.full((row, nv), 7.0), np.full(row, 7.0), np.full(row, 7.0)
+    dt = 0.01
+    point_rows(positions, jacobians, np.array(rows), targets, velocities, costs, gains, dt, A, r, E)
+    for k, a in enumerate(axes):
+        first = 1 + sum(x.size for x in axes[:k])
+        block = slice(first, first + a.size)
+        c, f = costs[k], frame_of[k]
+        error = positions[f, a] - targets[k]
+        expected_r = c * dt * (velocities[k] - gains[k] * error)
+        np.testing.assert_allclose(E[block], error, rtol=0, atol=KERNEL_TOL)
+        np.testing.assert_allclose(r[block], expected_r, rtol=0, atol=KERNEL_TOL)
+        np.testing.assert_allclose(A[block], c[:, None] * jacobians[f, a], rtol=0, atol=KERNEL_TOL)
+    assert A[0, 0] == 7.0 and r[0] == 7.0 and E[0] == 7.0  # rows not named are left alone

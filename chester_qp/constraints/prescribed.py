@@ -1,0 +1,67 @@
+r"""Joints moved to given values at every step, exactly: :math:`q_S + \Delta q_S = v`."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping, Sequence
+
+import numpy as np
+
+from ..errors import InvalidInputError
+from ..model.robot import Robot
+from .base import JointSet
+
+__all__ = ["Prescribed"]
+
+
+class Prescribed(JointSet):
+    r"""Joints moved to given values at every step, exactly: :math:`q_S + \Delta q_S = v`.
+
+    The controller compensates their motion in every task, since their change enters
+    the same QP. Give the values for the step with :meth:`set_values` before each step.
+
+    Parameters
+    ----------
+    joints
+        Joint names (the skate's world and base joints).
+    """
+
+    def __init__(self, joints: Iterable[str]) -> None:
+        super().__init__(joints, "Prescribed")
+        self._values: np.ndarray | None = None
+
+    @property
+    def values(self) -> np.ndarray | None:
+        """The values the joints take at the end of the next step (``None`` until
+        set); setting them is :meth:`set_values`."""
+        return self._values
+
+    @values.setter
+    def values(self, values: Mapping[str, float] | Sequence[float]) -> None:
+        self.set_values(values)
+
+    def set_values(self, values: Mapping[str, float] | Sequence[float]) -> None:
+        """The values the joints take at the end of the next step."""
+        if isinstance(values, Mapping):
+            missing = [j for j in self.joints if j not in values]
+            extra = [j for j in values if j not in self.joints]
+            if missing or extra:
+                raise InvalidInputError(
+                    f"Prescribed.set_values: expected values for {self.joints}; "
+                    f"missing {missing}, not prescribed {extra}"
+                )
+            values = [values[j] for j in self.joints]
+        try:
+            array = np.array(values, dtype=float)  # a copy: the caller may reuse its own
+        except (TypeError, ValueError):
+            array = np.full(len(self.joints) + 1, np.nan)
+        if array.shape != (len(self.joints),) or not math.isfinite(array @ array):
+            raise InvalidInputError(
+                f"Prescribed.set_values: need {len(self.joints)} finite values for "
+                f"{self.joints}, got {values!r}"
+            )
+        self._values = array
+
+    def prescribed_dofs(self, robot: Robot) -> np.ndarray:
+        """The prescribed joints."""
+        return self.indices(robot)

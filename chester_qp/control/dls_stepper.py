@@ -1,0 +1,251 @@
+r"""The report's controller, step for step (the ``"dls"`` mode).
+
+The compatibility mode of the student report "Chester that Dawg" (Vazquez, Moran and
+Zhang, ME/CS 133A final project report): a damped pseudoinverse per toe, the
+elbow-down posture in its null space. For every level-0 task (a task whose
+``dls_role`` is ``"chain"``), with :math:`J` its Jacobian over the free joints of its
+chain (locked and prescribed columns are dropped, which is the report's zeroing of
+columns), at the configuration whose prescribed joints are already at their new
+values:
+
+.. math::
+
+    J^+ = J^T (J J^T + \gamma^2 I)^{-1},\qquad
+    \dot q = J^+\big(v_d + \lambda (p_d - p)\big) + (I - J^+ J)\,\dot q_s,
+
+with :math:`\dot q_s = \dot q_d + \lambda_s (q_d - q)` on the joints of level 1's
+postures (zero elsewhere), then :math:`q \mathrel{+}= \Delta t\,\dot q` on the chain,
+and couplings set exactly by their joints that no chain moves. Joint limits are
+ignored, as the report did. No joint moves two tasks, so the tasks' Jacobians over
+the union of their chains form one block-diagonal matrix whose damped pseudoinverse
+is each task's own, block by block: the whole step is one small Cholesky solve,
+:math:`\dot q = \dot q_s + J^T (J J^T + \gamma^2 I)^{-1} (v - J \dot q_s)`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+from ..errors import InvalidInputError, TaskDefinitionError
+from ..kernels import damped_pseudoinverse_step, integrate_and_couple, squares_finite
+from ..model.robot import Robot
+from .kinematics import KinematicsUpdate
+from .linalg import condition_numbers
+from .qp_stepper import TaskReport
+from .records import StepDetails, StepInfo
+from .reduction import Reduction
+from .stack import TaskStack
+
+__all__ = ["DLSStepper"]
+
+
+class DLSStepper:
+    """Steps of the report's damped-pseudoinverse controller.
+
+    Parameters
+    ----------
+    robot
+        The robot.
+    levels
+        The tasks by level: level 0 of ``"chain"`` tasks, an optional level 1 of
+        ``"posture"`` tasks (see :attr:`chester_qp.tasks.Task.dls_role`).
+    reduction, stack, kinematics
+        The controller's reduced problem, task stack and forward kinematics.
+    report
+        What the step's record says of the tasks.
+    gamma
+        Damping γ of the pseudoinverse.
+
+    Raises
+    ------
+    TaskDefinitionError
+        What the report's controller does not have: other stacks, tasks sharing a
+        joint, task costs, posture joints outside the chains, speed or per-step
+        limits, couplings it cannot hold.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        levels: Sequence[Sequence[object]],
+        reduction: Reduction,
+        stack: TaskStack,
+        kinematics: KinematicsUpdate,
+        report: TaskReport,
+        gamma: float,
+    ) -> None:
+        _check_levels(levels)
+        self.reduction, self.stack, self.kinematics = reduction, stack, kinematics
+        self.report, self.gamma2 = report, float(gamma) ** 2
+        self.tasks = list(levels[0])
+        self.names = report.names[: len(self.tasks)]
+        self.columns = [reduction.task_columns(t.moving_dofs(robot)) for t in self.tasks]
+        moved = _check_separate_chains(robot, self.names, self.columns)
+        self._postures = list(levels[1]) if len(levels) == 2 else []
+        # No joint moves two tasks, so the level-0 rows over the union of the chains'
+        # columns form a block-diagonal J whose damped pseudoinverse is, block by
+        # block, each task's own: the whole batch is one small SPD solve.
+        self._rows = np.arange(stack.level_slices[0].stop)
+        self._cols = np.concatenate(self.columns)
+        row_ends = np.cumsum([t.dim for t in self.tasks])
+        col_ends = np.cumsum([c.size for c in self.columns])
+        self._blocks = [
+            (slice(int(re - t.dim), int(re)), slice(int(ce - c.size), int(ce)))
+            for t, c, re, ce in zip(self.tasks, self.columns, row_ends, col_ends)
+        ]
+        self._coupling = self._coupling_solver(moved)
+        self._refuse_what_the_report_has_not(robot)
+        # Every posture row selects one joint: where its q̇_s goes among the columns.
+        position = {int(j): i for i, j in enumerate(self._cols)}
+        level1 = stack.level_slices[1] if self._postures else slice(0, 0)
+        self._posture_rows = np.arange(level1.start, level1.stop)
+        self._posture_at = np.array(
+            [position[int(j)] for p in self._postures for j in p.moving_dofs(robot)], dtype=int
+        )
+        self._posture_columns = np.array(sorted(set(self._posture_at.tolist())), dtype=int)
+
+    def _coupling_solver(self, moved: dict[int, str]) -> tuple:
+        """``(C, v, dependent joints, C_d⁺)``: the couplings are set, all together, by
+        their joints that no chain moves (no rows when there are no couplings)."""
+        couplings = self.reduction.couplings
+        C = couplings.C
+        is_fixed = self.reduction.fixed.is_fixed
+        dependent = np.array(
+            [
+                j
+                for j in np.flatnonzero(np.any(C != 0, axis=0))
+                if j not in moved and not is_fixed[j]
+            ],
+            dtype=int,
+        )
+        if couplings.count and (
+            dependent.size == 0 or np.linalg.matrix_rank(C[:, dependent]) < C.shape[0]
+        ):
+            raise TaskDefinitionError(
+                f"mode 'dls': the couplings {couplings.labels()} need as many independent "
+                "free joints outside the point tasks' chains as there are couplings, to "
+                "hold them"
+            )
+        return C, couplings.value, dependent, np.linalg.pinv(C[:, dependent])
+
+    def _refuse_what_the_report_has_not(self, robot: Robot) -> None:
+        """The report's controller has no speed limits, no other limits, no task costs,
+        and moves posture joints only in a point task's chain: refuse what it would
+        otherwise silently ignore. (Joint limits are accepted and ignored, as the report
+        did: that is what the comparison with the QP modes shows.)"""
+        if self.reduction.joints.speed_bounded or self.reduction.per_step:
+            raise TaskDefinitionError(
+                "mode 'dls' (the report's controller) has no VelocityLimits or mink limits: "
+                "remove them, or use mode 'hqp' or 'weighted'"
+            )
+        for name, task in zip(self.names, self.tasks):
+            if np.any(task.cost != 1.0):
+                raise TaskDefinitionError(
+                    f"mode 'dls' has no task costs (the report's controller): task {name!r} "
+                    f"has cost {task.cost.tolist()}; leave it at 1 or use 'hqp' or 'weighted'"
+                )
+        in_chains = set(self._cols.tolist())
+        for posture in self._postures:
+            outside = [
+                robot.joint_names[j] for j in posture.moving_dofs(robot) if j not in in_chains
+            ]
+            if outside:
+                raise TaskDefinitionError(
+                    f"mode 'dls': posture {posture.name!r} names {outside}, which no point "
+                    "task's chain moves; the report's controller only moves a posture in a "
+                    "point task's null space"
+                )
+
+    def step(self, q: np.ndarray, dq_fixed: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
+        """One step of the report's controller from ``q``; see the module docstring."""
+        t0 = time.perf_counter()
+        # Step 1: the prescribed joints take their new values before anything is
+        # evaluated (the report's order).
+        q_eval = q + dq_fixed
+        self.kinematics(q_eval)
+        # Unit costs and a step of 1 s: J and v_d + λ (p_d − p), q̇_d + λ (q_d − q).
+        A, r = self.stack.evaluate(self.kinematics.configuration, 1.0, weighted=False)
+        if not squares_finite(r):
+            raise self.report.non_finite_error(self.stack, r)
+        rhs = r[self._rows]
+        J = A[self._rows][:, self._cols]  # rows of the tasks × the chains' columns
+        qdot_s = np.zeros(self._cols.size)
+        qdot_s[self._posture_at] = r[self._posture_rows]
+        t1 = time.perf_counter()
+        # q̇ = J⁺ rhs + (I − J⁺J) q̇_s = q̇_s + Jᵀ (JJᵀ + γ²I)⁻¹ (rhs − J q̇_s)
+        qdot = np.empty(self._cols.size)
+        if not damped_pseudoinverse_step(J, rhs, qdot_s, self.gamma2, qdot):
+            # γ = 0 at a singular J: the pseudoinverse's limit
+            qdot = qdot_s + np.linalg.pinv(J) @ (rhs - J @ qdot_s)
+        t2 = time.perf_counter()
+        q_next = q_eval
+        if not integrate_and_couple(q_next, self._cols, qdot, dt, *self._coupling):
+            raise InvalidInputError("the dls step produced a non-finite configuration")
+        q_seen = q_next.copy()  # q_next is the caller's; the details keep their own
+        info = StepInfo(
+            mode="dls",
+            solver="dls",
+            timings={"kinematics": t1 - t0, "assembly": 0.0, "solve": t2 - t1},
+            details=lambda: self._details(J, J @ qdot - rhs, qdot - qdot_s, dt, q_seen),
+        )
+        return q_next, info
+
+    def _details(
+        self,
+        J: np.ndarray,
+        misfit: np.ndarray,
+        posture_misfit: np.ndarray,
+        dt: float,
+        q_next: np.ndarray,
+    ) -> StepDetails:
+        # How far each damped step falls short of its wanted change.
+        residual = [dt * float(np.linalg.norm(misfit[rows])) for rows, _ in self._blocks]
+        condition = condition_numbers([J[rows, cols] for rows, cols in self._blocks])
+        tolerance = self.report.reach_tolerance
+        levels = [dt * math.sqrt(misfit @ misfit)]
+        if self._postures:  # the posture's wanted change against what the step gave
+            off = posture_misfit[self._posture_columns]
+            levels.append(dt * math.sqrt(off @ off))
+        limited = self.reduction.joints.limited
+        return StepDetails(
+            level_residuals=np.array(levels),
+            task_residuals=dict(zip(self.names, residual)),
+            out_of_reach={n: v for n, v in zip(self.names, residual) if v > tolerance},
+            condition=dict(zip(self.names, condition.tolist())),
+            active=self.reduction.bounds.active(q_next) if limited else [],
+        )
+
+
+def _check_levels(levels: Sequence[Sequence[object]]) -> None:
+    roles = [[getattr(t, "dls_role", None) for t in level] for level in levels]
+    if (
+        len(levels) > 2
+        or any(role != "chain" for role in roles[0])
+        or (len(levels) == 2 and any(role != "posture" for role in roles[1]))
+    ):
+        raise TaskDefinitionError(
+            "mode 'dls' (the report's controller) takes point tasks in level 0 and, "
+            "optionally, posture tasks in level 1; use mode 'hqp' or 'weighted' for "
+            "other stacks"
+        )
+
+
+def _check_separate_chains(
+    robot: Robot, names: Sequence[str], columns: Sequence[np.ndarray]
+) -> dict[int, str]:
+    """The joint → task map of the chains; refuse a joint that moves two tasks."""
+    moved: dict[int, str] = {}
+    for name, cols in zip(names, columns):
+        for j in cols:
+            if j in moved:
+                raise TaskDefinitionError(
+                    f"mode 'dls': joint {robot.joint_names[j]!r} moves both "
+                    f"{moved[j]!r} and {name!r}; the report's controller needs "
+                    "separate chains"
+                )
+            moved[j] = name
+    return moved

@@ -1,0 +1,42 @@
+"""Forward kinematics of a step, on a controller's :class:`mink.Configuration`."""
+
+from __future__ import annotations
+
+import mink
+import mujoco
+import numpy as np
+
+__all__ = ["KinematicsUpdate"]
+
+
+class KinematicsUpdate:
+    """Runs the forward kinematics a step reads.
+
+    What ``mink.Configuration.update`` does, without its wrapper when the model has no
+    equality constraints, and without ``mj_comPos`` unless something reads MuJoCo's
+    own Jacobians (mink's tasks and limits, frames on ball and free joints): the
+    compiled frame kinematics read the joints' axes and anchors only.
+
+    Parameters
+    ----------
+    configuration
+        The configuration to update.
+    needs_com
+        Whether ``mj_comPos`` must run too.
+    """
+
+    def __init__(self, configuration: mink.Configuration, needs_com: bool) -> None:
+        self.configuration = configuration
+        self.needs_com = needs_com
+        self._plain = configuration.model.neq == 0
+
+    def __call__(self, q: np.ndarray) -> None:
+        """Kinematics at ``q``."""
+        if not self._plain:
+            self.configuration.update(q)
+            return
+        model, data = self.configuration.model, self.configuration.data
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        if self.needs_com:
+            mujoco.mj_comPos(model, data)

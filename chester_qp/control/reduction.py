@@ -1,0 +1,165 @@
+r"""The reduced problem of a step: what the constraints leave the steppers to choose.
+
+Built once per controller, from its constraints through the hooks of
+:class:`~chester_qp.constraints.base.Constraint`:
+
+1. the fixed joints' change is known (:class:`~.fixed_joints.FixedJoints`): locks do
+   not move, prescribed joints go to their given values;
+2. couplings then fix an affine part of the rest, :math:`\Delta q_F = x_0 + Z y`
+   (:class:`~.couplings.Couplings`), so that :math:`\Delta q = x_k + Z y` with
+   :math:`x_k` known;
+3. a stack's rows :math:`A\,\Delta q \approx r` become :math:`M y \approx b` with
+   :math:`M = A Z` and :math:`b = r - A x_k`;
+4. every inequality becomes :math:`l \le C y \le h` (:class:`~.bounds.Bounds`);
+5. a solution :math:`y` is finished into :math:`q + \Delta q` with the equalities
+   restored exactly.
+
+The QP stepper (``hqp``, ``weighted``) uses all of it; the report's stepper (``dls``)
+the fixed joints, the free joints and the couplings' equalities.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mink
+import numpy as np
+
+from ..constraints import Constraint, MinkLimit
+from ..errors import ConstraintConflictError, InvalidInputError
+from ..kernels import finish_step, reduce_rows, squares_finite
+from ..model.robot import Robot
+from .bounds import Bounds, JointBounds
+from .couplings import Couplings
+from .fixed_joints import FixedJoints, Problem
+
+__all__ = ["Reduction", "as_constraints"]
+
+
+def as_constraints(constraints: Sequence[object]) -> list[Constraint]:
+    """The constraints as :class:`Constraint` objects (a :class:`mink.Limit` wrapped
+    in :class:`~chester_qp.constraints.MinkLimit`); anything else is refused."""
+    if not isinstance(constraints, Sequence) or isinstance(constraints, str):
+        raise ConstraintConflictError(
+            f"constraints must be a list, e.g. [cq.JointLimits()]; got {constraints!r}"
+        )
+    checked: list[Constraint] = []
+    for c in constraints:
+        if isinstance(c, mink.Limit):
+            c = MinkLimit(c)
+        if not isinstance(c, Constraint):
+            raise ConstraintConflictError(
+                f"{c!r} is not a constraint: use JointLimits, VelocityLimits, JointLock, "
+                "Prescribed, Coupling, another chester_qp Constraint or a mink.Limit"
+            )
+        if c.unique and any(type(other) is type(c) for other in checked):
+            raise ConstraintConflictError(f"{c.name} is given twice")
+        checked.append(c)
+    return checked
+
+
+class Reduction:
+    """A controller's constraints, reduced once to the unknowns of every step.
+
+    Parameters
+    ----------
+    robot
+        The robot.
+    constraints
+        The hard constraints (see :func:`as_constraints`).
+    enforce_limits
+        Whether position bounds bind prescriptions and the start configuration (the
+        report's controller ignores joint limits).
+    """
+
+    def __init__(
+        self, robot: Robot, constraints: Sequence[object], enforce_limits: bool = True
+    ) -> None:
+        self.robot = robot
+        self.constraints = as_constraints(constraints)
+        for c in self.constraints:
+            c.check(robot)
+        self.joints = JointBounds(robot, self.constraints)
+        n = robot.nq
+        lo, hi = self.joints.lower, self.joints.upper
+        if not enforce_limits:
+            lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+        self.fixed = FixedJoints(robot, self.constraints, lo, hi, self.joints.speed)
+        self.couplings = Couplings(
+            robot,
+            self.constraints,
+            self.fixed.fixed,
+            self.fixed.free,
+            self.joints.lower,
+            self.joints.upper,
+            self.joints.limited,
+        )
+        # Z as a map from y to the whole Δq (zero rows for fixed joints).
+        self.Z_full = np.zeros((n, self.couplings.Z.shape[1]))
+        self.Z_full[self.fixed.free] = self.couplings.Z
+        self.per_step = [c for c in self.constraints if c.per_step]
+        self.bounds = Bounds(
+            robot,
+            self.joints,
+            self.per_step,
+            self.fixed.free,
+            self.Z_full,
+            self.couplings.coupled_free,
+            check_start=enforce_limits,
+        )
+
+    # -- what it is ------------------------------------------------------------------
+
+    @property
+    def free(self) -> np.ndarray:
+        """Indices of the joints the steppers move (not locked, not prescribed)."""
+        return self.fixed.free
+
+    @property
+    def unknowns(self) -> int:
+        """Dimension of ``y``."""
+        return self.Z_full.shape[1]
+
+    def of_type(self, kind: type) -> list[Constraint]:
+        """The constraints of one type (for a controller's attributes)."""
+        return [c for c in self.constraints if isinstance(c, kind)]
+
+    def task_columns(self, dofs: np.ndarray) -> np.ndarray:
+        """The free ones among ``dofs``."""
+        return np.array([j for j in dofs if not self.fixed.is_fixed[j]], dtype=int)
+
+    # -- a step ----------------------------------------------------------------------
+
+    def fixed_change(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, Problem | None]:
+        """``Δq`` of the fixed joints (zero elsewhere), and why a prescription cannot
+        hold this step, if so."""
+        return self.fixed.change(q, dt)
+
+    def coupling_problem(self, q: np.ndarray, dq_fixed: np.ndarray, dt: float) -> Problem | None:
+        """A coupling that cannot hold at the end of this step within the bounds."""
+        return self.couplings.problem(q, dq_fixed, self.bounds.speed_step(dt))
+
+    def reduce(
+        self, A: np.ndarray, r: np.ndarray, q: np.ndarray, dq_fixed: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""``(known, M, b)``: :math:`x_k`, :math:`M = A Z` and :math:`b = r - A x_k`."""
+        known = self.couplings.known_change(q, dq_fixed)
+        M, b = np.empty((r.size, self.unknowns)), np.empty(r.size)
+        reduce_rows(A, r, known, self.Z_full, M, b)
+        return known, M, b
+
+    def finish(
+        self, q: np.ndarray, known: np.ndarray, y: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(Δq, q + Δq)`` from ``Δq = x_k + Z y``, with exact equalities restored and
+        solver round-off clipped."""
+        dq, q_next = np.empty(q.size), np.empty(q.size)
+        # Uncoupled free joints may sit a round-off past a limit; clipping them cannot
+        # break an equality.
+        clip, lower, upper = self.bounds.clip
+        finish_step(q, known, self.Z_full, y, self.fixed.locked, clip, lower, upper, dq, q_next)
+        for c, _, idx in self.fixed.prescriptions:
+            q_next[idx] = c.values
+        if not squares_finite(q_next):
+            raise InvalidInputError("the step produced a non-finite configuration")
+        return dq, q_next

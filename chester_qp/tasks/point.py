@@ -1,0 +1,331 @@
+r"""The point task: the origin of a frame, in another frame, on chosen axes.
+
+.. math:: e = S\,(p(q) - p_d),\quad J = S\,\partial p/\partial q,\quad
+          r = \Delta t\, S\,\big(v_d - \lambda\,(p(q) - p_d)\big)
+
+where :math:`p` is the origin of ``frame`` expressed in ``relative_to`` and :math:`S`
+selects ``axes``. The frame kinematics (:math:`p` and :math:`\partial p/\partial q`)
+come from :class:`~chester_qp.model.frames.FrameRequests`, shared by every task of a
+stack; :func:`point_rows` turns them into every point task's rows in one pass.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mink
+import mujoco
+import numpy as np
+from numba import njit
+
+from ..errors import InvalidInputError, TaskDefinitionError
+from ..model.frames import FrameRequests
+from ..model.robot import Robot
+from .base import ModelNames, Task, TaskRows
+
+__all__ = ["TARGET_BOUND", "PointRows", "PointTask", "point_rows", "target_on_axes"]
+
+_AXES = "xyz"
+_FLOAT = np.dtype(float)
+_STILL = np.zeros(0)  # no velocity given: a still target
+TARGET_BOUND = 1e150  # far above any position; squares of the values stay finite
+
+_jit = njit(cache=True, nogil=True)
+
+
+@_jit
+def point_rows(positions, jacobians, rows, targets, velocities, costs, gains, dt, A, r, E):
+    r"""The stack's rows of point tasks: for every row :math:`m` of task :math:`k` on
+    axis :math:`a` of frame :math:`f`,
+
+    .. math:: e_m = p_{f,a} - p_d,\quad A_m = c\,J_{f,a},\quad
+              r_m = c\,\Delta t\,\big(v_d - \lambda\, e_m\big)
+
+    with :math:`c, \lambda, p_d, v_d` the task's cost, gain, target and its velocity
+    on that axis.
+
+    Parameters
+    ----------
+    positions, jacobians
+        The frames' positions ``(n, 3)`` and Jacobians ``(n, 3, nv)``.
+    rows
+        ``(R, 5)`` ints: task index ``k``, axis ``a``, the axis's index within the
+        task, the row of the stack, the frame index ``f``.
+    targets, velocities, costs
+        Tuples of every task's arrays (one value per axis).
+    gains
+        Tuple of every task's gain.
+    dt
+        The step.
+    A, r, E
+        The stack's rows, wanted changes and errors, written on the rows named.
+    """
+    nv = A.shape[1]
+    for m in range(rows.shape[0]):
+        k, a, local, row, f = rows[m, 0], rows[m, 1], rows[m, 2], rows[m, 3], rows[m, 4]
+        c = costs[k][local]
+        error = positions[f, a] - targets[k][local]
+        E[row] = error
+        r[row] = c * dt * (velocities[k][local] - gains[k] * error)
+        for col in range(nv):
+            A[row, col] = c * jacobians[f, a, col]
+
+
+@_jit
+def _take_axes(value, rows, out):
+    """``out = value`` (given on the axes) or ``value[rows]`` (a 3-vector); whether the
+    size fitted and every value is finite and within ±1e150."""
+    if value.size == rows.size:
+        for i in range(rows.size):
+            out[i] = value[i]
+    elif value.size == 3:
+        for i in range(rows.size):
+            out[i] = value[rows[i]]
+    else:
+        return False
+    for i in range(rows.size):
+        if not abs(out[i]) <= TARGET_BOUND:  # NaN fails too
+            return False
+    return True
+
+
+@_jit
+def target_on_axes(position, velocity, rows, p, v):
+    r"""A point task's target and its velocity on its axes ``rows``: each given on the
+    axes or as a 3-vector (``velocity`` of size 0: a still target, :math:`v = 0`).
+    Returns ``False`` when a size does not fit or a value is not finite (or beyond
+    ±1e150); ``p`` and ``v`` are then undefined."""
+    if not _take_axes(position, rows, p):
+        return False
+    if velocity.size == 0:
+        v[:] = 0.0
+        return True
+    return _take_axes(velocity, rows, v)
+
+
+def _float_vector(value: object) -> bool:
+    """Whether ``value`` is a 1-D float64 NumPy array (what the compiled path takes)."""
+    return type(value) is np.ndarray and value.dtype == _FLOAT and value.ndim == 1
+
+
+class PointTask(Task):
+    r"""Position of a frame's origin in another frame, on chosen axes.
+
+    .. math:: e = S\,(p(q) - p_d),\quad J = S\,\partial p/\partial q,\quad
+              r = \Delta t\, S\,\big(v_d + \lambda\,(p_d - p(q))\big)
+
+    where :math:`p` is the origin of ``frame`` expressed in ``relative_to`` and
+    :math:`S` selects ``axes``.
+
+    Parameters
+    ----------
+    frame
+        The frame (link) whose origin is placed.
+    relative_to
+        The frame the position is measured and expressed in; ``None`` for the world.
+    axes
+        Which coordinates are controlled: a non-empty subset of ``"xyz"`` in order,
+        e.g. ``"xz"``.
+    gain
+        Feedback gain :math:`\lambda` in 1/s (the report's 20). 0 is pure feedforward.
+    cost
+        Weight of the task's rows inside its level, one number or one per axis.
+    name
+        Name used in records; defaults to ``frame`` without a trailing ``_link``.
+    """
+
+    dls_role = "chain"
+    reports_condition = True
+
+    def __init__(
+        self,
+        frame: str,
+        relative_to: str | None = None,
+        axes: str = "xyz",
+        gain: float = 1.0,
+        cost: float | Sequence[float] = 1.0,
+        name: str | None = None,
+    ) -> None:
+        if not isinstance(frame, str) or not (relative_to is None or isinstance(relative_to, str)):
+            raise TaskDefinitionError(
+                f"PointTask: frame and relative_to must be frame names (relative_to may be "
+                f"None, the world); got {frame!r} and {relative_to!r}"
+            )
+        if (
+            not isinstance(axes, str)
+            or not axes
+            or any(a not in _AXES for a in axes)
+            or list(axes) != sorted(set(axes), key=_AXES.index)
+        ):
+            raise TaskDefinitionError(
+                f"PointTask({frame!r}): axes must be a non-empty subset of 'xyz' in that "
+                f"order (x, y, z, xy, xz, yz or xyz), got {axes!r}"
+            )
+        self.frame = frame
+        self.relative_to = relative_to
+        self.axes = axes
+        self.axis_indices = np.array([_AXES.index(a) for a in axes])
+        default = frame[: -len("_link")] if frame.endswith("_link") else frame
+        super().__init__(name or default, len(axes), gain, cost)
+        self._target_position: np.ndarray | None = None
+        self._shape = (len(axes),)
+        self._target_velocity = np.zeros(len(axes))
+        self.names = ModelNames()
+
+    # -- targets ---------------------------------------------------------------------
+
+    def set_target(
+        self, position: Sequence[float], velocity: Sequence[float] | None = None
+    ) -> None:
+        """Set the goal :math:`p_d` and its velocity :math:`v_d` (feedforward).
+
+        Both are given either on the task's axes only or as full ``(3,)`` vectors, of
+        which the task's axes are taken. ``velocity=None`` means a still target.
+        """
+        if _float_vector(position) and (
+            velocity is None or (_float_vector(velocity) and velocity.size > 0)
+        ):
+            # The common call, from float vectors: one compiled pass. Anything else, or
+            # a bad value, takes the general path below, which names the problem.
+            p, v = np.empty(self.dim), np.empty(self.dim)
+            still = _STILL if velocity is None else velocity
+            if target_on_axes(position, still, self.axis_indices, p, v):
+                self._target_position, self._target_velocity = p, v
+                return
+        # Every task's arrays are alike (new, writable, contiguous float64): the stack's
+        # kernel takes them together.
+        p = self._finite_on_axes(position, "target position")
+        v = (
+            np.zeros(self.dim)
+            if velocity is None
+            else self._finite_on_axes(velocity, "target velocity")
+        )
+        self._target_position, self._target_velocity = p, v
+
+    @property
+    def target_position(self) -> np.ndarray | None:
+        """The goal :math:`p_d` on the task's axes (``None`` until set)."""
+        return self._target_position
+
+    @target_position.setter
+    def target_position(self, value: Sequence[float]) -> None:
+        self._target_position = self._finite_on_axes(value, "target position")
+
+    @property
+    def target_velocity(self) -> np.ndarray:
+        """The goal's velocity :math:`v_d` on the task's axes."""
+        return self._target_velocity
+
+    @target_velocity.setter
+    def target_velocity(self, value: Sequence[float]) -> None:
+        self._target_velocity = self._finite_on_axes(value, "target velocity")
+
+    def missing_target(self) -> str | None:
+        """Why the task cannot be evaluated yet, or ``None``."""
+        return "set_target() was never called" if self._target_position is None else None
+
+    def on_axes(self, vector: Sequence[float]) -> np.ndarray:
+        """The task's axes of a full ``(3,)`` vector (a position or a velocity)."""
+        return np.asarray(vector, dtype=float)[self.axis_indices]
+
+    def _finite_on_axes(self, value: Sequence[float], what: str) -> np.ndarray:
+        """``value`` on the task's axes, refused unless finite and within ±1e150 (the
+        compiled path's bound: far beyond any position, and squares stay finite)."""
+        array = self._on_axes(value, what)
+        if not np.all(np.abs(array) <= TARGET_BOUND):
+            raise InvalidInputError(
+                f"{self.name}: {what} must be finite (and within ±1e150), got {array}"
+            )
+        return array
+
+    def _on_axes(self, value: Sequence[float], what: str) -> np.ndarray:
+        """A new array of ``value`` on the task's axes (given on them or as a 3-vector)."""
+        try:
+            array = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"{self.name}: {what} must be numbers, got {value!r}") from None
+        if array.shape == self._shape:
+            return array
+        if array.shape == (3,):
+            return array[self.axis_indices]
+        raise InvalidInputError(
+            f"{self.name}: {what} must have {self.dim} values (axes {self.axes!r}) or 3, "
+            f"got shape {array.shape}"
+        )
+
+    # -- the model -------------------------------------------------------------------
+
+    def check(self, robot: Robot) -> None:
+        """Check that both frames exist on the robot."""
+        robot.body_id(self.frame)
+        if self.relative_to is not None:
+            robot.body_id(self.relative_to)
+
+    def moving_dofs(self, robot: Robot) -> np.ndarray:
+        """The joints that move ``frame`` relative to ``relative_to``."""
+        return np.array(robot.moving_joints(self.frame, self.relative_to), dtype=int)
+
+    def bodies(self, model: mujoco.MjModel) -> tuple[int, int]:
+        """Body ids of the frame and of its reference (0, the world, for none)."""
+        body = self.names.resolve(model, "frame", self.frame)
+        ref = (
+            0 if self.relative_to is None else self.names.resolve(model, "frame", self.relative_to)
+        )
+        return body, ref
+
+    def position(self, configuration: mink.Configuration) -> np.ndarray:
+        """Full ``(3,)`` position of the frame in ``relative_to`` at the configuration."""
+        body, ref = self.bodies(configuration.model)
+        data = configuration.data
+        return data.xmat[ref].reshape(3, 3).T @ (data.xpos[body] - data.xpos[ref])
+
+    def __repr__(self) -> str:
+        return (
+            f"PointTask({self.frame!r}, relative_to={self.relative_to!r}, axes={self.axes!r}, "
+            f"gain={self.gain}, name={self.name!r})"
+        )
+
+
+class PointRows(TaskRows):
+    """Every point task of a stack, evaluated by one :func:`point_rows` call."""
+
+    def __init__(
+        self,
+        tasks: Sequence[PointTask],
+        starts: Sequence[int],
+        model: mujoco.MjModel,
+        frames: FrameRequests,
+    ) -> None:
+        super().__init__(tasks, starts, model, frames)
+        # Every point row: (task, axis, index on the task's axes, row of the stack, frame).
+        self.row_map = np.array(
+            [
+                (k, axis, local, start + local, frames.add(*task.bodies(model)))
+                for k, (task, start) in enumerate(zip(tasks, self.starts))
+                for local, axis in enumerate(task.axis_indices)
+            ],
+            dtype=np.int64,
+        ).reshape(-1, 5)
+        self._unit_costs = tuple(np.ones(task.dim) for task in tasks)
+
+    def evaluate(self, configuration, frames, dt, weighted, A, r, E) -> None:
+        """The point tasks' rows (see :class:`TaskRows`)."""
+        # Targets, gains and costs are read at every step: a user may retune a task
+        # live. (The properties checked them when they were set.)
+        tasks = self.tasks
+        point_rows(
+            frames.positions,
+            frames.jacobians,
+            self.row_map,
+            tuple([t.target_position for t in tasks]),
+            tuple([t.target_velocity for t in tasks]),
+            tuple([t.cost for t in tasks]) if weighted else self._unit_costs,
+            tuple([t.gain for t in tasks]),
+            dt,
+            A,
+            r,
+            E,
+        )
+
+
+PointTask.rows_type = PointRows
