@@ -217,6 +217,8 @@ def _restrict(
         return level.M, level.b, C, lower, upper
     dim = N.shape[1]
     MN, r = np.empty((level.b.size, dim)), np.empty(level.b.size)
+    low: np.ndarray | None
+    high: np.ndarray | None
     if C is None:
         bounds, low, high = np.zeros((0, y.size)), _NO_VALUES, _NO_VALUES
     else:

@@ -85,6 +85,7 @@ def finite_bounds(
     """
     if C is None or C.shape[0] == 0:
         return np.zeros((0, n)), np.zeros(0), np.zeros(0)
+    assert lower is not None and upper is not None  # constraint rows come with bounds
     lo, hi = np.empty(lower.size), np.empty(upper.size)
     clamp_bounds(lower, upper, BOUND_LIMIT, lo, hi)
     return C, lo, hi

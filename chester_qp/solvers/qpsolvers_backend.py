@@ -63,6 +63,7 @@ class QpsolversBackend(QPBackend):
         :meth:`QPBackend.solve`)."""
         G = h = None
         if C is not None and C.shape[0]:
+            assert lower is not None and upper is not None  # constraint rows come with bounds
             finite_up = np.isfinite(upper)
             finite_lo = np.isfinite(lower)
             G = np.vstack([C[finite_up], -C[finite_lo]])
