@@ -29,7 +29,14 @@ if (
 
 from .app.rollout import Rollout
 from .app.scenario import Scenario, list_scenarios, load_scenario
-from .constraints import Coupling, JointLimits, JointLock, Prescribed, VelocityLimits
+from .constraints import (
+    Constraint,
+    Coupling,
+    JointLimits,
+    JointLock,
+    Prescribed,
+    VelocityLimits,
+)
 from .control.controller import MODES, Controller
 from .control.records import StepInfo
 from .errors import (
@@ -44,7 +51,7 @@ from .errors import (
 )
 from .model.robot import Chester, Robot
 from .solvers import installed_solvers
-from .tasks import PointTask, PostureTask
+from .tasks import JointCouplingTask, PointTask, PostureTask, Task
 
 __version__ = "0.1.0"
 
@@ -52,11 +59,13 @@ __all__ = [
     "MODES",
     "Chester",
     "ChesterError",
+    "Constraint",
     "ConstraintConflictError",
     "Controller",
     "Coupling",
     "InfeasibleStep",
     "InvalidInputError",
+    "JointCouplingTask",
     "JointLimits",
     "JointLock",
     "PointTask",
@@ -68,6 +77,7 @@ __all__ = [
     "ScenarioError",
     "SolverError",
     "StepInfo",
+    "Task",
     "TaskDefinitionError",
     "UnknownNameError",
     "VelocityLimits",

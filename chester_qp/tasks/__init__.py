@@ -6,11 +6,13 @@ may stand in a level too (:mod:`.mink_task`).
 """
 
 from .base import ModelNames, Task, TaskRows
+from .joint_coupling import JointCouplingTask
 from .point import PointTask
 from .posture import PostureTask
 from .stacking import check_task, row_count, rows_type_of, task_name, task_rows
 
 __all__ = [
+    "JointCouplingTask",
     "ModelNames",
     "PointTask",
     "PostureTask",
