@@ -20,7 +20,7 @@ from collections.abc import Mapping, Sequence
 import mink
 import numpy as np
 
-from ..constraints import Coupling, JointLimits, JointLock, MinkLimit, Prescribed, VelocityLimits
+from ..constraints import Constraint
 from ..errors import (
     InfeasibleStep,
     InvalidInputError,
@@ -234,35 +234,10 @@ class Controller:
         return [self.robot.joint_names[j] for j in self.reduction.free]
 
     @property
-    def joint_limits(self) -> JointLimits | None:
-        """The :class:`JointLimits`, if given."""
-        found = self.reduction.of_type(JointLimits)
-        return found[0] if found else None  # type: ignore[return-value]
-
-    @property
-    def velocity_limits(self) -> list[VelocityLimits]:
-        """The :class:`VelocityLimits` given."""
-        return self.reduction.of_type(VelocityLimits)  # type: ignore[return-value]
-
-    @property
-    def locks(self) -> list[JointLock]:
-        """The :class:`JointLock` constraints given."""
-        return self.reduction.of_type(JointLock)  # type: ignore[return-value]
-
-    @property
-    def prescribed(self) -> list[Prescribed]:
-        """The :class:`Prescribed` constraints given."""
-        return self.reduction.of_type(Prescribed)  # type: ignore[return-value]
-
-    @property
-    def couplings(self) -> list[Coupling]:
-        """The :class:`Coupling` constraints given."""
-        return self.reduction.of_type(Coupling)  # type: ignore[return-value]
-
-    @property
-    def mink_limits(self) -> list[mink.Limit]:
-        """The :class:`mink.Limit` constraints given."""
-        return [c.limit for c in self.reduction.of_type(MinkLimit)]  # type: ignore[attr-defined]
+    def constraints(self) -> list[Constraint]:
+        """The hard constraints (a :class:`mink.Limit` as a
+        :class:`~chester_qp.constraints.MinkLimit`)."""
+        return self.reduction.constraints
 
     def coupling_errors(self, q: np.ndarray) -> np.ndarray:
         """``C q − v`` of every coupling at ``q``."""
