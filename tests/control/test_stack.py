@@ -41,7 +41,7 @@ def _set_inputs(levels, rng):
 def test_stacked_rows_equal_every_task_own_rows(robot, rng):
     levels = _mixed_levels(robot)
     tasks = [t for level in levels for t in level]
-    stack = TaskStack(levels, robot.mj_model, [np.arange(robot.nq)] * 4)
+    stack = TaskStack(levels, robot.mj_model)
     configuration = mink.Configuration(robot.mj_model)
     for _ in range(20):
         _set_inputs(levels, rng)
@@ -56,7 +56,7 @@ def test_stacked_rows_equal_every_task_own_rows(robot, rng):
 def test_each_evaluation_returns_new_arrays(robot, rng):
     levels = _mixed_levels(robot)
     _set_inputs(levels, rng)
-    stack = TaskStack(levels, robot.mj_model, [np.arange(robot.nq)] * 4)
+    stack = TaskStack(levels, robot.mj_model)
     configuration = mink.Configuration(robot.mj_model)
     configuration.update(random_configuration(robot, rng))
     A1, r1 = stack.evaluate(configuration, 0.01)
@@ -69,7 +69,7 @@ def test_each_evaluation_returns_new_arrays(robot, rng):
 
 
 def test_layout_of_levels_and_tasks(robot):
-    stack = TaskStack(_mixed_levels(robot), robot.mj_model, [np.arange(robot.nq)] * 4)
+    stack = TaskStack(_mixed_levels(robot), robot.mj_model)
     assert stack.sizes.tolist() == [2, 3, 1, 2, 3, 2]
     assert [(s.start, s.stop) for s in stack.level_slices] == [(0, 6), (6, 11), (11, 13)]
     assert stack.rows == 13
@@ -79,11 +79,15 @@ def test_condition_numbers_over_the_given_columns(robot, rng):
     toe = cq.PointTask("front_right_toe_link", relative_to="world_yaw_d")
     toe.set_target(np.zeros(3))
     leg = [robot.joint_index(f"front_right_{j}") for j in ("shoulder", "leg", "foot")]
-    stack = TaskStack([[toe]], robot.mj_model, [np.array(leg)])
+    toe.cost = [2.0, 0.5, 0.0]  # a row of cost 0 is not controlled: it is left out
+    stack = TaskStack([[toe]], robot.mj_model)
     configuration = mink.Configuration(robot.mj_model)
     q = random_configuration(robot, rng)
     configuration.update(q)
-    stack.evaluate(configuration, 0.01)
-    J = robot.frame_jacobian(q, "front_right_toe_link", "world_yaw_d")[:, leg]
+    A, _ = stack.evaluate(configuration, 0.01)
+    J = robot.frame_jacobian(q, "front_right_toe_link", "world_yaw_d")[:2, leg]
     s = np.linalg.svd(J, compute_uv=False)
-    assert stack.condition_numbers()[0] == pytest.approx(s[0] / s[-1], rel=1e-9)
+    # From the cost-weighted rows, with the costs divided out: the unweighted Jacobian's.
+    assert stack.condition_numbers(A, [0], [np.array(leg)])[0] == pytest.approx(
+        s[0] / s[-1], rel=1e-9
+    )

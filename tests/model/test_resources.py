@@ -8,7 +8,7 @@ from pathlib import Path
 
 from chester_qp.model.resources import models_dir, tasks_dir
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_the_checkout_finds_models_and_tasks():
