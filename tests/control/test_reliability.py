@@ -281,14 +281,14 @@ class Broken(QPBackend):
 
     name = "broken"
 
-    def solve(self, H, g, C, lower, upper, warm_start=None):
+    def solve(self, H, g, C, lower, upper):
         return None
 
 
 class Raising(QPBackend):
     name = "raising"
 
-    def solve(self, H, g, C, lower, upper, warm_start=None):
+    def solve(self, H, g, C, lower, upper):
         raise RuntimeError("workspace corrupted")
 
 
