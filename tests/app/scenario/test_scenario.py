@@ -102,7 +102,8 @@ def write(tmp_path: Path, text: str, name: str = "bad.toml") -> Path:
             ('goal = { kind = "hold", at = "zero" }', 'goal = { kind = "spiral" }'),
             ["spiral", "hold"],
         ),
-        (('mode = "hqp"', 'mode = "qp"'), ["'qp'", "hqp, weighted, dls"]),
+        # The controller checks its mode: its message names the key and every mode.
+        (('mode = "hqp"', 'mode = "qp"'), ["[controller]", "mode 'qp'", "hqp", "weighted", "dls"]),
         (("dt = 0.01 ", "dt = -0.01 "), ["dt", "> 0"]),
         (
             (

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import chester_qp as cq
-from chester_qp.app.trajectories import (
+from chester_qp.app.scenario.trajectories import (
     Constant,
     Ellipse,
     Hold,

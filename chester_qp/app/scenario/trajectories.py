@@ -16,15 +16,11 @@ derivative, so that a point task's feedforward is exact.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import numpy as np
 
-from ..errors import InvalidInputError
+from ...errors import InvalidInputError
 
 __all__ = [
-    "JOINT_MOTIONS",
-    "POINT_GOALS",
     "Constant",
     "Ellipse",
     "Hold",
@@ -103,14 +99,6 @@ class Ramp(JointMotion):
         if value > self.maximum:
             return self.maximum, 0.0
         return value, self.rate
-
-
-JOINT_MOTIONS: dict[str, type[JointMotion]] = {
-    "constant": Constant,
-    "sin": Sine,
-    "sin2": SineSquared,
-    "ramp": Ramp,
-}
 
 
 def _axis_rotation(axis: str, angle: float) -> tuple[np.ndarray, np.ndarray]:
@@ -249,10 +237,3 @@ class Relative(PointGoal):
 
     def _shape(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         return self.vector, np.zeros(3)
-
-
-POINT_GOALS: Mapping[str, type[PointGoal]] = {
-    "hold": Hold,
-    "ellipse": Ellipse,
-    "relative": Relative,
-}

@@ -1,0 +1,253 @@
+"""Reading a scenario file into a :class:`~chester_qp.Scenario`.
+
+A scenario file (``tasks/*.toml``) holds every number of a run: the model, the time
+step, the start configuration, the controller's settings, the locks and couplings,
+the prescribed joint motions, the point and posture tasks with their goals and gains,
+and what the summary of a run groups and checks. :func:`load_scenario` reads it, one
+table at a time, and refuses anything wrong with a :class:`~chester_qp.ScenarioError`
+naming the file, the table or key, and the valid choices. The values chester_qp's
+constructors check (tasks, couplings, the controller) are checked by them, once, and
+the scenario is refused at once if they do not make a controller.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+from ...constraints import Coupling
+from ...errors import ChesterError, ScenarioError, check_name
+from ...model.resources import tasks_dir
+from ...model.robot import Chester, Robot
+from ..camera import FLOORS, CameraSettings
+from .motions import read_prescribed
+from .scenario import Scenario
+from .tables import Table
+from .task_specs import TaskSpec, read_tasks
+from .travel import read_travel
+
+__all__ = ["list_scenarios", "load_scenario"]
+
+# The robots a scenario's [scenario] model may name.
+_MODELS = {"chester": Chester}
+
+# The [controller] keys that are Controller's own keyword arguments: passed on as
+# written, for the controller to check.
+_CONTROLLER_KEYS = (
+    "mode", "solver", "damping", "level_weights", "dls_damping", "reach_tolerance",
+    "singular_threshold", "on_infeasible", "fallback_solvers",
+)  # fmt: skip
+
+_TABLES = (
+    "scenario", "start", "controller", "constraints", "prescribed", "travel", "tasks",
+    "report", "render",
+)  # fmt: skip
+
+
+def list_scenarios() -> list[str]:
+    """Names of the scenarios shipped in ``tasks/``."""
+    return sorted(p.stem for p in tasks_dir().glob("*.toml"))
+
+
+def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scenario:
+    """Read and validate a scenario.
+
+    Parameters
+    ----------
+    name_or_path
+        A name in ``tasks/`` (``"skate"``) or the path of a ``.toml`` file.
+    robot
+        The robot to run on; by default the file's model is loaded.
+
+    Returns
+    -------
+    Scenario
+        The scenario, whose controller has been built once to check it.
+
+    Raises
+    ------
+    ScenarioError
+        Malformed TOML (with its line), an unknown key, frame, joint, axis string,
+        trajectory kind, or a negative gain: the message names the file and the table
+        or key.
+    """
+    path = _resolve(name_or_path)
+    top = Table(_parse(path), "top level", path.name)
+    top.allow(*_TABLES)
+    head = top.table("scenario")
+    head.allow("name", "description", "model", "dt", "duration")
+    model = head.choice("model", list(_MODELS), "chester")
+    render = top.table("render", {})
+    if robot is None:
+        robot = _MODELS[model](floor_height=render.number("floor_height", 0.0))
+    settings, joint_limits, clip_start = _read_controller(top.table("controller", {}))
+    q_start = _read_start(top.table("start", {}), robot, clip_start)
+    locked, couplings = _read_constraints(top.table("constraints", {}), robot)
+    motions = read_prescribed(top.table("prescribed", {}), robot)
+    travel = read_travel(top.table("travel"), robot, motions) if top.has("travel") else None
+    specs = read_tasks(top.table("tasks"), robot, q_start, motions)
+    report = _read_report(top.table("report", {}), robot, specs)
+    _read_render(render, robot)
+    scenario = Scenario(
+        name=head.get("name", str, path.stem),
+        description=head.get("description", str, ""),
+        path=path,
+        robot=robot,
+        dt=head.number("dt", positive=True),
+        duration=head.number("duration", 10.0, positive=True),
+        q_start=q_start,
+        controller_settings=settings,
+        joint_limits=joint_limits,
+        locked=locked,
+        couplings=couplings,
+        motions=motions,
+        travel=travel,
+        task_specs=specs,
+        report=report,
+        render=dict(render.data),
+    )
+    try:  # the controller checks its settings, the constraints and the stack itself
+        scenario.build_controller()
+    except ChesterError as error:
+        raise ScenarioError(
+            f"{path.name}: [controller], [constraints] and [tasks] do not make a "
+            f"controller: {error}"
+        ) from None
+    return scenario
+
+
+def _resolve(name_or_path: str | Path) -> Path:
+    """The file of a scenario name or path."""
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {str(path)!r} does not exist")
+        return path
+    candidate = tasks_dir() / f"{name_or_path}.toml"
+    if not candidate.is_file():
+        raise ScenarioError(
+            f"unknown scenario {str(name_or_path)!r}; shipped scenarios: "
+            f"{', '.join(list_scenarios())} (or give a path to a .toml file)"
+        )
+    return candidate
+
+
+def _parse(path: Path) -> dict[str, Any]:
+    """The file's TOML; a ScenarioError with the line for malformed TOML."""
+    try:
+        text = path.read_text(encoding="utf-8")
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        message = str(error)
+        if "end of document" in message:  # a truncated file: name its last line
+            message += f" (line {text.count(chr(10)) + 1}, the last: the file ends too early)"
+        raise ScenarioError(f"{path.name}: not valid TOML: {message}") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise ScenarioError(f"{path.name}: cannot be read: {error}") from None
+
+
+def _read_controller(table: Table) -> tuple[dict[str, Any], bool, bool]:
+    """``[controller]``: the Controller's settings, whether the joint limits hold, and
+    whether a start outside them is clipped."""
+    table.allow(*_CONTROLLER_KEYS, "joint_limits", "clip_start")
+    settings = {key: table.value(key) for key in _CONTROLLER_KEYS if table.has(key)}
+    return settings, table.get("joint_limits", bool, True), table.get("clip_start", bool, False)
+
+
+def _read_start(table: Table, robot: Robot, clip: bool) -> np.ndarray:
+    """``[start]``: the start configuration (joints not named at their neutral value)."""
+    q_start = robot.q_neutral()
+    for joint in table.data:
+        q_start[table.resolve(joint, robot.joint_index, joint)] = table.number(joint)
+    outside = [
+        f"{j} = {q_start[i]:g} not in [{robot.lower[i]:g}, {robot.upper[i]:g}]"
+        for i, j in enumerate(robot.joint_names)
+        if not robot.lower[i] <= q_start[i] <= robot.upper[i]
+    ]
+    if not outside:
+        return q_start
+    if clip:
+        return np.clip(q_start, robot.lower, robot.upper)
+    raise table.error(
+        ", ".join(o.split(" ")[0] for o in outside),
+        "the start configuration is outside the joint limits: "
+        + "; ".join(outside)
+        + " (set [controller] clip_start = true to clip it)",
+    )
+
+
+def _read_constraints(table: Table, robot: Robot) -> tuple[list[str], list[Coupling]]:
+    """``[constraints]``: the locked joints and the couplings."""
+    table.allow("locked", "coupling")
+    locked = table.get("locked", list, [])
+    for joint in locked:
+        table.resolve("locked", robot.joint_index, joint)
+    couplings = []
+    for i, coupling in enumerate(table.tables("coupling")):
+        coupling.allow("name", "coefficients", "value")
+        coefficients = coupling.table("coefficients")
+        for joint in coefficients.data:
+            coefficients.resolve(joint, robot.joint_index, joint)
+        with coupling.checking():
+            couplings.append(
+                Coupling(
+                    dict(coefficients.data),
+                    coupling.value("value", 0.0),
+                    name=coupling.get("name", str, f"coupling_{i}"),
+                )
+            )
+    return list(locked), couplings
+
+
+def _read_report(table: Table, robot: Robot, specs: list[TaskSpec]) -> dict[str, Any]:
+    """``[report]``: what the summary of a run groups and checks."""
+    table.allow(
+        "left_toes", "right_toes", "elbow_joints", "elbow_after", "clearance_every", "windows"
+    )
+    points = [spec.name for spec in specs if spec.kind == "point"]
+    for key in ("left_toes", "right_toes"):
+        for task in table.get(key, list, []):
+            with table.checking(key):
+                check_name("point task", task, points, show_all=True)
+    for joint in table.get("elbow_joints", list, []):
+        table.resolve("elbow_joints", robot.joint_index, joint)
+    table.number("elbow_after", 0.0, minimum=0.0)
+    every = table.get("clearance_every", int, 5)
+    if every < 1:
+        raise table.error("clearance_every", f"must be a whole number >= 1, got {every}")
+    for window in table.get("windows", list, []):
+        if (
+            not isinstance(window, list)
+            or len(window) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in window)
+            or not window[0] < window[1]
+        ):
+            raise table.error(
+                "windows", f"each window is [start, stop] in s, start < stop; got {window!r}"
+            )
+    return dict(table.data)
+
+
+def _read_render(table: Table, robot: Robot) -> None:
+    """``[render]``: the video's floor, size, rate and camera."""
+    table.allow("floor_height", "floor", "fps", "width", "height", "camera")
+    table.choice("floor", FLOORS, "fixed")
+    table.number("fps", 30.0, positive=True)
+    for key in ("width", "height"):
+        size = table.get(key, int, 640)
+        if not 16 <= size <= 4096:
+            raise table.error(key, f"must be a whole number of pixels in 16..4096, got {size}")
+    if table.has("camera"):
+        camera = table.table("camera")
+        if camera.has("body"):
+            camera.resolve("body", robot.body_id)
+        with camera.checking():
+            CameraSettings.from_mapping(camera.data)
