@@ -285,14 +285,6 @@ def plot_condition(
     return fig
 
 
-def _window_rms(run: Rollout, names: list[str], start: float, stop: float) -> float:
-    """RMS (mm) of the tasks' errors over the steps with ``start < t <= stop``, as in
-    :meth:`Rollout.summary`."""
-    mask = (run.t > start + 1e-9) & (run.t <= stop + 1e-9)
-    errors = np.concatenate([np.asarray(run.task_error[n])[mask] for n in names])
-    return float(np.sqrt(np.mean(np.square(errors)))) * 1e3 if errors.size else float("nan")
-
-
 def plot_tracking(rollouts: Rollouts, path: str | Path | None = None) -> Figure:
     r"""The toes' tracking errors :math:`\|p_d(t_k) - p(q_k)\|` over time, in mm.
 
@@ -333,7 +325,7 @@ def plot_tracking(rollouts: Rollouts, path: str | Path | None = None) -> Figure:
         for start, stop in windows:
             if start > 0:
                 ax.axvline(start, color="0.5", linewidth=0.8, linestyle=":")
-            rms = [_window_rms(r, _group(r, side), start, stop) for r in runs]
+            rms = [r.window_rms(_group(r, side), start, stop) for r in runs]
             # One line per run, so that narrow windows' figures do not run into each
             # other.
             if len(runs) == 1:

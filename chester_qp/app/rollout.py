@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -76,9 +77,11 @@ class Rollout:
         """``(N,)`` trajectory of one joint."""
         return self.q[:, self.joint_names.index(name)]
 
-    def _window_rms(self, names: list[str], start: float, stop: float) -> float:
+    def window_rms(self, names: Sequence[str], start: float, stop: float) -> float:
+        """RMS (mm) of the tasks' errors over the steps with ``start < t <= stop``,
+        all of the tasks' errors together; NaN when no step is in the window."""
         mask = (self.t > start + 1e-9) & (self.t <= stop + 1e-9)
-        return _rms(np.concatenate([self.task_error[n][mask] for n in names])) * 1e3
+        return _rms(np.concatenate([np.asarray(self.task_error[n])[mask] for n in names])) * 1e3
 
     def summary(self) -> dict:
         """The headline figures of the run, as plain numbers (JSON-ready).
@@ -103,10 +106,10 @@ class Rollout:
         for group, names in groups.items():
             if not names:
                 continue
-            windows = {"all": self._window_rms(names, 0.0, float(self.t[-1]))}
+            windows = {"all": self.window_rms(names, 0.0, float(self.t[-1]))}
             for start, stop in report.get("windows", []):
                 if start < self.t[-1]:  # windows the run did not reach are left out
-                    windows[f"{start:g}-{stop:g}s"] = self._window_rms(names, start, stop)
+                    windows[f"{start:g}-{stop:g}s"] = self.window_rms(names, start, stop)
             cond = np.concatenate([self.condition[n] for n in names])
             finite = cond[np.isfinite(cond)]
             tracking[group] = {
