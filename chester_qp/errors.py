@@ -150,13 +150,12 @@ def as_numbers(
         array = np.full(size, float(array)) if array.ndim == 0 else array.reshape(-1)
     except (TypeError, ValueError):
         array = None
-    valid = (
+    if not (
         array is not None
         and array.shape == (size,)
         and bool(np.all(np.isfinite(array)))
         and (minimum is None or bool(np.all(array >= minimum)))
-    )
-    if not valid:
+    ):
         bound = "" if minimum is None else f" and >= {minimum:g}"
         count = "a number" if size == 1 else f"a number or {size} numbers"
         raise error(f"{what} must be {count}, finite{bound}; got {value!r}")

@@ -3,6 +3,8 @@ step (velocity limits, collision avoidance, ...)."""
 
 from __future__ import annotations
 
+from typing import cast
+
 import mink
 import numpy as np
 
@@ -35,4 +37,6 @@ class MinkLimit(Constraint):
         ineq = self.limit.compute_qp_inequalities(configuration, dt)
         if ineq.inactive:
             return None
-        return ineq.G, ineq.h
+        # mink's Constraint is inactive exactly when G and h are both None, and its
+        # limits build them together: an active one has both.
+        return cast(np.ndarray, ineq.G), cast(np.ndarray, ineq.h)

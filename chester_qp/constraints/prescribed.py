@@ -37,10 +37,10 @@ class Prescribed(JointSet):
         return self._values
 
     @values.setter
-    def values(self, values: Mapping[str, float] | Sequence[float]) -> None:
+    def values(self, values: Mapping[str, float] | Sequence[float] | np.ndarray) -> None:
         self.set_values(values)
 
-    def set_values(self, values: Mapping[str, float] | Sequence[float]) -> None:
+    def set_values(self, values: Mapping[str, float] | Sequence[float] | np.ndarray) -> None:
         """The values the joints take at the end of the next step."""
         if isinstance(values, Mapping):
             missing = [j for j in self.joints if j not in values]

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
+from typing import cast
 
 import mink
 import numpy as np
@@ -221,8 +222,10 @@ class Controller:
         conditioned = [
             i for i, t in enumerate(self.tasks) if getattr(t, "reports_condition", False)
         ]
+        # reports_condition is an attribute of chester_qp's own Task: those tasks are Tasks.
         columns = [
-            self.reduction.task_columns(self.tasks[i].moving_dofs(self.robot)) for i in conditioned
+            self.reduction.task_columns(cast(Task, self.tasks[i]).moving_dofs(self.robot))
+            for i in conditioned
         ]
         return TaskReport(self.task_names, self.reach_tolerance, conditioned, columns)
 

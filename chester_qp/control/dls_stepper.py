@@ -27,12 +27,15 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from typing import cast
 
+import mink
 import numpy as np
 
 from ..errors import InvalidInputError, TaskDefinitionError
 from ..kernels import damped_pseudoinverse_step, integrate_and_couple, squares_finite
 from ..model.robot import Robot
+from ..tasks import Task
 from .kinematics import KinematicsUpdate
 from .linalg import condition_numbers
 from .qp_stepper import TaskReport
@@ -71,7 +74,7 @@ class DLSStepper:
     def __init__(
         self,
         robot: Robot,
-        levels: Sequence[Sequence[object]],
+        levels: Sequence[Sequence[mink.Task]],
         reduction: Reduction,
         stack: TaskStack,
         kinematics: KinematicsUpdate,
@@ -81,11 +84,13 @@ class DLSStepper:
         _check_levels(levels)
         self.reduction, self.stack, self.kinematics = reduction, stack, kinematics
         self.report, self.gamma2 = report, float(gamma) ** 2
-        self.tasks = list(levels[0])
+        # _check_levels passed only tasks with a dls_role, an attribute of chester_qp's
+        # own Task: those are Tasks.
+        self.tasks = cast("list[Task]", list(levels[0]))
         self.names = report.names[: len(self.tasks)]
         self.columns = [reduction.task_columns(t.moving_dofs(robot)) for t in self.tasks]
         moved = _check_separate_chains(robot, self.names, self.columns)
-        self._postures = list(levels[1]) if len(levels) == 2 else []
+        self._postures = cast("list[Task]", list(levels[1])) if len(levels) == 2 else []
         # No joint moves two tasks, so the level-0 rows over the union of the chains'
         # columns form a block-diagonal J whose damped pseudoinverse is, block by
         # block, each task's own: the whole batch is one small SPD solve.
@@ -220,7 +225,7 @@ class DLSStepper:
         )
 
 
-def _check_levels(levels: Sequence[Sequence[object]]) -> None:
+def _check_levels(levels: Sequence[Sequence[mink.Task]]) -> None:
     roles = [[getattr(t, "dls_role", None) for t in level] for level in levels]
     if (
         len(levels) > 2

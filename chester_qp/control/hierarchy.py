@@ -125,9 +125,9 @@ def solve_cascade(
     lower: np.ndarray | None,
     upper: np.ndarray | None,
     backends: Sequence[QPBackend],
-    damping: Sequence[float],
+    damping: Sequence[float] | np.ndarray,
     sv_tolerance: float = 1e-9,
-    singular_threshold: Sequence[float] | None = None,
+    singular_threshold: Sequence[float] | np.ndarray | None = None,
     level_backends: Sequence[Sequence[QPBackend]] | None = None,
 ) -> HierarchyResult:
     """Lexicographic least squares: level 0 first, each next level in what is left.

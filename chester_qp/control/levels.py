@@ -15,12 +15,13 @@ from .reduction import Reduction
 __all__ = ["check_levels", "check_tasks_can_move"]
 
 
-def check_levels(levels: object, robot: Robot) -> tuple[list[list[object]], list[str]]:
+def check_levels(levels: object, robot: Robot) -> tuple[list[list[mink.Task]], list[str]]:
     """The levels as lists, and every task's name; refuses empty levels, tasks that
     are not tasks or stand twice, and repeated names."""
     if isinstance(levels, (str, bytes)) or not isinstance(levels, Sequence) or not levels:
         raise TaskDefinitionError("levels must be a non-empty list of lists of tasks")
-    checked: list[list[object]] = []
+    # Every task is a mink.Task (chester_qp's are too) once check_task has passed it.
+    checked: list[list[mink.Task]] = []
     for k, level in enumerate(levels):
         if isinstance(level, mink.Task) or not isinstance(level, Sequence):
             raise TaskDefinitionError(

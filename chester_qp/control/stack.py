@@ -10,6 +10,7 @@ one pass of frame kinematics for all of them
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import mink
 import mujoco
@@ -34,7 +35,7 @@ class TaskStack:
         The MuJoCo model the tasks run on.
     """
 
-    def __init__(self, levels: Sequence[Sequence[object]], model: mujoco.MjModel) -> None:
+    def __init__(self, levels: Sequence[Sequence[mink.Task]], model: mujoco.MjModel) -> None:
         self.tasks = [t for level in levels for t in level]
         self.nv = model.nv
         sizes = [row_count(task, model) for task in self.tasks]
@@ -51,7 +52,7 @@ class TaskStack:
             )
             first = last
         # Tasks of one type are evaluated together, in the order types first appear.
-        by_type: dict[type[TaskRows], list[int]] = {}
+        by_type: dict[type[TaskRows[Any]], list[int]] = {}
         for i, task in enumerate(self.tasks):
             by_type.setdefault(rows_type_of(task), []).append(i)
         self.frames = FrameRequests(model)

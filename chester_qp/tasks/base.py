@@ -20,12 +20,13 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
-from typing import ClassVar
+from typing import Any, ClassVar, Generic, TypeVar
 
 import mink
 import mujoco
 import numpy as np
 from mink.exceptions import IntegrationTimestepNotSet
+from numpy.typing import ArrayLike
 
 from ..errors import InvalidInputError, TaskDefinitionError, UnknownNameError, as_number, as_numbers
 from ..model.frames import FrameRequests
@@ -33,8 +34,11 @@ from ..model.robot import Robot
 
 __all__ = ["ModelNames", "Task", "TaskRows", "finite_vector"]
 
+# The kind of task a TaskRows serves: a chester_qp task type, or any mink.Task.
+TaskT = TypeVar("TaskT", bound=mink.Task)
 
-def finite_vector(value: object, size: int, what: str) -> np.ndarray:
+
+def finite_vector(value: ArrayLike, size: int, what: str) -> np.ndarray:
     """A new float array of ``size`` finite values (a copy: callers may reuse theirs)."""
     try:
         array = np.array(value, dtype=float).reshape(-1)
@@ -78,7 +82,7 @@ class ModelNames:
         return found
 
 
-class TaskRows(ABC):
+class TaskRows(ABC, Generic[TaskT]):
     """The compiled evaluation of every task of one type in a stack.
 
     Parameters
@@ -104,12 +108,12 @@ class TaskRows(ABC):
 
     def __init__(
         self,
-        tasks: Sequence[Task],
-        starts: Sequence[int],
+        tasks: Sequence[TaskT],
+        starts: Sequence[int] | np.ndarray,
         model: mujoco.MjModel,
         frames: FrameRequests,
     ) -> None:
-        self.tasks = list(tasks)
+        self.tasks: list[TaskT] = list(tasks)
         self.starts = [int(s) for s in starts]
 
     @abstractmethod
@@ -158,14 +162,16 @@ class Task(mink.Task):
         Whether a step's record gives the condition number of its Jacobian.
     """
 
-    rows_type: ClassVar[type[TaskRows]]
+    rows_type: ClassVar[type[TaskRows[Any]]]
     dls_role: ClassVar[str | None] = None
     selects_joints: ClassVar[bool] = False
     reports_condition: ClassVar[bool] = False
     name: str
     dt: float | None = None
 
-    def __init__(self, name: str, dim: int, gain: float, cost: float | Sequence[float]) -> None:
+    def __init__(
+        self, name: str, dim: int, gain: float, cost: float | Sequence[float] | np.ndarray
+    ) -> None:
         if not isinstance(name, str) or not name:
             raise TaskDefinitionError(
                 f"{type(self).__name__}: name must be a non-empty string, got {name!r}"
@@ -200,10 +206,10 @@ class Task(mink.Task):
         return self._cost
 
     @cost.setter
-    def cost(self, value: float | Sequence[float]) -> None:
+    def cost(self, value: float | Sequence[float] | np.ndarray) -> None:
         self._cost = self._checked_cost(value)
 
-    def _checked_cost(self, value: float | Sequence[float]) -> np.ndarray:
+    def _checked_cost(self, value: float | Sequence[float] | np.ndarray) -> np.ndarray:
         return as_numbers(
             value, self._dim, f"{self._label()}: cost", TaskDefinitionError, minimum=0.0
         )

@@ -115,13 +115,13 @@ class JointCouplingTask(Task):
         return f"JointCouplingTask({terms}, value={self.value}, gain={self.gain})"
 
 
-class JointCouplingRows(TaskRows):
+class JointCouplingRows(TaskRows[JointCouplingTask]):
     """Every joint-coupling task of a stack, one row each."""
 
     def __init__(
         self,
         tasks: Sequence[JointCouplingTask],
-        starts: Sequence[int],
+        starts: Sequence[int] | np.ndarray,
         model: mujoco.MjModel,
         frames: FrameRequests,
     ) -> None:

@@ -45,7 +45,7 @@ def mink_task_rows(task: mink.Task, model: mujoco.MjModel) -> int:
     return rows + (model.nv if getattr(task, "lm_damping", 0.0) > 0.0 else 0)
 
 
-class MinkTaskRows(TaskRows):
+class MinkTaskRows(TaskRows[mink.Task]):
     """mink tasks of a stack, each through mink's public residual."""
 
     needs_com = True
@@ -53,11 +53,11 @@ class MinkTaskRows(TaskRows):
     def __init__(
         self,
         tasks: Sequence[mink.Task],
-        starts: Sequence[int],
+        starts: Sequence[int] | np.ndarray,
         model: mujoco.MjModel,
         frames: FrameRequests,
     ) -> None:
-        super().__init__(tasks, starts, model, frames)  # type: ignore[arg-type]
+        super().__init__(tasks, starts, model, frames)
         self._sizes = [int(np.size(t.cost)) for t in tasks]
         self._damped = [mink_task_rows(t, model) > size for t, size in zip(tasks, self._sizes)]
 

@@ -12,6 +12,7 @@ stack; :func:`point_rows` turns them into every point task's rows in one pass.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TypeGuard
 
 import mink
 import mujoco
@@ -103,7 +104,7 @@ def target_on_axes(position, velocity, rows, p, v):
     return _take_axes(velocity, rows, v)
 
 
-def _float_vector(value: object) -> bool:
+def _float_vector(value: object) -> TypeGuard[np.ndarray]:
     """Whether ``value`` is a 1-D float64 NumPy array (what the compiled path takes)."""
     return type(value) is np.ndarray and value.dtype == _FLOAT and value.ndim == 1
 
@@ -143,7 +144,7 @@ class PointTask(Task):
         relative_to: str | None = None,
         axes: str = "xyz",
         gain: float = 1.0,
-        cost: float | Sequence[float] = 1.0,
+        cost: float | Sequence[float] | np.ndarray = 1.0,
         name: str | None = None,
     ) -> None:
         if not isinstance(frame, str) or not (relative_to is None or isinstance(relative_to, str)):
@@ -175,7 +176,9 @@ class PointTask(Task):
     # -- targets ---------------------------------------------------------------------
 
     def set_target(
-        self, position: Sequence[float], velocity: Sequence[float] | None = None
+        self,
+        position: Sequence[float] | np.ndarray,
+        velocity: Sequence[float] | np.ndarray | None = None,
     ) -> None:
         """Set the goal :math:`p_d` and its velocity :math:`v_d` (feedforward).
 
@@ -208,7 +211,7 @@ class PointTask(Task):
         return self._target_position
 
     @target_position.setter
-    def target_position(self, value: Sequence[float]) -> None:
+    def target_position(self, value: Sequence[float] | np.ndarray) -> None:
         self._target_position = self._finite_on_axes(value, "target position")
 
     @property
@@ -217,18 +220,18 @@ class PointTask(Task):
         return self._target_velocity
 
     @target_velocity.setter
-    def target_velocity(self, value: Sequence[float]) -> None:
+    def target_velocity(self, value: Sequence[float] | np.ndarray) -> None:
         self._target_velocity = self._finite_on_axes(value, "target velocity")
 
     def missing_target(self) -> str | None:
         """Why the task cannot be evaluated yet, or ``None``."""
         return "set_target() was never called" if self._target_position is None else None
 
-    def on_axes(self, vector: Sequence[float]) -> np.ndarray:
+    def on_axes(self, vector: Sequence[float] | np.ndarray) -> np.ndarray:
         """The task's axes of a full ``(3,)`` vector (a position or a velocity)."""
         return np.asarray(vector, dtype=float)[self.axis_indices]
 
-    def _finite_on_axes(self, value: Sequence[float], what: str) -> np.ndarray:
+    def _finite_on_axes(self, value: Sequence[float] | np.ndarray, what: str) -> np.ndarray:
         """``value`` on the task's axes, refused unless finite and within ±1e150 (the
         compiled path's bound: far beyond any position, and squares stay finite)."""
         array = self._on_axes(value, what)
@@ -238,7 +241,7 @@ class PointTask(Task):
             )
         return array
 
-    def _on_axes(self, value: Sequence[float], what: str) -> np.ndarray:
+    def _on_axes(self, value: Sequence[float] | np.ndarray, what: str) -> np.ndarray:
         """A new array of ``value`` on the task's axes (given on them or as a 3-vector)."""
         try:
             array = np.array(value, dtype=float)
@@ -286,13 +289,13 @@ class PointTask(Task):
         )
 
 
-class PointRows(TaskRows):
+class PointRows(TaskRows[PointTask]):
     """Every point task of a stack, evaluated by one :func:`point_rows` call."""
 
     def __init__(
         self,
         tasks: Sequence[PointTask],
-        starts: Sequence[int],
+        starts: Sequence[int] | np.ndarray,
         model: mujoco.MjModel,
         frames: FrameRequests,
     ) -> None:

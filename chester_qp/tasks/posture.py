@@ -65,7 +65,7 @@ class PostureTask(Task):
         self,
         targets: Mapping[str, float],
         gain: float = 1.0,
-        cost: float | Sequence[float] = 1.0,
+        cost: float | Sequence[float] | np.ndarray = 1.0,
         name: str = "posture",
     ) -> None:
         if not isinstance(targets, Mapping) or not targets:
@@ -80,7 +80,9 @@ class PostureTask(Task):
         self._dofs: np.ndarray | None = None
 
     def set_target(
-        self, values: Mapping[str, float] | Sequence[float], velocity: Sequence[float] | None = None
+        self,
+        values: Mapping[str, float] | Sequence[float] | np.ndarray,
+        velocity: Sequence[float] | np.ndarray | None = None,
     ) -> None:
         """New target values, as ``{joint: value}`` for some joints or one per joint."""
         if isinstance(values, Mapping):
@@ -90,8 +92,9 @@ class PostureTask(Task):
             target = self.target.copy()
             for joint, value in values.items():
                 target[self.joints.index(joint)] = as_number(value, f"{self.name}: {joint}")
-            values = target
-        self.target = values
+            self.target = target
+        else:
+            self.target = values
         self.target_velocity = np.zeros(self.dim) if velocity is None else velocity
 
     @property
@@ -100,7 +103,7 @@ class PostureTask(Task):
         return self._target
 
     @target.setter
-    def target(self, values: Sequence[float]) -> None:
+    def target(self, values: Sequence[float] | np.ndarray) -> None:
         self._target = finite_vector(values, self.dim, f"{self.name}: targets")
 
     @property
@@ -109,7 +112,7 @@ class PostureTask(Task):
         return self._target_velocity
 
     @target_velocity.setter
-    def target_velocity(self, values: Sequence[float]) -> None:
+    def target_velocity(self, values: Sequence[float] | np.ndarray) -> None:
         self._target_velocity = finite_vector(values, self.dim, f"{self.name}: target velocity")
 
     def check(self, robot: Robot) -> None:
@@ -131,14 +134,14 @@ class PostureTask(Task):
         return f"PostureTask({dict(zip(self.joints, self.target))}, gain={self.gain})"
 
 
-class PostureRows(TaskRows):
+class PostureRows(TaskRows[PostureTask]):
     """Every posture task of a stack: constant selection rows, wanted changes from
     the joint values."""
 
     def __init__(
         self,
         tasks: Sequence[PostureTask],
-        starts: Sequence[int],
+        starts: Sequence[int] | np.ndarray,
         model: mujoco.MjModel,
         frames: FrameRequests,
     ) -> None:

@@ -6,6 +6,8 @@ functions here and the :class:`~chester_qp.tasks.base.TaskRows` they return.
 
 from __future__ import annotations
 
+from typing import Any
+
 import mink
 import mujoco
 import numpy as np
@@ -37,18 +39,18 @@ def check_task(task: object, robot: Robot, name: str) -> None:
         )
 
 
-def rows_type_of(task: object) -> type[TaskRows]:
+def rows_type_of(task: mink.Task) -> type[TaskRows[Any]]:
     """The compiled evaluation that serves ``task`` in a stack."""
     return task.rows_type if isinstance(task, Task) else MinkTaskRows
 
 
-def row_count(task: object, model: mujoco.MjModel) -> int:
+def row_count(task: mink.Task, model: mujoco.MjModel) -> int:
     """Number of rows ``task`` takes in a stack."""
     return task.dim if isinstance(task, Task) else mink_task_rows(task, model)
 
 
 def task_rows(
-    task: object, configuration: mink.Configuration, dt: float
+    task: mink.Task, configuration: mink.Configuration, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
     r"""Rows and wanted change :math:`(J, r)` of any task alone, for a step of ``dt``.
 
