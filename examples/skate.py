@@ -16,10 +16,10 @@ import sys
 from pathlib import Path
 
 import chester_qp as cq
-from chester_qp.app.plots import save_report_figures
+from chester_qp.app.plots import save_figures
 from chester_qp.app.progress import ProgressBar
 from chester_qp.app.render import render_rollout
-from chester_qp.app.report import format_summary, save_summary
+from chester_qp.app.summary import format_summary, save_summary
 
 
 def main() -> None:
@@ -51,7 +51,7 @@ def main() -> None:
         name = f"log_{rollout.mode}.npz" if args.compare else "log.npz"
         rollout.save(args.out / name)
     save_summary(summaries if args.compare else summaries[0], args.out / "summary.json")
-    figures = save_report_figures(rollouts, args.out)
+    figures = save_figures(rollouts, args.out)
     print(f"\nwrote {len(figures)} figures, the logs and summary.json into {args.out}/")
 
     if args.video:

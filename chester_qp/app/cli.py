@@ -77,9 +77,9 @@ def _print_written(paths: Sequence[Path]) -> None:
 
 
 def _run_command(args: argparse.Namespace) -> int:
-    from .plots import save_report_figures
-    from .report import format_summary, save_summary
+    from .plots import save_figures
     from .scenario import load_scenario
+    from .summary import format_summary, save_summary
 
     _check_run_choices([args.mode] if args.mode else [], args.solver)
     scenario = load_scenario(args.scenario)
@@ -90,7 +90,7 @@ def _run_command(args: argparse.Namespace) -> int:
     print(format_summary(summary))
     written = [save_summary(summary, out / "summary.json"), rollout.save(out / "log.npz")]
     if not args.no_plots:
-        written += save_report_figures(rollout, out)
+        written += save_figures(rollout, out)
     if args.video:
         written.append(_render(rollout, scenario, out / f"{scenario.name}.mp4", args.floor))
     _print_written(written)
@@ -98,9 +98,9 @@ def _run_command(args: argparse.Namespace) -> int:
 
 
 def _compare_command(args: argparse.Namespace) -> int:
-    from .plots import save_report_figures
-    from .report import format_summary, run_labels, save_summary
+    from .plots import save_figures
     from .scenario import load_scenario
+    from .summary import format_summary, run_labels, save_summary
 
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     if not modes:
@@ -116,7 +116,7 @@ def _compare_command(args: argparse.Namespace) -> int:
     for label, rollout in zip(labels, rollouts):
         written.append(rollout.save(out / f"log_{_file_part(label)}.npz"))
     if not args.no_plots:
-        written += save_report_figures(rollouts, out)
+        written += save_figures(rollouts, out)
     if args.video:
         for label, rollout in zip(labels, rollouts):
             path = out / f"{scenario.name}_{_file_part(label)}.mp4"

@@ -5,7 +5,7 @@
 - :func:`plot_condition`: condition numbers of the left (or right) toes' Jacobians,
   on a log scale;
 - :func:`plot_tracking`: the toes' tracking errors over time, in mm;
-- :func:`save_report_figures`: all of them as PNG files.
+- :func:`save_figures`: all of them as PNG files.
 
 Every function takes a :class:`~chester_qp.Rollout`, the path of a saved log, or a
 list of them (a comparison: each run gets its own line style and is labelled by its
@@ -28,8 +28,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from ..errors import InvalidInputError
-from .report import format_number, run_labels
 from .rollout import Rollout
+from .summary import format_number, run_labels
 
 __all__ = [
     "BASE_ANGLES",
@@ -38,7 +38,7 @@ __all__ = [
     "plot_condition",
     "plot_joints",
     "plot_tracking",
-    "save_report_figures",
+    "save_figures",
 ]
 
 #: The legs and, per leg, the suffixes of its joints, in the order they are drawn.
@@ -200,14 +200,14 @@ def plot_joints(
 
 
 def _group(run: Rollout, side: str) -> list[str]:
-    """The point tasks of one side, as the scenario's report names them."""
+    """The point tasks of one side, as the scenario's ``[summary]`` names them."""
     if side == "all":
         return list(run.condition)
     key = f"{side}_toes"
-    names = [n for n in run.report.get(key, []) if n in run.condition]
+    names = [n for n in run.summary_settings.get(key, []) if n in run.condition]
     if not names:
         raise InvalidInputError(
-            f"the run of {run.scenario!r} names no {side} toes ([report] {key}); "
+            f"the run of {run.scenario!r} names no {side} toes ([summary] {key}); "
             f"use side='all' to draw every point task: {list(run.condition)}"
         )
     return names
@@ -242,7 +242,7 @@ def plot_condition(
     rollouts
         One run or several; several share the axes, one line style per run.
     side
-        ``"left"`` or ``"right"`` (the toes the scenario's ``[report]`` names
+        ``"left"`` or ``"right"`` (the toes the scenario's ``[summary]`` names
         ``left_toes``/``right_toes``), or ``"all"`` for every point task.
     path
         Where to save the figure; not saved if None.
@@ -300,16 +300,16 @@ def plot_tracking(rollouts: Rollouts, path: str | Path | None = None) -> Figure:
     matplotlib.figure.Figure
         One panel for the left toes and one for the right (or one for every point task
         when the scenario names no sides), one line per toe and run. The scenario's
-        report windows are marked, each with the side's RMS error per run.
+        summary windows are marked, each with the side's RMS error per run.
     """
     runs = _as_list(rollouts)
     labels = _labels(runs)
-    report = runs[0].report
-    sides = [s for s in ("left", "right") if report.get(f"{s}_toes")] or ["all"]
+    settings = runs[0].summary_settings
+    sides = [s for s in ("left", "right") if settings.get(f"{s}_toes")] or ["all"]
     fig = _figure(12.0, 3.0 * len(sides) + 0.6)
     axes = fig.subplots(len(sides), 1, sharex=True, squeeze=False).ravel()
     end = max(float(r.t[-1]) for r in runs)
-    windows = [(a, min(b, end)) for a, b in report.get("windows", []) if a < end]
+    windows = [(a, min(b, end)) for a, b in settings.get("windows", []) if a < end]
     for ax, side in zip(axes, sides):
         peak = 0.0
         for color, style, run, name, label in _toe_lines(runs, side):
@@ -355,7 +355,7 @@ def plot_tracking(rollouts: Rollouts, path: str | Path | None = None) -> Figure:
     return fig
 
 
-def save_report_figures(rollouts: Rollouts, folder: str | Path, prefix: str = "") -> list[Path]:
+def save_figures(rollouts: Rollouts, folder: str | Path, prefix: str = "") -> list[Path]:
     """Write the report's figures and the tracking errors as PNG files.
 
     Parameters
@@ -378,7 +378,7 @@ def save_report_figures(rollouts: Rollouts, folder: str | Path, prefix: str = ""
     folder.mkdir(parents=True, exist_ok=True)
     paths = [folder / f"{prefix}joints.png"]
     plot_joints(runs, paths[-1])
-    sides = [s for s in ("left", "right") if runs[0].report.get(f"{s}_toes")]
+    sides = [s for s in ("left", "right") if runs[0].summary_settings.get(f"{s}_toes")]
     for side in sides or ["all"]:
         name = f"condition_{side}.png" if sides else "condition.png"
         paths.append(folder / f"{prefix}{name}")

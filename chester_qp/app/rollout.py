@@ -66,7 +66,7 @@ class Rollout:
     infeasible: np.ndarray
     clearance_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     clearance: dict[str, np.ndarray] = field(default_factory=dict)
-    report: dict = field(default_factory=dict)
+    summary_settings: dict = field(default_factory=dict)
 
     @property
     def steps(self) -> int:
@@ -88,9 +88,9 @@ class Rollout:
 
         Tracking errors are in mm, distances in m, times in µs.
         """
-        report = self.report
-        left = [n for n in report.get("left_toes", []) if n in self.task_error]
-        right = [n for n in report.get("right_toes", []) if n in self.task_error]
+        settings = self.summary_settings
+        left = [n for n in settings.get("left_toes", []) if n in self.task_error]
+        right = [n for n in settings.get("right_toes", []) if n in self.task_error]
         points = list(self.condition)
         toes = {
             name: {
@@ -107,7 +107,7 @@ class Rollout:
             if not names:
                 continue
             windows = {"all": self.window_rms(names, 0.0, float(self.t[-1]))}
-            for start, stop in report.get("windows", []):
+            for start, stop in settings.get("windows", []):
                 if start < self.t[-1]:  # windows the run did not reach are left out
                     windows[f"{start:g}-{stop:g}s"] = self.window_rms(names, start, stop)
             cond = np.concatenate([self.condition[n] for n in names])
@@ -118,9 +118,9 @@ class Rollout:
                 "condition_max": float(np.max(cond)),
             }
         elbow = {}
-        joints = [j for j in report.get("elbow_joints", []) if j in self.joint_names]
+        joints = [j for j in settings.get("elbow_joints", []) if j in self.joint_names]
         if joints:
-            after = self.t > report.get("elbow_after", 0.0) + 1e-9
+            after = self.t > settings.get("elbow_after", 0.0) + 1e-9
             feet = np.stack([self.joint(j) for j in joints], axis=1)[after]
             # A foot joint changing sign is the leg flipping between elbow down and up.
             flips = int(np.count_nonzero(np.diff(np.sign(feet), axis=0) != 0))
@@ -185,7 +185,7 @@ class Rollout:
             "solver": self.solver,
             "dt": self.dt,
             "joint_names": self.joint_names,
-            "report": self.report,
+            "summary_settings": self.summary_settings,
         }
         np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
         return path
@@ -204,7 +204,9 @@ class Rollout:
             meta = json.loads(str(data["meta"]))
         except (OSError, KeyError, ValueError, TypeError) as error:
             raise refuse(str(error)) from None
-        keys = ("scenario", "mode", "solver", "dt", "joint_names", "report")
+        if isinstance(meta, dict) and "report" in meta and "summary_settings" not in meta:
+            meta["summary_settings"] = meta.pop("report")  # a log written before the rename
+        keys = ("scenario", "mode", "solver", "dt", "joint_names", "summary_settings")
         if not isinstance(meta, dict) or any(key not in meta for key in keys):
             raise refuse(f"its metadata lacks some of {list(keys)}")
         arrays = ("t", "q", "qdot", "step_time", "coupling_error", "limit_excess", "infeasible")
@@ -228,7 +230,7 @@ class Rollout:
                 dt=float(meta["dt"]),
                 joint_names=list(meta["joint_names"]),
                 clearance_steps=data["clearance_steps"],
-                report=dict(meta["report"]),
+                summary_settings=dict(meta["summary_settings"]),
                 **{name: data[name] for name in arrays},
                 **tables,
             )

@@ -28,7 +28,7 @@ def run_example(*args: str, timeout: float = 120.0) -> subprocess.CompletedProce
     )
 
 
-def test_skate_writes_the_report(tmp_path):
+def test_skate_writes_summary_figures_and_log(tmp_path):
     out = tmp_path / "skate"
     result = run_example("examples/skate.py", "--duration", "0.5", "--out", str(out))
     assert result.returncode == 0, result.stderr

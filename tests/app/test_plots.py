@@ -15,9 +15,9 @@ from chester_qp.app.plots import (
     plot_condition,
     plot_joints,
     plot_tracking,
-    save_report_figures,
+    save_figures,
 )
-from chester_qp.app.report import format_number
+from chester_qp.app.summary import format_number
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -88,7 +88,7 @@ def test_condition_numbers_log_scale(runs, side):
     (ax,) = fig.axes
     assert ax.get_yscale() == "log"
     lines = data_lines(ax)
-    toes = run.report[f"{side}_toes"]
+    toes = run.summary_settings[f"{side}_toes"]
     assert [line.get_label().split(" (")[0] for line in lines] == toes
     np.testing.assert_allclose(lines[0].get_ydata(), run.condition[toes[0]])
     assert ax.get_xlabel() == "time (s)"
@@ -123,8 +123,8 @@ def test_tracking_errors_in_mm(runs):
     fig = plot_tracking(run)
     assert len(fig.axes) == 2
     left, right = fig.axes
-    assert [line.get_label() for line in data_lines(left)] == run.report["left_toes"]
-    assert [line.get_label() for line in data_lines(right)] == run.report["right_toes"]
+    assert [line.get_label() for line in data_lines(left)] == run.summary_settings["left_toes"]
+    assert [line.get_label() for line in data_lines(right)] == run.summary_settings["right_toes"]
     np.testing.assert_allclose(
         data_lines(right)[0].get_ydata(), run.task_error["front_right_toe"] * 1e3
     )
@@ -141,8 +141,8 @@ def test_tracking_comparison(runs):
     assert [len(data_lines(ax)) for ax in fig.axes] == [4, 4]
 
 
-def test_save_report_figures_writes_pngs(runs, tmp_path):
-    paths = save_report_figures([runs["hqp"], runs["dls"]], tmp_path / "figures")
+def test_save_figures_writes_pngs(runs, tmp_path):
+    paths = save_figures([runs["hqp"], runs["dls"]], tmp_path / "figures")
     assert [p.name for p in paths] == [
         "joints.png",
         "condition_left.png",
@@ -168,11 +168,11 @@ def test_every_plot_saves_to_a_path_and_reads_logs(runs, tmp_path):
 
 
 def test_scenario_without_sides(runs, tmp_path):
-    run = dataclasses.replace(runs["hqp"], report={})
+    run = dataclasses.replace(runs["hqp"], summary_settings={})
     with pytest.raises(cq.ChesterError, match="left toes"):
         plot_condition(run, "left")
     assert len(data_lines(plot_condition(run, "all").axes[0])) == 4
-    names = [p.name for p in save_report_figures(run, tmp_path)]
+    names = [p.name for p in save_figures(run, tmp_path)]
     assert names == ["joints.png", "condition.png", "tracking.png"]
 
 

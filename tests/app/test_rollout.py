@@ -1,5 +1,7 @@
 """Rollout: its log survives a save and load, and its summary counts what it says."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -23,6 +25,16 @@ def test_save_and_load_keep_everything(rollout, tmp_path):
     for name in rollout.condition:
         np.testing.assert_array_equal(again.condition[name], rollout.condition[name])
     assert again.summary() == rollout.summary()
+
+
+def test_logs_written_before_summary_settings_was_named_so_load(rollout, tmp_path):
+    path = rollout.save(tmp_path / "log.npz")
+    data = dict(np.load(path))
+    meta = json.loads(str(data["meta"]))
+    meta["report"] = meta.pop("summary_settings")
+    data["meta"] = np.array(json.dumps(meta))
+    np.savez(tmp_path / "old.npz", **data)
+    assert cq.Rollout.load(tmp_path / "old.npz").summary_settings == rollout.summary_settings
 
 
 def test_loading_something_else_is_a_clear_error(tmp_path):

@@ -48,7 +48,7 @@ _CONTROLLER_KEYS = (
 
 _TABLES = (
     "scenario", "start", "controller", "constraints", "prescribed", "travel", "tasks",
-    "report", "render",
+    "summary", "render",
 )  # fmt: skip
 
 
@@ -81,6 +81,8 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
     """
     path = _resolve(name_or_path)
     top = Table(_parse(path), "top level", path.name)
+    if top.has("report"):  # its former name
+        raise top.error(None, "the [report] table is now called [summary]: rename it")
     top.allow(*_TABLES)
     head = top.table("scenario")
     head.allow("name", "description", "model", "dt", "duration")
@@ -94,7 +96,7 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
     motions = read_prescribed(top.table("prescribed", {}), robot)
     travel = read_travel(top.table("travel"), robot, motions) if top.has("travel") else None
     specs = read_tasks(top.table("tasks"), robot, q_start, motions)
-    report = _read_report(top.table("report", {}), robot, specs)
+    summary = _read_summary(top.table("summary", {}), robot, specs)
     _read_render(render, robot)
     scenario = Scenario(
         name=head.get("name", str, path.stem),
@@ -111,7 +113,7 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
         motions=motions,
         travel=travel,
         task_specs=specs,
-        report=report,
+        summary_settings=summary,
         render=dict(render.data),
     )
     try:  # the controller checks its settings, the constraints and the stack itself
@@ -207,8 +209,8 @@ def _read_constraints(table: Table, robot: Robot) -> tuple[list[str], list[Coupl
     return list(locked), couplings
 
 
-def _read_report(table: Table, robot: Robot, specs: list[TaskSpec]) -> dict[str, Any]:
-    """``[report]``: what the summary of a run groups and checks."""
+def _read_summary(table: Table, robot: Robot, specs: list[TaskSpec]) -> dict[str, Any]:
+    """``[summary]``: what the summary of a run groups and checks."""
     table.allow(
         "left_toes", "right_toes", "elbow_joints", "elbow_after", "clearance_every", "windows"
     )

@@ -112,12 +112,12 @@ class Recorder:
             coupling_error=self.coupling_error,
             limit_excess=self.limit_excess,
             infeasible=self.infeasible,
-            report=dict(scenario.report),
+            summary_settings=dict(scenario.summary_settings),
         )
         if clearance:
             from ..clearance import Clearance
 
-            every = int(scenario.report.get("clearance_every", 5))
+            every = int(scenario.summary_settings.get("clearance_every", 5))
             steps = np.arange(0, self.steps, max(1, every))
             checker = Clearance(scenario.robot)
             rollout.clearance_steps = steps

@@ -58,8 +58,10 @@ class Scenario:
         The translation along the heading, or None.
     task_specs
         The tasks with their levels and goals, in the file's order.
-    report, render
-        Settings of the summary and of the video.
+    summary_settings
+        What the summary of a run groups and checks (the ``[summary]`` table).
+    render
+        The video's settings (the ``[render]`` table).
     """
 
     name: str
@@ -76,7 +78,7 @@ class Scenario:
     motions: dict[str, JointMotion]
     travel: Travel | None
     task_specs: list[TaskSpec]
-    report: dict[str, Any] = field(default_factory=dict)
+    summary_settings: dict[str, Any] = field(default_factory=dict)
     render: dict[str, Any] = field(default_factory=dict)
 
     # -- building --------------------------------------------------------------------

@@ -181,6 +181,12 @@ def test_start_outside_limits_is_refused_or_clipped_on_request(tmp_path):
     assert scenario.q_start[scenario.robot.joint_index("front_left_foot")] == 0.1
 
 
+def test_a_report_table_is_to_be_renamed_summary(tmp_path):
+    text = SKATE_TEXT.replace("\n[summary]\n", "\n[report]\n")
+    with pytest.raises(cq.ScenarioError, match=r"bad.toml: .*\[report\].*\[summary\]"):
+        cq.load_scenario(write(tmp_path, text))
+
+
 def test_unknown_scenario_name_lists_the_shipped_ones():
     with pytest.raises(cq.ScenarioError, match="skate"):
         cq.load_scenario("snowboard")
