@@ -19,7 +19,8 @@ the tasks and constraints check what they are given when it is set.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from .jit import kernel
 
 __all__ = [
     "all_within",
@@ -38,10 +39,8 @@ __all__ = [
     "squares_finite",
 ]
 
-_jit = njit(cache=True, nogil=True)
 
-
-@_jit
+@kernel
 def _cholesky(G, shift, L):
     r"""The lower Cholesky factor of :math:`G - \text{shift}\,I` into ``L`` (its lower
     triangle); ``False`` when that matrix is not positive definite (or has a NaN).
@@ -61,7 +60,7 @@ def _cholesky(G, shift, L):
     return True
 
 
-@_jit
+@kernel
 def reduce_rows(A, r, known, Z, M, b):
     r"""The stack in the free unknowns: with :math:`\Delta q = x_k + Z y`,
     :math:`M = A Z` and :math:`b = r - A x_k`."""
@@ -79,7 +78,7 @@ def reduce_rows(A, r, known, Z, M, b):
             M[i, c] = s
 
 
-@_jit
+@kernel
 def normal_equations(M, b, weights, damping, H, g):
     r"""The weighted least-squares QP's cost :math:`\tfrac12 y^T H y + g^T y`:
     :math:`H = M^T W^2 M + \varepsilon I`, :math:`g = -M^T W^2 b` with :math:`W` the
@@ -99,7 +98,7 @@ def normal_equations(M, b, weights, damping, H, g):
         H[i, i] += damping
 
 
-@_jit
+@kernel
 def box_bounds(q, known, bounded, lower, upper, lo, hi):
     r"""Bounds of :math:`C y` for the joints ``bounded``: with :math:`s = q + x_k`,
     :math:`l - s_b \le C y \le h - s_b`."""
@@ -110,7 +109,7 @@ def box_bounds(q, known, bounded, lower, upper, lo, hi):
         hi[i] = upper[i] - start
 
 
-@_jit
+@kernel
 def damped_pseudoinverse_step(J, rhs, qdot_s, gamma2, qdot):
     r"""The report's step over a block-diagonal :math:`J` (rows × columns):
 
@@ -145,7 +144,7 @@ def damped_pseudoinverse_step(J, rhs, qdot_s, gamma2, qdot):
     return True
 
 
-@_jit
+@kernel
 def all_within(q, index, lower, upper):
     """Whether ``lower ≤ q[index] ≤ upper`` everywhere (``False`` on NaN)."""
     for i in range(index.size):
@@ -155,7 +154,7 @@ def all_within(q, index, lower, upper):
     return True
 
 
-@_jit
+@kernel
 def prescribe(q, index, values, lower, upper, dq):
     r"""Set :math:`\Delta q_i = v_i - q_i` on the prescribed joints ``index`` and return
     whether every :math:`v_i` lies in :math:`[l_i, h_i]`."""
@@ -168,7 +167,7 @@ def prescribe(q, index, values, lower, upper, dq):
     return inside
 
 
-@_jit
+@kernel
 def coupled_change(q, dq_fixed, C, value, C_pinv, free, known):
     r"""The known part of the step with couplings :math:`C q = v`:
     :math:`x_k = \Delta q_X` on the fixed joints and, on the free ones,
@@ -189,7 +188,7 @@ def coupled_change(q, dq_fixed, C, value, C_pinv, free, known):
         known[free[k]] = s
 
 
-@_jit
+@kernel
 def finish_step(q, known, Z, y, locked, clip, clip_lower, clip_upper, dq, q_next):
     r""":math:`\Delta q = x_k + Z y` and :math:`q^+ = q + \Delta q`, with the locked
     joints restored exactly and the joints ``clip`` clipped into their limits (solver
@@ -208,7 +207,7 @@ def finish_step(q, known, Z, y, locked, clip, clip_lower, clip_upper, dq, q_next
         q_next[j] = min(max(q_next[j], clip_lower[i]), clip_upper[i])
 
 
-@_jit
+@kernel
 def clamp_bounds(lower, upper, big, lo, hi):
     """``lo, hi = max(lower, -big), min(upper, big)``: infinite bounds as finite ones
     (NaN stays NaN, for the backend to refuse)."""
@@ -217,7 +216,7 @@ def clamp_bounds(lower, upper, big, lo, hi):
         hi[i] = big if upper[i] > big else upper[i]
 
 
-@_jit
+@kernel
 def level_cost(MN, r, damping, penalty, G, H, g):
     r"""A priority level's QP cost in its freedom :math:`u`: :math:`G = (MN)^T MN`,
     :math:`H = G + P + \varepsilon I` and :math:`g = -(MN)^T r`, with :math:`P` the
@@ -242,7 +241,7 @@ def level_cost(MN, r, damping, penalty, G, H, g):
         H[i, i] += damping
 
 
-@_jit
+@kernel
 def integrate_and_couple(q, columns, qdot, dt, C, value, dependent, C_pinv):
     r"""The report's integration, in place: :math:`q_c \mathrel{+}= \Delta t\,\dot q` on
     ``columns``, then the couplings :math:`C q = v` set by their ``dependent`` joints,
@@ -263,7 +262,7 @@ def integrate_and_couple(q, columns, qdot, dt, C, value, dependent, C_pinv):
     return True
 
 
-@_jit
+@kernel
 def restrict_level(M, b, N, y, C, lower, upper, MN, r, CN, lo, hi):
     r"""A lower level in the freedom :math:`y = y_p + N u` left by the levels above:
     :math:`MN = M N`, :math:`r = b - M y_p`, :math:`CN = C N` and the bounds
@@ -279,7 +278,7 @@ def restrict_level(M, b, N, y, C, lower, upper, MN, r, CN, lo, hi):
             hi[i] = max(upper[i] - slack[i], 0.0)
 
 
-@_jit
+@kernel
 def hand_down(G, rows, sigma0, sv_tolerance, N, penalty):
     r"""What a level leaves to the levels below it: its weak directions and their price.
 
@@ -329,7 +328,7 @@ def hand_down(G, rows, sigma0, sv_tolerance, N, penalty):
     return (W if N.shape[0] == 0 else N @ W), P
 
 
-@_jit
+@kernel
 def squares_finite(v):
     r"""Whether :math:`\sum_i v_i^2` is finite: every value finite and none beyond
     about 1e154 (a sum that overflows raises no floating-point warning here)."""

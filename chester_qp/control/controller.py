@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from typing import cast
 
 import mink
 import numpy as np
@@ -219,14 +218,9 @@ class Controller:
 
     def _task_report(self) -> TaskReport:
         """What every step's record says of the tasks."""
-        conditioned = [
-            i for i, t in enumerate(self.tasks) if getattr(t, "reports_condition", False)
-        ]
-        # reports_condition is an attribute of chester_qp's own Task: those tasks are Tasks.
-        columns = [
-            self.reduction.task_columns(cast(Task, self.tasks[i]).moving_dofs(self.robot))
-            for i in conditioned
-        ]
+        own = {i: t for i, t in enumerate(self.tasks) if isinstance(t, Task)}
+        conditioned = [i for i, t in own.items() if t.reports_condition]
+        columns = [self.reduction.task_columns(own[i].moving_dofs(self.robot)) for i in conditioned]
         return TaskReport(self.task_names, self.reach_tolerance, conditioned, columns)
 
     # -- what it holds ---------------------------------------------------------------

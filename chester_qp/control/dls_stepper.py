@@ -226,7 +226,8 @@ class DLSStepper:
 
 
 def _check_levels(levels: Sequence[Sequence[mink.Task]]) -> None:
-    roles = [[getattr(t, "dls_role", None) for t in level] for level in levels]
+    # Only chester_qp's own tasks declare a role; any other task has none.
+    roles = [[t.dls_role if isinstance(t, Task) else None for t in level] for level in levels]
     if (
         len(levels) > 2
         or any(role != "chain" for role in roles[0])

@@ -25,7 +25,8 @@ from collections.abc import Sequence
 
 import mujoco
 import numpy as np
-from numba import njit
+
+from ..jit import kernel
 
 __all__ = [
     "FrameBatch",
@@ -76,7 +77,7 @@ def relative_jacobian(
     return R_ref.T @ (jac_frame - jacp_ref + skew(p_frame - p_ref) @ jacr_ref)
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def relative_frames(
     xpos, xmat, xanchor, xaxis, frames, references, pairs, signs, positions, jacobians
 ):

@@ -15,9 +15,9 @@ from collections.abc import Mapping, Sequence
 
 import mujoco
 import numpy as np
-from numba import njit
 
 from ..errors import TaskDefinitionError, as_number, as_numbers
+from ..jit import kernel
 from ..model.frames import FrameRequests
 from ..model.robot import Robot
 from .base import ModelNames, Task, TaskRows
@@ -25,7 +25,7 @@ from .base import ModelNames, Task, TaskRows
 __all__ = ["JointCouplingRows", "JointCouplingTask", "joint_coupling_rows"]
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def joint_coupling_rows(qpos, dofs, coefficients, row, cost, gain, value, rate, dt, A, r, E):
     r"""The stack's row of a joint-coupling task: :math:`A_{row} = w\,c^T` on the
     joints ``dofs``, :math:`e = c^T q_S - v` and :math:`r = w\,\Delta t\,(\dot v -

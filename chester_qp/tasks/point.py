@@ -17,9 +17,9 @@ from typing import TypeGuard
 import mink
 import mujoco
 import numpy as np
-from numba import njit
 
 from ..errors import InvalidInputError, TaskDefinitionError
+from ..jit import kernel
 from ..model.frames import FrameRequests
 from ..model.robot import Robot
 from .base import ModelNames, Task, TaskRows
@@ -31,10 +31,8 @@ _FLOAT = np.dtype(float)
 _STILL = np.zeros(0)  # no velocity given: a still target
 TARGET_BOUND = 1e150  # far above any position; squares of the values stay finite
 
-_jit = njit(cache=True, nogil=True)
 
-
-@_jit
+@kernel
 def point_rows(positions, jacobians, rows, targets, velocities, costs, gains, dt, A, r, E):
     r"""The stack's rows of point tasks: for every row :math:`m` of task :math:`k` on
     axis :math:`a` of frame :math:`f`,
@@ -72,7 +70,7 @@ def point_rows(positions, jacobians, rows, targets, velocities, costs, gains, dt
             A[row, col] = c * jacobians[f, a, col]
 
 
-@_jit
+@kernel
 def _take_axes(value, rows, out):
     """``out = value`` (given on the axes) or ``value[rows]`` (a 3-vector); whether the
     size fitted and every value is finite and within ±1e150."""
@@ -90,7 +88,7 @@ def _take_axes(value, rows, out):
     return True
 
 
-@_jit
+@kernel
 def target_on_axes(position, velocity, rows, p, v):
     r"""A point task's target and its velocity on its axes ``rows``: each given on the
     axes or as a 3-vector (``velocity`` of size 0: a still target, :math:`v = 0`).

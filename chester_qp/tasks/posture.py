@@ -13,9 +13,9 @@ from collections.abc import Mapping, Sequence
 
 import mujoco
 import numpy as np
-from numba import njit
 
 from ..errors import TaskDefinitionError, UnknownNameError, as_number
+from ..jit import kernel
 from ..model.frames import FrameRequests
 from ..model.robot import Robot
 from .base import ModelNames, Task, TaskRows, finite_vector
@@ -23,7 +23,7 @@ from .base import ModelNames, Task, TaskRows, finite_vector
 __all__ = ["PostureRows", "PostureTask", "posture_rows"]
 
 
-@njit(cache=True, nogil=True)
+@kernel
 def posture_rows(qpos, dofs, rows, cost, gain, target, velocity, dt, A, r, E):
     r"""The stack's rows of a posture task: row ``rows[i]`` selects joint
     :math:`s_i` with weight :math:`c_i`, :math:`e_i = q_{s_i} - q_{d,i}` and
