@@ -1,8 +1,8 @@
 """Distances between the collision shapes of different legs, and to the board.
 
 The controller does not avoid collisions; this measures, after a run, how close the
-legs came to each other and the right legs to the board (MuJoCo's distance queries on
-the model's collision shapes).
+legs came to each other and the skating legs to the board (MuJoCo's distance queries
+on the model's collision shapes).
 """
 
 from __future__ import annotations
@@ -13,34 +13,49 @@ from itertools import combinations
 import mujoco
 import numpy as np
 
+from ..errors import InvalidInputError
 from ..model.robot import Robot
 
 __all__ = ["Clearance"]
 
 
 class Clearance:
-    """Smallest distances between groups of collision shapes.
+    """Smallest distances between the legs' collision shapes, and from some legs to a
+    board.
+
+    Which bodies make a leg and which legs skate beside the board are the scenario's
+    to say (its ``[summary]`` table: ``clearance_legs``, ``clearance_board``,
+    ``clearance_board_legs``).
 
     Parameters
     ----------
     robot
         The robot whose collision shapes are measured.
     legs
-        Leg name prefixes: a body ``{leg}_*`` belongs to leg ``leg``.
+        Leg name prefixes: a body ``{leg}_*`` belongs to leg ``leg``. Shapes of
+        different legs are measured against each other.
     board
-        Name of the board's body.
+        Name of the board's body, or None to measure between the legs only.
     board_legs
-        The legs whose distance to the board is measured (the skating ones).
+        The legs (of ``legs``) whose distance to the board is measured.
     max_distance
-        Distances beyond this are reported as this (m): MuJoCo stops looking there.
+        Distances beyond this are given as this (m): MuJoCo stops looking there.
+
+    Raises
+    ------
+    InvalidInputError
+        No legs, a leg without collision shapes, a board leg that is not a leg, board
+        legs without a board, or a board without collision shapes.
+    UnknownNameError
+        A board that is no body of the robot.
     """
 
     def __init__(
         self,
         robot: Robot,
-        legs: Sequence[str] = ("front_left", "front_right", "rear_left", "rear_right"),
-        board: str = "board",
-        board_legs: Sequence[str] = ("front_right", "rear_right"),
+        legs: Sequence[str],
+        board: str | None = None,
+        board_legs: Sequence[str] = (),
         max_distance: float = 1.0,
     ) -> None:
         self.robot = robot
@@ -48,24 +63,49 @@ class Clearance:
         self.max_distance = float(max_distance)
         colliding = np.flatnonzero((m.geom_contype != 0) | (m.geom_conaffinity != 0))
         body_name = [m.body(m.geom_bodyid[g]).name for g in colliding]
+        if isinstance(legs, str) or not legs:
+            raise InvalidInputError(f"clearance: give the legs as a list of names, got {legs!r}")
         groups = {
-            leg: [g for g, b in zip(colliding, body_name) if b.startswith(leg + "_")]
+            leg: [g for g, b in zip(colliding, body_name) if b.startswith(f"{leg}_")]
             for leg in legs
         }
-        board_geoms = [g for g, b in zip(colliding, body_name) if b == board]
+        for leg, geoms in groups.items():
+            if not geoms:
+                raise InvalidInputError(
+                    f"clearance: leg {leg!r} has no collision shape (no body {leg}_… has one)"
+                )
+        for leg in board_legs:
+            if leg not in groups:
+                raise InvalidInputError(
+                    f"clearance: board leg {leg!r} is not one of the legs {list(legs)}"
+                )
         self.leg_pairs = [
             (a, b) for la, lb in combinations(legs, 2) for a in groups[la] for b in groups[lb]
         ]
-        self.board_pairs = [(a, b) for leg in board_legs for a in groups[leg] for b in board_geoms]
+        self.board_pairs: list[tuple[int, int]] = []
+        if board is None:
+            if board_legs:
+                raise InvalidInputError("clearance: board legs are given but no board")
+        else:
+            robot.body_id(board)
+            board_geoms = [g for g, b in zip(colliding, body_name) if b == board]
+            if not board_geoms:
+                raise InvalidInputError(f"clearance: the board {board!r} has no collision shape")
+            self.board_pairs = [
+                (a, b) for leg in board_legs for a in groups[leg] for b in board_geoms
+            ]
+        #: The distances measured: ``"legs"``, and ``"board"`` when there is a board.
+        self.keys = ("legs",) if board is None else ("legs", "board")
         self._data = mujoco.MjData(m)
 
     def at(self, q: np.ndarray) -> dict[str, float]:
-        """Smallest leg-to-leg and right-leg-to-board distances at one configuration."""
+        """Smallest distances at one configuration: ``"legs"``, between shapes of
+        different legs, and ``"board"``, from the board legs' shapes to the board's."""
         m, d = self.robot.mj_model, self._data
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         result = {}
-        for key, pairs in (("legs", self.leg_pairs), ("right_legs_board", self.board_pairs)):
+        for key, pairs in zip(self.keys, (self.leg_pairs, self.board_pairs)):
             best = self.max_distance
             for a, b in pairs:
                 distance = mujoco.mj_geomDistance(m, d, int(a), int(b), self.max_distance, None)
@@ -76,4 +116,4 @@ class Clearance:
     def over(self, qs: np.ndarray) -> dict[str, np.ndarray]:
         """:meth:`at` for every row of ``qs``, as arrays."""
         rows = [self.at(q) for q in qs]
-        return {key: np.array([r[key] for r in rows]) for key in ("legs", "right_legs_board")}
+        return {key: np.array([r[key] for r in rows]) for key in self.keys}

@@ -1,9 +1,10 @@
 """The report's figures from a run's record, for one run or several on the same axes.
 
-- :func:`plot_joints`: the joint values over time, one panel per leg and panels for
-  the prescribed base motion;
-- :func:`plot_condition`: condition numbers of the left (or right) toes' Jacobians,
-  on a log scale;
+- :func:`plot_joints`: the joint values over time, in panels of joints (by default
+  Chester's, :data:`~chester_qp.app.chester_defaults.JOINT_PANELS`: one per leg and
+  two for the prescribed base motion);
+- :func:`plot_condition`: condition numbers of a group of toes' Jacobians (the
+  scenario's ``[summary]`` groups), on a log scale;
 - :func:`plot_tracking`: the toes' tracking errors over time, in mm;
 - :func:`save_figures`: all of them as PNG files.
 
@@ -19,8 +20,9 @@ plots does not pile up open figures).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -28,35 +30,18 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from ..errors import InvalidInputError
-from .rollout import Rollout
+from .chester_defaults import JOINT_LABELS, JOINT_PANELS
+from .rollout import TASK_GROUPS, Rollout
 from .summary import format_number, run_labels
 
 __all__ = [
-    "BASE_ANGLES",
-    "BASE_HEIGHT",
-    "LEG_JOINTS",
     "plot_condition",
     "plot_joints",
     "plot_tracking",
     "save_figures",
 ]
 
-#: The legs and, per leg, the suffixes of its joints, in the order they are drawn.
-LEG_JOINTS = {
-    "front_left": ("shoulder", "leg", "foot"),
-    "front_right": ("shoulder", "leg", "foot"),
-    "rear_left": ("shoulder", "leg", "foot"),
-    "rear_right": ("shoulder", "leg", "foot"),
-}
-#: Prescribed angles of the body drawn together (rad) and its height (m).
-BASE_ANGLES = ("world_yaw", "base_roll", "base_pitch")
-BASE_HEIGHT = ("base_vert",)
-#: Joints drawn in a leg's panel besides its own (the board turns with the front-left toe).
-_EXTRA = {"front_left": ("attach-board",)}
-# The report's names are easy to misread: base_roll turns about y, base_pitch about x.
-_NOTES = {"base_roll": "base_roll (about y)", "base_pitch": "base_pitch (about x)"}
-
-_STYLES = ("-", "--", ":", "-.")
+_STYLES: tuple[Literal["-", "--", ":", "-."], ...] = ("-", "--", ":", "-.")
 _DPI = 130
 
 RolloutLike = Rollout | str | Path
@@ -126,9 +111,10 @@ def _time_axis(ax, rollouts: list[Rollout]) -> None:
 def plot_joints(
     rollouts: Rollouts,
     path: str | Path | None = None,
-    legs: Sequence[str] | None = None,
+    panels: Sequence[tuple[str, Sequence[str], str]] | None = None,
+    labels: Mapping[str, str] | None = None,
 ) -> Figure:
-    """The joint values over time: one panel per leg, then the prescribed base motion.
+    """The joint values over time, in panels of joints drawn together.
 
     Parameters
     ----------
@@ -136,34 +122,28 @@ def plot_joints(
         One run or several; several share the axes, one line style per run.
     path
         Where to save the figure (PNG, PDF, SVG, … by the suffix); not saved if None.
-    legs
-        The legs to draw (default: every leg of :data:`LEG_JOINTS` the runs have).
+    panels
+        ``(title, joints, axis label)`` of every panel; default Chester's
+        (:data:`~chester_qp.app.chester_defaults.JOINT_PANELS`). Joints the runs do
+        not have are left out, and so are panels left empty.
+    labels
+        Legend labels of some joints (default
+        :data:`~chester_qp.app.chester_defaults.JOINT_LABELS`); others are labelled
+        by their names.
 
     Returns
     -------
     matplotlib.figure.Figure
-        Panels of the legs (shoulder, leg, foot in rad; the front-left panel also the
-        board joint), of the body's prescribed angles (rad) and of its height
-        ``base_vert`` (m). Each panel holds one line per joint and run.
+        The panels, two per row, each with one line per joint and run.
     """
     runs = _as_list(rollouts)
     names = runs[0].joint_names
-    legs = [leg for leg in (legs or LEG_JOINTS) if f"{leg}_{LEG_JOINTS[leg][0]}" in names]
-    panels: list[tuple[str, list[str], str]] = [
-        (
-            leg.replace("_", " ") + " leg",
-            [f"{leg}_{j}" for j in LEG_JOINTS[leg]]
-            + [j for j in _EXTRA.get(leg, ()) if j in names],
-            "joint value (rad)",
-        )
-        for leg in legs
+    labels = JOINT_LABELS if labels is None else labels
+    drawn = [
+        (title, [j for j in joints if j in names], unit)
+        for title, joints, unit in (JOINT_PANELS if panels is None else panels)
     ]
-    angles = [j for j in BASE_ANGLES if j in names]
-    height = [j for j in BASE_HEIGHT if j in names]
-    if angles:
-        panels.append(("prescribed body angles", angles, "angle (rad)"))
-    if height:
-        panels.append(("prescribed body height", height, "base_vert (m)"))
+    panels = [panel for panel in drawn if panel[1]]
     if not panels:
         raise InvalidInputError(f"none of the joints to plot is in the run: {names}")
     cols = 2
@@ -179,7 +159,7 @@ def plot_joints(
                     color=f"C{c}",
                     linestyle=_STYLES[i % len(_STYLES)],
                     linewidth=1.3,
-                    label=_NOTES.get(joint, joint) if i == 0 else "_nolegend_",
+                    label=labels.get(joint, joint) if i == 0 else "_nolegend_",
                     gid="data",
                 )
         ax.set_title(title)
@@ -200,17 +180,17 @@ def plot_joints(
 
 
 def _group(run: Rollout, side: str) -> list[str]:
-    """The point tasks of one side, as the scenario's ``[summary]`` names them."""
+    """The point tasks of one group (:meth:`Rollout.task_groups`), or every one."""
     if side == "all":
         return list(run.condition)
-    key = f"{side}_toes"
-    names = [n for n in run.summary_settings.get(key, []) if n in run.condition]
-    if not names:
+    groups = run.task_groups()
+    if side not in groups:
         raise InvalidInputError(
-            f"the run of {run.scenario!r} names no {side} toes ([summary] {key}); "
-            f"use side='all' to draw every point task: {list(run.condition)}"
+            f"the run of {run.scenario!r} names no {side} toes ([summary] "
+            f"{TASK_GROUPS[side]}); use side='all' to draw every point task: "
+            f"{list(run.condition)}"
         )
-    return names
+    return groups[side]
 
 
 def _toe_lines(runs: list[Rollout], side: str):
@@ -253,8 +233,9 @@ def plot_condition(
         One axes with one line per toe and run. Steps at which a Jacobian lost rank
         (an infinite condition number) leave a gap; the legend counts them.
     """
-    if side not in ("left", "right", "all"):
-        raise InvalidInputError(f"side must be 'left', 'right' or 'all', got {side!r}")
+    sides = (*TASK_GROUPS, "all")
+    if side not in sides:
+        raise InvalidInputError(f"side must be one of {sides}, got {side!r}")
     runs = _as_list(rollouts)
     fig = _figure(10.0, 4.8)
     ax = fig.subplots()
@@ -279,7 +260,7 @@ def plot_condition(
     ax.grid(True, which="minor", alpha=0.1)
     ax.set_xlim(0.0, max(float(r.t[-1]) for r in runs))
     ax.legend(loc="upper left", fontsize="small", framealpha=0.85)
-    toes = {"left": "left toes'", "right": "right toes'", "all": "toe"}[side]
+    toes = "toe" if side == "all" else f"{side} toes'"
     fig.suptitle(_title(runs, f"condition numbers of the {toes} Jacobians"))
     _save(fig, path)
     return fig
@@ -305,7 +286,7 @@ def plot_tracking(rollouts: Rollouts, path: str | Path | None = None) -> Figure:
     runs = _as_list(rollouts)
     labels = _labels(runs)
     settings = runs[0].summary_settings
-    sides = [s for s in ("left", "right") if settings.get(f"{s}_toes")] or ["all"]
+    sides = list(runs[0].task_groups())
     fig = _figure(12.0, 3.0 * len(sides) + 0.6)
     axes = fig.subplots(len(sides), 1, sharex=True, squeeze=False).ravel()
     end = max(float(r.t[-1]) for r in runs)
@@ -343,9 +324,7 @@ def plot_tracking(rollouts: Rollouts, path: str | Path | None = None) -> Figure:
                 fontsize="small",
                 color="0.25",
             )
-        ax.set_title(
-            {"left": "left toes (x, z)", "right": "right toes (x, y, z)", "all": "toes"}[side]
-        )
+        ax.set_title("toes" if side == "all" else f"{side} toes")
         ax.set_ylabel("tracking error (mm)")
         ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="small")
         _time_axis(ax, runs)
@@ -378,9 +357,8 @@ def save_figures(rollouts: Rollouts, folder: str | Path, prefix: str = "") -> li
     folder.mkdir(parents=True, exist_ok=True)
     paths = [folder / f"{prefix}joints.png"]
     plot_joints(runs, paths[-1])
-    sides = [s for s in ("left", "right") if runs[0].summary_settings.get(f"{s}_toes")]
-    for side in sides or ["all"]:
-        name = f"condition_{side}.png" if sides else "condition.png"
+    for side in runs[0].task_groups():
+        name = "condition.png" if side == "all" else f"condition_{side}.png"
         paths.append(folder / f"{prefix}{name}")
         plot_condition(runs, side, paths[-1])
     paths.append(folder / f"{prefix}tracking.png")

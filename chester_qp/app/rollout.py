@@ -9,7 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["Rollout"]
+__all__ = ["TASK_GROUPS", "Rollout"]
+
+#: The groups of point tasks a summary shows, and the ``[summary]`` key naming each.
+TASK_GROUPS = {"left": "left_toes", "right": "right_toes"}
 
 
 def _rms(x: np.ndarray) -> float:
@@ -44,8 +47,11 @@ class Rollout:
     infeasible
         ``(N,)`` True where the controller held its configuration on an infeasible step.
     clearance
-        ``{"legs": (M,), "right_legs_board": (M,)}`` smallest distances (m) at
-        ``clearance_steps``.
+        ``{"legs": (M,), "board": (M,)}`` smallest distances (m) between legs and
+        from the board legs to the board, at ``clearance_steps`` (see
+        :class:`~chester_qp.app.clearance.Clearance`).
+    summary_settings
+        The scenario's ``[summary]`` table: what :meth:`summary` groups and checks.
     """
 
     scenario: str
@@ -83,31 +89,42 @@ class Rollout:
         mask = (self.t > start + 1e-9) & (self.t <= stop + 1e-9)
         return _rms(np.concatenate([np.asarray(self.task_error[n])[mask] for n in names])) * 1e3
 
-    def summary(self) -> dict:
-        """The headline figures of the run, as plain numbers (JSON-ready).
+    def task_groups(self) -> dict[str, list[str]]:
+        """The groups of point tasks the summary and the figures show.
 
-        Tracking errors are in mm, distances in m, times in µs.
+        Returns
+        -------
+        dict
+            ``{group: [task, …]}`` for every group of :data:`TASK_GROUPS` the
+            scenario's ``[summary]`` names tasks of this run for; or ``{"all": every
+            point task}`` when it names none.
         """
         settings = self.summary_settings
-        left = [n for n in settings.get("left_toes", []) if n in self.task_error]
-        right = [n for n in settings.get("right_toes", []) if n in self.task_error]
-        points = list(self.condition)
-        toes = {
+        groups = {
+            group: [n for n in settings.get(key, []) if n in self.condition]
+            for group, key in TASK_GROUPS.items()
+        }
+        return {g: names for g, names in groups.items() if names} or {"all": list(self.condition)}
+
+    def _point_figures(self) -> dict:
+        """Per point task: RMS and largest error (mm), steps out of reach, worst residual."""
+        return {
             name: {
                 "rms_mm": _rms(self.task_error[name]) * 1e3,
                 "max_mm": float(np.max(self.task_error[name])) * 1e3,
                 "out_of_reach_steps": int(np.count_nonzero(self.out_of_reach[name])),
                 "worst_residual_mm": float(np.max(self.task_residual[name])) * 1e3,
             }
-            for name in points
+            for name in self.condition
         }
-        groups = {"left": left, "right": right} if left or right else {"all": points}
+
+    def _tracking(self) -> dict:
+        """Per task group: RMS error over the run and per summary window, and the
+        condition numbers of its Jacobians."""
         tracking = {}
-        for group, names in groups.items():
-            if not names:
-                continue
+        for group, names in self.task_groups().items():
             windows = {"all": self.window_rms(names, 0.0, float(self.t[-1]))}
-            for start, stop in settings.get("windows", []):
+            for start, stop in self.summary_settings.get("windows", []):
                 if start < self.t[-1]:  # windows the run did not reach are left out
                     windows[f"{start:g}-{stop:g}s"] = self.window_rms(names, start, stop)
             cond = np.concatenate([self.condition[n] for n in names])
@@ -117,18 +134,30 @@ class Rollout:
                 "condition_median": float(np.median(finite)) if finite.size else float("inf"),
                 "condition_max": float(np.max(cond)),
             }
-        elbow = {}
+        return tracking
+
+    def _elbow_down(self) -> dict:
+        """Whether the ``elbow_joints`` stayed below 0 after ``elbow_after``, and how
+        often one changed sign; empty when the scenario names none."""
+        settings = self.summary_settings
         joints = [j for j in settings.get("elbow_joints", []) if j in self.joint_names]
-        if joints:
-            after = self.t > settings.get("elbow_after", 0.0) + 1e-9
-            feet = np.stack([self.joint(j) for j in joints], axis=1)[after]
-            # A foot joint changing sign is the leg flipping between elbow down and up.
-            flips = int(np.count_nonzero(np.diff(np.sign(feet), axis=0) != 0))
-            elbow = {
-                "held": bool(np.all(feet < 0.0)) if feet.size else None,
-                "max_foot_rad": float(np.max(feet)) if feet.size else None,
-                "flips": flips,
-            }
+        if not joints:
+            return {}
+        after = self.t > settings.get("elbow_after", 0.0) + 1e-9
+        feet = np.stack([self.joint(j) for j in joints], axis=1)[after]
+        # A foot joint changing sign is the leg flipping between elbow down and up.
+        flips = int(np.count_nonzero(np.diff(np.sign(feet), axis=0) != 0))
+        return {
+            "held": bool(np.all(feet < 0.0)) if feet.size else None,
+            "max_foot_rad": float(np.max(feet)) if feet.size else None,
+            "flips": flips,
+        }
+
+    def summary(self) -> dict:
+        """The headline figures of the run, as plain numbers (JSON-ready).
+
+        Tracking errors are in mm, distances in m, times in µs.
+        """
         times = self.step_time * 1e6
         summary = {
             "scenario": self.scenario,
@@ -136,13 +165,13 @@ class Rollout:
             "solver": self.solver,
             "steps": self.steps,
             "duration_s": float(self.t[-1]) if self.steps else 0.0,
-            "toes": toes,
-            "tracking": tracking,
+            "toes": self._point_figures(),
+            "tracking": self._tracking(),
             "joint_limits": {
                 "max_excess": float(np.max(self.limit_excess)),
                 "steps_outside": int(np.count_nonzero(self.limit_excess > 1e-9)),
             },
-            "elbow_down": elbow,
+            "elbow_down": self._elbow_down(),
             "board": {"max_coupling_error": float(np.max(self.coupling_error))},
             "clearance": {k: float(np.min(v)) for k, v in self.clearance.items() if v.size},
             "timing": {

@@ -108,7 +108,7 @@ def _rows(summary: Mapping[str, Any]) -> list[tuple[str, str, str]]:
         rows.append(
             ("Board", "coupling max error (rad)", format_number(board["max_coupling_error"]))
         )
-    names = {"legs": "between legs", "right_legs_board": "right legs to board"}
+    names = {"legs": "between legs", "board": "board legs to board"}
     for key, distance in summary.get("clearance", {}).items():
         rows.append(
             ("Clearance, smallest (mm)", names.get(key, key), format_number(_value(distance) * 1e3))

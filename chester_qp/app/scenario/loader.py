@@ -28,6 +28,8 @@ from ...errors import ChesterError, ScenarioError, check_name
 from ...model.resources import tasks_dir
 from ...model.robot import Chester, Robot
 from ..camera import FLOORS, CameraSettings
+from ..clearance import Clearance
+from ..rollout import TASK_GROUPS
 from .motions import read_prescribed
 from .scenario import Scenario
 from .tables import Table
@@ -96,7 +98,7 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
     motions = read_prescribed(top.table("prescribed", {}), robot)
     travel = read_travel(top.table("travel"), robot, motions) if top.has("travel") else None
     specs = read_tasks(top.table("tasks"), robot, q_start, motions)
-    summary = _read_summary(top.table("summary", {}), robot, specs)
+    summary, clearance = _read_summary(top.table("summary", {}), robot, specs)
     _read_render(render, robot)
     scenario = Scenario(
         name=head.get("name", str, path.stem),
@@ -114,6 +116,7 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
         travel=travel,
         task_specs=specs,
         summary_settings=summary,
+        clearance_checker=clearance,
         render=dict(render.data),
     )
     try:  # the controller checks its settings, the constraints and the stack itself
@@ -209,22 +212,26 @@ def _read_constraints(table: Table, robot: Robot) -> tuple[list[str], list[Coupl
     return list(locked), couplings
 
 
-def _read_summary(table: Table, robot: Robot, specs: list[TaskSpec]) -> dict[str, Any]:
-    """``[summary]``: what the summary of a run groups and checks."""
-    table.allow(
-        "left_toes", "right_toes", "elbow_joints", "elbow_after", "clearance_every", "windows"
+def _read_summary(
+    table: Table, robot: Robot, specs: list[TaskSpec]
+) -> tuple[dict[str, Any], Clearance | None]:
+    """``[summary]``: what the summary of a run groups and checks, and the clearance
+    measurement it asks for (None when it names no legs)."""
+    clearance_keys = (
+        "clearance_every",
+        "clearance_legs",
+        "clearance_board",
+        "clearance_board_legs",
     )
+    table.allow(*TASK_GROUPS.values(), "elbow_joints", "elbow_after", "windows", *clearance_keys)
     points = [spec.name for spec in specs if spec.kind == "point"]
-    for key in ("left_toes", "right_toes"):
+    for key in TASK_GROUPS.values():
         for task in table.get(key, list, []):
             with table.checking(key):
                 check_name("point task", task, points, show_all=True)
     for joint in table.get("elbow_joints", list, []):
         table.resolve("elbow_joints", robot.joint_index, joint)
     table.number("elbow_after", 0.0, minimum=0.0)
-    every = table.get("clearance_every", int, 5)
-    if every < 1:
-        raise table.error("clearance_every", f"must be a whole number >= 1, got {every}")
     for window in table.get("windows", list, []):
         if (
             not isinstance(window, list)
@@ -235,7 +242,21 @@ def _read_summary(table: Table, robot: Robot, specs: list[TaskSpec]) -> dict[str
             raise table.error(
                 "windows", f"each window is [start, stop] in s, start < stop; got {window!r}"
             )
-    return dict(table.data)
+    every = table.get("clearance_every", int, 5)
+    if every < 1:
+        raise table.error("clearance_every", f"must be a whole number >= 1, got {every}")
+    clearance = None
+    if table.has("clearance_board"):
+        table.resolve("clearance_board", robot.body_id)
+    if any(table.has(key) for key in clearance_keys[1:]):
+        with table.checking():
+            clearance = Clearance(
+                robot,
+                table.get("clearance_legs", list, []),
+                table.get("clearance_board", str, None),
+                table.get("clearance_board_legs", list, []),
+            )
+    return dict(table.data), clearance
 
 
 def _read_render(table: Table, robot: Robot) -> None:

@@ -92,7 +92,7 @@ class Recorder:
         ----------
         clearance
             Also measure the smallest distances between the legs and to the board,
-            every ``clearance_every`` steps.
+            every ``clearance_every`` steps (when the scenario names the legs).
         """
         scenario, controller = self.scenario, self.controller
         rollout = Rollout(
@@ -114,12 +114,9 @@ class Recorder:
             infeasible=self.infeasible,
             summary_settings=dict(scenario.summary_settings),
         )
-        if clearance:
-            from ..clearance import Clearance
-
+        if clearance and scenario.clearance_checker is not None:
             every = int(scenario.summary_settings.get("clearance_every", 5))
             steps = np.arange(0, self.steps, max(1, every))
-            checker = Clearance(scenario.robot)
             rollout.clearance_steps = steps
-            rollout.clearance = checker.over(self.q[steps])
+            rollout.clearance = scenario.clearance_checker.over(self.q[steps])
         return rollout

@@ -22,6 +22,7 @@ from ...control.controller import Controller
 from ...errors import ChesterError, ScenarioError
 from ...model.robot import Robot
 from ...tasks import PointTask, PostureTask
+from ..clearance import Clearance
 from ..rollout import Rollout
 from .recorder import Recorder
 from .task_specs import TaskSpec
@@ -62,6 +63,9 @@ class Scenario:
         What the summary of a run groups and checks (the ``[summary]`` table).
     render
         The video's settings (the ``[render]`` table).
+    clearance_checker
+        What measures the legs' clearance after a run (as ``[summary]`` names the
+        legs and the board), or None.
     """
 
     name: str
@@ -80,6 +84,7 @@ class Scenario:
     task_specs: list[TaskSpec]
     summary_settings: dict[str, Any] = field(default_factory=dict)
     render: dict[str, Any] = field(default_factory=dict)
+    clearance_checker: Clearance | None = None
 
     # -- building --------------------------------------------------------------------
 
@@ -184,7 +189,7 @@ class Scenario:
             Called as ``progress(step, total)`` after every step.
         clearance
             Measure the distances between legs and to the board (MuJoCo distance
-            queries every ``clearance_every`` steps).
+            queries every ``clearance_every`` steps), if the scenario names them.
         overrides
             Further :class:`~chester_qp.Controller` settings.
 

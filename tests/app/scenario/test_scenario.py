@@ -132,6 +132,8 @@ def test_bad_scenarios_name_the_file_key_and_choices(tmp_path, change, expected)
         (('wrap = { joint = "world_horiz"', 'wrap = { joint = "world_yaw"'), ["wrap", "world_yaw"]),
         (("at = 3.0, to = -3.0", "at = 3.0, to = 4.0"), ["to", "below at"]),
         (("clearance_every = 5 ", "clearance_every = 0 "), ["clearance_every", ">= 1"]),
+        (('"rear_left", "rear_right"]  # leg', '"rear_middle"]  #'), ["[summary]", "rear_middle"]),
+        (('clearance_board = "board"', 'clearance_board = "bord"'), ["[summary]", "'board'"]),
         (("windows = [[0.0, 10.0]", "windows = [[10.0, 0.0]"), ["windows", "start < stop"]),
         (("width = 640", "width = 0"), ["width", "pixels"]),
         (('camera = { body = "base_link"', 'camera = { body = "base"'), ["body", "base_link"]),
@@ -230,6 +232,12 @@ def test_reach_runs_ten_seconds_finite_in_every_mode(mode):
         assert np.all(rollout.out_of_reach[name][late]), name
 
 
+def test_a_scenario_naming_no_legs_measures_no_clearance(tmp_path):
+    lines = [line for line in SKATE_TEXT.splitlines() if not line.startswith("clearance_")]
+    rollout = cq.load_scenario(write(tmp_path, "\n".join(lines))).run(duration=0.1)
+    assert rollout.clearance == {} and rollout.summary()["clearance"] == {}
+
+
 @pytest.fixture(scope="module")
 def skate_runs(skate):
     return {mode: skate.run(duration=20.0, mode=mode, solver="daqp") for mode in ("hqp", "dls")}
@@ -284,4 +292,4 @@ def test_skate_reports_when_toes_are_out_of_reach(skate_runs):
 def test_skate_clearance_is_measured(skate_runs):
     clearance = skate_runs["hqp"].summary()["clearance"]
     assert 0.0 < clearance["legs"] < 0.1
-    assert 0.0 < clearance["right_legs_board"] < 0.1
+    assert 0.0 < clearance["board"] < 0.1
