@@ -61,7 +61,9 @@ class Clearance:
         self.robot = robot
         m = robot.mj_model
         self.max_distance = float(max_distance)
-        colliding = np.flatnonzero((m.geom_contype != 0) | (m.geom_conaffinity != 0))
+        colliding = [
+            int(g) for g in np.flatnonzero((m.geom_contype != 0) | (m.geom_conaffinity != 0))
+        ]
         body_name = [m.body(m.geom_bodyid[g]).name for g in colliding]
         if isinstance(legs, str) or not legs:
             raise InvalidInputError(f"clearance: give the legs as a list of names, got {legs!r}")

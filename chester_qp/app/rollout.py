@@ -6,6 +6,7 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -189,7 +190,7 @@ class Rollout:
         """Write the log as ``.npz`` (arrays) with the metadata inside."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        arrays = {
+        arrays: dict[str, Any] = {
             "t": self.t,
             "q": self.q,
             "qdot": self.qdot,
@@ -242,7 +243,7 @@ class Rollout:
         missing = [name for name in (*arrays, "clearance_steps") if name not in data.files]
         if missing:
             raise refuse(f"missing arrays {missing}")
-        tables: dict[str, dict[str, np.ndarray]] = {
+        tables: dict[str, Any] = {
             k: {} for k in ("task_error", "task_residual", "out_of_reach", "condition", "clearance")
         }
         for key in data.files:
