@@ -178,3 +178,37 @@ def test_render_scene_has_floor_and_hidden_collision_shapes(robot):
     colliding = (m.geom_contype != 0) | (m.geom_conaffinity != 0)
     assert colliding.sum() >= 4 * 4 + 3 + 1  # every leg part, the body parts, the board
     assert np.all(m.geom_group[colliding] == 3)
+
+
+def test_chester_is_all_hinges_and_slides_with_q_equal_to_the_tangent_space(robot):
+    assert robot.nq == robot.nv == 20
+    np.testing.assert_array_equal(robot.dof_qpos, np.arange(20))
+    np.testing.assert_array_equal(robot.dof_lower, robot.lower)
+    np.testing.assert_array_equal(robot.dof_upper, robot.upper)
+    np.testing.assert_array_equal(robot.q_neutral(), np.zeros(20))
+    assert {robot.joint_type(j) for j in JOINTS} == {"hinge", "slide"}
+    assert [robot.joint_index(j) for j in JOINTS] == list(range(20))
+    assert robot.keyframe_names == []
+    # Chester has no sites: its frames are its links.
+    assert len(robot.frame_names) == robot.mj_model.nbody - 1
+    q = np.linspace(-0.3, 0.3, 20)
+    np.testing.assert_allclose(robot.integrate(q, np.full(20, 0.1)), q + 0.1, atol=1e-15)
+    np.testing.assert_allclose(robot.difference(q, q + 0.1), np.full(20, 0.1), atol=1e-15)
+
+
+def test_chester_pinocchio_joints_match_by_name(robot):
+    assert robot.pin_error is None
+    assert robot.pin_joint_map == {joint: joint for joint in JOINTS}
+    q = np.linspace(-0.3, 0.3, 20)
+    np.testing.assert_array_equal(robot.to_pinocchio(q), q)
+
+
+def test_chester_render_additions_keep_the_floor_name_the_renderer_looks_for(robot):
+    assert robot.added == {
+        "floor": ["floor"],
+        "texture": ["chester_qp_grid"],
+        "material": ["chester_qp_floor"],
+        "lights": ["chester_qp_sun", "chester_qp_fill"],
+    }
+    assert robot.floor_geom == robot.mj_model.geom("floor").id
+    assert cq.Chester(floor_height=None).floor_geom is None
