@@ -127,6 +127,20 @@ def check_name(kind: str, name: str, choices: Iterable[str], show_all: bool = Fa
     return name
 
 
+def holds_bool_or_text(value: object) -> bool:
+    """Whether ``value`` is, or holds, a bool or text, which NumPy would silently take
+    as numbers (``True`` as 1, ``"20"`` as 20): what a check of numbers refuses first."""
+    if isinstance(value, (bool, np.bool_, str, bytes, np.str_, np.bytes_)):
+        return True
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind in "bUSV":
+            return True
+        return value.dtype.kind == "O" and any(holds_bool_or_text(v) for v in value.flat)
+    if isinstance(value, (list, tuple)):
+        return any(holds_bool_or_text(v) for v in value)
+    return False
+
+
 def as_numbers(
     value: object,
     size: int,
@@ -139,12 +153,16 @@ def as_numbers(
     Parameters
     ----------
     value
-        A number or ``size`` numbers.
+        A number or ``size`` numbers. Bools and text are refused, even where NumPy
+        would read them as numbers (``True``, ``"20"``).
     what
         How the message names the input (``"PointTask 'toe': gain"``).
     minimum
         The least value allowed, if any.
     """
+    if holds_bool_or_text(value):
+        count = "a number" if size == 1 else f"a number or {size} numbers"
+        raise error(f"{what} must be {count}, not a bool or text; got {value!r}")
     try:
         array = np.array(value, dtype=float)
         array = np.full(size, float(array)) if array.ndim == 0 else array.reshape(-1)
@@ -168,7 +186,8 @@ def as_number(
     error: type[ChesterError] = InvalidInputError,
     minimum: float | None = None,
 ) -> float:
-    """``value`` as one finite float (see :func:`as_numbers`)."""
+    """``value`` as one finite float (see :func:`as_numbers`; bools and text are
+    refused)."""
     if isinstance(value, (list, tuple, np.ndarray)) and np.size(value) != 1:
         raise error(f"{what} must be a number; got {value!r}")
     return float(as_numbers(value, 1, what, error, minimum)[0])
