@@ -30,9 +30,17 @@ import numpy as np
 from ..errors import ConstraintConflictError, InvalidInputError
 from ..model.robot import Robot
 
-__all__ = ["Constraint", "JointSet"]
+__all__ = ["Constraint", "JointSet", "scalar_dof"]
 
 _NO_DOFS = np.zeros(0, dtype=int)
+
+
+def scalar_dof(robot: Robot, joint: str) -> int:
+    """The dof of a hinge or slide joint; :class:`InvalidInputError` for a ball or free
+    joint (from :meth:`Robot.joint_index`), :class:`UnknownNameError` for a name that
+    does not exist."""
+    robot.joint_index(joint)
+    return int(robot.joint_dofs(joint)[0])
 
 
 class Constraint:
@@ -76,7 +84,7 @@ class Constraint:
 
     def equalities(self, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
         r"""Rows ``(C (k, nq), v (k,))`` of :math:`C (q + \Delta q) = v`."""
-        return np.zeros((0, robot.nq)), np.zeros(0)
+        return np.zeros((0, robot.nv)), np.zeros(0)
 
     def position_bounds(self, robot: Robot) -> tuple[np.ndarray, np.ndarray] | None:
         r"""``(l, h)`` of :math:`l \le q + \Delta q \le h` (``±inf`` where unbounded)."""
@@ -124,8 +132,12 @@ class JointSet(Constraint):
 
     def check(self, robot: Robot) -> None:
         """Check that every joint exists."""
-        self.indices(robot)
+        self.dofs(robot)
 
     def indices(self, robot: Robot) -> np.ndarray:
-        """Indices in ``q`` of the joints."""
+        """Indices in ``q`` of the joints (hinges and slides)."""
         return np.array([robot.joint_index(j) for j in self.joints], dtype=int)
+
+    def dofs(self, robot: Robot) -> np.ndarray:
+        """The dofs of the joints, in order (every dof of a ball or free joint)."""
+        return np.concatenate([robot.joint_dofs(j) for j in self.joints]).astype(int)

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import InvalidInputError, as_number, as_numbers
 from ..model.robot import Robot
-from .base import Constraint
+from .base import Constraint, scalar_dof
 
 __all__ = ["Coupling"]
 
@@ -51,15 +51,17 @@ class Coupling(Constraint):
         return list(self.coefficients)
 
     def row(self, robot: Robot) -> np.ndarray:
-        """The relation's coefficients as a row over all joints."""
-        row = np.zeros(robot.nq)
+        """The relation's coefficients as a row over the dofs (``(nv,)``); every joint
+        must be a hinge or a slide (:class:`InvalidInputError` otherwise)."""
+        row = np.zeros(robot.nv)
         for joint, c in self.coefficients.items():
-            row[robot.joint_index(joint)] = c
+            row[scalar_dof(robot, joint)] = c
         return row
 
     def error(self, robot: Robot, q: np.ndarray) -> float:
         r"""How far ``q`` is from the relation: :math:`\sum_j c_j q_j - v`."""
-        return float(self.row(robot) @ q - self.value)
+        values = [q[robot.joint_index(joint)] for joint in self.coefficients]
+        return float(np.dot(list(self.coefficients.values()), values) - self.value)
 
     @property
     def label(self) -> str:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConstraintConflictError, as_number
+from ..model.dofs import Dofs
 from ..model.robot import Robot
 from .base import Constraint
 
@@ -27,13 +28,14 @@ class JointLimits(Constraint):
         self.margin = as_number(margin, "JointLimits: margin", minimum=0.0)
 
     def bounds(self, robot: Robot) -> tuple[np.ndarray, np.ndarray]:
-        """Lower and upper position bounds of every joint."""
-        return robot.lower + self.margin, robot.upper - self.margin
+        """Lower and upper position bounds of every dof (``±inf`` where a joint has
+        none, as ball and free joints)."""
+        return robot.dof_lower + self.margin, robot.dof_upper - self.margin
 
     def check(self, robot: Robot) -> None:
         """Refuse a margin that leaves a joint no range."""
         lo, hi = self.bounds(robot)
-        shut = [robot.joint_names[j] for j in np.flatnonzero(lo > hi)]
+        shut = [Dofs(robot).names[j] for j in np.flatnonzero(lo > hi)]
         if shut:
             raise ConstraintConflictError(
                 f"JointLimits(margin={self.margin:g}) leaves no range to "

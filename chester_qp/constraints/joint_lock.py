@@ -25,5 +25,5 @@ class JointLock(JointSet):
         super().__init__(joints, "JointLock")
 
     def locked_dofs(self, robot: Robot) -> np.ndarray:
-        """The locked joints."""
-        return self.indices(robot)
+        """Every dof of the locked joints (a free joint's six, too)."""
+        return self.dofs(robot)

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from ..model.robot import Robot
-from .base import JointSet
+from .base import JointSet, scalar_dof
 
 __all__ = ["Prescribed"]
 
@@ -62,6 +62,11 @@ class Prescribed(JointSet):
             )
         self._values = array
 
+    def check(self, robot: Robot) -> None:
+        """Check that every joint exists and is a hinge or a slide (a value each)."""
+        for joint in self.joints:
+            scalar_dof(robot, joint)
+
     def prescribed_dofs(self, robot: Robot) -> np.ndarray:
-        """The prescribed joints."""
-        return self.indices(robot)
+        """The dofs of the prescribed joints."""
+        return np.array([scalar_dof(robot, j) for j in self.joints], dtype=int)

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import InvalidInputError, as_number
 from ..model.robot import Robot
-from .base import Constraint
+from .base import Constraint, scalar_dof
 
 __all__ = ["VelocityLimits"]
 
@@ -41,10 +41,10 @@ class VelocityLimits(Constraint):
             )
 
     def speeds(self, robot: Robot) -> np.ndarray:
-        """Max speed of every joint (``inf`` where unbounded)."""
-        speed = np.full(robot.nq, np.inf)
+        """Max speed of every dof (``inf`` where unbounded; hinges and slides only)."""
+        speed = np.full(robot.nv, np.inf)
         for joint, value in self.limits.items():
-            speed[robot.joint_index(joint)] = value
+            speed[scalar_dof(robot, joint)] = value
         return speed
 
     def check(self, robot: Robot) -> None:

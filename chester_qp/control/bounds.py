@@ -18,6 +18,7 @@ import numpy as np
 from ..constraints.base import Constraint
 from ..errors import ConstraintConflictError, InvalidInputError
 from ..kernels import all_within, box_bounds
+from ..model.dofs import Dofs
 from ..model.robot import Robot
 
 __all__ = ["Bounds", "JointBounds"]
@@ -34,6 +35,8 @@ class JointBounds:
         The robot.
     constraints
         Every constraint.
+    names
+        A name per dof, for messages.
 
     Attributes
     ----------
@@ -45,8 +48,10 @@ class JointBounds:
         Whether any constraint bounds positions.
     """
 
-    def __init__(self, robot: Robot, constraints: Sequence[Constraint]) -> None:
-        n = robot.nq
+    def __init__(
+        self, robot: Robot, constraints: Sequence[Constraint], names: Sequence[str]
+    ) -> None:
+        n = robot.nv
         self.lower, self.upper = np.full(n, -np.inf), np.full(n, np.inf)
         self.speed = np.full(n, np.inf)
         self.limited = False
@@ -59,7 +64,7 @@ class JointBounds:
             speed = c.speed_bounds(robot)
             if speed is not None:
                 self.speed = np.minimum(self.speed, speed)
-        shut = [robot.joint_names[j] for j in np.flatnonzero(self.lower > self.upper)]
+        shut = [names[int(j)] for j in np.flatnonzero(self.lower > self.upper)]
         if shut:
             raise ConstraintConflictError(f"the position bounds leave no range to {shut}")
 
@@ -74,10 +79,10 @@ class Bounds:
 
     Parameters
     ----------
-    robot
-        The robot.
+    dofs
+        The robot's dofs.
     joints
-        The joints' position bounds and speeds.
+        The dofs' position bounds and speeds.
     per_step
         Constraints whose rows are evaluated at every step.
     free
@@ -92,7 +97,7 @@ class Bounds:
 
     def __init__(
         self,
-        robot: Robot,
+        dofs: Dofs,
         joints: JointBounds,
         per_step: Sequence[Constraint],
         free: np.ndarray,
@@ -100,10 +105,10 @@ class Bounds:
         coupled: np.ndarray,
         check_start: bool,
     ) -> None:
-        self.robot, self.joints, self.per_step = robot, joints, list(per_step)
+        self.dofs, self.joints, self.per_step = dofs, joints, list(per_step)
         lo, hi, speed = joints.lower, joints.upper, joints.speed
         self.free, self.Z_full = free, Z_full
-        fixed = np.ones(robot.nq, dtype=bool)
+        fixed = np.ones(dofs.nv, dtype=bool)
         fixed[free] = False
         # The rows of the free joints that have a position or speed bound.
         bounded = ~fixed & (np.isfinite(lo) | np.isfinite(hi) | np.isfinite(speed))
@@ -118,7 +123,9 @@ class Bounds:
             if joints.limited and check_start
             else None
         )
-        clip = np.flatnonzero(~fixed & ~coupled) if joints.limited else np.zeros(0, dtype=int)
+        # Hinge and slide dofs only: ball and free joints have no value to clip.
+        clippable = ~fixed & ~coupled & dofs.scalar
+        clip = np.flatnonzero(clippable) if joints.limited else np.zeros(0, dtype=int)
         self.clip = (clip, lo[clip], hi[clip])
 
     def speed_step(self, dt: float) -> np.ndarray | None:
@@ -132,17 +139,18 @@ class Bounds:
         if self.start_check is None:
             return q
         index, lower, upper = self.start_check
-        if all_within(q, index, lower, upper):
+        at = self.dofs.values(q)
+        if all_within(at, index, lower, upper):
             return q
-        values = q[index]
+        values = at[index]
         lo, hi = self.joints.lower, self.joints.upper
         if clip:
             q = q.copy()
-            q[index] = np.clip(values, lo[index], hi[index])
+            q[self.dofs.qpos[index]] = np.clip(values, lo[index], hi[index])
             return q
-        names = self.robot.joint_names
+        names = self.dofs.names
         bad = [
-            f"{names[j]} = {q[j]:.6g} not in [{lo[j]:.6g}, {hi[j]:.6g}]"
+            f"{names[j]} = {at[j]:.6g} not in [{lo[j]:.6g}, {hi[j]:.6g}]"
             for j, v, low, high in zip(index, values, lower, upper)
             if not low <= v <= high
         ]
@@ -159,7 +167,8 @@ class Bounds:
         dt: float,
         configuration: mink.Configuration,
     ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
-        """``(C, l, h)`` of ``l ≤ C y ≤ h`` for this step (``None``s for none)."""
+        """``(C, l, h)`` of ``l ≤ C y ≤ h`` for this step (``None``s for none), with
+        ``q`` given per dof."""
         b = self.bounded
         if self.speed_bounded:
             step = self.joints.speed[b] * dt
@@ -186,7 +195,8 @@ class Bounds:
 
     def active(self, q_next: np.ndarray, tol: float = 1e-9) -> list[str]:
         """The free joints that end on a limit, as ``"joint>=lower"``/``"joint<=upper"``."""
-        free, names = self.free, self.robot.joint_names
-        at_lower = free[q_next[free] <= self.joints.lower[free] + tol]
-        at_upper = free[q_next[free] >= self.joints.upper[free] - tol]
+        free, names = self.free, self.dofs.names
+        at = self.dofs.values(q_next)
+        at_lower = free[at[free] <= self.joints.lower[free] + tol]
+        at_upper = free[at[free] >= self.joints.upper[free] - tol]
         return [f"{names[j]}>=lower" for j in at_lower] + [f"{names[j]}<=upper" for j in at_upper]

@@ -228,7 +228,7 @@ class Controller:
     @property
     def free_joints(self) -> list[str]:
         """Joints the controller moves (not locked, not prescribed)."""
-        return [self.robot.joint_names[j] for j in self.reduction.free]
+        return [self.reduction.dofs.names[j] for j in self.reduction.free]
 
     @property
     def constraints(self) -> list[Constraint]:
@@ -238,7 +238,7 @@ class Controller:
 
     def coupling_errors(self, q: np.ndarray) -> np.ndarray:
         """``C q − v`` of every coupling at ``q``."""
-        return self.reduction.couplings.errors(q)
+        return self.reduction.coupling_errors(q)
 
     def describe(self) -> str:
         """The stack and constraints in a few lines."""

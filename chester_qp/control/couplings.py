@@ -65,7 +65,7 @@ class Couplings:
             rows.append(C)
             values.append(v)
             self.owners.extend([c] * len(v))
-        n = robot.nq
+        n = robot.nv
         self.C = np.concatenate(rows).reshape(-1, n) if rows else np.zeros((0, n))
         self.value = np.concatenate(values) if values else np.zeros(0)
         self.fixed, self.free, self.limited = fixed, free, limited
@@ -118,7 +118,7 @@ class Couplings:
         return known
 
     def errors(self, q: np.ndarray) -> np.ndarray:
-        """``C q − v`` of every equality at ``q``."""
+        """``C q − v`` of every equality at ``q`` (given per dof)."""
         return self.C @ q - self.value
 
     def reach_within(self, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:

@@ -82,6 +82,11 @@ class DLSStepper:
         gamma: float,
     ) -> None:
         _check_levels(levels)
+        if not reduction.dofs.identity:
+            raise TaskDefinitionError(
+                "mode 'dls' (the report's controller) takes robots of hinge and slide "
+                "joints only; use mode 'hqp' or 'weighted' for ball and free joints"
+            )
         self.reduction, self.stack, self.kinematics = reduction, stack, kinematics
         self.report, self.gamma2 = report, float(gamma) ** 2
         # _check_levels passed only tasks with a dls_role, an attribute of chester_qp's

@@ -31,7 +31,9 @@ class FixedJoints:
     lower, upper
         Bounds a prescription must respect (``±inf`` for none), per joint.
     speed
-        Max speed of every joint (``inf`` where unbounded).
+        Max speed of every dof (``inf`` where unbounded).
+    names
+        A name per dof, for messages.
 
     Raises
     ------
@@ -46,8 +48,9 @@ class FixedJoints:
         lower: np.ndarray,
         upper: np.ndarray,
         speed: np.ndarray,
+        names: Sequence[str],
     ) -> None:
-        self.nq = robot.nq
+        self.nv = robot.nv
         owner: dict[int, str] = {}
         locked: list[int] = []
         self.prescriptions: list[tuple[Constraint, list[str], np.ndarray]] = []
@@ -56,16 +59,16 @@ class FixedJoints:
             for j in [*held, *moved]:
                 if j in owner:
                     raise ConstraintConflictError(
-                        f"joint {robot.joint_names[j]!r} is fixed twice: by {owner[j]} and by "
+                        f"joint {names[j]!r} is fixed twice: by {owner[j]} and by "
                         f"{c.label}; a joint is either locked or prescribed, once"
                     )
                 owner[j] = c.label
             locked.extend(int(j) for j in held)
             if len(moved):
-                names = [robot.joint_names[j] for j in moved]
-                self.prescriptions.append((c, names, np.asarray(moved, dtype=int)))
+                moved_names = [names[j] for j in moved]
+                self.prescriptions.append((c, moved_names, np.asarray(moved, dtype=int)))
         self.locked = np.array(sorted(locked), dtype=int)
-        self.is_fixed = np.zeros(robot.nq, dtype=bool)
+        self.is_fixed = np.zeros(robot.nv, dtype=bool)
         self.is_fixed[list(owner)] = True
         self.fixed = np.flatnonzero(self.is_fixed)
         self.free = np.flatnonzero(~self.is_fixed)
@@ -74,14 +77,15 @@ class FixedJoints:
         self._speed_bounded = bool(np.isfinite(speed).any())
 
     def change(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, Problem | None]:
-        """``Δq`` of the fixed joints (zero elsewhere), and why it is infeasible, if so.
+        """``Δq`` of the fixed joints (zero elsewhere), and why it is infeasible, if so;
+        ``q`` given per dof (:meth:`~chester_qp.model.dofs.Dofs.values`).
 
         Raises
         ------
         InvalidInputError
             A prescription without values.
         """
-        dq = np.zeros(self.nq)
+        dq = np.zeros(self.nv)
         problem = None
         for (c, names, idx), (lower, upper) in zip(self.prescriptions, self._bounded):
             values = c.values

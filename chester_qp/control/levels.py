@@ -56,7 +56,7 @@ def check_tasks_can_move(
         if moving is None:  # a mink task: its Jacobian is its own business
             continue
         dofs = moving(robot)
-        fixed = [robot.joint_names[j] for j in dofs if reduction.fixed.is_fixed[j]]
+        fixed = [reduction.dofs.names[j] for j in dofs if reduction.fixed.is_fixed[j]]
         if len(fixed) == len(dofs):
             raise TaskDefinitionError(
                 f"task {name!r} ({task!r}): every joint that moves it, {fixed}, is locked "

@@ -123,9 +123,7 @@ class QPStepper:
         # The known part of Δq: fixed joints, and the share of the free ones that the
         # couplings force (x₀); the free rest is Δq_F = x₀ + Z y.
         known, M, b = self.reduction.reduce(A, r, q, dq_fixed)
-        C, lower, upper = self.reduction.bounds.inequalities(
-            q, known, dt, self.kinematics.configuration
-        )
+        C, lower, upper = self.reduction.inequalities(q, known, dt, self.kinematics.configuration)
         t2 = time.perf_counter()
         result = self._solve(M, b, C, lower, upper)
         t3 = time.perf_counter()

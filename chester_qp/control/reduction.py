@@ -28,6 +28,7 @@ import numpy as np
 from ..constraints import Constraint, MinkLimit
 from ..errors import ConstraintConflictError, InvalidInputError
 from ..kernels import finish_step, reduce_rows, squares_finite
+from ..model.dofs import Dofs
 from ..model.robot import Robot
 from .bounds import Bounds, JointBounds
 from .couplings import Couplings
@@ -76,15 +77,18 @@ class Reduction:
         self, robot: Robot, constraints: Sequence[object], enforce_limits: bool = True
     ) -> None:
         self.robot = robot
+        self.dofs = Dofs(robot)
         self.constraints = as_constraints(constraints)
         for c in self.constraints:
             c.check(robot)
-        self.joints = JointBounds(robot, self.constraints)
-        n = robot.nq
+        self.joints = JointBounds(robot, self.constraints, self.dofs.names)
+        n = robot.nv
         lo, hi = self.joints.lower, self.joints.upper
         if not enforce_limits:
             lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
-        self.fixed = FixedJoints(robot, self.constraints, lo, hi, self.joints.speed)
+        self.fixed = FixedJoints(
+            robot, self.constraints, lo, hi, self.joints.speed, self.dofs.names
+        )
         self.couplings = Couplings(
             robot,
             self.constraints,
@@ -98,8 +102,11 @@ class Reduction:
         self.Z_full = np.zeros((n, self.couplings.Z.shape[1]))
         self.Z_full[self.fixed.free] = self.couplings.Z
         self.per_step = [c for c in self.constraints if c.per_step]
+        self._locked_coordinates = self.dofs.coordinates(self.fixed.locked)
+        # Where each prescription's values go in q.
+        self._prescribed_at = [(c, self.dofs.qpos[idx]) for c, _, idx in self.fixed.prescriptions]
         self.bounds = Bounds(
-            robot,
+            self.dofs,
             self.joints,
             self.per_step,
             self.fixed.free,
@@ -133,17 +140,27 @@ class Reduction:
     def fixed_change(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, Problem | None]:
         """``Δq`` of the fixed joints (zero elsewhere), and why a prescription cannot
         hold this step, if so."""
-        return self.fixed.change(q, dt)
+        return self.fixed.change(self.dofs.values(q), dt)
 
     def coupling_problem(self, q: np.ndarray, dq_fixed: np.ndarray, dt: float) -> Problem | None:
         """A coupling that cannot hold at the end of this step within the bounds."""
-        return self.couplings.problem(q, dq_fixed, self.bounds.speed_step(dt))
+        return self.couplings.problem(self.dofs.values(q), dq_fixed, self.bounds.speed_step(dt))
+
+    def coupling_errors(self, q: np.ndarray) -> np.ndarray:
+        """``C q − v`` of every coupling at ``q``."""
+        return self.couplings.errors(self.dofs.values(q))
+
+    def inequalities(
+        self, q: np.ndarray, known: np.ndarray, dt: float, configuration: mink.Configuration
+    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """``(C, l, h)`` of ``l ≤ C y ≤ h`` for this step (see :class:`~.bounds.Bounds`)."""
+        return self.bounds.inequalities(self.dofs.values(q), known, dt, configuration)
 
     def reduce(
         self, A: np.ndarray, r: np.ndarray, q: np.ndarray, dq_fixed: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         r"""``(known, M, b)``: :math:`x_k`, :math:`M = A Z` and :math:`b = r - A x_k`."""
-        known = self.couplings.known_change(q, dq_fixed)
+        known = self.couplings.known_change(self.dofs.values(q), dq_fixed)
         M, b = np.empty((r.size, self.unknowns)), np.empty(r.size)
         reduce_rows(A, r, known, self.Z_full, M, b)
         return known, M, b
@@ -153,13 +170,20 @@ class Reduction:
     ) -> tuple[np.ndarray, np.ndarray]:
         """``(Δq, q + Δq)`` from ``Δq = x_k + Z y``, with exact equalities restored and
         solver round-off clipped."""
-        dq, q_next = np.empty(q.size), np.empty(q.size)
         # Uncoupled free joints may sit a round-off past a limit; clipping them cannot
         # break an equality.
         clip, lower, upper = self.bounds.clip
-        finish_step(q, known, self.Z_full, y, self.fixed.locked, clip, lower, upper, dq, q_next)
-        for c, _, idx in self.fixed.prescriptions:
-            q_next[idx] = c.values
+        if self.dofs.identity:  # q + Δq, in one kernel
+            dq, q_next = np.empty(q.size), np.empty(q.size)
+            finish_step(q, known, self.Z_full, y, self.fixed.locked, clip, lower, upper, dq, q_next)
+        else:  # on the manifold; the locked joints' coordinates restored exactly
+            dq = known + self.Z_full @ y
+            q_next = self.dofs.integrate(q, dq)
+            q_next[self._locked_coordinates] = q[self._locked_coordinates]
+            at = self.dofs.qpos[clip]
+            q_next[at] = np.minimum(np.maximum(q_next[at], lower), upper)
+        for c, at in self._prescribed_at:
+            q_next[at] = c.values
         if not squares_finite(q_next):
             raise InvalidInputError("the step produced a non-finite configuration")
         return dq, q_next

@@ -64,20 +64,24 @@ class ModelNames:
         self._cache: dict[tuple[str, str], int] = {}
 
     def resolve(self, model: mujoco.MjModel, kind: str, name: str) -> int:
-        """Body id of a frame (``kind="frame"``) or dof index of a joint (``"joint"``)."""
+        """Body id of a frame (``kind="frame"``), dof index of a joint (``"joint"``) or
+        index in ``q`` of a joint's first coordinate (``"coordinate"``)."""
         if model is not self.model:
             self.model, self._cache = model, {}
         key = (kind, name)
         found = self._cache.get(key)
         if found is None:
             obj = mujoco.mjtObj.mjOBJ_BODY if kind == "frame" else mujoco.mjtObj.mjOBJ_JOINT
+            what = "frame" if kind == "frame" else "joint"
             found = mujoco.mj_name2id(model, obj, name)
             if found < 0:
                 count = model.nbody if kind == "frame" else model.njnt
                 names = [mujoco.mj_id2name(model, obj, i) or "" for i in range(count)]
-                raise UnknownNameError(kind, name, names)
+                raise UnknownNameError(what, name, names)
             if kind == "joint":
                 found = int(model.jnt_dofadr[found])
+            elif kind == "coordinate":
+                found = int(model.jnt_qposadr[found])
             self._cache[key] = found
         return found
 

@@ -1,10 +1,15 @@
 r"""The posture task: named joints toward values.
 
-.. math:: e = q_S - q_d,\quad J = S,\quad
-          r = \Delta t\,\big(\dot q_d - \lambda\,(q_S - q_d)\big)
+.. math:: e = q_S \ominus q_d,\quad J = S,\quad
+          r = \Delta t\,\big(\dot q_d - \lambda\, e\big)
 
-where :math:`S` selects the named joints. The report's elbow-down posture is every
-foot joint toward :math:`-\pi/2`.
+where :math:`S` selects the dofs of the named joints. On a hinge or a slide,
+:math:`q_S \ominus q_d = q_S - q_d`; on a ball or free joint it is the difference on
+the manifold, MuJoCo's ``mj_differentiatePos`` (the rotation's
+:math:`\log(R_d^T R)` in the joint's local frame, and for a free joint the position
+difference in the world), with :math:`J = S`, its first-order Jacobian (exact at
+:math:`e = 0`, as mink's posture task). The report's elbow-down posture is every foot
+joint toward :math:`-\pi/2`.
 """
 
 from __future__ import annotations
@@ -22,17 +27,21 @@ from .base import ModelNames, Task, TaskRows, finite_vector
 
 __all__ = ["PostureRows", "PostureTask", "posture_rows"]
 
+_DOFS = {1: 1, 4: 3, 7: 6}  # dofs of a joint by its number of coordinates in q
+_UNIT = 1e-9  # how far from 1 a target quaternion's norm may be
+
 
 @kernel
-def posture_rows(qpos, dofs, rows, cost, gain, target, velocity, dt, A, r, E):
-    r"""The stack's rows of a posture task: row ``rows[i]`` selects joint
-    :math:`s_i` with weight :math:`c_i`, :math:`e_i = q_{s_i} - q_{d,i}` and
+def posture_rows(qpos, coordinates, dofs, rows, cost, gain, target, velocity, dt, A, r, E):
+    r"""The stack's rows of a posture task: row ``rows[i]`` selects dof ``dofs[i]``
+    with weight :math:`c_i`, :math:`e_i = q_{k_i} - q_{d,i}` with :math:`k_i` the
+    joint's coordinate in ``q`` (``coordinates[i]``), and
 
     .. math:: r_i = c_i\,\Delta t\,\big(\dot q_{d,i} - \lambda\, e_i\big).
     """
     for i in range(dofs.size):
         row = rows[i]
-        error = qpos[dofs[i]] - target[i]
+        error = qpos[coordinates[i]] - target[i]
         A[row, dofs[i]] = cost[i]
         E[row] = error
         r[row] = cost[i] * dt * (velocity[i] - gain * error)
@@ -41,15 +50,18 @@ def posture_rows(qpos, dofs, rows, cost, gain, target, velocity, dt, A, r, E):
 class PostureTask(Task):
     r"""Drive named joints toward values.
 
-    .. math:: e = q_S - q_d,\quad J = S,\quad
-              r = \Delta t\,\big(\dot q_d - \lambda\,(q_S - q_d)\big)
+    .. math:: e = q_S \ominus q_d,\quad J = S,\quad
+              r = \Delta t\,\big(\dot q_d - \lambda\, e\big)
 
-    where :math:`S` selects the named joints.
+    where :math:`S` selects the dofs of the named joints (see the module docstring for
+    ball and free joints).
 
     Parameters
     ----------
     targets
-        ``{joint name: target value}``.
+        ``{joint name: target}``: a number for a hinge or a slide, a unit quaternion
+        (w, x, y, z) for a ball joint, a position and a unit quaternion (7 numbers)
+        for a free joint.
     gain
         Gain :math:`\lambda` in 1/s (the report's λs = 10).
     cost
@@ -73,9 +85,19 @@ class PostureTask(Task):
                 f"PostureTask {name!r}: targets must be a non-empty {{joint: value}} mapping"
             )
         self.joints = list(targets)
-        super().__init__(name, len(self.joints), gain, cost)
-        self.target = list(targets.values())
-        self._target_velocity = np.zeros(len(self.joints))
+        # Coordinates and dofs of every joint, from the size of its target.
+        sizes = [np.size(value) for value in targets.values()]
+        bad = {j: s for j, s in zip(self.joints, sizes) if s not in _DOFS}
+        if bad:
+            raise TaskDefinitionError(
+                f"PostureTask {name!r}: a target is 1 number (hinge, slide), 4 (a ball "
+                f"joint's quaternion) or 7 (a free joint's position and quaternion); got {bad}"
+            )
+        self.coordinate_counts = sizes
+        self._slices = np.cumsum([0, *sizes])
+        super().__init__(name, sum(_DOFS[s] for s in sizes), gain, cost)
+        self.target = np.concatenate([np.ravel(v) for v in targets.values()])
+        self._target_velocity = np.zeros(self.dim)
         self.names = ModelNames()
         self._dofs: np.ndarray | None = None
 
@@ -84,14 +106,23 @@ class PostureTask(Task):
         values: Mapping[str, float] | Sequence[float] | np.ndarray,
         velocity: Sequence[float] | np.ndarray | None = None,
     ) -> None:
-        """New target values, as ``{joint: value}`` for some joints or one per joint."""
+        """New targets, as ``{joint: target}`` for some joints or all coordinates in
+        order (one number per hinge or slide, 4 per ball joint, 7 per free joint);
+        ``velocity``, one per dof."""
         if isinstance(values, Mapping):
             unknown = [j for j in values if j not in self.joints]
             if unknown:
                 raise UnknownNameError("joint of this posture", unknown[0], self.joints)
             target = self.target.copy()
             for joint, value in values.items():
-                target[self.joints.index(joint)] = as_number(value, f"{self.name}: {joint}")
+                k = self.joints.index(joint)
+                where = slice(self._slices[k], self._slices[k + 1])
+                if self.coordinate_counts[k] == 1:
+                    target[where] = as_number(value, f"{self.name}: {joint}")
+                else:
+                    target[where] = finite_vector(
+                        value, self.coordinate_counts[k], f"{self.name}: {joint}"
+                    )
             self.target = target
         else:
             self.target = values
@@ -99,12 +130,21 @@ class PostureTask(Task):
 
     @property
     def target(self) -> np.ndarray:
-        """The target values :math:`q_d`, one per joint."""
+        """The targets :math:`q_d`: every joint's coordinates, in order."""
         return self._target
 
     @target.setter
     def target(self, values: Sequence[float] | np.ndarray) -> None:
-        self._target = finite_vector(values, self.dim, f"{self.name}: targets")
+        target = finite_vector(values, int(self._slices[-1]), f"{self.name}: targets")
+        for k, count in enumerate(self.coordinate_counts):
+            if count > 1:  # a quaternion ends every ball and free joint's coordinates
+                quaternion = target[self._slices[k + 1] - 4 : self._slices[k + 1]]
+                if abs(np.linalg.norm(quaternion) - 1.0) > _UNIT:
+                    raise TaskDefinitionError(
+                        f"{self.name}: the target quaternion of {self.joints[k]!r} must "
+                        f"have norm 1 (within 1e-9), got {quaternion.tolist()}"
+                    )
+        self._target = target
 
     @property
     def target_velocity(self) -> np.ndarray:
@@ -116,22 +156,49 @@ class PostureTask(Task):
         self._target_velocity = finite_vector(values, self.dim, f"{self.name}: target velocity")
 
     def check(self, robot: Robot) -> None:
-        """Check that every joint exists on the robot."""
-        for joint in self.joints:
-            robot.joint_index(joint)
+        """Check that every joint exists on the robot and its target fits its type."""
+        for joint, count in zip(self.joints, self.coordinate_counts):
+            if robot.joint_qpos(joint).size != count:
+                raise TaskDefinitionError(
+                    f"{self.name}: {joint!r} is a {robot.joint_type(joint)} joint with "
+                    f"{robot.joint_qpos(joint).size} coordinates; its target has {count}"
+                )
 
     def moving_dofs(self, robot: Robot) -> np.ndarray:
-        """The named joints."""
-        return np.array([robot.joint_index(j) for j in self.joints], dtype=int)
+        """The dofs of the named joints."""
+        return np.concatenate([robot.joint_dofs(j) for j in self.joints]).astype(int)
 
     def dofs(self, model: mujoco.MjModel) -> np.ndarray:
-        """Indices in ``q`` of the named joints."""
+        """Dof indices (columns of ``Δq``) of the named joints' dofs, in order."""
         if self._dofs is None or self.names.model is not model:
-            self._dofs = np.array([self.names.resolve(model, "joint", j) for j in self.joints])
+            self._dofs = np.concatenate(
+                [
+                    self.names.resolve(model, "joint", j) + np.arange(_DOFS[count])
+                    for j, count in zip(self.joints, self.coordinate_counts)
+                ]
+            )
         return self._dofs
 
+    def coordinates(self, model: mujoco.MjModel) -> np.ndarray:
+        """Indices in ``q`` of the named joints' coordinates, in order."""
+        return np.concatenate(
+            [
+                self.names.resolve(model, "coordinate", j) + np.arange(count)
+                for j, count in zip(self.joints, self.coordinate_counts)
+            ]
+        )
+
+    @property
+    def on_manifold(self) -> bool:
+        """Whether a ball or free joint is among the named joints."""
+        return any(count > 1 for count in self.coordinate_counts)
+
     def __repr__(self) -> str:
-        return f"PostureTask({dict(zip(self.joints, self.target))}, gain={self.gain})"
+        targets = {
+            joint: (float(self.target[a]) if b - a == 1 else self.target[a:b].tolist())
+            for joint, a, b in zip(self.joints, self._slices[:-1], self._slices[1:])
+        }
+        return f"PostureTask({targets}, gain={self.gain})"
 
 
 class PostureRows(TaskRows[PostureTask]):
@@ -150,6 +217,7 @@ class PostureRows(TaskRows[PostureTask]):
             (
                 task,
                 start + np.arange(task.dim, dtype=np.int64),
+                task.coordinates(model).astype(np.int64),
                 task.dofs(model).astype(np.int64),
                 np.ones(task.dim),
             )
@@ -159,9 +227,25 @@ class PostureRows(TaskRows[PostureTask]):
     def evaluate(self, configuration, frames, dt, weighted, A, r, E) -> None:
         """The posture tasks' rows (see :class:`TaskRows`)."""
         qpos = configuration.data.qpos
-        for task, rows, dofs, ones in self._layout:
+        for task, rows, coordinates, dofs, ones in self._layout:
+            if task.on_manifold:
+                _manifold_rows(
+                    configuration.model,
+                    qpos,
+                    task,
+                    rows,
+                    coordinates,
+                    dofs,
+                    task.cost if weighted else ones,
+                    dt,
+                    A,
+                    r,
+                    E,
+                )
+                continue
             posture_rows(
                 qpos,
+                coordinates,
                 dofs,
                 rows,
                 task.cost if weighted else ones,
@@ -173,6 +257,19 @@ class PostureRows(TaskRows[PostureTask]):
                 r,
                 E,
             )
+
+
+def _manifold_rows(model, qpos, task, rows, coordinates, dofs, cost, dt, A, r, E) -> None:
+    r"""A posture with ball or free joints: :math:`e = q_S \ominus q_d` by MuJoCo's
+    ``mj_differentiatePos``, then the rows as for any posture."""
+    target = qpos.copy()
+    target[coordinates] = task.target
+    difference = np.empty(model.nv)
+    mujoco.mj_differentiatePos(model, difference, 1.0, target, qpos)
+    error = difference[dofs]
+    A[rows, dofs] = cost
+    E[rows] = error
+    r[rows] = cost * dt * (task.target_velocity - task.gain * error)
 
 
 PostureTask.rows_type = PostureRows

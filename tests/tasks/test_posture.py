@@ -64,13 +64,17 @@ def test_posture_rows_kernel(rng):
     dofs = np.array([5, 1, 6])
     rows = np.array([2, 3, 4])
     cost, target, velocity = rng.uniform(0.5, 2, 3), rng.normal(size=3), rng.normal(size=3)
-    qpos = rng.normal(size=nv)
+    # A free joint first: q has one coordinate more than Δq, so each joint's value
+    # sits one place further in q than its dof in Δq.
+    coordinates = dofs + 1
+    qpos = rng.normal(size=nv + 1)
     A, r, E = np.zeros((5, nv)), np.zeros(5), np.zeros(5)
-    posture_rows(qpos, dofs, rows, cost, 3.0, target, velocity, 0.01, A, r, E)
+    posture_rows(qpos, coordinates, dofs, rows, cost, 3.0, target, velocity, 0.01, A, r, E)
     expected = np.zeros((5, nv))
     expected[rows, dofs] = cost
     np.testing.assert_array_equal(A, expected)
-    expected_r = cost * 0.01 * (velocity - 3.0 * (qpos[dofs] - target))
+    error = qpos[coordinates] - target
+    expected_r = cost * 0.01 * (velocity - 3.0 * error)
     np.testing.assert_allclose(r[rows], expected_r, rtol=0, atol=KERNEL_TOL)
-    np.testing.assert_allclose(E[rows], qpos[dofs] - target, rtol=0, atol=KERNEL_TOL)
+    np.testing.assert_allclose(E[rows], error, rtol=0, atol=KERNEL_TOL)
     assert np.all(r[:2] == 0.0)

@@ -1,0 +1,75 @@
+r"""The tangent space a step lives in: :math:`\Delta q \in \mathbb{R}^{n_v}`, and where
+each dof's value sits in :math:`q \in \mathbb{R}^{n_q}`.
+
+A hinge or slide joint has one coordinate and one dof, and its limits, couplings and
+prescriptions are statements about that coordinate. A ball joint (a unit quaternion,
+three dofs) or a free joint (a position and a unit quaternion, six dofs) has no
+scalar value per dof: steps on it are integrated on the manifold
+(``mj_integratePos``), and a lock restores its coordinates exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from .robot import Robot
+
+__all__ = ["Dofs"]
+
+
+class Dofs:
+    """A robot's dofs: their names, their coordinates in ``q`` and integration.
+
+    Parameters
+    ----------
+    robot
+        The robot.
+
+    Attributes
+    ----------
+    qpos
+        ``(nv,)``: the index in ``q`` of each hinge or slide dof, -1 on ball and free
+        joints' dofs.
+    scalar
+        ``(nv,)``: whether a dof is a hinge or slide joint's.
+    identity
+        Whether ``q`` and ``Δq`` index the same coordinates (every joint a hinge or a
+        slide): then ``q + Δq`` is the integration.
+    names
+        A name per dof: the joint's, with ``[k]`` for the k-th dof of a ball or free
+        joint.
+    """
+
+    def __init__(self, robot: Robot) -> None:
+        model = robot.mj_model
+        self.robot, self.model = robot, model
+        self.nq, self.nv = robot.nq, robot.nv
+        self.qpos = np.asarray(robot.dof_qpos, dtype=int)
+        self.scalar = self.qpos >= 0
+        self.identity = self.nq == self.nv and bool(np.all(self.qpos == np.arange(self.nv)))
+        joint = model.dof_jntid
+        names = robot.joint_names
+        self.names = [
+            names[j] if self.scalar[d] else f"{names[j]}[{d - model.jnt_dofadr[j]}]"
+            for d, j in enumerate(joint)
+        ]
+
+    def values(self, q: np.ndarray) -> np.ndarray:
+        """The hinge and slide values of ``q``, one per dof (0 on ball and free dofs)."""
+        if self.identity:
+            return q
+        return np.where(self.scalar, q[self.qpos], 0.0)
+
+    def coordinates(self, dofs: Sequence[int] | np.ndarray) -> np.ndarray:
+        """Every coordinate of ``q`` of the joints these dofs belong to."""
+        joints = sorted({int(self.model.dof_jntid[d]) for d in dofs})
+        names = self.robot.joint_names
+        if not joints:
+            return np.zeros(0, dtype=int)
+        return np.concatenate([self.robot.joint_qpos(names[j]) for j in joints]).astype(int)
+
+    def integrate(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        r"""``q ⊕ Δq``: the robot's integration on the manifold (quaternions stay unit)."""
+        return self.robot.integrate(q, dq)
