@@ -1,19 +1,54 @@
-r"""Positions and Jacobians of many frame origins relative to reference frames, in one
-pass over a MuJoCo ``MjData``.
+r"""Poses and Jacobians of many frames relative to reference frames, and of the centre
+of mass, in one pass over a MuJoCo ``MjData``.
 
-For a frame :math:`f` and a reference :math:`r` (both bodies),
+A *frame* is fixed to a body: a body's own frame, a site (its body, with the site's
+fixed position and rotation in it) or a point at an offset in a body
+(:class:`FramePoint`). For a frame :math:`f` (origin :math:`x_f`, axes :math:`R_f` in
+the world) and a reference :math:`r` (:math:`x_r`, :math:`R_r`),
 
 .. math::
 
-    p = R_r^T (x_f - x_r),\qquad
-    J = R_r^T \big(J_{p,f} - J_{p,r} + [x_f - x_r]_\times J_{\omega,r}\big),
+    p = R_r^T (x_f - x_r),\qquad R = R_r^T R_f,
 
-the second being the derivative of the first (:math:`\dot R_r^T = -R_r^T[\omega_r]_\times`).
-On hinge and slide joints this is, column by column, :math:`\pm R_r^T a_j \times (x_f -
-c_j)` (or :math:`\pm R_r^T a_j`) from each joint's world axis and anchor, which one
-compiled kernel evaluates for all frames (:func:`relative_frames`); models with ball or
-free joints on a chain use MuJoCo's body Jacobians and :func:`relative_jacobian`
-instead.
+    J = R_r^T \big(J_{p,f} - J_{p,r} + [x_f - x_r]_\times J_{\omega,r}\big),\qquad
+    J_\omega = R_r^T \big(J_{\omega,f} - J_{\omega,r}\big),
+
+the derivatives of :math:`p` (:math:`\dot R_r^T = -R_r^T[\omega_r]_\times`) and of
+:math:`R` (:math:`\dot R = [J_\omega \dot q]_\times R`): :math:`J_\omega \dot q` is the
+angular velocity of the frame relative to the reference, **expressed in the
+reference frame**. Column by column, a dof with world axis :math:`a_j` and anchor
+:math:`c_j` gives
+
+.. math::
+
+    J_{\cdot,j} = s_j R_r^T\, a_j \times (x_f - c_j),\quad
+    J_{\omega,\cdot,j} = s_j R_r^T a_j \quad\text{(a rotation)};\qquad
+    J_{\cdot,j} = s_j R_r^T a_j,\quad J_{\omega,\cdot,j} = 0 \quad\text{(a translation)}
+
+with :math:`s_j = +1` for a dof on the frame's chain only and :math:`-1` on the
+reference's only (a dof on both moves the two rigidly: its column is zero). MuJoCo's
+joints are all of these:
+
+- a hinge: one rotation about its world axis ``xaxis`` through ``xanchor``;
+- a slide: one translation along ``xaxis``;
+- a ball joint: three rotations about the axes of its body (the columns of the
+  body's ``xmat``) through ``xanchor``, the angular velocity being expressed in the
+  body's frame;
+- a free joint: three translations along the world axes, then three rotations about
+  its body's axes through the body's origin.
+
+One compiled kernel (:func:`relative_frames`) evaluates every requested frame from
+``xpos``, ``xmat``, ``xanchor`` and ``xaxis``, so that only ``mj_kinematics`` has to
+run; the tests hold it to ``mujoco.mj_jac`` to 1e-12. The centre of mass of the robot,
+:math:`c = \sum_i m_i x_{c,i} / M` over the bodies of the tree of body 1 (what
+``data.subtree_com[1]`` holds and mink's ``ComTask`` controls), has the columns
+
+.. math:: J_{c,\cdot,j} = \frac{1}{M}\, a_j \times (w_j - m_j c_j)\quad\text{or}\quad
+          \frac{m_j}{M}\, a_j,
+
+with :math:`m_j` and :math:`w_j` the mass and the mass-weighted sum of the centres
+of mass of the bodies the dof moves (:func:`subtree_com`); it is a request like the
+others (:meth:`FrameRequests.add_com`), with :math:`R = I` and :math:`J_\omega = 0`.
 
 Tasks ask for the frames they need through :class:`FrameRequests`, so that a stack
 evaluates the kinematics of all its tasks in one pass.
@@ -22,21 +57,166 @@ evaluates the kinematics of all its tasks in one pass.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
+from numpy.typing import ArrayLike
 
+from ..errors import InvalidInputError, UnknownNameError
 from ..jit import kernel
 
 __all__ = [
     "FrameBatch",
+    "FramePoint",
     "FrameRequests",
+    "frame_names",
+    "frame_table",
     "joint_chain",
+    "moving_dofs",
     "relative_frames",
     "relative_jacobian",
     "relative_position",
+    "resolve_frame",
+    "robot_mass",
     "skew",
+    "subtree_bodies",
+    "subtree_com",
+    "world_pose",
 ]
+
+_ZERO = (0.0, 0.0, 0.0)
+_IDENTITY = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+# How a dof moves what is below it (the kernels' ``kind``).
+SLIDE, HINGE, TRANSLATION, ROTATION = 0, 1, 2, 3
+ROOT = 1  # the body whose tree is "the robot" for the centre of mass (as mink's ComTask)
+
+
+class FramePoint(NamedTuple):
+    """A frame fixed to a body.
+
+    Attributes
+    ----------
+    body
+        The body's id (0, the world, for a fixed frame).
+    offset
+        The frame's origin in the body's frame.
+    rotation
+        The frame's axes in the body's frame: a 3×3 rotation, row by row (9 numbers).
+    """
+
+    body: int
+    offset: tuple[float, float, float] = _ZERO
+    rotation: tuple[float, ...] = _IDENTITY
+
+    @classmethod
+    def of(
+        cls, body: int, offset: ArrayLike | None = None, rotation: ArrayLike | None = None
+    ) -> FramePoint:
+        """A frame of ``body``, at ``offset`` with axes ``rotation`` (3×3) in it."""
+        o = _ZERO if offset is None else _numbers(offset, (3,), "offset")
+        R = _IDENTITY if rotation is None else _numbers(rotation, (3, 3), "rotation")
+        return cls(int(body), o, R)  # type: ignore[arg-type]
+
+    @property
+    def has_offset(self) -> bool:
+        """Whether the origin is not the body's."""
+        return self.offset != _ZERO
+
+    @property
+    def has_rotation(self) -> bool:
+        """Whether the axes are not the body's."""
+        return self.rotation != _IDENTITY
+
+
+def _numbers(value: ArrayLike, shape: tuple[int, ...], what: str) -> tuple[float, ...]:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        array = np.zeros(0)
+    if array.shape != shape or not np.all(np.isfinite(array)):
+        raise InvalidInputError(
+            f"a frame's {what} must be {'x'.join(map(str, shape))} finite numbers, got {value!r}"
+        )
+    return tuple(float(x) for x in array.reshape(-1))
+
+
+def _unique(names: Sequence[str], kind: str, taken: Sequence[str] = ()) -> list[str]:
+    """Every element's name: its own, or ``{kind}{i}`` for an unnamed one (``i`` its
+    id), with ``_1``, ``_2``, ... appended where that name is taken (``taken``, or
+    given to another element)."""
+    used = {*names, *taken}
+    out = []
+    for i, name in enumerate(names):
+        if not name or name in taken:
+            base, n = name or f"{kind}{i}", 1
+            name = base
+            while name in used:
+                name, n = f"{base}_{n}", n + 1
+            used.add(name)
+        out.append(name)
+    return out
+
+
+def frame_table(model: mujoco.MjModel) -> dict[str, FramePoint]:
+    """Every frame of ``model`` by name, as :class:`~chester_qp.Robot` names them: the
+    bodies (an unnamed one is ``body{i}``), then the sites (an unnamed one is
+    ``site{i}``, one named like a body gets ``_1``), each with its body and, for a
+    site, its position and rotation in that body."""
+    bodies = _unique([model.body(i).name for i in range(model.nbody)], "body")
+    sites = _unique([model.site(i).name for i in range(model.nsite)], "site", bodies)
+    table = {name: FramePoint(b) for b, name in enumerate(bodies)}
+    for s, name in enumerate(sites):
+        rotation = np.empty(9)
+        mujoco.mju_quat2Mat(rotation, model.site_quat[s])
+        table[name] = FramePoint.of(model.site_bodyid[s], model.site_pos[s], rotation.reshape(3, 3))
+    return table
+
+
+def frame_names(model: mujoco.MjModel) -> list[str]:
+    """Every name a frame may have on ``model``: its bodies' and its sites'
+    (:func:`frame_table`)."""
+    return list(frame_table(model))
+
+
+def resolve_frame(model: mujoco.MjModel, name: str, offset: ArrayLike | None = None) -> FramePoint:
+    """The frame a name gives on ``model``: a body's, or else a site's (its body with
+    the site's position and rotation in it), named as in :func:`frame_table`; with
+    ``offset``, the point at ``offset`` in that frame's axes (the frame's rotation is
+    kept).
+
+    Raises :class:`~chester_qp.errors.UnknownNameError` naming the bodies and sites.
+    """
+    if not isinstance(name, str):
+        raise UnknownNameError("frame", name, frame_names(model))
+    body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+    site = -1 if body >= 0 else mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name)
+    if body >= 0:
+        frame = FramePoint(int(body))
+    elif site >= 0:
+        rotation = np.empty(9)
+        mujoco.mju_quat2Mat(rotation, model.site_quat[site])
+        frame = FramePoint.of(model.site_bodyid[site], model.site_pos[site], rotation.reshape(3, 3))
+    else:
+        # Not a MuJoCo name: one given to an unnamed or a shadowed element, or none.
+        table = frame_table(model)
+        if name not in table:
+            raise UnknownNameError("frame", name, table)
+        frame = table[name]
+    if offset is None:
+        return frame
+    shift = np.asarray(_numbers(offset, (3,), "offset"))
+    R = np.reshape(frame.rotation, (3, 3))
+    return FramePoint.of(frame.body, np.asarray(frame.offset) + R @ shift, R)
+
+
+def world_pose(data: mujoco.MjData, frame: FramePoint) -> tuple[np.ndarray, np.ndarray]:
+    """Origin ``(3,)`` and axes ``(3, 3)`` of ``frame`` in the world, at ``data``'s
+    kinematics."""
+    R_body = data.xmat[frame.body].reshape(3, 3)
+    x = data.xpos[frame.body] + R_body @ np.asarray(frame.offset)
+    return x, R_body @ np.reshape(frame.rotation, (3, 3))
 
 
 def joint_chain(model: mujoco.MjModel, body: int) -> set[int]:
@@ -47,6 +227,12 @@ def joint_chain(model: mujoco.MjModel, body: int) -> set[int]:
         dofs.update(range(start, start + count))
         body = model.body_parentid[body]
     return dofs
+
+
+def moving_dofs(model: mujoco.MjModel, body: int, reference: int = 0) -> list[int]:
+    """Dofs that move ``body`` relative to ``reference``, in order: those on one of the
+    two chains and not on both (a dof on both moves them rigidly)."""
+    return sorted(joint_chain(model, body) ^ joint_chain(model, reference))
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -77,153 +263,420 @@ def relative_jacobian(
     return R_ref.T @ (jac_frame - jacp_ref + skew(p_frame - p_ref) @ jacr_ref)
 
 
+def _dof_motions(model: mujoco.MjModel, dof: int) -> tuple[int, int, int, int]:
+    """``(joint, kind, k, body)`` of a dof: how it moves what is below it."""
+    joint = int(model.dof_jntid[dof])
+    k = dof - int(model.jnt_dofadr[joint])
+    kind = {
+        int(mujoco.mjtJoint.mjJNT_SLIDE): SLIDE,
+        int(mujoco.mjtJoint.mjJNT_HINGE): HINGE,
+        int(mujoco.mjtJoint.mjJNT_BALL): ROTATION,
+        int(mujoco.mjtJoint.mjJNT_FREE): TRANSLATION if k < 3 else ROTATION,
+    }[int(model.jnt_type[joint])]
+    return joint, kind, k % 3, int(model.jnt_bodyid[joint])
+
+
 @kernel
-def relative_frames(
-    xpos, xmat, xanchor, xaxis, frames, references, pairs, signs, positions, jacobians
-):
-    r"""Positions and Jacobians of frame origins in their reference frames.
+def relative_frames(xpos, xmat, xanchor, xaxis, layout, placements, pairs, pose, jacobian):
+    r"""Poses and Jacobians of frames in their reference frames.
 
-    For frame :math:`i` (body :math:`f`, reference body :math:`r`),
-    :math:`p_i = R_r^T (x_f - x_r)` and the column of joint :math:`j` is
+    For frame :math:`i` (body :math:`f`, reference body :math:`r`), with
+    :math:`x_f = x_{f}^{body} + R_f^{body} o_f` and :math:`R_f = R_f^{body} Q_f` (and
+    the same for the reference):
 
-    .. math:: J_{i,j} = s_{ij}\, R_r^T \begin{cases} a_j \times (x_f - c_j) & \text{hinge}\\
-              a_j & \text{slide}\end{cases}
+    .. math:: p_i = R_r^T (x_f - x_r),\quad R_i = R_r^T R_f,
 
-    with :math:`a_j, c_j` the joint's world axis and anchor and :math:`s_{ij} = +1`
-    for a joint on the frame's chain only, :math:`-1` on the reference's only (those
-    on both move the two rigidly and are left out of ``pairs``).
+    and the columns of every dof :math:`j` that moves one and not the other,
+
+    .. math:: J_{i,j} = s_{ij}\, R_r^T \begin{cases} a_j \times (x_f - c_j) &
+              \text{rotation}\\ a_j & \text{translation}\end{cases},\qquad
+              J_{\omega,i,j} = s_{ij}\, R_r^T \begin{cases} a_j & \text{rotation}\\
+              0 & \text{translation}\end{cases}
+
+    with :math:`c_j` the joint's world anchor and :math:`a_j` its world axis
+    (``xaxis`` of a hinge or a slide, world axis :math:`k` for a free joint's
+    translation :math:`k`, column :math:`k` of the joint body's ``xmat`` for a ball or
+    free joint's rotation :math:`k`), :math:`s_{ij} = +1` on the frame's chain only,
+    :math:`-1` on the reference's only.
 
     Parameters
     ----------
     xpos, xmat, xanchor, xaxis
         ``MjData`` arrays after ``mj_kinematics``.
-    frames, references
-        Body of every frame and of its reference, ``(n,)`` ints.
+    layout
+        ``(n, 4)`` ints: the frame's body, the reference's body, and the flags of the
+        frame and of the reference: bit 0 if its offset is not zero, bit 1 if its
+        rotation is not the identity (otherwise they are not read: a body's own frame
+        is ``xpos`` and ``xmat`` exactly); bit 2 of the frame's: not a frame (the row
+        is skipped).
+    placements
+        ``(n, 2, 4, 3)``: for the frame (0) and its reference (1), the offset
+        :math:`o` (row 0) and the rotation :math:`Q` (rows 1–3) in the body's frame.
     pairs
-        ``(P, 4)`` ints: frame index, dof column, joint id, 1 for a hinge (0 slide).
-    signs
-        ``(P,)`` :math:`s_{ij}`.
-    positions, jacobians
-        Outputs, ``(n, 3)`` and ``(n, 3, nv)``; columns not in ``pairs`` are left as
+        ``(P, 7)`` ints: frame index, dof column, joint id, kind (0 slide, 1 hinge,
+        2 translation along world axis ``k``, 3 rotation about the joint body's axis
+        ``k``), ``k``, the joint's body, and :math:`s_{ij}`.
+    pose, jacobian
+        Outputs, ``(n, 3, 4)`` (:math:`[R_i \mid p_i]`) and ``(n, 6, nv)``
+        (:math:`J_i` above :math:`J_{\omega,i}`); columns not in ``pairs`` are left as
         they are (zero, once zeroed by the caller).
     """
-    for i in range(frames.size):
-        f, r = frames[i], references[i]
+    n = layout.shape[0]
+    points = np.empty((n, 3))  # x_f of every frame
+    axes = np.empty((n, 3, 3))  # R_r of every frame's reference
+    x_ref = np.empty(3)
+    body_axes = np.empty((3, 3))
+    for i in range(n):
+        f, r, f_flags, r_flags = layout[i, 0], layout[i, 1], layout[i, 2], layout[i, 3]
+        if f_flags & 4:
+            continue
+        for a in range(3):
+            points[i, a] = xpos[f, a]
+            x_ref[a] = xpos[r, a]
+            for b in range(3):
+                axes[i, a, b] = xmat[r, 3 * a + b]
+        if f_flags & 1:
+            for a in range(3):
+                s = 0.0
+                for b in range(3):
+                    s += xmat[f, 3 * a + b] * placements[i, 0, 0, b]
+                points[i, a] += s
+        if r_flags & 1:
+            for a in range(3):
+                s = 0.0
+                for b in range(3):
+                    s += xmat[r, 3 * a + b] * placements[i, 1, 0, b]
+                x_ref[a] += s
+        if r_flags & 2:
+            for a in range(3):
+                for b in range(3):
+                    s = 0.0
+                    for c in range(3):
+                        s += xmat[r, 3 * a + c] * placements[i, 1, 1 + c, b]
+                    axes[i, a, b] = s
         for a in range(3):
             s = 0.0
             for b in range(3):
-                s += xmat[r, 3 * b + a] * (xpos[f, b] - xpos[r, b])
-            positions[i, a] = s
+                s += axes[i, b, a] * (points[i, b] - x_ref[b])
+            pose[i, a, 3] = s
+        # The frame's axes R_f, then R = R_rᵀ R_f.
+        for a in range(3):
+            for b in range(3):
+                body_axes[a, b] = xmat[f, 3 * a + b]
+        if f_flags & 2:
+            for a in range(3):
+                for b in range(3):
+                    s = 0.0
+                    for c in range(3):
+                        s += xmat[f, 3 * a + c] * placements[i, 0, 1 + c, b]
+                    body_axes[a, b] = s
+        for a in range(3):
+            for b in range(3):
+                s = 0.0
+                for c in range(3):
+                    s += axes[i, c, a] * body_axes[c, b]
+                pose[i, a, b] = s
     w = np.empty(3)
     for k in range(pairs.shape[0]):
-        i, dof, joint, hinge = pairs[k, 0], pairs[k, 1], pairs[k, 2], pairs[k, 3]
-        f, r = frames[i], references[i]
-        ax, ay, az = xaxis[joint, 0], xaxis[joint, 1], xaxis[joint, 2]
-        if hinge:
-            dx = xpos[f, 0] - xanchor[joint, 0]
-            dy = xpos[f, 1] - xanchor[joint, 1]
-            dz = xpos[f, 2] - xanchor[joint, 2]
+        i, dof, joint, kind, axis, body = (
+            pairs[k, 0],
+            pairs[k, 1],
+            pairs[k, 2],
+            pairs[k, 3],
+            pairs[k, 4],
+            pairs[k, 5],
+        )
+        sign = float(pairs[k, 6])
+        if kind == 0 or kind == 1:
+            ax, ay, az = xaxis[joint, 0], xaxis[joint, 1], xaxis[joint, 2]
+        elif kind == 2:
+            ax, ay, az = 0.0, 0.0, 0.0
+            if axis == 0:
+                ax = 1.0
+            elif axis == 1:
+                ay = 1.0
+            else:
+                az = 1.0
+        else:
+            ax, ay, az = xmat[body, axis], xmat[body, 3 + axis], xmat[body, 6 + axis]
+        if kind == 1 or kind == 3:
+            dx = points[i, 0] - xanchor[joint, 0]
+            dy = points[i, 1] - xanchor[joint, 1]
+            dz = points[i, 2] - xanchor[joint, 2]
             w[0], w[1], w[2] = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
+            for a in range(3):
+                jacobian[i, 3 + a, dof] = sign * (
+                    axes[i, 0, a] * ax + axes[i, 1, a] * ay + axes[i, 2, a] * az
+                )
         else:
             w[0], w[1], w[2] = ax, ay, az
         for a in range(3):
-            jacobians[i, a, dof] = signs[k] * (
-                xmat[r, a] * w[0] + xmat[r, 3 + a] * w[1] + xmat[r, 6 + a] * w[2]
+            jacobian[i, a, dof] = sign * (
+                axes[i, 0, a] * w[0] + axes[i, 1, a] * w[1] + axes[i, 2, a] * w[2]
             )
 
 
+@kernel
+def subtree_com(xipos, xmat, xanchor, xaxis, body_mass, parents, members, dofs, com, jac):
+    r"""The centre of mass of a tree of bodies and its Jacobian.
+
+    .. math:: c = \frac{1}{M}\sum_{i} m_i x_{c,i},\qquad
+              J_{\cdot,j} = \frac{1}{M}\begin{cases} a_j \times (w_j - m_j c_j) &
+              \text{rotation}\\ m_j a_j & \text{translation}\end{cases}
+
+    over the bodies :math:`i` of the tree (``xipos``: their centres of mass), with
+    :math:`M` its mass, and for each dof :math:`j`, :math:`m_j` and :math:`w_j` the
+    mass and :math:`\sum m_i x_{c,i}` of the bodies below the dof's joint (its body's
+    subtree), :math:`a_j, c_j` as in :func:`relative_frames`. NumPy, for the tree of
+    body ``b``: ``data.subtree_com[b]`` and ``mujoco.mj_jacSubtreeCom(model, data,
+    jac, b)``.
+
+    Parameters
+    ----------
+    xipos, xmat, xanchor, xaxis
+        ``MjData`` arrays after ``mj_kinematics``.
+    body_mass, parents
+        ``model.body_mass`` and ``model.body_parentid``.
+    members
+        The bodies of the tree, children before parents and its root last (MuJoCo
+        numbers a body after its parent, so descending ids will do).
+    dofs
+        ``(D, 5)`` ints: dof column, joint id, kind, ``k`` and the joint's body (as
+        ``pairs`` of :func:`relative_frames`), for every dof of the tree.
+    com, jac
+        Outputs ``(3,)`` and ``(3, nv)``; columns not in ``dofs`` are left as they are.
+    """
+    masses = np.zeros(body_mass.size)
+    sums = np.zeros((body_mass.size, 3))
+    root = members[members.size - 1]
+    for n in range(members.size):
+        b = members[n]
+        masses[b] = body_mass[b]
+        for a in range(3):
+            sums[b, a] = body_mass[b] * xipos[b, a]
+    for n in range(members.size - 1):
+        b = members[n]
+        p = parents[b]
+        masses[p] += masses[b]
+        for a in range(3):
+            sums[p, a] += sums[b, a]
+    total = masses[root]
+    for a in range(3):
+        com[a] = sums[root, a] / total
+    for n in range(dofs.shape[0]):
+        dof, joint, kind, axis, body = dofs[n, 0], dofs[n, 1], dofs[n, 2], dofs[n, 3], dofs[n, 4]
+        m = masses[body]
+        if kind == 0 or kind == 1:
+            ax, ay, az = xaxis[joint, 0], xaxis[joint, 1], xaxis[joint, 2]
+        elif kind == 2:
+            ax, ay, az = 0.0, 0.0, 0.0
+            if axis == 0:
+                ax = 1.0
+            elif axis == 1:
+                ay = 1.0
+            else:
+                az = 1.0
+        else:
+            ax, ay, az = xmat[body, axis], xmat[body, 3 + axis], xmat[body, 6 + axis]
+        if kind == 1 or kind == 3:
+            dx = sums[body, 0] - m * xanchor[joint, 0]
+            dy = sums[body, 1] - m * xanchor[joint, 1]
+            dz = sums[body, 2] - m * xanchor[joint, 2]
+            jac[0, dof] = (ay * dz - az * dy) / total
+            jac[1, dof] = (az * dx - ax * dz) / total
+            jac[2, dof] = (ax * dy - ay * dx) / total
+        else:
+            jac[0, dof] = m * ax / total
+            jac[1, dof] = m * ay / total
+            jac[2, dof] = m * az / total
+
+
+def subtree_bodies(model: mujoco.MjModel, root: int = ROOT) -> list[int]:
+    """The bodies of the tree of ``root`` (by default body 1: the robot whose centre of
+    mass :meth:`FrameRequests.add_com` gives), ``root`` first."""
+    members = [root]
+    for body in range(root + 1, model.nbody):
+        parent = int(model.body_parentid[body])
+        # A parent has a smaller id than its children: one pass finds the tree.
+        if parent in members:
+            members.append(body)
+    return members
+
+
+def robot_mass(model: mujoco.MjModel) -> float:
+    """Mass of the robot whose centre of mass :meth:`FrameRequests.add_com` gives (the
+    tree of body 1); 0 for a model with no body but the world."""
+    return float(model.body_subtreemass[ROOT]) if model.nbody > ROOT else 0.0
+
+
 class FrameBatch:
-    """Relative positions and Jacobians of several bodies, evaluated together.
+    """Poses and Jacobians of several frames in their references, evaluated together.
 
     Parameters
     ----------
     model
         The MuJoCo model.
-    bodies
-        Body id of every frame.
+    frames
+        Every frame: a body id or a :class:`FramePoint`.
     references
-        Body id of every frame's reference (0, the world, for none).
+        Every frame's reference: a body id (0, the world, for none) or a
+        :class:`FramePoint`.
+    com
+        The index (among ``frames``) that holds the robot's centre of mass instead of
+        a frame, if any (its frame and reference are then not read).
+
+    Attributes
+    ----------
+    pose, jacobian
+        ``(n, 3, 4)``, :math:`[R \\mid p]` of every frame, and ``(n, 6, nv)``, its
+        :math:`J` above its :math:`J_\\omega` (see the module's docstring); reused by
+        every :meth:`evaluate`.
+    positions, rotations, jacobians, angular_jacobians
+        Views of them: ``(n, 3)``, ``(n, 3, 3)``, ``(n, 3, nv)``, ``(n, 3, nv)``.
+    compiled
+        Whether :meth:`evaluate` runs the compiled kernels (always, on MuJoCo's four
+        joint types); ``False`` makes it use MuJoCo's own Jacobians (``mj_jac``,
+        ``mj_jacSubtreeCom``), which need ``mj_comPos`` too.
     """
 
-    def __init__(self, model: mujoco.MjModel, bodies: Sequence[int], references: Sequence[int]):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        frames: Sequence[int | FramePoint],
+        references: Sequence[int | FramePoint],
+        com: int | None = None,
+    ) -> None:
         self.model = model
-        self.bodies = np.asarray(bodies, dtype=np.int64)
-        self.references = np.asarray(references, dtype=np.int64)
-        n, nv = self.bodies.size, model.nv
-        self.positions = np.zeros((n, 3))
-        self.jacobians = np.zeros((n, 3, nv))
-        # Every (frame, joint) pair that moves a frame relative to its reference, with
-        # +1 for a joint on the frame's chain only and -1 on the reference's only;
-        # joints on both chains move the two rigidly.
-        pairs, signs = [], []
-        for i, (body, ref) in enumerate(zip(self.bodies, self.references)):
-            chain = joint_chain(model, body)
-            above = joint_chain(model, ref) if ref else set()
+        self.frames = [f if isinstance(f, FramePoint) else FramePoint(int(f)) for f in frames]
+        self.references = [
+            r if isinstance(r, FramePoint) else FramePoint(int(r)) for r in references
+        ]
+        self.com = com
+        n, nv = len(self.frames), model.nv
+        # One array each for the poses and the Jacobians, and views of them: the
+        # kernel then takes few arguments (a compiled call costs per argument).
+        self.pose = np.zeros((n, 3, 4))
+        self.jacobian = np.zeros((n, 6, nv))
+        self.positions = self.pose[:, :, 3]
+        self.rotations = self.pose[:, :, :3]
+        self.jacobians = self.jacobian[:, :3]
+        self.angular_jacobians = self.jacobian[:, 3:]
+        self.bodies = np.array([f.body for f in self.frames], dtype=np.int64)
+        self._layout = np.zeros((n, 4), dtype=np.int64)
+        self._placements = np.zeros((n, 2, 4, 3))
+        for i, (frame, ref) in enumerate(zip(self.frames, self.references)):
+            self._layout[i, :2] = frame.body, ref.body
+            for side, part in enumerate((frame, ref)):
+                self._placements[i, side, 0] = part.offset
+                self._placements[i, side, 1:] = np.reshape(part.rotation, (3, 3))
+                self._layout[i, 2 + side] = int(part.has_offset) | 2 * int(part.has_rotation)
+        # Every (frame, dof) pair that moves a frame relative to its reference, with
+        # +1 for a dof on the frame's chain only and -1 on the reference's only; dofs
+        # on both chains move the two rigidly.
+        pairs = []
+        for i, (frame, ref) in enumerate(zip(self.frames, self.references)):
+            if i == com:
+                continue
+            chain = joint_chain(model, frame.body)
+            above = joint_chain(model, ref.body)
             for dof in sorted(chain ^ above):
-                joint = int(model.dof_jntid[dof])
-                hinge = model.jnt_type[joint] == mujoco.mjtJoint.mjJNT_HINGE
-                pairs.append((i, dof, joint, int(hinge)))
-                signs.append(1.0 if dof in chain else -1.0)
-        self._pairs = np.array(pairs, dtype=np.int64).reshape(-1, 4)
-        self._signs = np.array(signs)
-        joints = self._pairs[:, 2]
-        # Hinge and slide joints have one world axis each, which the compiled kernel
-        # reads from MjData; ball and free joints go through mj_jacBody instead.
-        self.compiled = bool(
-            np.all(
-                np.isin(
-                    model.jnt_type[joints],
-                    [mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE],
-                )
-            )
-        )
+                pairs.append((i, dof, *_dof_motions(model, dof), 1 if dof in chain else -1))
+        self._pairs = np.array(pairs, dtype=np.int64).reshape(-1, 7)
+        if com is not None:
+            self._layout[com] = 0, 0, 4, 0
+            self.rotations[com] = np.eye(3)
+            members = subtree_bodies(model, ROOT)
+            tree = set(members)
+            self._members = np.array(sorted(members, reverse=True), dtype=np.int64)
+            self._com_dofs = np.array(
+                [
+                    (dof, *_dof_motions(model, dof))
+                    for dof in range(nv)
+                    if model.dof_bodyid[dof] in tree
+                ],
+                dtype=np.int64,
+            ).reshape(-1, 5)
+            self._com_position = self.pose[com, :, 3]
+            self._com_jacobian = self.jacobian[com, :3]
+        self.compiled = True
         self._jacp = np.zeros((3, nv))
+        self._jacr = np.zeros((3, nv))
         self._jacp_ref = np.zeros((3, nv))
         self._jacr_ref = np.zeros((3, nv))
 
     def evaluate(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        """``(positions (n, 3), jacobians (n, 3, nv))`` at ``data``'s kinematics.
+        """``(positions (n, 3), jacobians (n, 3, nv))`` at ``data``'s kinematics, and
+        :attr:`rotations` and :attr:`angular_jacobians` with them.
 
         ``data`` must have run ``mj_kinematics``, and also ``mj_comPos`` unless
         :attr:`compiled` (both as :meth:`mink.Configuration.update` does). The returned
         arrays are reused by the next call.
         """
-        if self.compiled:
+        if not self.compiled:
+            self._evaluate_by_mujoco(data)
+        else:
             relative_frames(
                 data.xpos,
                 data.xmat,
                 data.xanchor,
                 data.xaxis,
-                self.bodies,
-                self.references,
+                self._layout,
+                self._placements,
                 self._pairs,
-                self._signs,
-                self.positions,
-                self.jacobians,
+                self.pose,
+                self.jacobian,
             )
-            return self.positions, self.jacobians
+            if self.com is not None:
+                m = self.model
+                subtree_com(
+                    data.xipos,
+                    data.xmat,
+                    data.xanchor,
+                    data.xaxis,
+                    m.body_mass,
+                    m.body_parentid,
+                    self._members,
+                    self._com_dofs,
+                    self._com_position,
+                    self._com_jacobian,
+                )
+        return self.positions, self.jacobians
+
+    def _evaluate_by_mujoco(self, data: mujoco.MjData) -> None:
+        """The same quantities from MuJoCo's Jacobians (the reference the kernels are
+        tested against)."""
         m = self.model
-        for i, (body, ref) in enumerate(zip(self.bodies, self.references)):
-            mujoco.mj_jacBody(m, data, self._jacp, None, body)
-            R_ref = data.xmat[ref].reshape(3, 3)
-            self.positions[i] = relative_position(data.xpos[body], data.xpos[ref], R_ref)
-            if ref == 0:
+        for i, (frame, ref) in enumerate(zip(self.frames, self.references)):
+            if i == self.com:
+                mujoco.mj_jacSubtreeCom(m, data, self._jacp, ROOT)
+                self.positions[i] = data.subtree_com[ROOT]
                 self.jacobians[i] = self._jacp
                 continue
-            mujoco.mj_jacBody(m, data, self._jacp_ref, self._jacr_ref, ref)
+            x, R = world_pose(data, frame)
+            x_ref, R_ref = world_pose(data, ref)
+            mujoco.mj_jac(m, data, self._jacp, self._jacr, x, frame.body)
+            mujoco.mj_jac(m, data, self._jacp_ref, self._jacr_ref, x_ref, ref.body)
+            self.positions[i] = relative_position(x, x_ref, R_ref)
+            self.rotations[i] = R_ref.T @ R
             self.jacobians[i] = relative_jacobian(
-                data.xpos[body], self._jacp, data.xpos[ref], R_ref, self._jacp_ref, self._jacr_ref
+                x, self._jacp, x_ref, R_ref, self._jacp_ref, self._jacr_ref
             )
-        return self.positions, self.jacobians
+            self.angular_jacobians[i] = R_ref.T @ (self._jacr - self._jacr_ref)
 
 
 class FrameRequests:
-    """The frames the tasks of a stack need, evaluated together in one pass.
+    r"""The frames the tasks of a stack need, evaluated together in one pass.
 
-    Tasks call :meth:`add` while their stack is laid out; :meth:`build` then makes
-    one :class:`FrameBatch` of them all, and :meth:`evaluate` fills
-    :attr:`positions` and :attr:`jacobians` (row ``i`` for the ``i``-th request) at
-    every step.
+    Tasks call :meth:`add` (and :meth:`add_com`) while their stack is laid out;
+    :meth:`build` then makes one :class:`FrameBatch` of them all, and
+    :meth:`evaluate` fills, at every step, row ``i`` of :attr:`positions`,
+    :attr:`rotations`, :attr:`jacobians` and :attr:`angular_jacobians` for the
+    ``i``-th request: the frame's origin :math:`p` and axes :math:`R` in its
+    reference, :math:`\partial p/\partial q` and the Jacobian of the angular velocity
+    of the frame relative to its reference, expressed in the reference frame (all
+    ``(·, nv)``: columns are dofs, the tangent space). :attr:`pose` (``[R | p]``,
+    ``(n, 3, 4)``) and :attr:`jacobian` (``(n, 6, nv)``, the linear rows above the
+    angular ones) hold them all, for kernels that take both.
 
     Parameters
     ----------
@@ -231,25 +684,64 @@ class FrameRequests:
         The MuJoCo model.
     """
 
+    _COM = "com"
+
     def __init__(self, model: mujoco.MjModel) -> None:
         self.model = model
-        self._index: dict[tuple[int, int], int] = {}
+        self._index: dict[object, int] = {}
         self.batch: FrameBatch | None = None
-        self.positions = np.zeros((0, 3))
-        self.jacobians = np.zeros((0, 3, model.nv))
+        self.pose = np.zeros((0, 3, 4))
+        self.jacobian = np.zeros((0, 6, model.nv))
+        self.positions = self.pose[:, :, 3]
+        self.rotations = self.pose[:, :, :3]
+        self.jacobians = self.jacobian[:, :3]
+        self.angular_jacobians = self.jacobian[:, 3:]
 
-    def add(self, body: int, reference: int) -> int:
-        """Ask for the origin of ``body`` in ``reference`` (0: the world); its index."""
+    def add(
+        self,
+        frame: int | FramePoint,
+        reference: int | FramePoint | None = 0,
+        offset: ArrayLike | None = None,
+    ) -> int:
+        """Ask for ``frame`` in ``reference`` (0 or ``None``: the world); its index.
+
+        Both are a body id or a :class:`FramePoint`; ``offset`` moves the frame's
+        origin to that point of the frame (in its axes). Equal requests share one
+        index.
+        """
         if self.batch is not None:
             raise RuntimeError("FrameRequests.add after build()")
-        return self._index.setdefault((int(body), int(reference)), len(self._index))
+        f = frame if isinstance(frame, FramePoint) else FramePoint(int(frame))
+        if offset is not None:
+            shift = np.asarray(_numbers(offset, (3,), "offset"))
+            R = np.reshape(f.rotation, (3, 3))
+            f = FramePoint.of(f.body, np.asarray(f.offset) + R @ shift, R)
+        if reference is None:
+            reference = 0
+        r = reference if isinstance(reference, FramePoint) else FramePoint(int(reference))
+        return self._index.setdefault((f, r), len(self._index))
+
+    def add_com(self) -> int:
+        """Ask for the robot's centre of mass (the tree of body 1, in the world, as
+        ``data.subtree_com[1]``); its index (its rotation is the identity and its
+        angular Jacobian zero)."""
+        if self.batch is not None:
+            raise RuntimeError("FrameRequests.add_com after build()")
+        return self._index.setdefault(self._COM, len(self._index))
 
     def build(self) -> None:
         """Lay out the requested frames (once, after every task has asked)."""
         if self._index and self.batch is None:
-            bodies, references = zip(*self._index)
-            self.batch = FrameBatch(self.model, bodies, references)
+            requests = list(self._index)
+            com = self._index.get(self._COM)
+            world = FramePoint(0)
+            frames = [world if k == self._COM else k[0] for k in requests]  # type: ignore[index]
+            references = [world if k == self._COM else k[1] for k in requests]  # type: ignore[index]
+            self.batch = FrameBatch(self.model, frames, references, com=com)
+            self.pose, self.jacobian = self.batch.pose, self.batch.jacobian
             self.positions, self.jacobians = self.batch.positions, self.batch.jacobians
+            self.rotations = self.batch.rotations
+            self.angular_jacobians = self.batch.angular_jacobians
 
     @property
     def needs_com(self) -> bool:
@@ -257,6 +749,6 @@ class FrameRequests:
         return self.batch is not None and not self.batch.compiled
 
     def evaluate(self, data: mujoco.MjData) -> None:
-        """Positions and Jacobians of every requested frame at ``data``'s kinematics."""
+        """Poses and Jacobians of every requested frame at ``data``'s kinematics."""
         if self.batch is not None:
             self.batch.evaluate(data)
