@@ -1,29 +1,108 @@
 """How chester_qp compiles its kernels: one decorator, one set of numba options.
 
 Kernels are compiled without the GIL held and cached on disk, so a new process loads
-them instead of compiling again. An install whose package folder cannot be written
-(and no writable numba cache folder, ``NUMBA_CACHE_DIR``, either) still imports: its
-kernels then compile in every new process.
+them instead of compiling again (the skate's first step: about 35 s compiling on two
+cores, 0.3 s loading). numba writes that cache
+
+- into ``NUMBA_CACHE_DIR`` if it is set to a writable folder;
+- else next to the package's modules (their ``__pycache__`` folders) if they are
+  writable: an editable install, or one into the user's own site-packages;
+- else into the user's cache folder (``~/.cache/numba``) if that is writable.
+
+A **read-only install** (a system or container site-packages, a user without a
+writable home) has none of these. Its kernels are then *loaded* from the package's own
+``__pycache__`` folders, if the cache there was filled when the package was installed,
+and compiled in memory for whatever it lacks (kernels of task types the fill did not
+use, or a cache another numba version or another CPU filled); nothing is written. To
+fill it, run a controller once as the user who installs, before the folder is made
+read-only; for the skate's kernels::
+
+    python -c "import chester_qp as cq; cq.load_scenario('skate').run(duration=0.05)"
+
+Without a filled cache a read-only install still imports and runs, but every new
+process compiles its kernels again, so its first step takes the whole compile time.
+Setting ``NUMBA_CACHE_DIR`` to a writable folder instead makes every process after the
+first load them from there.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from typing import Any, TypeVar
 
 from numba import njit
+from numba.core import caching
 
 __all__ = ["kernel"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
+_PACKAGE = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
+
+def _caching(name: str) -> Any:
+    """A class of :mod:`numba.core.caching`, under its name or, as numba before 0.60
+    named it, with a leading underscore."""
+    return getattr(caching, name, None) or getattr(caching, "_" + name)
+
+
+class ReadOnlyCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):
+    """numba's in-tree cache (the ``__pycache__`` folder beside the module, where
+    numba's ``InTreeCacheLocator`` puts it) of chester_qp's own modules, accepted when
+    it can be read but not written.
+
+    numba's own locators all need a folder they can write; this one is tried after
+    them, so it is only used where numba would otherwise have no cache at all. Its
+    kernels load from the folder and never save to it (:func:`kernel` gives them a
+    :class:`LoadOnlyCache`).
+    """
+
+    def __init__(self, py_func: Any, py_file: str) -> None:
+        self._py_file = py_file
+        self._lineno = py_func.__code__.co_firstlineno
+        self._cache_path = os.path.join(os.path.dirname(py_file), "__pycache__")
+
+    def get_cache_path(self) -> str:
+        return self._cache_path
+
+    def ensure_cache_path(self) -> None:
+        if not os.access(self._cache_path, os.R_OK | os.X_OK):
+            raise OSError(f"cannot read the kernel cache {self._cache_path}")
+
+    @classmethod
+    def from_function(cls, py_func: Any, py_file: str) -> Any:
+        if not os.path.abspath(py_file).startswith(_PACKAGE):
+            return None  # another package's functions keep numba's behaviour
+        return super().from_function(py_func, py_file)
+
+
+class LoadOnlyCache(caching.FunctionCache):
+    """numba's per-function disk cache, for loading only: what is compiled is kept in
+    memory, never saved (the folder is read-only)."""
+
+    def save_overload(self, sig: Any, data: Any) -> None:
+        pass
+
+
+# The locators numba tries for a cached function, in order; this one comes last.
+_LOCATORS = _caching("CacheImpl")._locator_classes
+if ReadOnlyCacheLocator not in _LOCATORS:
+    _LOCATORS.append(ReadOnlyCacheLocator)
+
 
 def kernel(function: F) -> F:
-    """``numba.njit(cache=True, nogil=True)``, without the disk cache where numba has
-    nowhere to write it."""
+    """``numba.njit(cache=True, nogil=True)``; in a read-only install, a cache that
+    loads what install time compiled and saves nothing, or no disk cache at all."""
+    dispatcher: Any
     try:
-        return njit(cache=True, nogil=True)(function)
+        dispatcher = njit(cache=True, nogil=True)(function)
     except RuntimeError as error:  # numba: "cannot cache function ...: no locator available"
         if "cache" not in str(error):
             raise
-        return njit(nogil=True)(function)
+        dispatcher = njit(nogil=True)(function)
+        return dispatcher
+    locator = getattr(getattr(dispatcher._cache, "_impl", None), "locator", None)
+    if isinstance(locator, ReadOnlyCacheLocator):
+        dispatcher._cache = LoadOnlyCache(function)
+    return dispatcher
