@@ -1,12 +1,15 @@
-r"""The point task: the origin of a frame, in another frame, on chosen axes.
+r"""The point task: the origin of a frame (or a point fixed in it), in another frame,
+on chosen axes.
 
 .. math:: e = S\,(p(q) - p_d),\quad J = S\,\partial p/\partial q,\quad
           r = \Delta t\, S\,\big(v_d - \lambda\,(p(q) - p_d)\big)
 
 where :math:`p` is the origin of ``frame`` expressed in ``relative_to`` and :math:`S`
-selects ``axes``. The frame kinematics (:math:`p` and :math:`\partial p/\partial q`)
-come from :class:`~chester_qp.model.frames.FrameRequests`, shared by every task of a
-stack; :func:`point_rows` turns them into every point task's rows in one pass.
+selects ``axes``. A frame is a body or a site of the model. The frame kinematics
+(:math:`p` and :math:`\partial p/\partial q`, one column per dof, on every MuJoCo
+joint type) come from :class:`~chester_qp.model.frames.FrameRequests`, shared by
+every task of a stack; :func:`point_rows` turns them into every point task's rows in
+one pass.
 """
 
 from __future__ import annotations
@@ -20,11 +23,19 @@ import numpy as np
 
 from ..errors import InvalidInputError, TaskDefinitionError
 from ..jit import kernel
-from ..model.frames import FrameRequests
+from ..model.frames import FramePoint, FrameRequests, moving_dofs, resolve_frame, world_pose
 from ..model.robot import Robot
-from .base import ModelNames, Task, TaskRows
+from .base import Task, TaskRows
 
-__all__ = ["TARGET_BOUND", "PointRows", "PointTask", "point_rows", "target_on_axes"]
+__all__ = [
+    "TARGET_BOUND",
+    "PointRows",
+    "PointTask",
+    "axes_of",
+    "axis_values",
+    "point_rows",
+    "target_on_axes",
+]
 
 _AXES = "xyz"
 _FLOAT = np.dtype(float)
@@ -107,21 +118,65 @@ def _float_vector(value: object) -> TypeGuard[np.ndarray]:
     return type(value) is np.ndarray and value.dtype == _FLOAT and value.ndim == 1
 
 
+def axes_of(axes: object, what: str, allow_empty: bool = False) -> np.ndarray:
+    """The indices of an axis string (a subset of ``"xyz"`` in that order), or a
+    :class:`~chester_qp.errors.TaskDefinitionError` that starts with ``what``."""
+    if (
+        not isinstance(axes, str)
+        or (not axes and not allow_empty)
+        or any(a not in _AXES for a in axes)
+        or list(axes) != sorted(set(axes), key=_AXES.index)
+    ):
+        empty = "" if allow_empty else "non-empty "
+        raise TaskDefinitionError(
+            f"{what} must be a {empty}subset of 'xyz' in that order (x, y, z, xy, xz, yz "
+            f"or xyz{', or empty for none' if allow_empty else ''}), got {axes!r}"
+        )
+    return np.array([_AXES.index(a) for a in axes], dtype=np.int64)
+
+
+def axis_values(
+    value: Sequence[float] | np.ndarray, axis_indices: np.ndarray, axes: str, what: str
+) -> np.ndarray:
+    """A new array of ``value`` on the axes ``axis_indices`` (given on them or as a
+    3-vector), refused unless finite and within ±1e150 (the compiled path's bound:
+    far beyond any position, and squares stay finite). ``what`` starts the message
+    (the task's name and the input)."""
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{what} must be numbers, got {value!r}") from None
+    if array.shape == (3,):
+        array = array[axis_indices]
+    elif array.shape != (axis_indices.size,):
+        raise InvalidInputError(
+            f"{what} must have {axis_indices.size} values (axes {axes!r}) or 3, "
+            f"got shape {array.shape}"
+        )
+    if not np.all(np.abs(array) <= TARGET_BOUND):
+        raise InvalidInputError(f"{what} must be finite (and within ±1e150), got {array}")
+    return array
+
+
 class PointTask(Task):
-    r"""Position of a frame's origin in another frame, on chosen axes.
+    r"""Position of a frame's origin (or of a point fixed in the frame) in another
+    frame, on chosen axes.
 
     .. math:: e = S\,(p(q) - p_d),\quad J = S\,\partial p/\partial q,\quad
               r = \Delta t\, S\,\big(v_d + \lambda\,(p_d - p(q))\big)
 
     where :math:`p` is the origin of ``frame`` expressed in ``relative_to`` and
-    :math:`S` selects ``axes``.
+    :math:`S` selects ``axes``. :math:`J` has a column per dof (``nv``): on ball and
+    free joints, the velocities MuJoCo integrates.
 
     Parameters
     ----------
     frame
-        The frame (link) whose origin is placed.
+        The frame whose origin is placed: a body (a link) or a site of the model (a
+        body's name is taken first).
     relative_to
-        The frame the position is measured and expressed in; ``None`` for the world.
+        The frame (body or site) the position is measured and expressed in; ``None``
+        for the world.
     axes
         Which coordinates are controlled: a non-empty subset of ``"xyz"`` in order,
         e.g. ``"xz"``.
@@ -131,6 +186,9 @@ class PointTask(Task):
         Weight of the task's rows inside its level, one number or one per axis.
     name
         Name used in records; defaults to ``frame`` without a trailing ``_link``.
+    offset
+        A point fixed in ``frame``, in its axes, to place instead of its origin
+        (``None``: the origin).
     """
 
     dls_role = "chain"
@@ -144,32 +202,37 @@ class PointTask(Task):
         gain: float = 1.0,
         cost: float | Sequence[float] | np.ndarray = 1.0,
         name: str | None = None,
+        offset: Sequence[float] | np.ndarray | None = None,
     ) -> None:
         if not isinstance(frame, str) or not (relative_to is None or isinstance(relative_to, str)):
             raise TaskDefinitionError(
                 f"PointTask: frame and relative_to must be frame names (relative_to may be "
                 f"None, the world); got {frame!r} and {relative_to!r}"
             )
-        if (
-            not isinstance(axes, str)
-            or not axes
-            or any(a not in _AXES for a in axes)
-            or list(axes) != sorted(set(axes), key=_AXES.index)
-        ):
-            raise TaskDefinitionError(
-                f"PointTask({frame!r}): axes must be a non-empty subset of 'xyz' in that "
-                f"order (x, y, z, xy, xz, yz or xyz), got {axes!r}"
-            )
+        self.axis_indices = axes_of(axes, f"PointTask({frame!r}): axes")
         self.frame = frame
         self.relative_to = relative_to
         self.axes = axes
-        self.axis_indices = np.array([_AXES.index(a) for a in axes])
+        self.offset = None if offset is None else self._checked_offset(frame, offset)
         default = frame[: -len("_link")] if frame.endswith("_link") else frame
         super().__init__(name or default, len(axes), gain, cost)
         self._target_position: np.ndarray | None = None
         self._shape = (len(axes),)
         self._target_velocity = np.zeros(len(axes))
-        self.names = ModelNames()
+        self._frames: tuple[mujoco.MjModel, FramePoint, FramePoint] | None = None
+
+    @staticmethod
+    def _checked_offset(frame: str, offset: Sequence[float] | np.ndarray) -> np.ndarray:
+        try:
+            array = np.array(offset, dtype=float)
+        except (TypeError, ValueError):
+            array = np.zeros(0)
+        if array.shape != (3,) or not np.all(np.isfinite(array)):
+            raise TaskDefinitionError(
+                f"PointTask({frame!r}): offset must be 3 finite numbers (a point in the "
+                f"frame's axes), got {offset!r}"
+            )
+        return array
 
     # -- targets ---------------------------------------------------------------------
 
@@ -232,58 +295,51 @@ class PointTask(Task):
     def _finite_on_axes(self, value: Sequence[float] | np.ndarray, what: str) -> np.ndarray:
         """``value`` on the task's axes, refused unless finite and within ±1e150 (the
         compiled path's bound: far beyond any position, and squares stay finite)."""
-        array = self._on_axes(value, what)
-        if not np.all(np.abs(array) <= TARGET_BOUND):
-            raise InvalidInputError(
-                f"{self.name}: {what} must be finite (and within ±1e150), got {array}"
-            )
-        return array
-
-    def _on_axes(self, value: Sequence[float] | np.ndarray, what: str) -> np.ndarray:
-        """A new array of ``value`` on the task's axes (given on them or as a 3-vector)."""
-        try:
-            array = np.array(value, dtype=float)
-        except (TypeError, ValueError):
-            raise InvalidInputError(f"{self.name}: {what} must be numbers, got {value!r}") from None
-        if array.shape == self._shape:
-            return array
-        if array.shape == (3,):
-            return array[self.axis_indices]
-        raise InvalidInputError(
-            f"{self.name}: {what} must have {self.dim} values (axes {self.axes!r}) or 3, "
-            f"got shape {array.shape}"
-        )
+        return axis_values(value, self.axis_indices, self.axes, f"{self.name}: {what}")
 
     # -- the model -------------------------------------------------------------------
 
     def check(self, robot: Robot) -> None:
         """Check that both frames exist on the robot."""
-        robot.body_id(self.frame)
-        if self.relative_to is not None:
-            robot.body_id(self.relative_to)
+        self.frame_points(robot.mj_model)
 
     def moving_dofs(self, robot: Robot) -> np.ndarray:
-        """The joints that move ``frame`` relative to ``relative_to``."""
-        return np.array(robot.moving_joints(self.frame, self.relative_to), dtype=int)
+        """The dofs that move ``frame`` relative to ``relative_to``: those on the chain
+        of one of the two bodies, not on both."""
+        frame, ref = self.frame_points(robot.mj_model)
+        return np.array(moving_dofs(robot.mj_model, frame.body, ref.body), dtype=int)
+
+    def frame_points(self, model: mujoco.MjModel) -> tuple[FramePoint, FramePoint]:
+        """The frame (with its offset) and its reference on ``model`` (the world's
+        frame, body 0, for none); an :class:`~chester_qp.errors.UnknownNameError`
+        naming the bodies and sites for a name that is neither."""
+        if self._frames is None or self._frames[0] is not model:
+            frame = resolve_frame(model, self.frame, self.offset)
+            ref = (
+                FramePoint(0)
+                if self.relative_to is None
+                else resolve_frame(model, self.relative_to)
+            )
+            self._frames = (model, frame, ref)
+        return self._frames[1], self._frames[2]
 
     def bodies(self, model: mujoco.MjModel) -> tuple[int, int]:
         """Body ids of the frame and of its reference (0, the world, for none)."""
-        body = self.names.resolve(model, "frame", self.frame)
-        ref = (
-            0 if self.relative_to is None else self.names.resolve(model, "frame", self.relative_to)
-        )
-        return body, ref
+        frame, ref = self.frame_points(model)
+        return frame.body, ref.body
 
     def position(self, configuration: mink.Configuration) -> np.ndarray:
         """Full ``(3,)`` position of the frame in ``relative_to`` at the configuration."""
-        body, ref = self.bodies(configuration.model)
-        data = configuration.data
-        return data.xmat[ref].reshape(3, 3).T @ (data.xpos[body] - data.xpos[ref])
+        frame, ref = self.frame_points(configuration.model)
+        x, _ = world_pose(configuration.data, frame)
+        x_ref, R_ref = world_pose(configuration.data, ref)
+        return R_ref.T @ (x - x_ref)
 
     def __repr__(self) -> str:
+        offset = "" if self.offset is None else f", offset={self.offset.tolist()}"
         return (
             f"PointTask({self.frame!r}, relative_to={self.relative_to!r}, axes={self.axes!r}, "
-            f"gain={self.gain}, name={self.name!r})"
+            f"gain={self.gain}, name={self.name!r}{offset})"
         )
 
 
@@ -301,7 +357,7 @@ class PointRows(TaskRows[PointTask]):
         # Every point row: (task, axis, index on the task's axes, row of the stack, frame).
         self.row_map = np.array(
             [
-                (k, axis, local, start + local, frames.add(*task.bodies(model)))
+                (k, axis, local, start + local, frames.add(*task.frame_points(model)))
                 for k, (task, start) in enumerate(zip(tasks, self.starts))
                 for local, axis in enumerate(task.axis_indices)
             ],

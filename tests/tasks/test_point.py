@@ -1,13 +1,16 @@
 """PointTask: its Jacobian against finite differences of its own error, the wanted change
-of a step, mink compatibility, and the checks of its inputs (targets, axes, gains,
-costs)."""
+of a step, mink compatibility, the checks of its inputs (targets, axes, gains, costs,
+offsets), and sites, points at an offset and chains with free and ball joints."""
 
 import math
+from pathlib import Path
 
 import mink
+import mujoco
 import numpy as np
 import pytest
 from conftest import (
+    FD_STEP,
     JACOBIAN_TOL,
     bent_configuration,
     finite_difference_jacobian,
@@ -16,6 +19,7 @@ from conftest import (
 from mink.exceptions import IntegrationTimestepNotSet
 
 import chester_qp as cq
+from chester_qp.control.stack import TaskStack
 from chester_qp.tasks import PointTask, PostureTask, task_rows
 from chester_qp.tasks.point import point_rows
 
@@ -318,3 +322,124 @@ def test_point_rows_kernel(rng):
         np.testing.assert_allclose(r[block], expected_r, rtol=0, atol=KERNEL_TOL)
         np.testing.assert_allclose(A[block], c[:, None] * jacobians[f, a], rtol=0, atol=KERNEL_TOL)
     assert A[0, 0] == 7.0 and r[0] == 7.0 and E[0] == 7.0  # rows not named are left alone
+
+
+# -- sites, points at an offset, free and ball joints -----------------------------------
+
+FLOATING = Path(__file__).parent / "models" / "floating_leg.xml"
+
+
+def _floating_configuration(model, rng):
+    """qpos0 moved by a random tangent vector, hinges and slides within their limits."""
+    q = model.qpos0.copy()
+    mujoco.mj_integratePos(model, q, rng.normal(size=model.nv), 1.0)
+    for j in np.flatnonzero(model.jnt_limited):
+        q[model.jnt_qposadr[j]] = rng.uniform(*model.jnt_range[j])
+    return q
+
+
+def tangent_difference_jacobian(task, configuration, q, h=FD_STEP):
+    """Central differences of ``task.compute_error`` along q(ε) = mj_integratePos(q, ε e_i)."""
+    model = configuration.model
+    columns = []
+    for i in range(model.nv):
+        ends = []
+        for sign in (1.0, -1.0):
+            moved, step = q.copy(), np.zeros(model.nv)
+            step[i] = sign * h
+            mujoco.mj_integratePos(model, moved, step, 1.0)
+            configuration.update(moved)
+            ends.append(task.compute_error(configuration))
+        columns.append((ends[0] - ends[1]) / (2 * h))
+    configuration.update(q)
+    return np.stack(columns, axis=1)
+
+
+FLOATING_CASES = [
+    ("toe", None, None),  # a site, below the free, ball, hinge and slide joints
+    ("toe", "hand", None),  # a site in another site: the free joint moves both
+    ("calf", "imu", [0.0, 0.03, -0.1]),  # a point at an offset in a body, in a site
+    ("hand", "thigh", [0.05, 0.0, 0.0]),  # the reference turns with the ball joint
+    ("base", None, None),  # the floating base itself
+]
+
+
+@pytest.mark.parametrize(("frame", "relative_to", "offset"), FLOATING_CASES)
+def test_point_task_on_sites_and_free_base_chains_matches_finite_differences(
+    rng, frame, relative_to, offset
+):
+    model = mujoco.MjModel.from_xml_path(str(FLOATING))
+    task = PointTask(frame, relative_to=relative_to, offset=offset, gain=5.0)
+    task.set_target(rng.uniform(-0.3, 0.3, 3))
+    configuration = mink.Configuration(model)
+    for _ in range(5):
+        q = _floating_configuration(model, rng)
+        configuration.update(q)
+        jac = task.compute_jacobian(configuration)
+        assert jac.shape == (3, model.nv)
+        fd = tangent_difference_jacobian(task, configuration, q)
+        np.testing.assert_allclose(jac, fd, atol=JACOBIAN_TOL, rtol=0)
+
+
+def test_point_task_on_a_site_places_the_site(rng):
+    model = mujoco.MjModel.from_xml_path(str(FLOATING))
+    configuration = mink.Configuration(model, _floating_configuration(model, rng))
+    data = configuration.data
+    toe, hand = (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, n) for n in ("toe", "hand"))
+    task = PointTask("toe", relative_to="hand", offset=[0.0, 0.0, 0.02])
+    R_hand, R_toe = data.site_xmat[hand].reshape(3, 3), data.site_xmat[toe].reshape(3, 3)
+    point = data.site_xpos[toe] + R_toe @ [0.0, 0.0, 0.02]  # the offset is in the site's axes
+    expected = R_hand.T @ (point - data.site_xpos[hand])
+    np.testing.assert_allclose(task.position(configuration), expected, atol=1e-14, rtol=0)
+    task.set_target(np.zeros(3))
+    np.testing.assert_allclose(task.compute_error(configuration), expected, atol=1e-14, rtol=0)
+
+
+def test_point_tasks_on_free_joints_are_on_the_compiled_path():
+    model = mujoco.MjModel.from_xml_path(str(FLOATING))
+    task = PointTask("toe", relative_to="hand")
+    task.set_target(np.zeros(3))
+    stack = TaskStack([[task]], model)
+    assert stack.frames.batch is not None and stack.frames.batch.compiled
+    assert not stack.needs_com
+
+
+def test_point_task_steps_a_free_base_inside_mink(rng):
+    model = mujoco.MjModel.from_xml_path(str(FLOATING))
+    q = _floating_configuration(model, rng)
+    configuration = mink.Configuration(model, q)
+    task = PointTask("toe", gain=20.0)
+    start = task.position(configuration)
+    goal = start + np.array([0.01, -0.005, 0.008])
+    task.set_target(goal)
+    task.set_dt(DT)
+    velocity = mink.solve_ik(configuration, [task], DT, solver="daqp", damping=1e-10)
+    configuration.integrate_inplace(velocity, DT)
+    # One step of gain 20 at dt 0.01 removes 20 % of the error, to first order.
+    after = np.linalg.norm(task.position(configuration) - goal)
+    assert after == pytest.approx(0.8 * np.linalg.norm(start - goal), abs=1e-5)
+
+
+def test_moving_dofs_include_the_references_own_chain(robot):
+    # world_yaw_d in a foot: the foot's leg joints move it as seen from the foot.
+    task = PointTask("world_yaw_d", relative_to="front_right_foot_link")
+    names = [robot.joint_names[i] for i in task.moving_dofs(robot)]
+    assert names == [
+        "base_vert", "base_roll", "base_pitch",
+        "front_right_shoulder", "front_right_leg", "front_right_foot",
+    ]  # fmt: skip
+
+
+def test_unknown_frame_names_the_bodies_and_sites():
+    model = mujoco.MjModel.from_xml_path(str(FLOATING))
+    configuration = mink.Configuration(model)
+    task = PointTask("tow")
+    task.set_target(np.zeros(3))
+    with pytest.raises(cq.UnknownNameError, match=r"unknown frame 'tow'; did you mean 'toe'"):
+        task.compute_error(configuration)
+
+
+@pytest.mark.parametrize("offset", [[0.0, 1.0], [np.nan, 0.0, 0.0], "up"])
+def test_bad_offsets_are_refused_naming_them(offset):
+    with pytest.raises(cq.TaskDefinitionError, match=r"PointTask\('toe'\): offset must be 3"):
+        PointTask("toe", offset=offset)
