@@ -52,6 +52,7 @@ from .errors import (
 from .model.robot import Chester, Robot
 from .solvers import installed_solvers
 from .tasks import JointCouplingTask, PointTask, PostureTask, Task
+from .tasks.damping import DampingTask
 
 __version__ = "0.1.0"
 
@@ -63,6 +64,7 @@ __all__ = [
     "ConstraintConflictError",
     "Controller",
     "Coupling",
+    "DampingTask",
     "InfeasibleStep",
     "InvalidInputError",
     "JointCouplingTask",
