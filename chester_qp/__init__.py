@@ -52,6 +52,7 @@ from .errors import (
 from .model.robot import Chester, Robot
 from .solvers import installed_solvers
 from .tasks import JointCouplingTask, PointTask, PostureTask, Task
+from .tasks.com import ComTask
 from .tasks.damping import DampingTask
 
 __version__ = "0.1.0"
@@ -60,6 +61,7 @@ __all__ = [
     "MODES",
     "Chester",
     "ChesterError",
+    "ComTask",
     "Constraint",
     "ConstraintConflictError",
     "Controller",

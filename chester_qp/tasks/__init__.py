@@ -6,6 +6,7 @@ may stand in a level too (:mod:`.mink_task`).
 """
 
 from .base import ModelNames, Task, TaskRows
+from .com import ComTask
 from .damping import DampingTask
 from .joint_coupling import JointCouplingTask
 from .point import PointTask
@@ -13,6 +14,7 @@ from .posture import PostureTask
 from .stacking import check_task, row_count, rows_type_of, task_name, task_rows
 
 __all__ = [
+    "ComTask",
     "DampingTask",
     "JointCouplingTask",
     "ModelNames",
