@@ -54,6 +54,7 @@ from .solvers import installed_solvers
 from .tasks import JointCouplingTask, PointTask, PostureTask, Task
 from .tasks.com import ComTask
 from .tasks.damping import DampingTask
+from .tasks.frame import FrameTask
 
 __version__ = "0.1.0"
 
@@ -67,6 +68,7 @@ __all__ = [
     "Controller",
     "Coupling",
     "DampingTask",
+    "FrameTask",
     "InfeasibleStep",
     "InvalidInputError",
     "JointCouplingTask",

@@ -8,6 +8,7 @@ may stand in a level too (:mod:`.mink_task`).
 from .base import ModelNames, Task, TaskRows
 from .com import ComTask
 from .damping import DampingTask
+from .frame import FrameTask
 from .joint_coupling import JointCouplingTask
 from .point import PointTask
 from .posture import PostureTask
@@ -16,6 +17,7 @@ from .stacking import check_task, row_count, rows_type_of, task_name, task_rows
 __all__ = [
     "ComTask",
     "DampingTask",
+    "FrameTask",
     "JointCouplingTask",
     "ModelNames",
     "PointTask",
