@@ -213,3 +213,19 @@ def test_steps_on_chester_below_a_toe(robot, mode):
     configuration.update(q)
     assert np.linalg.norm(com.compute_error(configuration)) < 0.05 * start
     assert info.task_residuals["front_right_toe"] < 1e-6  # the toe above it holds
+
+
+@pytest.mark.parametrize("mode", ["hqp", "weighted"])
+def test_steps_on_a_floating_base_in_both_modes(rng, mode):
+    model = mujoco.MjModel.from_xml_path(str(FLOATING))
+    robot = cq.Robot(model)
+    q = _floating_configuration(model, rng)
+    configuration = mink.Configuration(model, q)
+    com = cq.ComTask(gain=20.0)
+    com.set_target(com.position(configuration) + [0.01, 0.0, -0.01])
+    controller = cq.Controller(robot, [[com], [cq.DampingTask(1e-3)]], mode=mode)
+    start = np.linalg.norm(com.compute_error(configuration))
+    for _ in range(30):
+        q, _ = controller.step(q, DT)
+    configuration.update(q)
+    assert np.linalg.norm(com.compute_error(configuration)) < 2e-3 * start

@@ -566,3 +566,41 @@ def test_weighted_step_equals_mink_solve_ik(robot):
         limits=[mink.ConfigurationLimit(robot.mj_model, gain=1.0)],
     )
     assert np.max(np.abs(q + velocity * DT - q_next)) <= MINK_TOL
+
+
+@pytest.mark.parametrize("mode", ["hqp", "weighted"])
+def test_steps_on_a_floating_base_in_both_modes(rng, mode):
+    model = _floating()
+    robot = cq.Robot(model)
+    q = _floating_configuration(model, rng)
+    configuration = mink.Configuration(model, q)
+    toe = cq.FrameTask("toe", relative_to="hand", gain=20.0)
+    _target_near(toe, configuration, rng, largest=0.1)
+    com = cq.ComTask(gain=5.0)
+    com.set_target(com.position(configuration) + [0.01, 0.0, 0.0])
+    controller = cq.Controller(robot, [[toe], [com], [cq.DampingTask(1e-3)]], mode=mode)
+    start = np.linalg.norm(toe.compute_error(configuration))
+    for _ in range(30):
+        q, _ = controller.step(q, DT)
+    configuration.update(q)
+    assert np.linalg.norm(toe.compute_error(configuration)) < 2e-3 * start
+
+
+def test_weighted_step_equals_mink_solve_ik_on_a_floating_base(rng):
+    model = _floating()
+    robot = cq.Robot(model)
+    q = _floating_configuration(model, rng)
+    configuration = mink.Configuration(model, q)
+    toe = cq.FrameTask("toe", relative_to="hand", gain=20.0, orientation_cost=0.5)
+    _target_near(toe, configuration, rng, largest=0.1)
+    com = cq.ComTask(gain=5.0, cost=0.3)
+    com.set_target(com.position(configuration) + [0.01, 0.0, 0.0])
+    tasks = [toe, com, cq.DampingTask(1e-2)]
+    controller = cq.Controller(
+        robot, [tasks[:2], tasks[2:]], mode="weighted", level_weights=[1, 1], damping=1e-6
+    )
+    q_next, _ = controller.step(q, DT)
+    for task in tasks:
+        task.set_dt(DT)
+    velocity = mink.solve_ik(configuration, tasks, DT, solver="daqp", damping=1e-6)
+    np.testing.assert_allclose(configuration.integrate(velocity, DT), q_next, atol=MINK_TOL, rtol=0)

@@ -420,6 +420,23 @@ def test_point_task_steps_a_free_base_inside_mink(rng):
     assert after == pytest.approx(0.8 * np.linalg.norm(start - goal), abs=1e-5)
 
 
+@pytest.mark.parametrize("mode", ["hqp", "weighted"])
+def test_point_task_on_a_site_steps_a_free_base_in_both_modes(rng, mode):
+    model = mujoco.MjModel.from_xml_path(str(FLOATING))
+    robot = cq.Robot(model)
+    q = _floating_configuration(model, rng)
+    configuration = mink.Configuration(model, q)
+    toe = PointTask("toe", relative_to="hand", gain=20.0)
+    toe.set_target(toe.position(configuration) + [0.02, -0.01, 0.01])
+    controller = cq.Controller(robot, [[toe], [cq.DampingTask(1e-3)]], mode=mode)
+    start = np.linalg.norm(toe.compute_error(configuration))
+    for _ in range(30):
+        q, _ = controller.step(q, DT)
+    configuration.update(q)
+    # Gain 20 at dt 0.01: 0.8^30 ≈ 1e-3 of the error is left.
+    assert np.linalg.norm(toe.compute_error(configuration)) < 2e-3 * start
+
+
 def test_moving_dofs_include_the_references_own_chain(robot):
     # world_yaw_d in a foot: the foot's leg joints move it as seen from the foot.
     task = PointTask("world_yaw_d", relative_to="front_right_foot_link")
