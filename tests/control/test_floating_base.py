@@ -10,6 +10,7 @@ import pytest
 import chester_qp as cq
 
 MODEL = Path(__file__).parent / "models" / "floating_quadruped.xml"
+FEET = ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
 DT = 0.01
 
 
@@ -20,6 +21,13 @@ def quadruped():
 
 def _stand(robot):
     return robot.q_keyframe("stand")
+
+
+def _hold_feet(robot, q):
+    feet = [cq.PointTask(foot, gain=20.0, name=foot) for foot in FEET]
+    for foot in feet:
+        foot.set_target(robot.frame_pose(q, foot.frame)[0])
+    return feet
 
 
 def _quaternions(robot, q):
@@ -41,6 +49,19 @@ def test_free_and_ball_joints_stay_unit_quaternions(quadruped):
     assert np.linalg.norm(quadruped.frame_pose(q, "trunk")[0] - trunk.target_position) < 1e-6
 
 
+def test_a_lock_holds_a_free_joint_bit_for_bit(quadruped):
+    q = _stand(quadruped)
+    foot = cq.PointTask("FR_foot", gain=10.0)
+    foot.set_target(quadruped.frame_pose(q, "FR_foot")[0] + [0.02, 0.0, 0.03])
+    ctrl = cq.Controller(quadruped, [[foot]], [cq.JointLimits(), cq.JointLock(["root"])])
+    start = q.copy()
+    for _ in range(50):
+        q, _ = ctrl.step(q, DT)
+    root = quadruped.joint_qpos("root")
+    np.testing.assert_array_equal(q[root], start[root])
+    assert np.linalg.norm(q - start) > 1e-3  # the leg did move
+
+
 def test_the_step_is_the_tangent_space_solution(quadruped):
     """One step of a single reachable task: p(q ⊕ Δq) − p(q) equals the wanted change
     Δt (v_d + λ (p_d − p)) to second order in the step (1e-6 m here)."""
@@ -54,6 +75,26 @@ def test_the_step_is_the_tangent_space_solution(quadruped):
     wanted = DT * (velocity + 10.0 * (trunk.target_position - p))
     moved = quadruped.frame_pose(q_next, "trunk")[0] - p
     np.testing.assert_allclose(moved, wanted, atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("mode", ["hqp", "weighted"])
+def test_feet_held_while_the_trunk_is_pushed_out_of_reach(quadruped, mode):
+    q = _stand(quadruped)
+    feet = _hold_feet(quadruped, q)
+    start = [f.target_position.copy() for f in feet]
+    trunk = cq.PointTask("trunk", gain=5.0)
+    trunk.set_target(quadruped.frame_pose(q, "trunk")[0] + [0.0, 0.0, 0.5])  # 0.5 m up
+    ctrl = cq.Controller(quadruped, [feet, [trunk]], [cq.JointLimits()], mode=mode)
+    for _ in range(200):
+        q, info = ctrl.step(q, DT)
+    slip = max(np.linalg.norm(quadruped.frame_pose(q, f.frame)[0] - s) for f, s in zip(feet, start))
+    rose = quadruped.frame_pose(q, "trunk")[0][2] - start[0][2]
+    assert "trunk" in info.out_of_reach  # the legs cannot stretch 0.5 m
+    assert rose > 0.05  # the trunk went as high as the legs allow
+    if mode == "hqp":
+        assert slip <= 1e-6  # strict priority: level 0 unmoved
+    else:
+        assert slip > 1e-6  # weights: the feet give a little (what hqp is for)
 
 
 def test_a_posture_of_free_and_ball_joints_on_the_manifold(quadruped):
