@@ -15,10 +15,24 @@ import numpy as np
 
 from ..errors import InvalidInputError
 
-__all__ = ["FLOORS", "CameraSettings"]
+__all__ = ["FLOORS", "FPS_RANGE", "CameraSettings", "check_fps"]
 
 #: Where the floor is drawn: where the model has it, or just under the robot.
 FLOORS = ("fixed", "follow")
+#: The frame rates a video may have, in frames per second (inclusive).
+FPS_RANGE = (1.0, 240.0)
+
+
+def check_fps(fps: object, what: str = "fps") -> float:
+    """``fps`` as a float within :data:`FPS_RANGE`, else :class:`~chester_qp.InvalidInputError`."""
+    low, high = FPS_RANGE
+    if isinstance(fps, (bool, str, bytes)) or not isinstance(fps, (int, float, np.number)):
+        raise InvalidInputError(f"{what} must be a number of frames per second, got {fps!r}")
+    if not low <= float(fps) <= high:
+        raise InvalidInputError(
+            f"{what} must be between {low:g} and {high:g} frames per second, got {fps!r}"
+        )
+    return float(fps)
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ from matplotlib.lines import Line2D
 
 from ..errors import InvalidInputError
 from .chester_defaults import JOINT_LABELS, JOINT_PANELS
+from .files import atomic_path
 from .rollout import TASK_GROUPS, Rollout
 from .summary import format_number, run_labels
 
@@ -97,10 +98,11 @@ def _style_legend(fig: Figure, rollouts: list[Rollout]) -> None:
 
 
 def _save(fig: Figure, path: str | Path | None) -> None:
+    """Save ``fig`` at ``path`` (its format from the suffix), whole or not at all."""
     if path is not None:
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path)
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format=path.suffix[1:] or None)
 
 
 def _time_axis(ax, rollouts: list[Rollout]) -> None:

@@ -61,11 +61,13 @@ import numpy as np
 
 from ..errors import ChesterError, InvalidInputError
 from ..model.robot import Robot
-from .camera import FLOORS, CameraSettings
+from .camera import FLOORS, FPS_RANGE, CameraSettings, check_fps
+from .files import atomic_path
 from .rollout import Rollout
 
 __all__ = [
     "FLOORS",
+    "FPS_RANGE",
     "HEADLIGHT",
     "SHADOW_SIZE",
     "VISIBLE_GROUPS",
@@ -368,8 +370,12 @@ def render_rollout(
         scenario named in the log.
     path
         The video file to write; default ``SCENARIO.mp4`` in the working directory.
+        It is whole or absent: the frames go to a temporary file beside it, which
+        takes its name once the video is complete (an error or Ctrl-C while
+        rendering leaves the previous file of that name, if any, as it was).
     fps, width, height, camera, floor
-        Override the scenario's ``[render]`` settings (``floor``: ``"fixed"`` or
+        Override the scenario's ``[render]`` settings (``fps`` within
+        :data:`~chester_qp.app.camera.FPS_RANGE`; ``floor``: ``"fixed"`` or
         ``"follow"``, see :class:`SceneRenderer`; default ``"fixed"``).
     progress
         Called as ``progress(frame, frames)`` after every frame.
@@ -384,7 +390,8 @@ def render_rollout(
     RenderError
         No OpenGL context can be made, or the size is not possible.
     InvalidInputError
-        The log does not fit the scenario's robot.
+        The log does not fit the scenario's robot, or ``fps`` is outside
+        :data:`~chester_qp.app.camera.FPS_RANGE`.
     """
     import imageio.v2 as imageio
 
@@ -404,7 +411,7 @@ def render_rollout(
             f"{rollout.joint_names} vs {robot.joint_names}"
         )
     settings = scenario.render
-    fps = float(fps if fps is not None else settings.get("fps", 30))
+    fps = check_fps(fps if fps is not None else settings.get("fps", 30))
     width = int(width if width is not None else settings.get("width", 640))
     height = int(height if height is not None else settings.get("height", 480))
     if width % 2 or height % 2:
@@ -413,11 +420,10 @@ def render_rollout(
     camera = CameraSettings.from_mapping(camera if camera is not None else settings.get("camera"))
     floor = floor if floor is not None else settings.get("floor", "fixed")
     path = Path(path) if path is not None else Path(f"{scenario.name}.mp4")
-    path.parent.mkdir(parents=True, exist_ok=True)
     rows = frame_indices(rollout.t, fps)
-    with SceneRenderer(robot, width, height, camera, floor) as renderer:
+    with SceneRenderer(robot, width, height, camera, floor) as renderer, atomic_path(path) as tmp:
         writer = imageio.get_writer(
-            path,
+            tmp,
             format="FFMPEG",
             mode="I",
             fps=fps,

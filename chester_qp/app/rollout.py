@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.lib.npyio import NpzFile
+
+from ..errors import InvalidInputError
+from .files import atomic_path, is_plain_name
 
 __all__ = ["TASK_GROUPS", "Rollout"]
 
@@ -187,27 +191,30 @@ class Rollout:
     # -- files -----------------------------------------------------------------------
 
     def save(self, path: str | Path) -> Path:
-        """Write the log as ``.npz`` (arrays) with the metadata inside."""
+        """Write the log as ``.npz`` (arrays) with the metadata inside.
+
+        The file is whole or absent: it is written beside ``path`` and takes its name
+        only when complete (see :mod:`chester_qp.app.files`), so an interrupted save
+        leaves the previous log of that name as it was.
+
+        Parameters
+        ----------
+        path
+            Where to write; ``.npz`` is appended when the name does not end with it.
+
+        Returns
+        -------
+        Path
+            The file written (with its ``.npz``).
+        """
         path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        arrays: dict[str, Any] = {
-            "t": self.t,
-            "q": self.q,
-            "qdot": self.qdot,
-            "step_time": self.step_time,
-            "coupling_error": self.coupling_error,
-            "limit_excess": self.limit_excess,
-            "infeasible": self.infeasible,
-            "clearance_steps": self.clearance_steps,
-        }
-        for prefix, table in (
-            ("task_error", self.task_error),
-            ("task_residual", self.task_residual),
-            ("out_of_reach", self.out_of_reach),
-            ("condition", self.condition),
-            ("clearance", self.clearance),
-        ):
-            for name, values in table.items():
+        if path.suffix != ".npz":
+            path = path.with_name(path.name + ".npz")
+        arrays: dict[str, Any] = {name: getattr(self, name) for name in _STEP_ARRAYS}
+        arrays["clearance_steps"] = self.clearance_steps
+        tables = {prefix: list(getattr(self, prefix)) for prefix in _TABLES}
+        for prefix in _TABLES:
+            for name, values in getattr(self, prefix).items():
                 arrays[f"{prefix}/{name}"] = values
         meta = {
             "scenario": self.scenario,
@@ -216,53 +223,183 @@ class Rollout:
             "dt": self.dt,
             "joint_names": self.joint_names,
             "summary_settings": self.summary_settings,
+            "tables": tables,
         }
-        np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
+        with atomic_path(path) as tmp:
+            # The metadata last: an archive cut short has none, and is refused.
+            np.savez_compressed(tmp, **arrays, meta=np.array(json.dumps(meta)))
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> Rollout:
-        """Read a log written by :meth:`save`; :class:`InvalidInputError` for anything
-        else."""
-        from ..errors import InvalidInputError
+        """Read a log written by :meth:`save`.
+
+        Every array is read and checked against the step count and the joints: a
+        damaged file (truncated, with flipped bits, empty, not an ``.npz``) or one
+        whose arrays disagree is refused here rather than failing later.
+
+        Raises
+        ------
+        InvalidInputError
+            Anything but a whole log: the message names the file and what is wrong.
+        """
 
         def refuse(why: str) -> InvalidInputError:
             return InvalidInputError(f"{path}: not a chester_qp log ({why})")
 
-        try:
-            data = np.load(Path(path), allow_pickle=False)
-            meta = json.loads(str(data["meta"]))
-        except (OSError, KeyError, ValueError, TypeError) as error:
-            raise refuse(str(error)) from None
+        data, meta = _read_log(Path(path), refuse)
         if isinstance(meta, dict) and "report" in meta and "summary_settings" not in meta:
             meta["summary_settings"] = meta.pop("report")  # a log written before the rename
         keys = ("scenario", "mode", "solver", "dt", "joint_names", "summary_settings")
         if not isinstance(meta, dict) or any(key not in meta for key in keys):
             raise refuse(f"its metadata lacks some of {list(keys)}")
-        arrays = ("t", "q", "qdot", "step_time", "coupling_error", "limit_excess", "infeasible")
-        missing = [name for name in (*arrays, "clearance_steps") if name not in data.files]
+        missing = [name for name in (*_STEP_ARRAYS, "clearance_steps") if name not in data]
         if missing:
             raise refuse(f"missing arrays {missing}")
-        tables: dict[str, Any] = {
-            k: {} for k in ("task_error", "task_residual", "out_of_reach", "condition", "clearance")
-        }
-        for key in data.files:
+        if not is_plain_name(meta["scenario"]):
+            raise refuse(f"its scenario name {meta['scenario']!r} is not a plain name")
+        for key in ("mode", "solver"):
+            if not isinstance(meta[key], str):
+                raise refuse(f"its {key} is not a string: {meta[key]!r}")
+        dt, names = meta["dt"], meta["joint_names"]
+        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not 0 < dt < np.inf:
+            raise refuse(f"its dt is not a number of seconds > 0: {dt!r}")
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise refuse(f"its joint_names are not a list of names: {names!r}")
+        if not isinstance(meta["summary_settings"], dict):
+            raise refuse("its summary_settings are not a table")
+        tables: dict[str, Any] = {prefix: {} for prefix in _TABLES}
+        for key, values in data.items():
             if "/" in key:
                 prefix, name = key.split("/", 1)
                 if prefix not in tables:
                     raise refuse(f"unknown table {prefix!r}")
-                tables[prefix][name] = data[key]
-        try:
-            return cls(
-                scenario=str(meta["scenario"]),
-                mode=str(meta["mode"]),
-                solver=str(meta["solver"]),
-                dt=float(meta["dt"]),
-                joint_names=list(meta["joint_names"]),
-                clearance_steps=data["clearance_steps"],
-                summary_settings=dict(meta["summary_settings"]),
-                **{name: data[name] for name in arrays},
-                **tables,
+                tables[prefix][name] = values
+        _check_tables(tables, meta.get("tables"), refuse)
+        _check_shapes(data, tables, len(names), refuse)
+        return cls(
+            scenario=meta["scenario"],
+            mode=meta["mode"],
+            solver=meta["solver"],
+            dt=float(dt),
+            joint_names=list(names),
+            clearance_steps=data["clearance_steps"],
+            summary_settings=dict(meta["summary_settings"]),
+            **{name: data[name] for name in _STEP_ARRAYS},
+            **tables,
+        )
+
+
+# The arrays of a log with one row per step, and the tables of per-task arrays.
+_STEP_ARRAYS = ("t", "q", "qdot", "step_time", "coupling_error", "limit_excess", "infeasible")
+_TABLES = ("task_error", "task_residual", "out_of_reach", "condition", "clearance")
+_BOOLEAN = ("infeasible", "out_of_reach")
+
+
+def _read_log(path: Path, refuse: Callable[[str], Exception]) -> tuple[dict[str, Any], Any]:
+    """Every array of the ``.npz`` at ``path`` and its metadata, read in full."""
+    try:
+        size = path.stat().st_size
+    except OSError as error:
+        raise refuse(f"cannot be read: {error.strerror or error}") from None
+    if size == 0:
+        raise refuse("the file is empty")
+    try:
+        with open(path, "rb") as file:
+            loaded = np.load(file, allow_pickle=False)
+            if not isinstance(loaded, NpzFile):
+                raise refuse(f"a single {type(loaded).__name__}, not an .npz archive of arrays")
+            with loaded:
+                data = {key: loaded[key] for key in loaded.files}
+    except InvalidInputError:
+        raise
+    except Exception as error:
+        # A truncated or corrupted zip, a member whose compressed data or header is
+        # damaged: zipfile, zlib and NumPy's format reader each raise their own.
+        raise refuse(f"damaged or truncated: {type(error).__name__}: {error}") from None
+    meta = data.pop("meta", None)
+    if meta is None:
+        raise refuse("no metadata ('meta')")
+    if meta.shape != () or meta.dtype.kind != "U":
+        raise refuse("its metadata is not one string")
+    try:
+        return data, json.loads(str(meta))
+    except ValueError as error:
+        raise refuse(f"its metadata is not JSON: {error}") from None
+
+
+def _check_tables(
+    tables: dict[str, dict[str, np.ndarray]], listed: Any, refuse: Callable[[str], Exception]
+) -> None:
+    """The per-task tables are those the metadata lists (logs written since it does)
+    and agree with each other: every task in each of ``task_error``,
+    ``task_residual`` and ``out_of_reach``, every point task also in ``condition``."""
+    if listed is not None:
+        if not isinstance(listed, dict):
+            raise refuse("its metadata's tables are not a table")
+        for prefix in _TABLES:
+            names = listed.get(prefix, [])
+            if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+                raise refuse(f"its metadata's {prefix} is not a list of names: {names!r}")
+            absent = [f"{prefix}/{n}" for n in names if n not in tables[prefix]]
+            extra = [f"{prefix}/{n}" for n in tables[prefix] if n not in names]
+            if absent:
+                raise refuse(f"missing arrays {absent}")
+            if extra:
+                raise refuse(f"arrays its metadata does not list: {extra}")
+    tasks = list(tables["task_error"])
+    if not tasks:
+        raise refuse("no task_error arrays: a run has one task at least")
+    for prefix in ("task_residual", "out_of_reach"):
+        if sorted(tables[prefix]) != sorted(tasks):
+            raise refuse(f"its {prefix} tasks {list(tables[prefix])} are not its tasks {tasks}")
+    strangers = [n for n in tables["condition"] if n not in tasks]
+    if strangers:
+        raise refuse(f"condition numbers of tasks it does not have: {strangers}")
+
+
+def _check_shapes(
+    data: dict[str, np.ndarray],
+    tables: dict[str, dict[str, np.ndarray]],
+    nq: int,
+    refuse: Callable[[str], Exception],
+) -> None:
+    """Every array has one row per step (``t``'s length), ``q`` and ``qdot`` one
+    column per joint, the clearance one value per ``clearance_steps``; types and
+    times as a run writes them."""
+    t = data["t"]
+    if t.ndim != 1 or t.size == 0:
+        raise refuse(f"t must be one time per step, got shape {t.shape}")
+    steps = t.size
+    expected: list[tuple[str, np.ndarray, tuple[int, ...]]] = []
+    for name in _STEP_ARRAYS:
+        shape: tuple[int, ...] = (steps, nq) if name in ("q", "qdot") else (steps,)
+        expected.append((name, data[name], shape))
+    for prefix in ("task_error", "task_residual", "out_of_reach", "condition"):
+        expected.extend((f"{prefix}/{n}", v, (steps,)) for n, v in tables[prefix].items())
+    clearance_steps = data["clearance_steps"]
+    if clearance_steps.ndim != 1:
+        raise refuse(f"clearance_steps must be 1-D, got shape {clearance_steps.shape}")
+    expected.extend(
+        (f"clearance/{n}", v, clearance_steps.shape) for n, v in tables["clearance"].items()
+    )
+    for name, values, shape in expected:
+        boolean = name.split("/")[0] in _BOOLEAN
+        if values.shape != shape:
+            raise refuse(
+                f"{name} has shape {values.shape}, but the log has {steps} steps "
+                f"({nq} joints): expected {shape}"
             )
-        except (TypeError, ValueError) as error:
-            raise refuse(str(error)) from None
+        if (values.dtype.kind == "b") != boolean or (not boolean and values.dtype.kind != "f"):
+            kind = "true/false" if boolean else "floating-point"
+            raise refuse(f"{name} must be {kind} values, got dtype {values.dtype}")
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0):
+        raise refuse("its times t are not finite and increasing")
+    if not np.all(np.isfinite(data["q"])):
+        raise refuse("q has non-finite values")
+    if clearance_steps.size and (
+        clearance_steps.dtype.kind not in "iu"
+        or clearance_steps.min() < 0
+        or clearance_steps.max() >= steps
+    ):
+        raise refuse(f"clearance_steps must be step numbers in 0..{steps - 1}")

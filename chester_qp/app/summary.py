@@ -14,6 +14,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from ..errors import InvalidInputError
+from .files import atomic_path
+
 __all__ = ["format_number", "format_summary", "load_summary", "run_labels", "save_summary"]
 
 
@@ -198,18 +201,31 @@ def save_summary(
     Non-finite numbers (a condition number of a rank-deficient Jacobian is ``inf``)
     are written as the strings ``"inf"``, ``"-inf"`` and ``"nan"``.
 
+    The file is whole or absent: it is written beside ``path`` and takes its name only
+    when complete (see :mod:`chester_qp.app.files`).
+
     Returns
     -------
     Path
         The file written.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_strict(summary), indent=2, allow_nan=False) + "\n", "utf-8")
+    text = json.dumps(_strict(summary), indent=2, allow_nan=False) + "\n"
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, "utf-8")
     return path
 
 
 def load_summary(path: str | Path) -> Any:
     """Read a file written by :func:`save_summary` (``"inf"`` strings stay strings;
-    :func:`format_summary` reads them)."""
-    return json.loads(Path(path).read_text("utf-8"))
+    :func:`format_summary` reads them).
+
+    Raises
+    ------
+    InvalidInputError
+        The file cannot be read or is not JSON (the message names it).
+    """
+    try:
+        return json.loads(Path(path).read_text("utf-8"))
+    except (OSError, ValueError) as error:
+        raise InvalidInputError(f"{path}: not a summary file: {error}") from None

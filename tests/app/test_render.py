@@ -211,3 +211,12 @@ def test_render_errors(scenario, rollout, tmp_path):
     other = cq.Rollout(**{**rollout.__dict__, "joint_names": rollout.joint_names[::-1]})
     with pytest.raises(cq.InvalidInputError, match="joints do not match"):
         render_rollout(other, scenario, tmp_path / "x.mp4")
+
+
+@pytest.mark.parametrize("fps", [1e-9, 0.5, 241.0, 1e9, float("nan"), True])
+def test_frame_rates_outside_1_to_240_are_refused_before_anything_is_written(
+    scenario, rollout, tmp_path, fps
+):
+    with pytest.raises(cq.InvalidInputError, match=r"fps must be between 1 and 240|fps must be a"):
+        render_rollout(rollout, scenario, tmp_path / "x.mp4", fps=fps, width=W, height=H)
+    assert list(tmp_path.iterdir()) == []
