@@ -20,38 +20,14 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidInputError, check_name
-from .frames import joint_chain, relative_jacobian, relative_position
-from .loading import LoadedModel, Source, load_model, unique_name
+from .frames import joint_chain
+from .joints import QUATERNION_TOLERANCE, JointTable, element_names
+from .kinematics import FrameKinematics
+from .loading import LoadedModel, Source, load_model
 from .pinocchio_view import PinocchioView, build_view
 from .resources import models_dir
 
-__all__ = ["Chester", "Robot"]
-
-_JOINT_TYPES = {
-    int(mujoco.mjtJoint.mjJNT_FREE): "free",
-    int(mujoco.mjtJoint.mjJNT_BALL): "ball",
-    int(mujoco.mjtJoint.mjJNT_SLIDE): "slide",
-    int(mujoco.mjtJoint.mjJNT_HINGE): "hinge",
-}
-#: How far from 1 the norm of a free or ball joint's quaternion in ``q`` may be.
-QUATERNION_TOLERANCE = 1e-6
-
-
-def _names(kind: str, given: Sequence[str], taken: Sequence[str] = ()) -> list[str]:
-    """Every element's name: its own, or ``{kind}{i}`` (``i`` its id) for an unnamed
-    one, with ``_1``, ``_2``, ... appended where that name is taken."""
-    used = {*given, *taken}
-    names = []
-    for i, name in enumerate(given):
-        if not name or name in taken:
-            name = unique_name(name or f"{kind}{i}", used)
-            used.add(name)
-        names.append(name)
-    return names
-
-
-def _span(indices: np.ndarray) -> str:
-    return f"{indices[0]}" if indices.size == 1 else f"{indices[0]}-{indices[-1]}"
+__all__ = ["QUATERNION_TOLERANCE", "Chester", "Robot"]
 
 
 class Robot:
@@ -98,8 +74,8 @@ class Robot:
         Every MuJoCo body by id, the world (0) first.
     keyframe_names
         The model's keyframes (an unnamed one is ``key{i}``).
-    mj_model, mj_data
-        MuJoCo's model and a scratch ``MjData``.
+    mj_model
+        MuJoCo's model.
     pin_model, pin_data
         pinocchio's model and data, or ``None`` where pinocchio could not load the
         model; :attr:`pin_error` then says why.
@@ -128,56 +104,30 @@ class Robot:
         self.source_kind = loaded.kind
         self.added = loaded.added
         self.mj_model = m = loaded.model
-        self.mj_data = mujoco.MjData(m)
         self._joint_tables()
         self._frame_tables()
         self._pinocchio(loaded)
+        self._kinematics = FrameKinematics(m, self._frames, self.body_names)
 
     # -- loading ---------------------------------------------------------------------
 
     def _joint_tables(self) -> None:
         m = self.mj_model
-        self.nq: int = int(m.nq)
-        self.nv: int = int(m.nv)
-        self.joint_names: list[str] = _names("joint", [m.joint(i).name for i in range(m.njnt)])
-        self._joint = {name: i for i, name in enumerate(self.joint_names)}
-        self._qpos_joint = np.repeat(np.arange(m.njnt), np.diff([*m.jnt_qposadr, m.nq]))
-        one_dof = np.isin(m.jnt_type, [mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE])
-        # A joint without limits has range (0, 0) in MuJoCo: it is unbounded.
-        limited = m.jnt_limited.astype(bool) & one_dof
-        lower = np.full(m.nq, -np.inf)
-        upper = np.full(m.nq, np.inf)
-        adr = m.jnt_qposadr[limited]
-        lower[adr], upper[adr] = m.jnt_range[limited, 0], m.jnt_range[limited, 1]
-        dof_joint = m.dof_jntid
-        self.dof_qpos: np.ndarray = np.where(
-            one_dof[dof_joint], m.jnt_qposadr[dof_joint], -1
-        ).astype(int)
-        self.dof_lower: np.ndarray = np.where(
-            self.dof_qpos >= 0, lower[np.maximum(self.dof_qpos, 0)], -np.inf
-        )
-        self.dof_upper: np.ndarray = np.where(
-            self.dof_qpos >= 0, upper[np.maximum(self.dof_qpos, 0)], np.inf
-        )
-        self.lower: np.ndarray = lower
-        self.upper: np.ndarray = upper
-        for array in (self.lower, self.upper, self.dof_lower, self.dof_upper, self.dof_qpos):
-            array.setflags(write=False)
-        # The first qpos index of every quaternion in q (free joints after their position).
-        quats = [
-            (j, int(m.jnt_qposadr[j]) + (3 if m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE else 0))
-            for j in range(m.njnt)
-            if not one_dof[j]
-        ]
-        self._quat_joints = [j for j, _ in quats]
-        self._quat_index = np.array([a for _, a in quats], dtype=int)[:, None] + np.arange(4)
-        self.keyframe_names: list[str] = _names("key", [m.key(i).name for i in range(m.nkey)])
+        self.joints = joints = JointTable(m)
+        self.nq, self.nv = joints.nq, joints.nv
+        self.joint_names: list[str] = joints.joint_names
+        self.lower, self.upper = joints.lower, joints.upper
+        self.dof_lower, self.dof_upper = joints.dof_lower, joints.dof_upper
+        self.dof_qpos: np.ndarray = joints.dof_qpos
+        self.keyframe_names = element_names("key", [m.key(i).name for i in range(m.nkey)])
         self._keyframe = {name: k for k, name in enumerate(self.keyframe_names)}
 
     def _frame_tables(self) -> None:
         m = self.mj_model
-        self.body_names: list[str] = _names("body", [m.body(i).name for i in range(m.nbody)])
-        site_names = _names("site", [m.site(i).name for i in range(m.nsite)], self.body_names)
+        self.body_names: list[str] = element_names("body", [m.body(i).name for i in range(m.nbody)])
+        site_names = element_names(
+            "site", [m.site(i).name for i in range(m.nsite)], self.body_names
+        )
         self.frame_names: list[str] = self.body_names[1:] + site_names
         # Every frame as its body and, for a site, its fixed offset in that body.
         self._frames: dict[str, tuple[int, tuple[np.ndarray, np.ndarray] | None]] = {
@@ -215,49 +165,21 @@ class Robot:
 
     # -- joints ----------------------------------------------------------------------
 
-    def _joint_id(self, name: str) -> int:
-        check_name("joint", name, self._joint)
-        return self._joint[name]
-
     def joint_type(self, name: str) -> str:
         """``"free"``, ``"ball"``, ``"slide"`` or ``"hinge"``."""
-        return _JOINT_TYPES[int(self.mj_model.jnt_type[self._joint_id(name)])]
+        return self.joints.joint_type(name)
 
     def joint_index(self, name: str) -> int:
-        """Index in ``q`` of a hinge or slide joint.
-
-        Raises
-        ------
-        UnknownNameError
-            For an unknown name.
-        InvalidInputError
-            For a free or ball joint, which has several coordinates: use
-            :meth:`joint_qpos` and :meth:`joint_dofs`.
-        """
-        j = self._joint_id(name)
-        kind = self.joint_type(name)
-        if kind in ("free", "ball"):
-            raise InvalidInputError(
-                f"joint {name!r} is a {kind} joint, with {self.joint_qpos(name).size} "
-                f"coordinates in q and {self.joint_dofs(name).size} dofs; use "
-                f"joint_qpos({name!r}) and joint_dofs({name!r}) for their indices"
-            )
-        return int(self.mj_model.jnt_qposadr[j])
+        """Index in ``q`` of a hinge or slide joint (:meth:`JointTable.joint_index`)."""
+        return self.joints.joint_index(name)
 
     def joint_qpos(self, name: str) -> np.ndarray:
         """Indices in ``q`` of a joint's coordinates (7 free, 4 ball, 1 otherwise)."""
-        j = self._joint_id(name)
-        start = int(self.mj_model.jnt_qposadr[j])
-        stop = int(self.mj_model.jnt_qposadr[j + 1]) if j + 1 < self.mj_model.njnt else self.nq
-        return np.arange(start, stop)
+        return self.joints.joint_qpos(name)
 
     def joint_dofs(self, name: str) -> np.ndarray:
-        """Indices in the tangent space (``dq``, Jacobian columns) of a joint's dofs
-        (6 free: linear then angular, 3 ball, 1 otherwise)."""
-        j = self._joint_id(name)
-        start = int(self.mj_model.jnt_dofadr[j])
-        stop = int(self.mj_model.jnt_dofadr[j + 1]) if j + 1 < self.mj_model.njnt else self.nv
-        return np.arange(start, stop)
+        """Indices in the tangent space of a joint's dofs (6 free, 3 ball, 1 otherwise)."""
+        return self.joints.joint_dofs(name)
 
     # -- frames ----------------------------------------------------------------------
 
@@ -311,45 +233,9 @@ class Robot:
         return self.mj_model.key_qpos[self._keyframe[name]].copy()
 
     def check_configuration(self, q: np.ndarray, name: str = "q") -> np.ndarray:
-        """Return ``q`` as a float array, or raise :class:`InvalidInputError` if its
-        shape is not ``(nq,)``, a value is not finite, or a free or ball joint's
-        quaternion has a norm further than :data:`QUATERNION_TOLERANCE` from 1 (nothing
-        is normalised silently)."""
-        q = np.asarray(q, dtype=float)
-        if q.shape != (self.nq,):
-            raise InvalidInputError(
-                f"{name} must have shape ({self.nq},) (MuJoCo's qpos: one value per hinge "
-                f"or slide, 7 per free and 4 per ball joint), got {q.shape}"
-            )
-        if not np.all(np.isfinite(q)):
-            joints = np.unique(self._qpos_joint[~np.isfinite(q)])
-            bad = [self.joint_names[j] for j in joints]
-            raise InvalidInputError(f"{name} has non-finite values at joints {bad}")
-        if self._quat_joints:
-            norms = np.linalg.norm(q[self._quat_index], axis=1)
-            off = np.flatnonzero(np.abs(norms - 1.0) > QUATERNION_TOLERANCE)
-            if off.size:
-                j = self._quat_joints[int(off[0])]
-                raise InvalidInputError(
-                    f"{name}: the quaternion of {self.joint_type(self.joint_names[j])} joint "
-                    f"{self.joint_names[j]!r} (q[{self._quat_index[off[0], 0]}:"
-                    f"{self._quat_index[off[0], 0] + 4}]) has norm {norms[off[0]]:.9g}, not 1 "
-                    f"(within {QUATERNION_TOLERANCE:g}); normalise it, or move with "
-                    "Robot.integrate, which keeps quaternions unit"
-                )
-        return q
-
-    def _check_tangent(self, dq: np.ndarray, name: str) -> np.ndarray:
-        dq = np.asarray(dq, dtype=float)
-        if dq.shape != (self.nv,):
-            raise InvalidInputError(
-                f"{name} must have shape ({self.nv},) (one value per dof), got {dq.shape}"
-            )
-        if not np.all(np.isfinite(dq)):
-            raise InvalidInputError(
-                f"{name} has non-finite values at dofs {np.flatnonzero(~np.isfinite(dq))}"
-            )
-        return dq
+        """``q`` as a float array, or :class:`InvalidInputError` naming what is wrong
+        (:meth:`JointTable.check_configuration`)."""
+        return self.joints.check_configuration(q, name)
 
     def integrate(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """``q`` moved by the tangent vector ``dq`` (``mj_integratePos`` with dt 1):
@@ -357,7 +243,7 @@ class Robot:
         (in the joint's own frame) and kept unit, free positions moved by the world
         vector."""
         out = self.check_configuration(q).copy()
-        mujoco.mj_integratePos(self.mj_model, out, self._check_tangent(dq, "dq"), 1.0)
+        mujoco.mj_integratePos(self.mj_model, out, self.joints.check_tangent(dq), 1.0)
         return out
 
     def difference(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
@@ -398,34 +284,13 @@ class Robot:
 
     # -- kinematics ------------------------------------------------------------------
 
-    def _mj_forward(self, q: np.ndarray) -> mujoco.MjData:
-        data = self.mj_data
-        data.qpos[:] = self.check_configuration(q)
-        mujoco.mj_kinematics(self.mj_model, data)
-        mujoco.mj_comPos(self.mj_model, data)
-        return data
-
-    def _world_pose(self, data: mujoco.MjData, frame: str) -> tuple[np.ndarray, np.ndarray]:
-        body, offset = self._frames[frame]
-        p, R = data.xpos[body], data.xmat[body].reshape(3, 3)
-        if offset is None:
-            return p, R
-        return p + R @ offset[0], R @ offset[1]
-
     def frame_pose(
         self, q: np.ndarray, frame: str, relative_to: str | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
         """Position ``(3,)`` and rotation ``(3, 3)`` of ``frame`` (a body or a site) in
         ``relative_to``; ``relative_to=None`` means the world frame."""
-        self._frame(frame)
-        ref = self._frame(relative_to)[0] if relative_to is not None else 0
-        data = self._mj_forward(q)
-        p, R = self._world_pose(data, frame)
-        if relative_to is None:
-            p_ref, R_ref = data.xpos[ref], data.xmat[ref].reshape(3, 3)
-        else:
-            p_ref, R_ref = self._world_pose(data, relative_to)
-        return relative_position(p, p_ref, R_ref), R_ref.T @ R
+        self._check_frames(frame, relative_to)
+        return self._kinematics.pose(self.check_configuration(q), frame, relative_to)
 
     def frame_position(
         self,
@@ -451,43 +316,9 @@ class Robot:
         check_name("kinematics backend", backend, ("mujoco", "pinocchio"), show_all=True)
         if backend == "mujoco":
             return self.frame_pose(q, frame, relative_to)[0]
+        self._check_frames(frame, relative_to)
         q = self.check_configuration(q)
-        self._frame(frame)
-        if relative_to is not None:
-            self._frame(relative_to)
-        oMf = self._pinocchio_view().placements(q)
-        p, _ = self._pin_pose(oMf, frame)
-        if relative_to is None:
-            return p
-        p_ref, R_ref = self._pin_pose(oMf, relative_to)
-        return relative_position(p, p_ref, R_ref)
-
-    def _pin_pose(self, oMf: list[pin.SE3], frame: str) -> tuple[np.ndarray, np.ndarray]:
-        body, offset = self._frames[frame]
-        view = self._pinocchio_view()
-        if body not in view.body_frames:
-            raise InvalidInputError(
-                f"pinocchio's model has no body named {self.body_names[body]!r} (the body "
-                f"of frame {frame!r}); valid choices here: backend='mujoco'"
-            )
-        placement = oMf[view.body_frames[body]]
-        if offset is None:
-            return placement.translation.copy(), placement.rotation.copy()
-        R = placement.rotation
-        return placement.translation + R @ offset[0], R @ offset[1]
-
-    def _jacobian(
-        self, data: mujoco.MjData, frame: str, rotation: bool
-    ) -> tuple[np.ndarray, np.ndarray | None]:
-        m = self.mj_model
-        body, offset = self._frames[frame]
-        jacp = np.zeros((3, m.nv))
-        jacr = np.zeros((3, m.nv)) if rotation else None
-        if offset is None:
-            mujoco.mj_jacBody(m, data, jacp, jacr, body)
-        else:
-            mujoco.mj_jac(m, data, jacp, jacr, self._world_pose(data, frame)[0], body)
-        return jacp, jacr
+        return self._kinematics.pinocchio_position(self._pinocchio_view(), q, frame, relative_to)
 
     def frame_jacobian(
         self, q: np.ndarray, frame: str, relative_to: str | None = None
@@ -499,35 +330,22 @@ class Robot:
 
         the velocity of the frame's origin seen from (and expressed in) ``relative_to``.
         """
+        self._check_frames(frame, relative_to)
+        return self._kinematics.jacobian(self.check_configuration(q), frame, relative_to)
+
+    def _check_frames(self, frame: str, relative_to: str | None) -> None:
         self._frame(frame)
-        ref = self._frame(relative_to)[0] if relative_to is not None else 0
-        data = self._mj_forward(q)
-        jacp, _ = self._jacobian(data, frame, rotation=False)
-        if relative_to is None or (ref == 0 and self._frames[relative_to][1] is None):
-            return jacp
-        jacp_ref, jacr_ref = self._jacobian(data, relative_to, rotation=True)
-        assert jacr_ref is not None
-        p, _ = self._world_pose(data, frame)
-        p_ref, R_ref = self._world_pose(data, relative_to)
-        return relative_jacobian(p, jacp, p_ref, R_ref, jacp_ref, jacr_ref)
+        if relative_to is not None:
+            self._frame(relative_to)
 
     def describe(self) -> str:
         """A plain-text table of the joints (type, indices, limits) and frames."""
         name = self.path.name if self.path is not None else self.source_kind
         lines = [
             f"robot {name}: {len(self.joint_names)} joints (nq {self.nq}, nv {self.nv}), "
-            f"{len(self.frame_names)} frames"
+            f"{len(self.frame_names)} frames",
+            self.joints.describe(),
         ]
-        lines.append(
-            f"{'#':>3}  {'joint':<22} {'type':<6} {'q':>7} {'dofs':>7} {'lower':>8} {'upper':>8}"
-        )
-        for i, joint in enumerate(self.joint_names):
-            qpos, dofs = self.joint_qpos(joint), self.joint_dofs(joint)
-            lower, upper = self.lower[qpos[0]], self.upper[qpos[0]]
-            lines.append(
-                f"{i:>3}  {joint:<22} {self.joint_type(joint):<6} {_span(qpos):>7} "
-                f"{_span(dofs):>7} {lower:>8.3f} {upper:>8.3f}"
-            )
         if self.keyframe_names:
             lines.append("keyframes: " + ", ".join(self.keyframe_names))
         lines.append("frames: " + ", ".join(self.frame_names))
