@@ -313,107 +313,96 @@ def relative_frames(xpos, xmat, xanchor, xaxis, layout, placements, pairs, pose,
         ``(n, 2, 4, 3)``: for the frame (0) and its reference (1), the offset
         :math:`o` (row 0) and the rotation :math:`Q` (rows 1–3) in the body's frame.
     pairs
-        ``(P, 7)`` ints: frame index, dof column, joint id, kind (0 slide, 1 hinge,
-        2 translation along world axis ``k``, 3 rotation about the joint body's axis
-        ``k``), ``k``, the joint's body, and :math:`s_{ij}`.
+        ``(P, 7)`` ints, in the order of the frames: frame index, dof column, joint
+        id, kind (0 slide, 1 hinge, 2 translation along world axis ``k``, 3 rotation
+        about the joint body's axis ``k``), ``k``, the joint's body, and :math:`s_{ij}`.
     pose, jacobian
         Outputs, ``(n, 3, 4)`` (:math:`[R_i \mid p_i]`) and ``(n, 6, nv)``
         (:math:`J_i` above :math:`J_{\omega,i}`); columns not in ``pairs`` are left as
         they are (zero, once zeroed by the caller).
     """
-    n = layout.shape[0]
-    points = np.empty((n, 3))  # x_f of every frame
-    axes = np.empty((n, 3, 3))  # R_r of every frame's reference
-    x_ref = np.empty(3)
-    body_axes = np.empty((3, 3))
-    for i in range(n):
+    # Everything is kept in scalars (no array is allocated): the frame's origin
+    # x0, x1, x2 and the reference's axes r00 … r22 (R_r, row by row), then each of
+    # the frame's pairs, which come in the order of the frames.
+    k = 0
+    for i in range(layout.shape[0]):
         f, r, f_flags, r_flags = layout[i, 0], layout[i, 1], layout[i, 2], layout[i, 3]
         if f_flags & 4:
             continue
-        for a in range(3):
-            points[i, a] = xpos[f, a]
-            x_ref[a] = xpos[r, a]
-            for b in range(3):
-                axes[i, a, b] = xmat[r, 3 * a + b]
+        x0, x1, x2 = xpos[f, 0], xpos[f, 1], xpos[f, 2]
         if f_flags & 1:
-            for a in range(3):
-                s = 0.0
-                for b in range(3):
-                    s += xmat[f, 3 * a + b] * placements[i, 0, 0, b]
-                points[i, a] += s
+            o0, o1, o2 = placements[i, 0, 0, 0], placements[i, 0, 0, 1], placements[i, 0, 0, 2]
+            x0 += xmat[f, 0] * o0 + xmat[f, 1] * o1 + xmat[f, 2] * o2
+            x1 += xmat[f, 3] * o0 + xmat[f, 4] * o1 + xmat[f, 5] * o2
+            x2 += xmat[f, 6] * o0 + xmat[f, 7] * o1 + xmat[f, 8] * o2
+        y0, y1, y2 = xpos[r, 0], xpos[r, 1], xpos[r, 2]
         if r_flags & 1:
-            for a in range(3):
-                s = 0.0
-                for b in range(3):
-                    s += xmat[r, 3 * a + b] * placements[i, 1, 0, b]
-                x_ref[a] += s
+            o0, o1, o2 = placements[i, 1, 0, 0], placements[i, 1, 0, 1], placements[i, 1, 0, 2]
+            y0 += xmat[r, 0] * o0 + xmat[r, 1] * o1 + xmat[r, 2] * o2
+            y1 += xmat[r, 3] * o0 + xmat[r, 4] * o1 + xmat[r, 5] * o2
+            y2 += xmat[r, 6] * o0 + xmat[r, 7] * o1 + xmat[r, 8] * o2
+        r00, r01, r02 = xmat[r, 0], xmat[r, 1], xmat[r, 2]
+        r10, r11, r12 = xmat[r, 3], xmat[r, 4], xmat[r, 5]
+        r20, r21, r22 = xmat[r, 6], xmat[r, 7], xmat[r, 8]
         if r_flags & 2:
-            for a in range(3):
-                for b in range(3):
-                    s = 0.0
-                    for c in range(3):
-                        s += xmat[r, 3 * a + c] * placements[i, 1, 1 + c, b]
-                    axes[i, a, b] = s
-        for a in range(3):
-            s = 0.0
-            for b in range(3):
-                s += axes[i, b, a] * (points[i, b] - x_ref[b])
-            pose[i, a, 3] = s
-        # The frame's axes R_f, then R = R_rᵀ R_f.
-        for a in range(3):
-            for b in range(3):
-                body_axes[a, b] = xmat[f, 3 * a + b]
-        if f_flags & 2:
-            for a in range(3):
-                for b in range(3):
-                    s = 0.0
-                    for c in range(3):
-                        s += xmat[f, 3 * a + c] * placements[i, 0, 1 + c, b]
-                    body_axes[a, b] = s
-        for a in range(3):
-            for b in range(3):
-                s = 0.0
-                for c in range(3):
-                    s += axes[i, c, a] * body_axes[c, b]
-                pose[i, a, b] = s
-    w = np.empty(3)
-    for k in range(pairs.shape[0]):
-        i, dof, joint, kind, axis, body = (
-            pairs[k, 0],
-            pairs[k, 1],
-            pairs[k, 2],
-            pairs[k, 3],
-            pairs[k, 4],
-            pairs[k, 5],
-        )
-        sign = float(pairs[k, 6])
-        if kind == 0 or kind == 1:
-            ax, ay, az = xaxis[joint, 0], xaxis[joint, 1], xaxis[joint, 2]
-        elif kind == 2:
-            ax, ay, az = 0.0, 0.0, 0.0
-            if axis == 0:
-                ax = 1.0
-            elif axis == 1:
-                ay = 1.0
-            else:
-                az = 1.0
-        else:
-            ax, ay, az = xmat[body, axis], xmat[body, 3 + axis], xmat[body, 6 + axis]
-        if kind == 1 or kind == 3:
-            dx = points[i, 0] - xanchor[joint, 0]
-            dy = points[i, 1] - xanchor[joint, 1]
-            dz = points[i, 2] - xanchor[joint, 2]
-            w[0], w[1], w[2] = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
-            for a in range(3):
-                jacobian[i, 3 + a, dof] = sign * (
-                    axes[i, 0, a] * ax + axes[i, 1, a] * ay + axes[i, 2, a] * az
-                )
-        else:
-            w[0], w[1], w[2] = ax, ay, az
-        for a in range(3):
-            jacobian[i, a, dof] = sign * (
-                axes[i, 0, a] * w[0] + axes[i, 1, a] * w[1] + axes[i, 2, a] * w[2]
+            q = placements[i, 1]  # rows 1-3: Q
+            r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
+                r00 * q[1, 0] + r01 * q[2, 0] + r02 * q[3, 0],
+                r00 * q[1, 1] + r01 * q[2, 1] + r02 * q[3, 1],
+                r00 * q[1, 2] + r01 * q[2, 2] + r02 * q[3, 2],
+                r10 * q[1, 0] + r11 * q[2, 0] + r12 * q[3, 0],
+                r10 * q[1, 1] + r11 * q[2, 1] + r12 * q[3, 1],
+                r10 * q[1, 2] + r11 * q[2, 2] + r12 * q[3, 2],
+                r20 * q[1, 0] + r21 * q[2, 0] + r22 * q[3, 0],
+                r20 * q[1, 1] + r21 * q[2, 1] + r22 * q[3, 1],
+                r20 * q[1, 2] + r21 * q[2, 2] + r22 * q[3, 2],
             )
+        d0, d1, d2 = x0 - y0, x1 - y1, x2 - y2
+        pose[i, 0, 3] = 0.0 + r00 * d0 + r10 * d1 + r20 * d2
+        pose[i, 1, 3] = 0.0 + r01 * d0 + r11 * d1 + r21 * d2
+        pose[i, 2, 3] = 0.0 + r02 * d0 + r12 * d1 + r22 * d2
+        # R = R_rᵀ R_f, column by column of R_f.
+        for b in range(3):
+            f0, f1, f2 = xmat[f, b], xmat[f, 3 + b], xmat[f, 6 + b]
+            if f_flags & 2:
+                q0, q1, q2 = placements[i, 0, 1, b], placements[i, 0, 2, b], placements[i, 0, 3, b]
+                f0 = xmat[f, 0] * q0 + xmat[f, 1] * q1 + xmat[f, 2] * q2
+                f1 = xmat[f, 3] * q0 + xmat[f, 4] * q1 + xmat[f, 5] * q2
+                f2 = xmat[f, 6] * q0 + xmat[f, 7] * q1 + xmat[f, 8] * q2
+            pose[i, 0, b] = r00 * f0 + r10 * f1 + r20 * f2
+            pose[i, 1, b] = r01 * f0 + r11 * f1 + r21 * f2
+            pose[i, 2, b] = r02 * f0 + r12 * f1 + r22 * f2
+        while k < pairs.shape[0] and pairs[k, 0] == i:
+            dof, joint, kind, axis, body = (
+                pairs[k, 1],
+                pairs[k, 2],
+                pairs[k, 3],
+                pairs[k, 4],
+                pairs[k, 5],
+            )
+            sign = float(pairs[k, 6])
+            k += 1
+            if kind == 0 or kind == 1:
+                ax, ay, az = xaxis[joint, 0], xaxis[joint, 1], xaxis[joint, 2]
+            elif kind == 2:
+                ax = 1.0 if axis == 0 else 0.0
+                ay = 1.0 if axis == 1 else 0.0
+                az = 1.0 if axis == 2 else 0.0
+            else:
+                ax, ay, az = xmat[body, axis], xmat[body, 3 + axis], xmat[body, 6 + axis]
+            if kind == 1 or kind == 3:
+                dx = x0 - xanchor[joint, 0]
+                dy = x1 - xanchor[joint, 1]
+                dz = x2 - xanchor[joint, 2]
+                w0, w1, w2 = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
+                jacobian[i, 3, dof] = sign * (r00 * ax + r10 * ay + r20 * az)
+                jacobian[i, 4, dof] = sign * (r01 * ax + r11 * ay + r21 * az)
+                jacobian[i, 5, dof] = sign * (r02 * ax + r12 * ay + r22 * az)
+            else:
+                w0, w1, w2 = ax, ay, az
+            jacobian[i, 0, dof] = sign * (r00 * w0 + r10 * w1 + r20 * w2)
+            jacobian[i, 1, dof] = sign * (r01 * w0 + r11 * w1 + r21 * w2)
+            jacobian[i, 2, dof] = sign * (r02 * w0 + r12 * w1 + r22 * w2)
 
 
 @kernel
