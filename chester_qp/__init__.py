@@ -41,6 +41,7 @@ from .control.controller import MODES, Controller
 from .control.records import StepInfo
 from .errors import (
     ChesterError,
+    ConcurrentUseError,
     ConstraintConflictError,
     InfeasibleStep,
     InvalidInputError,
@@ -63,6 +64,7 @@ __all__ = [
     "Chester",
     "ChesterError",
     "ComTask",
+    "ConcurrentUseError",
     "Constraint",
     "ConstraintConflictError",
     "Controller",

@@ -14,6 +14,7 @@ import numpy as np
 
 __all__ = [
     "ChesterError",
+    "ConcurrentUseError",
     "ConstraintConflictError",
     "InfeasibleStep",
     "InvalidInputError",
@@ -90,6 +91,11 @@ class InfeasibleStep(ChesterError):
     def __init__(self, message: str, constraints: Iterable[str] = ()) -> None:
         self.constraints = list(constraints)
         super().__init__(message)
+
+
+class ConcurrentUseError(ChesterError, RuntimeError):
+    """An object that steps one call at a time (a controller) was called from a second
+    thread while a call was running: use one controller per thread, or processes."""
 
 
 class SolverError(ChesterError):

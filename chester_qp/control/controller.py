@@ -14,6 +14,7 @@ applies the policy on infeasible steps; the parts do the work:
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Mapping, Sequence
 
@@ -22,6 +23,7 @@ import numpy as np
 
 from ..constraints import Constraint
 from ..errors import (
+    ConcurrentUseError,
     InfeasibleStep,
     InvalidInputError,
     TaskDefinitionError,
@@ -201,6 +203,7 @@ class Controller:
             )
             self._stepper = QPStepper(self.reduction, self._stack, kinematics, qp, report)
         self._q_shape = (robot.nq,)
+        self._stepping = threading.Lock()
         self._dt: float | None = None
         # chester_qp's tasks say when they cannot be evaluated yet (no target).
         self._targeted = [
@@ -276,6 +279,20 @@ class Controller:
         SolverError
             Every backend failed on a level.
         """
+        # One step at a time: the task targets, the backends' workspaces and the
+        # kinematics scratch belong to the step under way.
+        if not self._stepping.acquire(blocking=False):
+            raise ConcurrentUseError(
+                "Controller.step was called from a second thread while a step was running; "
+                "a controller steps in one thread at a time: build one controller per "
+                "thread (with its own tasks and constraints), or use processes"
+            )
+        try:
+            return self._step(q, dt)
+        finally:
+            self._stepping.release()
+
+    def _step(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         start = time.perf_counter()
         q, dt = self._check_step_input(q, dt)
         q = self.reduction.bounds.within_limits(q, clip=self.outside_limits == "clip")
@@ -311,6 +328,8 @@ class Controller:
         # which the detailed check then reports as the limits' business).
         if q.shape != self._q_shape or not squares_finite(q):
             self.robot.check_configuration(q)  # raises with the joints named
+        if isinstance(dt, bool):  # True would be a step of 1 s
+            raise InvalidInputError(f"dt must be a number of seconds > 0, got {dt!r}")
         if not isinstance(dt, float):
             try:
                 dt = float(dt)

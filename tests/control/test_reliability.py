@@ -452,3 +452,46 @@ def test_a_cost_too_large_to_square_is_refused_naming_the_task(robot):
     posture.cost = 1e200  # finite, but its wanted change squared overflows
     with pytest.raises(cq.InvalidInputError, match=r"\['elbow'\]"):
         ctrl.step(q, DT)
+
+
+def test_a_controller_stepped_from_two_threads_refuses_the_second(robot):
+    """A controller steps in one thread at a time: the second thread gets a
+    ConcurrentUseError, never a crash or a silently wrong step; the first thread's
+    steps are all right."""
+    import threading
+
+    toe = cq.PointTask("front_right_toe_link", relative_to="world_yaw_d", gain=20.0)
+    q = bent_configuration(robot)
+    toe.set_target(robot.frame_position(q, toe.frame, toe.relative_to) + [0.01, 0, 0])
+    ctrl = cq.Controller(robot, [[toe]], [cq.JointLimits()], solver="osqp")
+    expected, _ = ctrl.step(q, 0.01)
+    errors, wrong = [], []
+    barrier = threading.Barrier(2)
+
+    def work():
+        barrier.wait()
+        for _ in range(300):
+            try:
+                q_next, _ = ctrl.step(q, 0.01)
+            except cq.ConcurrentUseError as error:
+                errors.append(error)
+                continue
+            if not np.allclose(q_next, expected, atol=1e-7, rtol=0):
+                wrong.append(q_next)
+
+    threads = [threading.Thread(target=work) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not wrong  # every step taken is the lone step (OSQP warm starts: 1e-7)
+    assert errors and "one controller per thread" in str(errors[0])
+
+
+def test_dt_true_is_not_a_step_of_one_second(robot):
+    toe = cq.PointTask("front_right_toe_link", relative_to="world_yaw_d", gain=20.0)
+    q = bent_configuration(robot)
+    toe.set_target(robot.frame_position(q, toe.frame, toe.relative_to))
+    ctrl = cq.Controller(robot, [[toe]], [cq.JointLimits()])
+    with pytest.raises(cq.InvalidInputError, match="dt must be a number"):
+        ctrl.step(q, True)
