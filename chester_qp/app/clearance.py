@@ -98,12 +98,15 @@ class Clearance:
             ]
         #: The distances measured: ``"legs"``, and ``"board"`` when there is a board.
         self.keys = ("legs",) if board is None else ("legs", "board")
-        self._data = mujoco.MjData(m)
 
-    def at(self, q: np.ndarray) -> dict[str, float]:
+    def at(self, q: np.ndarray, data: mujoco.MjData | None = None) -> dict[str, float]:
         """Smallest distances at one configuration: ``"legs"``, between shapes of
-        different legs, and ``"board"``, from the board legs' shapes to the board's."""
-        m, d = self.robot.mj_model, self._data
+        different legs, and ``"board"``, from the board legs' shapes to the board's.
+
+        ``data`` is the MuJoCo data to pose (default: a new one); each call has its
+        own, so that runs in several threads may share one checker."""
+        m = self.robot.mj_model
+        d = mujoco.MjData(m) if data is None else data
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         result = {}
@@ -117,5 +120,6 @@ class Clearance:
 
     def over(self, qs: np.ndarray) -> dict[str, np.ndarray]:
         """:meth:`at` for every row of ``qs``, as arrays."""
-        rows = [self.at(q) for q in qs]
+        data = mujoco.MjData(self.robot.mj_model)
+        rows = [self.at(q, data) for q in qs]
         return {key: np.array([r[key] for r in rows]) for key in self.keys}

@@ -27,11 +27,12 @@ from ...constraints import Coupling
 from ...errors import ChesterError, ScenarioError, check_name
 from ...model.resources import tasks_dir
 from ...model.robot import Chester, Robot
-from ..camera import FLOORS, CameraSettings
+from ..camera import FLOORS, CameraSettings, check_fps
 from ..clearance import Clearance
+from ..files import PLAIN_NAME_RULE, is_plain_name
 from ..rollout import TASK_GROUPS
 from .motions import read_prescribed
-from .scenario import Scenario
+from .scenario import MAX_STEPS, Scenario
 from .tables import Table
 from .task_specs import TaskSpec, read_tasks
 from .travel import read_travel
@@ -88,6 +89,15 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
     top.allow(*_TABLES)
     head = top.table("scenario")
     head.allow("name", "description", "model", "dt", "duration")
+    name = _read_name(head, path)
+    dt = head.number("dt", positive=True)
+    duration = head.number("duration", 10.0, positive=True)
+    if not duration / dt <= MAX_STEPS:
+        raise head.error(
+            "dt",
+            f"a run of duration / dt = {duration:g} / {dt:g} = {duration / dt:.3g} steps; "
+            f"a run may have at most {MAX_STEPS:,}",
+        )
     model = head.choice("model", list(_MODELS), "chester")
     render = top.table("render", {})
     if robot is None:
@@ -101,12 +111,12 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
     summary, clearance = _read_summary(top.table("summary", {}), robot, specs)
     _read_render(render, robot)
     scenario = Scenario(
-        name=head.get("name", str, path.stem),
+        name=name,
         description=head.get("description", str, ""),
         path=path,
         robot=robot,
-        dt=head.number("dt", positive=True),
-        duration=head.number("duration", 10.0, positive=True),
+        dt=dt,
+        duration=duration,
         q_start=q_start,
         controller_settings=settings,
         joint_limits=joint_limits,
@@ -155,8 +165,26 @@ def _parse(path: Path) -> dict[str, Any]:
         if "end of document" in message:  # a truncated file: name its last line
             message += f" (line {text.count(chr(10)) + 1}, the last: the file ends too early)"
         raise ScenarioError(f"{path.name}: not valid TOML: {message}") from None
+    except RecursionError:  # tomllib reads nested arrays and tables recursively
+        raise ScenarioError(
+            f"{path.name}: not a scenario: arrays or tables nested too deep to read"
+        ) from None
     except (OSError, UnicodeDecodeError) as error:
         raise ScenarioError(f"{path.name}: cannot be read: {error}") from None
+
+
+def _read_name(head: Table, path: Path) -> str:
+    """``[scenario] name`` (default: the file's name without ``.toml``), a plain name:
+    it names the run's output folder and video, so it never holds a path."""
+    name = head.get("name", str, path.stem)
+    if not is_plain_name(name):
+        given = "" if head.has("name") else " (the file's name; set [scenario] name)"
+        raise head.error(
+            "name",
+            f"{name!r}{given} is not a plain name: it names the run's output files, so it "
+            f"may only have {PLAIN_NAME_RULE}",
+        )
+    return name
 
 
 def _read_controller(table: Table) -> tuple[dict[str, Any], bool, bool]:
@@ -201,6 +229,13 @@ def _read_constraints(table: Table, robot: Robot) -> tuple[list[str], list[Coupl
         coefficients = coupling.table("coefficients")
         for joint in coefficients.data:
             coefficients.resolve(joint, robot.joint_index, joint)
+            coefficients.number(joint)
+        if not any(coefficients.data.values()):
+            raise coupling.error(
+                "coefficients",
+                f"a coupling needs a non-zero coefficient of one joint at least, got "
+                f"{dict(coefficients.data)}",
+            )
         with coupling.checking():
             couplings.append(
                 Coupling(
@@ -226,11 +261,13 @@ def _read_summary(
     table.allow(*TASK_GROUPS.values(), "elbow_joints", "elbow_after", "windows", *clearance_keys)
     points = [spec.name for spec in specs if spec.kind == "point"]
     for key in TASK_GROUPS.values():
-        for task in table.get(key, list, []):
+        for task in table.names(key):
             with table.checking(key):
                 check_name("point task", task, points, show_all=True)
-    for joint in table.get("elbow_joints", list, []):
+    for joint in table.names("elbow_joints"):
         table.resolve("elbow_joints", robot.joint_index, joint)
+    for key in ("clearance_legs", "clearance_board_legs"):
+        table.names(key)
     table.number("elbow_after", 0.0, minimum=0.0)
     for window in table.get("windows", list, []):
         if (
@@ -263,7 +300,9 @@ def _read_render(table: Table, robot: Robot) -> None:
     """``[render]``: the video's floor, size, rate and camera."""
     table.allow("floor_height", "floor", "fps", "width", "height", "camera")
     table.choice("floor", FLOORS, "fixed")
-    table.number("fps", 30.0, positive=True)
+    fps = table.number("fps", 30.0)
+    with table.checking("fps"):
+        check_fps(fps, "the video's frame rate")
     for key in ("width", "height"):
         size = table.get(key, int, 640)
         if not 16 <= size <= 4096:

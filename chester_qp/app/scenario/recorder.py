@@ -30,6 +30,22 @@ class Recorder:
         How many steps the run has.
     """
 
+    @staticmethod
+    def bytes_per_step(scenario: Scenario) -> float:
+        """The memory a run's record takes per step (bytes): the arrays
+        :meth:`__init__` allocates and the clearance :meth:`finish` measures, per step."""
+        n, tasks = scenario.robot.nq, len(scenario.task_specs)
+        points = sum(1 for s in scenario.task_specs if s.kind == "point")
+        # t, step_time, coupling_error, limit_excess; q and qdot; infeasible; per task
+        # its error and residual and whether it was out of reach; per point task its
+        # condition number.
+        width: float = 8 * 4 + 8 * 2 * n + 1 + tasks * (8 + 8 + 1) + points * 8
+        if scenario.clearance_checker is not None:
+            every = int(scenario.summary_settings.get("clearance_every", 5))
+            # the steps measured, their distances, and the configurations measured
+            width += 8 * (1 + len(scenario.clearance_checker.keys) + n) / max(1, every)
+        return width
+
     def __init__(self, scenario: Scenario, controller: Controller, steps: int) -> None:
         self.scenario, self.controller, self.steps = scenario, controller, steps
         n = scenario.robot.nq

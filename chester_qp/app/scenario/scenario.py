@@ -9,9 +9,10 @@ joints' values and the point tasks' targets of every step, and runs it
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +30,28 @@ from .task_specs import TaskSpec
 from .trajectories import JointMotion
 from .travel import Travel
 
-__all__ = ["Scenario"]
+__all__ = ["MAX_STEPS", "Scenario", "physical_memory"]
+
+#: The most steps one run may have (10⁸: 11½ days of a 100 Hz scenario, about 47 GB
+#: of record for the skate). A longer run is refused before it starts, as is one
+#: whose record would not fit in the machine's memory.
+MAX_STEPS = 100_000_000
+
+
+def physical_memory() -> int | None:
+    """The machine's physical memory in bytes, or None where the system does not say."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (AttributeError, ValueError, OSError):  # not POSIX, or the name is unknown
+        return None
+
+
+def _size(size: float) -> str:
+    """A size in bytes as a few digits of KiB, MiB or GiB."""
+    for unit, scale in (("GiB", 2**30), ("MiB", 2**20)):
+        if size >= scale:
+            return f"{size / scale:.3g} {unit}"
+    return f"{size / 2**10:.3g} KiB"
 
 
 @dataclass
@@ -105,15 +127,73 @@ class Scenario:
         return [spec.name for spec in self.task_specs]
 
     def task(self, name: str) -> PointTask | PostureTask:
-        """The task object called ``name`` (shared by every controller built)."""
+        """The task object called ``name``: the one :meth:`build_controller`'s
+        controllers hold and :meth:`set_targets` moves (:meth:`run` works on copies
+        of its own)."""
         for spec in self.task_specs:
             if spec.name == name:
                 return spec.task
         raise ChesterError(f"scenario {self.name!r} has no task {name!r}: {self.task_names}")
 
+    def copy(self) -> Scenario:
+        """This scenario with task objects of its own.
+
+        Everything else (the robot, goals, motions, constraints) is shared: none of it
+        changes while a controller runs. The tasks are copied as they are now (gains
+        changed through :meth:`task` included). A script stepping controllers by hand
+        in several threads gives each thread its own copy, whose
+        :meth:`build_controller`, :meth:`set_targets` and :meth:`task` then concern
+        its own tasks only.
+        """
+        # The MuJoCo model is shared, not copied: the tasks' caches refer to it.
+        model = self.robot.mj_model
+        memo: dict[int, Any] = {id(self.robot): self.robot, id(model): model}
+        return replace(self, task_specs=[spec.copy(memo) for spec in self.task_specs])
+
+    def steps(self, duration: float | None = None) -> int:
+        """The number of steps of a run of ``duration`` seconds (default: the file's).
+
+        Raises
+        ------
+        ScenarioError
+            ``duration`` not a finite number > 0, more than :data:`MAX_STEPS` steps,
+            or a record larger than the machine's physical memory (the message says
+            how much it would need and how much there is).
+        """
+        duration = self.duration if duration is None else duration
+        if isinstance(duration, (bool, str, bytes)):
+            raise ScenarioError(f"duration must be a number of seconds, got {duration!r}")
+        try:
+            duration = float(duration)
+        except (TypeError, ValueError):
+            raise ScenarioError(f"duration must be a number of seconds, got {duration!r}") from None
+        if not np.isfinite(duration) or duration <= 0:
+            raise ScenarioError(f"duration must be a finite number of seconds > 0, got {duration}")
+        count = duration / self.dt
+        need = Recorder.bytes_per_step(self) * count
+        have = physical_memory()
+        memory = f"its record would need {_size(need)} of memory"
+        memory += "" if have is None else f" (this machine has {_size(have)})"
+        if not count <= MAX_STEPS:
+            raise ScenarioError(
+                f"scenario {self.name!r}: a run of {duration:g} s at dt = {self.dt:g} s is "
+                f"{count:.3g} steps, more than the {MAX_STEPS:,} a run may have; {memory}"
+            )
+        if have is not None and need > have:
+            raise ScenarioError(
+                f"scenario {self.name!r}: a run of {duration:g} s at dt = {self.dt:g} s "
+                f"({count:,.0f} steps) cannot fit: {memory}"
+            )
+        return max(1, round(count))
+
     def build_controller(self, **overrides: Any) -> tuple[Controller, Prescribed | None]:
         """A controller for this scenario and its :class:`~chester_qp.Prescribed`
         constraint.
+
+        The controller holds the scenario's own task objects (:meth:`task`), whose
+        targets :meth:`set_targets` sets: a script steps it by hand with
+        :meth:`prescribed_values` and :meth:`set_targets`. Controllers built from one
+        scenario share those tasks; :meth:`copy` gives tasks of their own.
 
         Parameters
         ----------
@@ -197,19 +277,29 @@ class Scenario:
         -------
         Rollout
             Every step's configuration, errors, residuals and timings.
+
+        Raises
+        ------
+        ScenarioError
+            A duration that is not a number > 0 or too long (see :meth:`steps`).
+
+        Notes
+        -----
+        A run works on a :meth:`copy` of the scenario's tasks: runs of one scenario
+        in several threads at once do not disturb each other (each gives what it
+        gives alone, bit for bit), nor a controller stepped by hand from
+        :meth:`build_controller`.
         """
-        duration = self.duration if duration is None else float(duration)
-        if not np.isfinite(duration) or duration <= 0:
-            raise ScenarioError(f"duration must be a finite number of seconds > 0, got {duration}")
-        controller, prescribed = self.build_controller(mode=mode, solver=solver, **overrides)
-        steps = max(1, round(duration / self.dt))
-        recorder = Recorder(self, controller, steps)
+        steps = self.steps(duration)
+        scenario = self.copy()
+        controller, prescribed = scenario.build_controller(mode=mode, solver=solver, **overrides)
+        recorder = Recorder(scenario, controller, steps)
         q = self.q_start.copy()
         for k in range(1, steps + 1):
             t_prev, t = (k - 1) * self.dt, k * self.dt
             if prescribed is not None:
-                prescribed.set_values(self.prescribed_values(t, q))
-            self.set_targets(t_prev, t)
+                prescribed.set_values(scenario.prescribed_values(t, q))
+            scenario.set_targets(t_prev, t)
             start = time.perf_counter()
             q_next, info = controller.step(q, self.dt)
             elapsed = time.perf_counter() - start

@@ -119,6 +119,14 @@ class Table:
             raise self.error(key, f"must be >= {minimum:g}, got {value!r}")
         return value
 
+    def names(self, key: str) -> list[str]:
+        """A list of names (strings) at ``key``; empty when the key is missing."""
+        value = self.get(key, list, [])
+        odd = [v for v in value if not isinstance(v, str)]
+        if odd:
+            raise self.error(key, f"must be a list of names (strings), got {odd[0]!r} in it")
+        return value
+
     def angle(self, key: str, default: Any = ...) -> Any:
         """A number given in SI units as ``key`` or in degrees as ``key_deg``."""
         if self.has(f"{key}_deg"):

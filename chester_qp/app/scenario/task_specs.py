@@ -13,9 +13,10 @@ error after it, without asking what kind of task it holds.
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
-from typing import ClassVar
+from dataclasses import dataclass, replace
+from typing import Any, ClassVar
 
 import mink
 import numpy as np
@@ -52,6 +53,11 @@ class PointSpec:
     task: PointTask
     goal: PointGoal | None = None
 
+    def copy(self, memo: dict[int, Any]) -> PointSpec:
+        """The spec with a copy of its task (``memo``: :func:`copy.deepcopy`'s, holding
+        what stays shared); the goal, which does not change, is shared."""
+        return replace(self, task=copy.deepcopy(self.task, memo))
+
     def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Full ``(3,)`` position and velocity of the goal at ``t``."""
         if self.goal is None:
@@ -85,6 +91,10 @@ class PostureSpec:
     name: str
     level: int
     task: PostureTask
+
+    def copy(self, memo: dict[int, Any]) -> PostureSpec:
+        """The spec with a copy of its task (see :meth:`PointSpec.copy`)."""
+        return replace(self, task=copy.deepcopy(self.task, memo))
 
     def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """A posture has no point goal: a :class:`~chester_qp.ChesterError`."""
@@ -174,8 +184,15 @@ def read_tasks(
     specs = []
     goals: _Goals = {}
     for name in table.data:
+        if not name.strip() or name != name.strip():
+            raise table.error(
+                repr(name), "a task's name must be non-empty, without spaces at either end"
+            )
         task = table.table(name)
-        specs.append(TASK_KINDS[task.choice("type", list(TASK_KINDS))](task, name, robot, goals))
+        spec = TASK_KINDS[task.choice("type", list(TASK_KINDS))](task, name, robot, goals)
+        if spec.task.name != name:  # the run records a task under its table's name
+            raise task.error(None, f"the task took the name {spec.task.name!r} instead")
+        specs.append(spec)
     read = read_goals(
         {name: goal for name, (_, goal) in goals.items()},
         {name: spec.task for name, (spec, _) in goals.items()},

@@ -153,8 +153,9 @@ class PointGoal:
         target of one step, the velocity of the next, the error, a relative goal's
         base).
         """
-        if self._memo is not None and self._memo[0] == t:
-            return self._memo[1]
+        memo = self._memo  # read once: another thread may replace it meanwhile
+        if memo is not None and memo[0] == t:
+            return memo[1]
         b, db = self._base(t)
         e, de = self._shape(t)
         if self.rotation is None:

@@ -95,6 +95,17 @@ def read_travel(table: Table, robot: Robot, motions: Mapping[str, JointMotion]) 
     index = {key: table.resolve(key, robot.joint_index) for key in ("x", "y", "z", "yaw", "pitch")}
     moved = [index[key] for key in "xyz"]
     names = robot.joint_names
+    keys = list(index)
+    for i, key in enumerate(keys):
+        for other in keys[:i]:
+            if index[key] == index[other]:
+                # One joint cannot take two displacements (or turn the heading it moves
+                # along): one of them would be lost every step.
+                raise table.error(
+                    key,
+                    f"{names[index[key]]!r} is also {other}; x, y, z, yaw and pitch must be "
+                    "five different joints",
+                )
     wrap = None
     if table.has("wrap"):
         w = table.table("wrap")

@@ -152,3 +152,115 @@ def test_a_scenario_naming_no_legs_measures_no_clearance(tmp_path):
     lines = [line for line in SKATE_TEXT.splitlines() if not line.startswith("clearance_")]
     rollout = cq.load_scenario(write(tmp_path, "\n".join(lines))).run(duration=0.1)
     assert rollout.clearance == {} and rollout.summary()["clearance"] == {}
+
+
+# ---- names, sizes and shapes a file may not choose ---------------------------------
+
+
+@pytest.mark.parametrize("name", ["/tmp/elsewhere", "../../elsewhere", "a/b", "..", "", "a b"])
+def test_a_scenario_name_that_is_not_a_plain_name_is_refused(tmp_path, name):
+    text = SKATE_TEXT.replace('name = "skate"', f"name = {name!r}".replace("'", '"'))
+    with pytest.raises(cq.ScenarioError) as info:
+        cq.load_scenario(write(tmp_path, text))
+    message = str(info.value)
+    assert "bad.toml: [scenario] name:" in message and "not a plain name" in message
+    assert "letters, digits, '_', '-' and '.'" in message
+
+
+def test_a_file_name_that_is_not_a_plain_name_needs_a_name_in_the_file(tmp_path):
+    text = SKATE_TEXT.replace('name = "skate"\n', "")
+    with pytest.raises(cq.ScenarioError, match=r"'my skate' \(the file's name; set \[scenario\]"):
+        cq.load_scenario(write(tmp_path, text, "my skate.toml"))
+    assert cq.load_scenario(write(tmp_path, text, "my-skate.toml")).name == "my-skate"
+
+
+# A point task given the name "" would take its frame's name instead, and the run's
+# records of "" would be silently empty.
+POINT_WITHOUT_NAME = SKATE_TEXT.replace("[tasks.rear_right_toe]", '[tasks.""]').replace(
+    'right_toes = ["front_right_toe", "rear_right_toe"]', 'right_toes = ["front_right_toe"]'
+)
+
+
+@pytest.mark.parametrize(
+    ("text", "named"),
+    [
+        (POINT_WITHOUT_NAME, "''"),
+        (SKATE_TEXT.replace("[tasks.elbow_down]", '[tasks.""]'), "''"),
+        (SKATE_TEXT.replace("[tasks.elbow_down]", '[tasks." elbow"]'), "' elbow'"),
+    ],
+    ids=["point", "posture", "spaces"],
+)
+def test_a_task_needs_a_name(tmp_path, text, named):
+    with pytest.raises(cq.ScenarioError, match=rf"bad.toml: \[tasks\] {named}: .*non-empty"):
+        cq.load_scenario(write(tmp_path, text))
+
+
+@pytest.mark.parametrize(
+    "key", ["left_toes", "right_toes", "elbow_joints", "clearance_legs", "clearance_board_legs"]
+)
+def test_summary_lists_of_names_refuse_other_values(tmp_path, key):
+    lines = [
+        f"{key} = [[]]" if line.startswith(f"{key} =") else line for line in SKATE_TEXT.splitlines()
+    ]
+    with pytest.raises(cq.ScenarioError, match=rf"bad.toml: \[summary\] {key}: must be a list of"):
+        cq.load_scenario(write(tmp_path, "\n".join(lines)))
+
+
+def test_tables_nested_too_deep_are_a_scenario_error_naming_the_file(tmp_path):
+    text = "[scenario]\nx = " + "[" * 5000 + "]" * 5000 + "\n"
+    with pytest.raises(cq.ScenarioError, match=r"bad\.toml: .*nested too deep"):
+        cq.load_scenario(write(tmp_path, text))
+
+
+@pytest.mark.parametrize("coefficients", ["{}", '{ "attach-board" = 0.0, front_left_leg = 0 }'])
+def test_a_coupling_without_a_non_zero_coefficient_is_refused_at_its_key(tmp_path, coefficients):
+    old = 'coefficients = { "attach-board" = 1.0, front_left_leg = 1.0, front_left_foot = 1.0 }'
+    text = SKATE_TEXT.replace(old, f"coefficients = {coefficients}")
+    with pytest.raises(
+        cq.ScenarioError, match=r"bad.toml: \[constraints.coupling\[0\]\] coefficients: .*non-zero"
+    ):
+        cq.load_scenario(write(tmp_path, text))
+
+
+def test_a_coupling_coefficient_must_be_a_number(tmp_path):
+    text = SKATE_TEXT.replace("front_left_leg = 1.0, front_left_foot", 'front_left_leg = "1", x')
+    text = text.replace(" = 1.0 }\nvalue = 0.0", " }\nvalue = 0.0")
+    text = SKATE_TEXT.replace("front_left_leg = 1.0,", 'front_left_leg = "1",')
+    with pytest.raises(cq.ScenarioError, match=r"coefficients\] front_left_leg: must be a number"):
+        cq.load_scenario(write(tmp_path, text))
+
+
+@pytest.mark.parametrize(
+    ("change", "key"),
+    [
+        (('y = "world_y"', 'y = "world_horiz"'), "y"),
+        (('z = "world_vert"', 'z = "world_y"'), "z"),
+        (('pitch = "base_roll"', 'pitch = "world_yaw"'), "pitch"),
+        (('yaw = "world_yaw"', 'yaw = "world_vert"'), "yaw"),
+    ],
+)
+def test_travel_joints_must_be_five_different_joints(tmp_path, change, key):
+    text = SKATE_TEXT.replace(*change)
+    with pytest.raises(cq.ScenarioError, match=rf"\[travel\] {key}: .* five different joints"):
+        cq.load_scenario(write(tmp_path, text))
+
+
+def test_a_time_step_too_small_for_the_duration_is_refused(tmp_path):
+    text = SKATE_TEXT.replace("dt = 0.01 ", "dt = 1e-300 ")
+    with pytest.raises(cq.ScenarioError, match=r"\[scenario\] dt: .* 2e\+301 steps.*100,000,000"):
+        cq.load_scenario(write(tmp_path, text))
+
+
+@pytest.mark.parametrize("value", ['"20"', "true"])
+def test_a_gain_given_as_text_or_bool_is_refused(tmp_path, value):
+    text = SKATE_TEXT.replace("gain = 20.0                  # λ, 1/s", f"gain = {value}")
+    with pytest.raises(cq.ScenarioError, match=r"gain .* must be a number, not a bool or text"):
+        cq.load_scenario(write(tmp_path, text))
+
+
+@pytest.mark.parametrize("fps", ["0.5", "1e-9", "1000"])
+def test_a_video_frame_rate_outside_1_to_240_is_refused(tmp_path, fps):
+    text = SKATE_TEXT.replace("fps = 30", f"fps = {fps}")
+    assert text != SKATE_TEXT
+    with pytest.raises(cq.ScenarioError, match=r"\[render\] fps: .* between 1 and 240"):
+        cq.load_scenario(write(tmp_path, text))

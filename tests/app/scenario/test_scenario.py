@@ -1,6 +1,8 @@
 """Scenarios: the skate file says what the skate is; the skate, crouch and reach run in
 every mode; the skate meets its goals. (Bad files: test_loader.py.)"""
 
+import threading
+
 import numpy as np
 import pytest
 
@@ -154,3 +156,129 @@ def test_skate_clearance_is_measured(skate_runs):
     clearance = skate_runs["hqp"].summary()["clearance"]
     assert 0.0 < clearance["legs"] < 0.1
     assert 0.0 < clearance["board"] < 0.1
+
+
+# ---- one scenario, several runs at once ------------------------------------------
+
+
+def _same_record(a, b):
+    """Two runs recorded the same, bit for bit (all but the controller's timings)."""
+    for name in ("t", "q", "qdot", "coupling_error", "limit_excess", "infeasible"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    for table in ("task_error", "task_residual", "out_of_reach", "condition", "clearance"):
+        assert list(getattr(a, table)) == list(getattr(b, table)), table
+        for key, values in getattr(a, table).items():
+            np.testing.assert_array_equal(values, getattr(b, table)[key], err_msg=key)
+
+
+def test_runs_of_one_scenario_in_two_threads_are_those_of_a_lone_run():
+    skate = cq.load_scenario("skate")
+    alone = {mode: skate.run(duration=1.0, mode=mode) for mode in ("hqp", "dls")}
+    results: dict = {}
+    start = threading.Barrier(2)
+
+    def run(mode):
+        start.wait()  # both at once
+        results[mode] = skate.run(duration=1.0, mode=mode)
+
+    threads = [threading.Thread(target=run, args=(mode,)) for mode in ("hqp", "dls")]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    for mode in ("hqp", "dls"):
+        _same_record(results[mode], alone[mode])
+
+
+def test_two_threads_running_the_same_mode_at_once_agree_with_a_lone_run():
+    skate = cq.load_scenario("skate")
+    alone = skate.run(duration=1.0, clearance=False)
+    start = threading.Barrier(2)
+    results = []
+
+    def run():
+        start.wait()
+        results.append(skate.run(duration=1.0, clearance=False))
+
+    threads = [threading.Thread(target=run) for _ in range(2)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    for result in results:
+        _same_record(result, alone)
+
+
+def test_a_run_leaves_the_scenarios_own_tasks_to_a_controller_stepped_by_hand():
+    """build_controller keeps the scenario's task objects, whose targets set_targets sets;
+    a run meanwhile works on copies and changes neither."""
+    skate = cq.load_scenario("skate")
+    controller, prescribed = skate.build_controller()
+    toe = skate.task("front_right_toe")
+    assert any(task is toe for task in controller.tasks)
+    skate.set_targets(0.0, 0.01)
+    target = toe.target_position.copy()
+    skate.run(duration=0.2, clearance=False)
+    np.testing.assert_array_equal(toe.target_position, target)
+    prescribed.set_values(skate.prescribed_values(0.01, skate.q_start))
+    q, _ = controller.step(skate.q_start, skate.dt)
+    alone = skate.run(duration=0.01, clearance=False)
+    np.testing.assert_array_equal(q, alone.q[0])
+
+
+def test_a_copy_has_tasks_of_its_own_and_the_rest_shared():
+    skate = cq.load_scenario("skate")
+    skate.task("front_right_toe").gain = 5.0
+    copy = skate.copy()
+    assert copy.task("front_right_toe") is not skate.task("front_right_toe")
+    assert copy.task("front_right_toe").gain == 5.0  # copied as it is now
+    assert copy.robot is skate.robot and copy.motions is skate.motions
+    copy.task("front_right_toe").gain = 7.0
+    assert skate.task("front_right_toe").gain == 5.0
+
+
+# ---- sizes ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("duration", [1e9, 1e300, 2e6])
+def test_a_run_that_cannot_fit_is_refused_before_it_starts(skate, duration):
+    with pytest.raises(cq.ScenarioError) as info:
+        skate.run(duration=duration)
+    message = str(info.value)
+    assert "GiB of memory (this machine has" in message
+    if duration / skate.dt > cq.app.scenario.scenario.MAX_STEPS:
+        assert "more than the 100,000,000 a run may have" in message
+
+
+def test_the_memory_a_run_needs_is_compared_with_the_machines(skate, monkeypatch):
+    import chester_qp.app.scenario.scenario as module
+
+    monkeypatch.setattr(module, "physical_memory", lambda: 2**16)  # a 64 KiB machine
+    expected = r"\(200 steps\) cannot fit: .* need 99 KiB .*has 64 KiB"
+    with pytest.raises(cq.ScenarioError, match=expected):
+        skate.run(duration=2.0)
+    assert skate.steps(0.5) == 50  # 50 steps fit
+
+
+def test_the_estimate_is_what_a_run_records(skate):
+    from chester_qp.app.scenario.recorder import Recorder
+
+    rollout = skate.run(duration=1.0)
+    recorded = sum(
+        values.nbytes
+        for values in (
+            rollout.t, rollout.q, rollout.qdot, rollout.step_time, rollout.coupling_error,
+            rollout.limit_excess, rollout.infeasible, rollout.clearance_steps,
+            *rollout.task_error.values(), *rollout.task_residual.values(),
+            *rollout.out_of_reach.values(), *rollout.condition.values(),
+            *rollout.clearance.values(),
+        )
+    )  # fmt: skip
+    recorded += rollout.clearance_steps.size * rollout.q.shape[1] * 8  # q at those steps
+    assert Recorder.bytes_per_step(skate) * rollout.steps == pytest.approx(recorded)
+
+
+@pytest.mark.parametrize("duration", [True, "1.0", -1.0, float("nan"), float("inf")])
+def test_a_duration_must_be_a_finite_number_of_seconds(skate, duration):
+    with pytest.raises(cq.ScenarioError, match="duration must be a"):
+        skate.run(duration=duration)
