@@ -9,8 +9,16 @@
     chester-qp compare [SCENARIO] [--modes hqp,dls] [--out DIR] [--video] [--no-plots]
     chester-qp render LOG.npz [--scenario NAME] [--out FILE.mp4] [--fps N] [--floor fixed|follow]
 
-Errors of chester_qp (an unknown scenario, mode or solver, a malformed file) print
-one line on stderr and exit with code 2, as command-line mistakes do.
+Errors of chester_qp (an unknown scenario, mode or solver, a malformed file, a
+damaged log, an output folder that cannot be written to) print one line on stderr and
+exit with code 2, as command-line mistakes do; they are found before a run starts
+where they can be.
+
+``run`` and ``compare`` write their files into the output folder together, once all
+are complete (:class:`~chester_qp.app.files.OutputFolder`): interrupted, they leave
+the folder as it was; ``summary.json`` records the run's id and the SHA-256 of each
+of its files (:func:`~chester_qp.app.files.check_outputs`). ``render`` writes its
+video whole or not at all.
 """
 
 from __future__ import annotations
@@ -21,6 +29,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..errors import ChesterError, check_name
+from .camera import FPS_RANGE
 
 _DEFAULT_SCENARIO = "skate"
 
@@ -77,50 +86,60 @@ def _print_written(paths: Sequence[Path]) -> None:
 
 
 def _run_command(args: argparse.Namespace) -> int:
+    from .files import OutputFolder
     from .plots import save_figures
     from .scenario import load_scenario
-    from .summary import format_summary, save_summary
+    from .summary import format_summary
 
     _check_run_choices([args.mode] if args.mode else [], args.solver)
     scenario = load_scenario(args.scenario)
+    scenario.steps(args.duration)  # a duration too long for the machine, before anything
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     mode = args.mode or scenario.controller_settings.get("mode", "hqp")
-    rollout = _run(scenario, mode, args.solver, args.duration)
-    summary = rollout.summary()
-    print(format_summary(summary))
-    written = [save_summary(summary, out / "summary.json"), rollout.save(out / "log.npz")]
-    if not args.no_plots:
-        written += save_figures(rollout, out)
-    if args.video:
-        written.append(_render(rollout, scenario, out / f"{scenario.name}.mp4", args.floor))
+    with OutputFolder(out) as folder:  # refuses a folder it cannot write into, at once
+        rollout = _run(scenario, mode, args.solver, args.duration)
+        summary = rollout.summary()
+        print(format_summary(summary))
+        staged = [rollout.save(folder.staging / "log.npz")]
+        if not args.no_plots:
+            staged += save_figures(rollout, folder.staging)
+        if args.video:
+            video = folder.staging / f"{scenario.name}.mp4"
+            staged.append(_render(rollout, scenario, video, args.floor))
+        written = folder.commit(staged, summary)
     _print_written(written)
     return 0
 
 
 def _compare_command(args: argparse.Namespace) -> int:
+    from .files import OutputFolder
     from .plots import save_figures
     from .scenario import load_scenario
-    from .summary import format_summary, run_labels, save_summary
+    from .summary import format_summary, run_labels
 
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     if not modes:
         raise ChesterError(f"--modes needs at least one mode, got {args.modes!r}")
     _check_run_choices(modes, args.solver)
     scenario = load_scenario(args.scenario)
+    scenario.steps(args.duration)
     out = Path(args.out) if args.out else Path("runs") / scenario.name / "compare"
-    rollouts = [_run(scenario, mode, args.solver, args.duration) for mode in modes]
-    summaries = [r.summary() for r in rollouts]
-    labels = run_labels(rollouts)
-    print(format_summary(summaries))
-    written = [save_summary(dict(zip(labels, summaries)), out / "summary.json")]
-    for label, rollout in zip(labels, rollouts):
-        written.append(rollout.save(out / f"log_{_file_part(label)}.npz"))
-    if not args.no_plots:
-        written += save_figures(rollouts, out)
-    if args.video:
-        for label, rollout in zip(labels, rollouts):
-            path = out / f"{scenario.name}_{_file_part(label)}.mp4"
-            written.append(_render(rollout, scenario, path, args.floor))
+    with OutputFolder(out) as folder:
+        rollouts = [_run(scenario, mode, args.solver, args.duration) for mode in modes]
+        summaries = [r.summary() for r in rollouts]
+        labels = run_labels(rollouts)
+        print(format_summary(summaries))
+        staged = [
+            rollout.save(folder.staging / f"log_{_file_part(label)}.npz")
+            for label, rollout in zip(labels, rollouts)
+        ]
+        if not args.no_plots:
+            staged += save_figures(rollouts, folder.staging)
+        if args.video:
+            for label, rollout in zip(labels, rollouts):
+                path = folder.staging / f"{scenario.name}_{_file_part(label)}.mp4"
+                staged.append(_render(rollout, scenario, path, args.floor))
+        written = folder.commit(staged, dict(zip(labels, summaries)), labelled=True)
     _print_written(written)
     return 0
 
@@ -131,13 +150,18 @@ def _file_part(label: str) -> str:
 
 
 def _render_command(args: argparse.Namespace) -> int:
+    from .camera import check_fps
+    from .files import writable_folder
     from .rollout import Rollout
     from .scenario import load_scenario
 
+    if args.fps is not None:
+        check_fps(args.fps, "--fps")
     log = Path(args.log)
     rollout = Rollout.load(log)
     scenario = load_scenario(args.scenario or rollout.scenario)
     out = Path(args.out) if args.out else log.with_name(f"{scenario.name}.mp4")
+    writable_folder(out.parent, "the video's folder")
     _print_written([_render(rollout, scenario, out, args.floor, args.fps)])
     return 0
 
@@ -215,7 +239,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     render.add_argument("--out", help="video file; default SCENARIO.mp4 beside the log")
     render.add_argument(
-        "--fps", type=float, help="frames per second; default: the scenario's [render] fps"
+        "--fps",
+        type=float,
+        help=f"frames per second, {FPS_RANGE[0]:g} to {FPS_RANGE[1]:g}; default: the "
+        "scenario's [render] fps",
     )
     render.add_argument(
         "--floor",

@@ -12,6 +12,7 @@ if not os.environ.get("DISPLAY"):  # the --video and render commands draw offscr
     os.environ.setdefault("MUJOCO_GL", "egl")
 
 import imageio.v2 as imageio
+import numpy as np
 import pytest
 
 import chester_qp as cq
@@ -133,3 +134,162 @@ def test_usage_errors_exit_2(capsys):
     assert main(["run", "--no-such-option"]) == 2
     assert "unrecognized arguments" in capsys.readouterr().err
     assert main(["render"]) == 2  # the log is required
+
+
+# ---- reliability: damaged logs, sizes, output folders, names -----------------------
+
+
+@pytest.fixture(scope="module")
+def short_log(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("short")
+    return cq.load_scenario("skate").run(duration=0.3, clearance=False).save(folder / "log.npz")
+
+
+def _damaged(short_log, folder, how):
+    raw = short_log.read_bytes()
+    path = folder / "damaged.npz"
+    if how == "npy":
+        with open(path, "wb") as file:
+            np.save(file, np.zeros((30, 20)))
+        return path
+    if how in ("rows", "scenario"):
+        data = dict(np.load(short_log))
+        if how == "rows":
+            data["q"] = data["q"][:10]  # fewer configurations than steps
+        else:
+            meta = json.loads(str(data["meta"]))
+            meta["scenario"] = "../../skate"
+            data["meta"] = np.array(json.dumps(meta))
+        np.savez(path, **data)
+        return path
+    if how == "flipped":
+        damaged = bytearray(raw)
+        damaged[len(raw) // 2] ^= 0x10
+        raw = bytes(damaged)
+    path.write_bytes({"empty": b"", "truncated": raw[: len(raw) // 2]}.get(how, raw))
+    return path
+
+
+@pytest.mark.parametrize("how", ["empty", "truncated", "flipped", "npy", "rows", "scenario"])
+def test_render_of_a_damaged_log_prints_the_error_and_writes_nothing(
+    short_log, tmp_path, capsys, how
+):
+    log = _damaged(short_log, tmp_path, how)
+    out = tmp_path / "video.mp4"
+    assert main(["render", str(log), "--scenario", "skate", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("chester-qp: error: ") and err.count("\n") == 1, err
+    assert "damaged.npz: not a chester_qp log" in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["damaged.npz"]
+
+
+@pytest.mark.parametrize("fps", ["1e-9", "0.5", "500", "nan"])
+def test_render_refuses_a_frame_rate_outside_1_to_240(short_log, tmp_path, capsys, fps):
+    out = tmp_path / "video.mp4"
+    assert main(["render", str(short_log), "--fps", fps, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--fps must be between 1 and 240 frames per second" in err
+    assert not out.exists()
+
+
+def test_an_output_folder_that_cannot_be_written_is_refused_before_the_run(
+    tmp_path, capsys, monkeypatch
+):
+    def no_run(*args, **kwargs):
+        raise AssertionError("the scenario ran")
+
+    monkeypatch.setattr(cq.Scenario, "run", no_run)
+    (tmp_path / "a_file").write_text("")
+    for command in (["run"], ["compare", "--modes", "hqp"]):
+        out = tmp_path / "a_file" / "out"
+        assert main([*command, "--duration", "0.1", "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert "a_file/out' cannot be written to" in err
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
+def test_a_read_only_output_folder_is_refused_before_the_run(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(cq.Scenario, "run", lambda *a, **k: pytest.fail("the scenario ran"))
+    out = tmp_path / "read_only"
+    out.mkdir()
+    out.chmod(0o555)
+    try:
+        assert main(["run", "--duration", "0.1", "--out", str(out)]) == 2
+    finally:
+        out.chmod(0o755)
+    assert "read_only' cannot be written to" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("duration", ["1e9", "1e300"])
+@pytest.mark.parametrize("command", ["run", "compare"])
+def test_a_run_too_long_for_the_machine_is_refused_saying_how_much_it_needs(
+    tmp_path, capsys, command, duration
+):
+    assert main([command, "--duration", duration, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "more than the 100,000,000 a run may have" in err
+    assert "GiB of memory (this machine has" in err
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("where", ["log", "figures", "video"])
+def test_an_interrupted_run_leaves_the_previous_outputs_as_they_were(
+    tmp_path, monkeypatch, capsys, where
+):
+    out = tmp_path / "run"
+    args = ["run", "--duration", "0.2", "--out", str(out)]
+    assert main([*args, "--video"]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    import chester_qp.app.cli as cli
+    import chester_qp.app.plots as plots
+
+    target = {"log": (cq.Rollout, "save"), "figures": (plots, "save_figures")}
+    monkeypatch.setattr(*target.get(where, (cli, "_render")), interrupt)
+    assert main(["run", "--duration", "0.1", "--out", str(out), "--video"]) == 130
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_a_run_replaces_every_output_of_the_previous_one(tmp_path):
+    from chester_qp.app.files import check_outputs
+
+    out = tmp_path / "run"
+    assert main(["run", "--duration", "0.2", "--out", str(out), "--video", "--no-plots"]) == 0
+    assert (out / "skate.mp4").exists()
+    assert main(["run", "--duration", "0.1", "--out", str(out)]) == 0
+    # The video was the previous run's: it went with it.
+    assert sorted(p.name for p in out.iterdir()) == sorted(["log.npz", "summary.json", *FIGURES])
+    assert set(check_outputs(out)) == {"log.npz", *FIGURES}
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["steps"] == cq.Rollout.load(out / "log.npz").steps == 10
+
+
+def test_compare_records_its_files_in_every_summary(tmp_path):
+    from chester_qp.app.files import check_outputs
+
+    out = tmp_path / "compare"
+    assert main(["compare", "--duration", "0.1", "--modes", "hqp,dls", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["hqp"]["run"] == summary["dls"]["run"]
+    assert set(check_outputs(out)) == {"log_hqp.npz", "log_dls.npz", *FIGURES}
+
+
+@pytest.mark.parametrize("name", ["../../escaped", "ABSOLUTE"])
+def test_a_scenario_name_never_chooses_where_files_go(tmp_path, monkeypatch, capsys, name):
+    from chester_qp.model.resources import tasks_dir
+
+    if name == "ABSOLUTE":
+        name = str(tmp_path / "absolute")
+    text = (tasks_dir() / "skate.toml").read_text().replace('name = "skate"', f'name = "{name}"')
+    (tmp_path / "mine.toml").write_text(text)
+    work = tmp_path / "a" / "b"
+    work.mkdir(parents=True)
+    monkeypatch.chdir(work)
+    assert main(["run", str(tmp_path / "mine.toml"), "--duration", "0.1", "--no-plots"]) == 2
+    err = capsys.readouterr().err
+    assert "mine.toml: [scenario] name:" in err and "not a plain name" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "mine.toml"]
+    assert list(work.iterdir()) == []
