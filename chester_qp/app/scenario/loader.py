@@ -8,6 +8,17 @@ table at a time, and refuses anything wrong with a :class:`~chester_qp.ScenarioE
 naming the file, the table or key, and the valid choices. The values chester_qp's
 constructors check (tasks, couplings, the controller) are checked by them, once, and
 the scenario is refused at once if they do not make a controller.
+
+What a file may not choose
+--------------------------
+A scenario's name becomes the name of its output folder (``runs/NAME``) and video
+(``NAME.mp4``), so ``[scenario] name`` (by default the file's name without
+``.toml``) must be a plain name: letters, digits, ``_``, ``-`` and ``.``, starting
+with a letter or digit, at most 64 characters (:data:`chester_qp.app.files.PLAIN_NAME`);
+anything else, a path in particular, is refused rather than changed. A task's name
+(its table's) must be non-empty. ``duration / dt`` may be at most
+:data:`~chester_qp.app.scenario.scenario.MAX_STEPS` steps, and a video's ``fps`` within
+:data:`~chester_qp.app.camera.FPS_RANGE`.
 """
 
 from __future__ import annotations

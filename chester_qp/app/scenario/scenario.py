@@ -5,6 +5,18 @@ builds controllers for it (:meth:`Scenario.build_controller`), gives the prescri
 joints' values and the point tasks' targets of every step, and runs it
 (:meth:`Scenario.run`), returning everything the run recorded as a
 :class:`~chester_qp.Rollout`.
+
+Runs and threads
+----------------
+Each :meth:`Scenario.run` works on a :meth:`Scenario.copy`, with task objects of its
+own: one scenario may run in several threads at once, each run giving what it gives
+alone. :meth:`Scenario.build_controller`, :meth:`Scenario.task` and
+:meth:`Scenario.set_targets` concern the scenario's own task objects, for a script
+that steps a controller by hand; such a script in several threads gives each thread
+its own :meth:`Scenario.copy`.
+
+A run's length is checked before it starts (:meth:`Scenario.steps`): at most
+:data:`MAX_STEPS` steps, and a record that fits in the machine's physical memory.
 """
 
 from __future__ import annotations
