@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidInputError, check_name
-from .frames import joint_chain
+from .frames import moving_dofs
 from .joints import QUATERNION_TOLERANCE, JointTable, element_names
 from .kinematics import FrameKinematics
 from .loading import LoadedModel, Source, load_model
@@ -138,7 +138,6 @@ class Robot:
             mujoco.mju_quat2Mat(rotation, m.site_quat[s])
             offset = (m.site_pos[s].copy(), rotation.reshape(3, 3))
             self._frames[name] = (int(m.site_bodyid[s]), offset)
-        self._ancestors = self._joint_ancestors()
         grounds = np.flatnonzero(
             np.isin(m.geom_type, [mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD])
         )
@@ -155,13 +154,6 @@ class Robot:
         self.pin_model: pin.Model | None = self._pin.model if self._pin else None
         self.pin_data: pin.Data | None = self._pin.data if self._pin else None
         self.pin_joint_map: dict[str, str] = dict(self._pin.joint_map) if self._pin else {}
-
-    def _joint_ancestors(self) -> dict[str, frozenset[int]]:
-        """For every frame, the dof indices of the joints that move it (its ancestors)."""
-        return {
-            name: frozenset(joint_chain(self.mj_model, body))
-            for name, (body, _) in self._frames.items()
-        }
 
     # -- joints ----------------------------------------------------------------------
 
@@ -210,15 +202,11 @@ class Robot:
 
     def moving_joints(self, frame: str, relative_to: str | None = None) -> list[int]:
         """Dof indices (tangent space) of the joints that can move ``frame`` relative
-        to ``relative_to``: the frame's ancestors that are not also ancestors of the
-        reference. For hinge and slide joints only, they are also indices in ``q``
-        wherever :attr:`nq` equals :attr:`nv` and no ball or free joint precedes them."""
-        self.body_id(frame)
-        own = self._ancestors[frame]
-        ref = self._ancestors[relative_to] if relative_to is not None else frozenset()
-        if relative_to is not None:
-            self.body_id(relative_to)
-        return sorted(own - ref)
+        to ``relative_to``: those on the chain of one of the two, not on both (see
+        :func:`~chester_qp.model.frames.moving_dofs`)."""
+        body = self.body_id(frame)
+        ref = self.body_id(relative_to) if relative_to is not None else 0
+        return moving_dofs(self.mj_model, body, ref)
 
     # -- configurations --------------------------------------------------------------
 

@@ -201,7 +201,7 @@ class Task(mink.Task):
     @gain.setter
     def gain(self, value: float) -> None:
         self._gain = as_number(
-            value, f"{self._label()}: gain (a rate in 1/s)", TaskDefinitionError, minimum=0.0
+            value, f"{self.label}: gain (a rate in 1/s)", TaskDefinitionError, minimum=0.0
         )
 
     @property
@@ -214,11 +214,11 @@ class Task(mink.Task):
         self._cost = self._checked_cost(value)
 
     def _checked_cost(self, value: float | Sequence[float] | np.ndarray) -> np.ndarray:
-        return as_numbers(
-            value, self._dim, f"{self._label()}: cost", TaskDefinitionError, minimum=0.0
-        )
+        return as_numbers(value, self._dim, f"{self.label}: cost", TaskDefinitionError, minimum=0.0)
 
-    def _label(self) -> str:
+    @property
+    def label(self) -> str:
+        """How messages name the task: its type and name."""
         return f"{type(self).__name__} {self.name!r}"
 
     @property
@@ -250,7 +250,7 @@ class Task(mink.Task):
         """``(A, r, e)`` of this task alone, by its type's own :class:`TaskRows`."""
         reason = self.missing_target()
         if reason is not None:
-            raise TaskDefinitionError(f"{self._label()}: {reason}")
+            raise TaskDefinitionError(f"{self.label}: {reason}")
         model = configuration.model
         if self._own is None or self._own[0] is not model:
             frames = FrameRequests(model)

@@ -119,12 +119,13 @@ class ComTask(Task):
 
     def check(self, robot: Robot) -> None:
         """Check that the robot has a mass to place."""
-        self._check_model(robot.mj_model)
+        self.check_model(robot.mj_model)
 
-    def _check_model(self, model: mujoco.MjModel) -> None:
+    def check_model(self, model: mujoco.MjModel) -> None:
+        """Refuse a model whose robot has no mass (no centre of mass)."""
         if robot_mass(model) <= 0.0:
             raise TaskDefinitionError(
-                f"{self._label()}: the robot (the tree of body 1) has no mass, so no centre of mass"
+                f"{self.label}: the robot (the tree of body 1) has no mass, so no centre of mass"
             )
 
     def moving_dofs(self, robot: Robot) -> np.ndarray:
@@ -159,7 +160,7 @@ class ComRows(TaskRows[ComTask]):
     ) -> None:
         super().__init__(tasks, starts, model, frames)
         for task in tasks:
-            task._check_model(model)
+            task.check_model(model)
         com = frames.add_com()
         # Every row: (task, axis, index on the task's axes, row of the stack, frame).
         self.row_map = np.array(

@@ -64,11 +64,11 @@ class DampingTask(Task):
     def _checked_cost(self, value: float | Sequence[float] | np.ndarray) -> np.ndarray:
         if np.ndim(value) == 0:
             self._uniform = as_number(
-                value, f"{self._label()}: cost", TaskDefinitionError, minimum=0.0
+                value, f"{self.label}: cost", TaskDefinitionError, minimum=0.0
             )
             return np.full(self._dim, self._uniform)
         array = as_numbers(
-            value, self._dim, f"{self._label()}: cost (one number or one per dof)",
+            value, self._dim, f"{self.label}: cost (one number or one per dof)",
             TaskDefinitionError, minimum=0.0,
         )  # fmt: skip
         self._uniform = None
@@ -82,7 +82,7 @@ class DampingTask(Task):
             self._cost = np.full(self._dim, self._uniform)
         elif self._dim != nv:
             raise TaskDefinitionError(
-                f"{self._label()}: cost has {self._dim} values, one per dof, but the model "
+                f"{self.label}: cost has {self._dim} values, one per dof, but the model "
                 f"has {nv} dofs"
             )
 
@@ -124,7 +124,7 @@ class DampingRows(TaskRows[DampingTask]):
         for task in tasks:
             if task.dim != model.nv:
                 raise TaskDefinitionError(
-                    f"{task._label()}: laid out for {task.dim} dofs, the model has "
+                    f"{task.label}: laid out for {task.dim} dofs, the model has "
                     f"{model.nv}; check it against the robot first (cq.Controller does)"
                 )
         self._ones = np.ones(model.nv)

@@ -90,8 +90,8 @@ class JointCouplingTask(Task):
 
     def set_target(self, value: float, rate: float = 0.0) -> None:
         r"""The target :math:`v` and its rate of change :math:`\dot v` (feedforward)."""
-        self.value = as_number(value, f"{self._label()}: value")
-        self._rate = np.array([as_number(rate, f"{self._label()}: rate")])
+        self.value = as_number(value, f"{self.label}: value")
+        self._rate = np.array([as_number(rate, f"{self.label}: rate")])
 
     @property
     def target_velocity(self) -> np.ndarray:
