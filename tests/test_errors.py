@@ -77,3 +77,9 @@ def test_holds_bool_or_text_looks_inside_sequences_and_arrays(value, holds):
     from chester_qp.errors import holds_bool_or_text
 
     assert holds_bool_or_text(value) is holds
+
+
+@pytest.mark.parametrize("value", [10**400, -(10**400), 1 + 2j, np.array([1 + 1j]), [1j, 2.0]])
+def test_ints_beyond_floats_and_complex_numbers_are_invalid_inputs(value):
+    with pytest.raises(cq.InvalidInputError, match="must be a number"):
+        as_numbers(value, 1 if np.ndim(value) == 0 or np.size(value) == 1 else 2, "x")

@@ -157,3 +157,73 @@ def test_random_report_stacks_stay_finite_and_exact(robot):
             q = q_next
 
     run()
+
+
+# ---- files and numbers from outside ------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def saved_log(tmp_path_factory):
+    rollout = cq.load_scenario("skate").run(duration=0.2)
+    path = rollout.save(tmp_path_factory.mktemp("fuzz") / "log.npz")
+    return rollout, path.read_bytes()
+
+
+def test_damaged_logs_are_refused_or_read_whole(saved_log, tmp_path):
+    """Any bytes changed, cut off or added: Rollout.load refuses the file with an
+    InvalidInputError naming it, or reads the very log that was saved."""
+    rollout, raw = saved_log
+    path = tmp_path / "damaged.npz"
+
+    @given(
+        edits=st.lists(
+            st.tuples(st.integers(0, len(raw) - 1), st.integers(0, 255)), min_size=1, max_size=4
+        ),
+        cut=st.one_of(st.none(), st.integers(0, len(raw))),
+        tail=st.binary(max_size=8),
+    )
+    def run(edits, cut, tail):
+        damaged = bytearray(raw)
+        for position, value in edits:
+            damaged[position] = value
+        damaged = bytes(damaged[:cut] if cut is not None else damaged) + tail
+        path.write_bytes(damaged)
+        try:
+            again = cq.Rollout.load(path)
+        except cq.InvalidInputError as error:
+            assert "damaged.npz" in str(error)
+            return
+        np.testing.assert_array_equal(again.q, rollout.q)
+        np.testing.assert_array_equal(again.t, rollout.t)
+        assert again.summary() == {**rollout.summary(), "timing": again.summary()["timing"]}
+
+    run()
+
+
+def test_numbers_are_floats_or_an_invalid_input():
+    """as_number takes numbers, and refuses everything else (bools and text included)
+    with an InvalidInputError: never another exception, never a bool or text as 1."""
+    from chester_qp.errors import as_number
+
+    values = st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True),
+        st.integers(-(10**400), 10**400),
+        st.booleans(),
+        st.text(max_size=5),
+        st.binary(max_size=3),
+        st.none(),
+        st.lists(st.one_of(st.floats(), st.booleans(), st.text(max_size=2)), max_size=3),
+        st.complex_numbers(),
+    )
+
+    @given(value=values)
+    def run(value):
+        try:
+            number = as_number(value, "x")
+        except cq.InvalidInputError:
+            return
+        assert type(number) is float and np.isfinite(number)
+        assert not isinstance(value, (bool, str, bytes))
+        assert not (isinstance(value, list) and any(isinstance(v, (bool, str)) for v in value))
+
+    run()
