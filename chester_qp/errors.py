@@ -170,9 +170,10 @@ def as_numbers(
         count = "a number" if size == 1 else f"a number or {size} numbers"
         raise error(f"{what} must be {count}, not a bool or text; got {value!r}")
     try:
-        if np.iscomplexobj(value):  # NumPy would drop the imaginary part with a warning
+        raw = np.asarray(value)
+        if raw.dtype.kind == "c":  # NumPy would drop the imaginary part with a warning
             raise TypeError("complex")
-        array = np.array(value, dtype=float)
+        array = np.array(raw, dtype=float)
         array = np.full(size, float(array)) if array.ndim == 0 else array.reshape(-1)
     except (TypeError, ValueError, OverflowError):  # not numbers, or ints beyond floats
         array = None
