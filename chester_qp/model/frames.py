@@ -329,34 +329,11 @@ def relative_frames(xpos, xmat, xanchor, xaxis, layout, placements, pairs, pose,
         f, r, f_flags, r_flags = layout[i, 0], layout[i, 1], layout[i, 2], layout[i, 3]
         if f_flags & 4:
             continue
-        x0, x1, x2 = xpos[f, 0], xpos[f, 1], xpos[f, 2]
-        if f_flags & 1:
-            o0, o1, o2 = placements[i, 0, 0, 0], placements[i, 0, 0, 1], placements[i, 0, 0, 2]
-            x0 += xmat[f, 0] * o0 + xmat[f, 1] * o1 + xmat[f, 2] * o2
-            x1 += xmat[f, 3] * o0 + xmat[f, 4] * o1 + xmat[f, 5] * o2
-            x2 += xmat[f, 6] * o0 + xmat[f, 7] * o1 + xmat[f, 8] * o2
-        y0, y1, y2 = xpos[r, 0], xpos[r, 1], xpos[r, 2]
-        if r_flags & 1:
-            o0, o1, o2 = placements[i, 1, 0, 0], placements[i, 1, 0, 1], placements[i, 1, 0, 2]
-            y0 += xmat[r, 0] * o0 + xmat[r, 1] * o1 + xmat[r, 2] * o2
-            y1 += xmat[r, 3] * o0 + xmat[r, 4] * o1 + xmat[r, 5] * o2
-            y2 += xmat[r, 6] * o0 + xmat[r, 7] * o1 + xmat[r, 8] * o2
-        r00, r01, r02 = xmat[r, 0], xmat[r, 1], xmat[r, 2]
-        r10, r11, r12 = xmat[r, 3], xmat[r, 4], xmat[r, 5]
-        r20, r21, r22 = xmat[r, 6], xmat[r, 7], xmat[r, 8]
-        if r_flags & 2:
-            q = placements[i, 1]  # rows 1-3: Q
-            r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
-                r00 * q[1, 0] + r01 * q[2, 0] + r02 * q[3, 0],
-                r00 * q[1, 1] + r01 * q[2, 1] + r02 * q[3, 1],
-                r00 * q[1, 2] + r01 * q[2, 2] + r02 * q[3, 2],
-                r10 * q[1, 0] + r11 * q[2, 0] + r12 * q[3, 0],
-                r10 * q[1, 1] + r11 * q[2, 1] + r12 * q[3, 1],
-                r10 * q[1, 2] + r11 * q[2, 2] + r12 * q[3, 2],
-                r20 * q[1, 0] + r21 * q[2, 0] + r22 * q[3, 0],
-                r20 * q[1, 1] + r21 * q[2, 1] + r22 * q[3, 1],
-                r20 * q[1, 2] + r21 * q[2, 2] + r22 * q[3, 2],
-            )
+        x0, x1, x2 = _placed_origin(xpos, xmat, f, f_flags, placements[i, 0])
+        y0, y1, y2 = _placed_origin(xpos, xmat, r, r_flags, placements[i, 1])
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _placed_axes(
+            xmat, r, r_flags, placements[i, 1]
+        )
         d0, d1, d2 = x0 - y0, x1 - y1, x2 - y2
         pose[i, 0, 3] = 0.0 + r00 * d0 + r10 * d1 + r20 * d2
         pose[i, 1, 3] = 0.0 + r01 * d0 + r11 * d1 + r21 * d2
@@ -373,36 +350,79 @@ def relative_frames(xpos, xmat, xanchor, xaxis, layout, placements, pairs, pose,
             pose[i, 1, b] = r01 * f0 + r11 * f1 + r21 * f2
             pose[i, 2, b] = r02 * f0 + r12 * f1 + r22 * f2
         while k < pairs.shape[0] and pairs[k, 0] == i:
-            dof, joint, kind, axis, body = (
-                pairs[k, 1],
-                pairs[k, 2],
-                pairs[k, 3],
-                pairs[k, 4],
-                pairs[k, 5],
-            )
-            sign = float(pairs[k, 6])
+            _dof_columns(
+                xmat, xanchor, xaxis, pairs[k], i, x0, x1, x2,
+                r00, r01, r02, r10, r11, r12, r20, r21, r22, jacobian,
+            )  # fmt: skip
             k += 1
-            if kind == 0 or kind == 1:
-                ax, ay, az = xaxis[joint, 0], xaxis[joint, 1], xaxis[joint, 2]
-            elif kind == 2:
-                ax = 1.0 if axis == 0 else 0.0
-                ay = 1.0 if axis == 1 else 0.0
-                az = 1.0 if axis == 2 else 0.0
-            else:
-                ax, ay, az = xmat[body, axis], xmat[body, 3 + axis], xmat[body, 6 + axis]
-            if kind == 1 or kind == 3:
-                dx = x0 - xanchor[joint, 0]
-                dy = x1 - xanchor[joint, 1]
-                dz = x2 - xanchor[joint, 2]
-                w0, w1, w2 = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
-                jacobian[i, 3, dof] = sign * (r00 * ax + r10 * ay + r20 * az)
-                jacobian[i, 4, dof] = sign * (r01 * ax + r11 * ay + r21 * az)
-                jacobian[i, 5, dof] = sign * (r02 * ax + r12 * ay + r22 * az)
-            else:
-                w0, w1, w2 = ax, ay, az
-            jacobian[i, 0, dof] = sign * (r00 * w0 + r10 * w1 + r20 * w2)
-            jacobian[i, 1, dof] = sign * (r01 * w0 + r11 * w1 + r21 * w2)
-            jacobian[i, 2, dof] = sign * (r02 * w0 + r12 * w1 + r22 * w2)
+
+
+@kernel
+def _placed_origin(xpos, xmat, body, flags, placement):
+    """World origin :math:`x_b + R_b o` of a frame fixed in ``body`` (``o``, row 0 of
+    ``placement``, read only if bit 0 of ``flags`` is set)."""
+    x0, x1, x2 = xpos[body, 0], xpos[body, 1], xpos[body, 2]
+    if flags & 1:
+        o0, o1, o2 = placement[0, 0], placement[0, 1], placement[0, 2]
+        x0 += xmat[body, 0] * o0 + xmat[body, 1] * o1 + xmat[body, 2] * o2
+        x1 += xmat[body, 3] * o0 + xmat[body, 4] * o1 + xmat[body, 5] * o2
+        x2 += xmat[body, 6] * o0 + xmat[body, 7] * o1 + xmat[body, 8] * o2
+    return x0, x1, x2
+
+
+@kernel
+def _placed_axes(xmat, body, flags, placement):
+    """World rotation :math:`R_b Q` of a frame fixed in ``body``, row by row (``Q``,
+    rows 1–3 of ``placement``, read only if bit 1 of ``flags`` is set)."""
+    r00, r01, r02 = xmat[body, 0], xmat[body, 1], xmat[body, 2]
+    r10, r11, r12 = xmat[body, 3], xmat[body, 4], xmat[body, 5]
+    r20, r21, r22 = xmat[body, 6], xmat[body, 7], xmat[body, 8]
+    if flags & 2:
+        q = placement  # rows 1-3: Q
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
+            r00 * q[1, 0] + r01 * q[2, 0] + r02 * q[3, 0],
+            r00 * q[1, 1] + r01 * q[2, 1] + r02 * q[3, 1],
+            r00 * q[1, 2] + r01 * q[2, 2] + r02 * q[3, 2],
+            r10 * q[1, 0] + r11 * q[2, 0] + r12 * q[3, 0],
+            r10 * q[1, 1] + r11 * q[2, 1] + r12 * q[3, 1],
+            r10 * q[1, 2] + r11 * q[2, 2] + r12 * q[3, 2],
+            r20 * q[1, 0] + r21 * q[2, 0] + r22 * q[3, 0],
+            r20 * q[1, 1] + r21 * q[2, 1] + r22 * q[3, 1],
+            r20 * q[1, 2] + r21 * q[2, 2] + r22 * q[3, 2],
+        )
+    return r00, r01, r02, r10, r11, r12, r20, r21, r22
+
+
+@kernel
+def _dof_columns(
+    xmat, xanchor, xaxis, pair, i, x0, x1, x2,
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, jacobian,
+):  # fmt: skip
+    """The columns of one (frame, dof) pair of :func:`relative_frames` (see there),
+    with the frame's origin ``x`` and the reference's axes ``r`` (row by row)."""
+    dof, joint, kind, axis, body = pair[1], pair[2], pair[3], pair[4], pair[5]
+    sign = float(pair[6])
+    if kind == 0 or kind == 1:
+        ax, ay, az = xaxis[joint, 0], xaxis[joint, 1], xaxis[joint, 2]
+    elif kind == 2:
+        ax = 1.0 if axis == 0 else 0.0
+        ay = 1.0 if axis == 1 else 0.0
+        az = 1.0 if axis == 2 else 0.0
+    else:
+        ax, ay, az = xmat[body, axis], xmat[body, 3 + axis], xmat[body, 6 + axis]
+    if kind == 1 or kind == 3:
+        dx = x0 - xanchor[joint, 0]
+        dy = x1 - xanchor[joint, 1]
+        dz = x2 - xanchor[joint, 2]
+        w0, w1, w2 = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
+        jacobian[i, 3, dof] = sign * (r00 * ax + r10 * ay + r20 * az)
+        jacobian[i, 4, dof] = sign * (r01 * ax + r11 * ay + r21 * az)
+        jacobian[i, 5, dof] = sign * (r02 * ax + r12 * ay + r22 * az)
+    else:
+        w0, w1, w2 = ax, ay, az
+    jacobian[i, 0, dof] = sign * (r00 * w0 + r10 * w1 + r20 * w2)
+    jacobian[i, 1, dof] = sign * (r01 * w0 + r11 * w1 + r21 * w2)
+    jacobian[i, 2, dof] = sign * (r02 * w0 + r12 * w1 + r22 * w2)
 
 
 @kernel
