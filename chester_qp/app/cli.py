@@ -28,7 +28,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..errors import ChesterError, check_name
+from ..errors import ChesterError, InvalidInputError, check_name
 from .camera import FPS_RANGE
 
 _DEFAULT_SCENARIO = "skate"
@@ -119,7 +119,7 @@ def _compare_command(args: argparse.Namespace) -> int:
 
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     if not modes:
-        raise ChesterError(f"--modes needs at least one mode, got {args.modes!r}")
+        raise InvalidInputError(f"--modes needs at least one mode, got {args.modes!r}")
     _check_run_choices(modes, args.solver)
     scenario = load_scenario(args.scenario)
     scenario.steps(args.duration)

@@ -293,3 +293,8 @@ def test_a_scenario_name_never_chooses_where_files_go(tmp_path, monkeypatch, cap
     assert "mine.toml: [scenario] name:" in err and "not a plain name" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "mine.toml"]
     assert list(work.iterdir()) == []
+
+
+def test_compare_without_modes_is_an_invalid_input(capsys):
+    assert main(["compare", "--modes", " , "]) == 2
+    assert "--modes needs at least one mode, got ' , '" in capsys.readouterr().err

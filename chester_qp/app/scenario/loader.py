@@ -106,8 +106,8 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
     if not duration / dt <= MAX_STEPS:
         raise head.error(
             "dt",
-            f"a run of duration / dt = {duration:g} / {dt:g} = {duration / dt:.3g} steps; "
-            f"a run may have at most {MAX_STEPS:,}",
+            f"duration / dt = {duration:g} / {dt:g} = {duration / dt:.3g} steps, more than "
+            f"the {MAX_STEPS:,} a run may have",
         )
     model = head.choice("model", list(_MODELS), "chester")
     render = top.table("render", {})

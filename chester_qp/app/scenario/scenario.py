@@ -32,7 +32,7 @@ import numpy as np
 
 from ...constraints import Coupling, JointLimits, JointLock, Prescribed
 from ...control.controller import Controller
-from ...errors import ChesterError, ScenarioError
+from ...errors import ScenarioError, UnknownNameError
 from ...model.robot import Robot
 from ...tasks import PointTask, PostureTask
 from ..clearance import Clearance
@@ -145,7 +145,7 @@ class Scenario:
         for spec in self.task_specs:
             if spec.name == name:
                 return spec.task
-        raise ChesterError(f"scenario {self.name!r} has no task {name!r}: {self.task_names}")
+        raise UnknownNameError(f"{self.name} task", name, self.task_names, show_all=True)
 
     def copy(self) -> Scenario:
         """This scenario with task objects of its own.
@@ -255,7 +255,8 @@ class Scenario:
         for spec in self.task_specs:
             if spec.name == name:
                 return spec.goal_at(t)
-        raise ChesterError(f"scenario {self.name!r} has no point task {name!r}")
+        points = [spec.name for spec in self.task_specs if spec.kind == "point"]
+        raise UnknownNameError(f"{self.name} point task", name, points, show_all=True)
 
     # -- running ---------------------------------------------------------------------
 

@@ -21,7 +21,7 @@ from typing import Any, ClassVar
 import mink
 import numpy as np
 
-from ...errors import ChesterError
+from ...errors import InvalidInputError, ScenarioError
 from ...model.robot import Robot
 from ...tasks import PointTask, PostureTask
 from .goals import read_goals
@@ -61,7 +61,7 @@ class PointSpec:
     def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Full ``(3,)`` position and velocity of the goal at ``t``."""
         if self.goal is None:
-            raise ChesterError(f"point task {self.name!r} has no goal")
+            raise ScenarioError(f"point task {self.name!r} has no goal")
         return self.goal(t)
 
     def set_target(self, t_previous: float, t: float) -> None:
@@ -97,8 +97,8 @@ class PostureSpec:
         return replace(self, task=copy.deepcopy(self.task, memo))
 
     def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """A posture has no point goal: a :class:`~chester_qp.ChesterError`."""
-        raise ChesterError(f"{self.name!r} is a posture task: it has no point goal")
+        """A posture has no point goal: an :class:`~chester_qp.InvalidInputError`."""
+        raise InvalidInputError(f"{self.name!r} is a posture task: it has no point goal")
 
     def set_target(self, t_previous: float, t: float) -> None:
         """Nothing: a posture's targets do not move."""

@@ -282,3 +282,12 @@ def test_the_estimate_is_what_a_run_records(skate):
 def test_a_duration_must_be_a_finite_number_of_seconds(skate, duration):
     with pytest.raises(cq.ScenarioError, match="duration must be a"):
         skate.run(duration=duration)
+
+
+def test_asking_for_a_task_it_does_not_have_names_the_ones_it_has(skate):
+    with pytest.raises(cq.UnknownNameError, match=r"unknown skate task 'toe'; valid choices: "):
+        skate.task("toe")
+    with pytest.raises(cq.UnknownNameError, match=r"unknown skate point task 'toe'; .*rear_"):
+        skate.goal("toe", 0.0)
+    with pytest.raises(cq.InvalidInputError, match="'elbow_down' is a posture task"):
+        skate.goal("elbow_down", 0.0)
