@@ -15,10 +15,15 @@ __all__ = ["DEFAULT_SETTINGS", "QpsolversBackend"]
 
 #: Settings per backend name, used unless given: an iterative solver then agrees
 #: with DAQP's exact active-set answer to about 1e-8 and constraints hold to about
-#: 1e-10. OSQP and ProxQP have the settings of their native backends.
+#: 1e-10. OSQP has the settings of its native backend; ProxQP those of its native
+#: backend that qpsolvers can pass on (its one-shot ``proxsuite.proxqp.dense.solve``
+#: takes no ``eps_primal_inf`` or ``max_iter_in``), and qpsolvers does not polish its
+#: answer: the native backend (``"proxqp"`` as a solver name) is the one to use.
 DEFAULT_SETTINGS: dict[str, dict[str, Any]] = {
     "osqp": OsqpBackend.default_settings,
-    "proxqp": ProxqpBackend.default_settings,
+    "proxqp": {
+        key: ProxqpBackend.default_settings[key] for key in ("eps_abs", "eps_rel", "max_iter")
+    },
     "clarabel": {"tol_feas": 1e-10, "tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10},
     "piqp": {"eps_abs": 1e-10, "eps_rel": 1e-10},
     "highs": {},
