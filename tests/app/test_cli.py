@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import json
 import os
+import struct
+import zipfile
 
 if not os.environ.get("DISPLAY"):  # the --video and render commands draw offscreen
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -162,9 +164,14 @@ def _damaged(short_log, folder, how):
             data["meta"] = np.array(json.dumps(meta))
         np.savez(path, **data)
         return path
-    if how == "flipped":
+    if how == "flipped":  # a bit of q's compressed data
+        with zipfile.ZipFile(short_log) as archive:
+            member = archive.getinfo("q.npy")
+        start = member.header_offset
+        names, extra = struct.unpack("<HH", raw[start + 26 : start + 30])  # local header
+        header = 30 + names + extra
         damaged = bytearray(raw)
-        damaged[len(raw) // 2] ^= 0x10
+        damaged[member.header_offset + header + member.compress_size // 2] ^= 0x10
         raw = bytes(damaged)
     path.write_bytes({"empty": b"", "truncated": raw[: len(raw) // 2]}.get(how, raw))
     return path
