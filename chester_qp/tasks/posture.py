@@ -220,6 +220,7 @@ class PostureRows(TaskRows[PostureTask]):
                 task.coordinates(model).astype(np.int64),
                 task.dofs(model).astype(np.int64),
                 np.ones(task.dim),
+                task.on_manifold,  # fixed with the joints: laid out once
             )
             for task, start in zip(tasks, self.starts)
         ]
@@ -227,8 +228,8 @@ class PostureRows(TaskRows[PostureTask]):
     def evaluate(self, configuration, frames, dt, weighted, A, r, E) -> None:
         """The posture tasks' rows (see :class:`TaskRows`)."""
         qpos = configuration.data.qpos
-        for task, rows, coordinates, dofs, ones in self._layout:
-            if task.on_manifold:
+        for task, rows, coordinates, dofs, ones, on_manifold in self._layout:
+            if on_manifold:
                 _manifold_rows(
                     configuration.model,
                     qpos,
