@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import re
 import secrets
@@ -59,6 +60,7 @@ __all__ = [
     "file_sha256",
     "is_plain_name",
     "writable_folder",
+    "write_json",
 ]
 
 #: What a name read from a file may be (it becomes a file or folder name).
@@ -310,8 +312,6 @@ class OutputFolder:
         list of Path
             ``summary.json`` and the files, where they now are.
         """
-        from .summary import save_summary
-
         names = []
         for path in files:
             path = Path(path)
@@ -325,7 +325,7 @@ class OutputFolder:
             }
         else:
             recorded = {**summary, "run": record}
-        save_summary(recorded, self.staging / SUMMARY_FILE)
+        write_json(recorded, self.staging / SUMMARY_FILE)
         with _interrupts_held():
             target = self.folder / SUMMARY_FILE
             stale = set(_recorded_files(target)) - set(names)
@@ -336,3 +336,26 @@ class OutputFolder:
                 os.replace(self.staging / name, self.folder / name)
             os.replace(self.staging / SUMMARY_FILE, target)
         return [target, *(self.folder / n for n in names)]
+
+
+def _strict(value: Any) -> Any:
+    """``value`` with non-finite floats as the strings ``"inf"``, ``"-inf"``, ``"nan"``
+    (strict JSON has no such numbers; :func:`float` reads these strings back)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+    if isinstance(value, Mapping):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
+    return value
+
+
+def write_json(value: Any, path: str | Path) -> Path:
+    """Write ``value`` to ``path`` as strict, indented JSON, whole or absent (see
+    :func:`atomic_path`); non-finite numbers as the strings ``"inf"``, ``"-inf"``
+    and ``"nan"``. Returns the path written."""
+    path = Path(path)
+    text = json.dumps(_strict(value), indent=2, allow_nan=False) + "\n"
+    with atomic_path(path) as tmp:
+        tmp.write_text(text, "utf-8")
+    return path

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InvalidInputError
-from .files import atomic_path
+from .files import write_json
 
 __all__ = ["format_number", "format_summary", "load_summary", "run_labels", "save_summary"]
 
@@ -181,18 +181,6 @@ def format_summary(summaries: Mapping[str, Any] | Sequence[Mapping[str, Any]]) -
     return "\n".join(line_.rstrip() for line_ in lines)
 
 
-def _strict(value: Any) -> Any:
-    """``value`` with non-finite floats as the strings ``"inf"``, ``"-inf"``, ``"nan"``
-    (strict JSON has no such numbers; :func:`float` reads these strings back)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
-    if isinstance(value, Mapping):
-        return {k: _strict(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_strict(v) for v in value]
-    return value
-
-
 def save_summary(
     summary: Mapping[str, Any] | Sequence[Mapping[str, Any]], path: str | Path
 ) -> Path:
@@ -209,11 +197,7 @@ def save_summary(
     Path
         The file written.
     """
-    path = Path(path)
-    text = json.dumps(_strict(summary), indent=2, allow_nan=False) + "\n"
-    with atomic_path(path) as tmp:
-        tmp.write_text(text, "utf-8")
-    return path
+    return write_json(summary, path)
 
 
 def load_summary(path: str | Path) -> Any:
