@@ -7,7 +7,7 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..errors import InvalidInputError
+from ..errors import InvalidInputError, holds_bool_or_text
 from ..model.robot import Robot
 from .base import JointSet, scalar_dof
 
@@ -52,7 +52,10 @@ class Prescribed(JointSet):
                 )
             values = [values[j] for j in self.joints]
         try:
-            array = np.array(values, dtype=float)  # a copy: the caller may reuse its own
+            # A copy (the caller may reuse its own); text and bools are not numbers.
+            if holds_bool_or_text(values):
+                raise TypeError
+            array = np.array(values, dtype=float)
         except (TypeError, ValueError):
             array = np.full(len(self.joints) + 1, np.nan)
         if array.shape != (len(self.joints),) or not math.isfinite(array @ array):

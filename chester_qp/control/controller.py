@@ -30,6 +30,7 @@ from ..errors import (
     as_number,
     as_numbers,
     check_name,
+    holds_bool_or_text,
 )
 from ..kernels import squares_finite
 from ..model.robot import Robot
@@ -328,7 +329,7 @@ class Controller:
         # which the detailed check then reports as the limits' business).
         if q.shape != self._q_shape or not squares_finite(q):
             self.robot.check_configuration(q)  # raises with the joints named
-        if isinstance(dt, bool):  # True would be a step of 1 s
+        if holds_bool_or_text(dt):  # True would be a step of 1 s, "0.01" a number
             raise InvalidInputError(f"dt must be a number of seconds > 0, got {dt!r}")
         if not isinstance(dt, float):
             try:

@@ -28,7 +28,14 @@ import numpy as np
 from mink.exceptions import IntegrationTimestepNotSet
 from numpy.typing import ArrayLike
 
-from ..errors import InvalidInputError, TaskDefinitionError, UnknownNameError, as_number, as_numbers
+from ..errors import (
+    InvalidInputError,
+    TaskDefinitionError,
+    UnknownNameError,
+    as_number,
+    as_numbers,
+    holds_bool_or_text,
+)
 from ..model.frames import FrameRequests
 from ..model.robot import Robot
 
@@ -40,6 +47,8 @@ TaskT = TypeVar("TaskT", bound=mink.Task)
 
 def finite_vector(value: ArrayLike, size: int, what: str) -> np.ndarray:
     """A new float array of ``size`` finite values (a copy: callers may reuse theirs)."""
+    if holds_bool_or_text(value):
+        raise InvalidInputError(f"{what} must be numbers, not bools or text; got {value!r}")
     try:
         array = np.array(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):

@@ -21,7 +21,7 @@ import mink
 import mujoco
 import numpy as np
 
-from ..errors import InvalidInputError, TaskDefinitionError
+from ..errors import InvalidInputError, TaskDefinitionError, holds_bool_or_text
 from ..jit import kernel
 from ..model.frames import FramePoint, FrameRequests, moving_dofs, resolve_frame, world_pose
 from ..model.robot import Robot
@@ -142,6 +142,8 @@ def axis_values(
     3-vector), refused unless finite and within ±1e150 (the compiled path's bound:
     far beyond any position, and squares stay finite). ``what`` starts the message
     (the task's name and the input)."""
+    if holds_bool_or_text(value):
+        raise InvalidInputError(f"{what} must be numbers, not bools or text; got {value!r}")
     try:
         array = np.array(value, dtype=float)
     except (TypeError, ValueError):

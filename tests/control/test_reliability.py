@@ -495,3 +495,22 @@ def test_dt_true_is_not_a_step_of_one_second(robot):
     ctrl = cq.Controller(robot, [[toe]], [cq.JointLimits()])
     with pytest.raises(cq.InvalidInputError, match="dt must be a number"):
         ctrl.step(q, True)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda robot, q: cq.Controller(robot, [[_posture()]], []).step(q, "0.01"),
+        lambda robot, q: cq.Prescribed(["base_vert"]).set_values(["0.1"]),
+        lambda robot, q: cq.PostureTask({"front_right_foot": "-1.5"}),
+        lambda robot, q: cq.PointTask("front_right_toe_link").set_target(["0", "0", "0"]),
+    ],
+    ids=["dt text", "prescribed text", "posture text", "point target text"],
+)
+def test_text_is_not_taken_for_numbers(robot, make):
+    with pytest.raises(cq.InvalidInputError, match=r"numbers|number of seconds|finite values"):
+        make(robot, bent_configuration(robot))
+
+
+def _posture():
+    return cq.PostureTask({"front_right_foot": -1.5}, gain=1.0)
