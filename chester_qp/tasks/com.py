@@ -22,8 +22,8 @@ import numpy as np
 from ..errors import TaskDefinitionError
 from ..model.frames import FrameRequests, robot_mass, subtree_bodies
 from ..model.robot import Robot
-from .base import Task, TaskRows
-from .point import _STILL, _float_vector, axes_of, axis_values, point_rows, target_on_axes
+from .base import Task
+from .point import _STILL, AxisRows, _float_vector, axes_of, axis_values, target_on_axes
 
 __all__ = ["ComRows", "ComTask"]
 
@@ -147,48 +147,14 @@ class ComTask(Task):
         return f"ComTask(axes={self.axes!r}, gain={self.gain}, name={self.name!r})"
 
 
-class ComRows(TaskRows[ComTask]):
+class ComRows(AxisRows[ComTask]):
     """Every centre-of-mass task of a stack: a point task's rows on the centre of mass
     (one :func:`~chester_qp.tasks.point.point_rows` call)."""
 
-    def __init__(
-        self,
-        tasks: Sequence[ComTask],
-        starts: Sequence[int] | np.ndarray,
-        model: mujoco.MjModel,
-        frames: FrameRequests,
-    ) -> None:
-        super().__init__(tasks, starts, model, frames)
-        for task in tasks:
-            task.check_model(model)
-        com = frames.add_com()
-        # Every row: (task, axis, index on the task's axes, row of the stack, frame).
-        self.row_map = np.array(
-            [
-                (k, axis, local, start + local, com)
-                for k, (task, start) in enumerate(zip(tasks, self.starts))
-                for local, axis in enumerate(task.axis_indices)
-            ],
-            dtype=np.int64,
-        ).reshape(-1, 5)
-        self._unit_costs = tuple(np.ones(task.dim) for task in tasks)
-
-    def evaluate(self, configuration, frames, dt, weighted, A, r, E) -> None:
-        """The centre-of-mass tasks' rows (see :class:`TaskRows`)."""
-        tasks = self.tasks
-        point_rows(
-            frames.positions,
-            frames.jacobians,
-            self.row_map,
-            tuple([t.target_position for t in tasks]),
-            tuple([t.target_velocity for t in tasks]),
-            tuple([t.cost for t in tasks]) if weighted else self._unit_costs,
-            tuple([t.gain for t in tasks]),
-            dt,
-            A,
-            r,
-            E,
-        )
+    def frame_of(self, task: ComTask, model: mujoco.MjModel, frames: FrameRequests) -> int:
+        """The robot's centre of mass (one request, shared by every such task)."""
+        task.check_model(model)
+        return frames.add_com()
 
 
 ComTask.rows_type = ComRows

@@ -15,7 +15,7 @@ one pass.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TypeGuard
+from typing import TypeGuard, TypeVar
 
 import mink
 import mujoco
@@ -29,6 +29,7 @@ from .base import Task, TaskRows
 
 __all__ = [
     "TARGET_BOUND",
+    "AxisRows",
     "PointRows",
     "PointTask",
     "axes_of",
@@ -38,6 +39,8 @@ __all__ = [
 ]
 
 _AXES = "xyz"
+# The tasks AxisRows serves: chester_qp tasks with axis_indices, targets and velocities.
+AxisTaskT = TypeVar("AxisTaskT", bound=Task)
 _FLOAT = np.dtype(float)
 _STILL = np.zeros(0)  # no velocity given: a still target
 TARGET_BOUND = 1e150  # far above any position; squares of the values stay finite
@@ -345,30 +348,39 @@ class PointTask(Task):
         )
 
 
-class PointRows(TaskRows[PointTask]):
-    """Every point task of a stack, evaluated by one :func:`point_rows` call."""
+class AxisRows(TaskRows[AxisTaskT]):
+    """Tasks whose rows are a point's position on chosen axes, evaluated by one
+    :func:`point_rows` call: point tasks, and any task type whose point is another
+    kinematic quantity (the centre of mass). A subclass says which point a task
+    reads, :meth:`frame_of`."""
 
     def __init__(
         self,
-        tasks: Sequence[PointTask],
+        tasks: Sequence[AxisTaskT],
         starts: Sequence[int] | np.ndarray,
         model: mujoco.MjModel,
         frames: FrameRequests,
     ) -> None:
         super().__init__(tasks, starts, model, frames)
-        # Every point row: (task, axis, index on the task's axes, row of the stack, frame).
+        # Every row: (task, axis, index on the task's axes, row of the stack, frame).
         self.row_map = np.array(
             [
-                (k, axis, local, start + local, frames.add(*task.frame_points(model)))
+                (k, axis, local, start + local, self.frame_of(task, model, frames))
                 for k, (task, start) in enumerate(zip(tasks, self.starts))
-                for local, axis in enumerate(task.axis_indices)
+                # Every AxisRows task (PointTask, ComTask) has axis_indices and
+                # target_position; Task, the TypeVar's bound, declares neither.
+                for local, axis in enumerate(task.axis_indices)  # type: ignore[attr-defined]
             ],
             dtype=np.int64,
         ).reshape(-1, 5)
         self._unit_costs = tuple(np.ones(task.dim) for task in tasks)
 
+    def frame_of(self, task: AxisTaskT, model: mujoco.MjModel, frames: FrameRequests) -> int:
+        """The index in ``frames`` of the point ``task`` places."""
+        raise NotImplementedError
+
     def evaluate(self, configuration, frames, dt, weighted, A, r, E) -> None:
-        """The point tasks' rows (see :class:`TaskRows`)."""
+        """The tasks' rows (see :class:`TaskRows`)."""
         # Targets, gains and costs are read at every step: a user may retune a task
         # live. (The properties checked them when they were set.)
         tasks = self.tasks
@@ -376,7 +388,7 @@ class PointRows(TaskRows[PointTask]):
             frames.positions,
             frames.jacobians,
             self.row_map,
-            tuple([t.target_position for t in tasks]),
+            tuple([t.target_position for t in tasks]),  # type: ignore[attr-defined]
             tuple([t.target_velocity for t in tasks]),
             tuple([t.cost for t in tasks]) if weighted else self._unit_costs,
             tuple([t.gain for t in tasks]),
@@ -385,6 +397,14 @@ class PointRows(TaskRows[PointTask]):
             r,
             E,
         )
+
+
+class PointRows(AxisRows[PointTask]):
+    """Every point task of a stack, evaluated by one :func:`point_rows` call."""
+
+    def frame_of(self, task: PointTask, model: mujoco.MjModel, frames: FrameRequests) -> int:
+        """The task's frame in its reference."""
+        return frames.add(*task.frame_points(model))
 
 
 PointTask.rows_type = PointRows
