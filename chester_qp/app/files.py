@@ -7,8 +7,12 @@ video) is written through :func:`atomic_path`: to a temporary file in the same f
 which takes the file's name (:func:`os.replace`, atomic) only once it is complete and
 on disk. Interrupted (Ctrl-C, a full disk, an error while rendering), the temporary
 file is removed and the file of that name, if there was one, is left as it was. A
-process killed outright may leave a hidden ``.NAME-….tmp.SUFFIX`` file behind; it
-never leaves a partial file under the real name.
+process killed outright (``SIGKILL``, a power cut) may leave a hidden
+``.NAME-PID-….tmp.SUFFIX`` file or ``.chester-qp-PID-….partial`` staging folder
+behind; it never leaves a partial file under the real name. The temporaries carry
+their writer's process id, and the next :class:`OutputFolder` opened on that folder
+removes those whose writer is no longer running on this machine
+(:func:`remove_leftovers`); a live writer's are never touched.
 
 A run's files
 -------------
@@ -59,6 +63,7 @@ __all__ = [
     "check_plain_name",
     "file_sha256",
     "is_plain_name",
+    "remove_leftovers",
     "writable_folder",
     "write_json",
 ]
@@ -97,8 +102,55 @@ def check_plain_name(name: object, what: str) -> str:
 
 
 def _temporary_name(path: Path) -> Path:
-    """A hidden name beside ``path``, with its suffix (writers choose formats by it)."""
-    return path.with_name(f".{path.stem}-{secrets.token_hex(4)}.tmp{path.suffix}")
+    """A hidden name beside ``path``, with its suffix (writers choose formats by it) and
+    the writer's process id (so that :func:`remove_leftovers` can tell it is gone)."""
+    return path.with_name(f".{path.stem}-{os.getpid()}-{secrets.token_hex(4)}.tmp{path.suffix}")
+
+
+# The temporaries of atomic_path and OutputFolder, with their writer's pid.
+_LEFTOVER = re.compile(
+    r"^\.(?:.+-(?P<file>\d+)-[0-9a-f]{8}\.tmp.*|chester-qp-(?P<run>\d+)-[0-9a-f]{16}\.partial)$"
+)
+
+
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists on this machine (one we may not signal counts)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True
+    return True
+
+
+def remove_leftovers(folder: str | Path) -> list[Path]:
+    """Remove the temporaries that killed writers left in ``folder``.
+
+    Only the hidden files of :func:`atomic_path` and the staging folders of
+    :class:`OutputFolder` are considered, and of those only the ones whose writer's
+    process is no longer running here; anything else in ``folder`` is left alone.
+
+    Returns
+    -------
+    list of Path
+        What was removed.
+    """
+    removed = []
+    try:
+        entries = list(Path(folder).iterdir())
+    except OSError:
+        return removed
+    for entry in entries:
+        match = _LEFTOVER.match(entry.name)
+        if match is None or _running(int(match.group("file") or match.group("run"))):
+            continue
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)
+        removed.append(entry)
+    return removed
 
 
 def _fsync(path: Path) -> None:
@@ -283,10 +335,11 @@ class OutputFolder:
     def __init__(self, folder: str | Path) -> None:
         self.folder = Path(folder)
         self.run_id = secrets.token_hex(8)
-        self.staging = self.folder / f".chester-qp-{self.run_id}.partial"
+        self.staging = self.folder / f".chester-qp-{os.getpid()}-{self.run_id}.partial"
 
     def __enter__(self) -> OutputFolder:
         writable_folder(self.folder)
+        remove_leftovers(self.folder)  # what a killed run left here
         self.staging.mkdir()
         return self
 

@@ -242,3 +242,43 @@ def test_plain_names(name, plain):
     if not plain:
         with pytest.raises(cq.InvalidInputError, match=r"not a plain name.*letters, digits"):
             check_plain_name(name, "the name")
+
+
+_KILLED_WRITER = """
+import sys, time
+from chester_qp.app.files import OutputFolder, atomic_path
+with OutputFolder(sys.argv[1]) as out:
+    (out.staging / "log.npz").write_bytes(b"half a log")
+    with atomic_path(sys.argv[1] + "/joints.png") as tmp:
+        tmp.write_bytes(b"half a figure")
+        print("writing", flush=True)
+        time.sleep(60)
+"""
+
+
+def test_what_a_killed_run_leaves_goes_when_the_folder_is_next_used(tmp_path):
+    import subprocess
+    import sys
+
+    from chester_qp.app.files import OutputFolder
+
+    out = tmp_path / "skate"
+    (out).mkdir()
+    (out / "notes.txt").write_text("the user's")
+    writer = subprocess.Popen(
+        [sys.executable, "-c", _KILLED_WRITER, str(out)],
+        stdout=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)},
+    )
+    assert writer.stdout.readline().strip() == "writing"
+    writer.kill()  # SIGKILL: nothing of the writer's own clean-up runs
+    writer.wait()
+    left = sorted(p.name for p in out.iterdir())
+    assert any(n.endswith(".partial") for n in left) and any(".tmp" in n for n in left), left
+    with OutputFolder(out) as live:  # a live writer's staging is never touched
+        with OutputFolder(out) as second:
+            assert live.staging.is_dir() and second.staging.is_dir()
+        names = sorted(p.name for p in out.iterdir())
+    assert names == sorted(["notes.txt", live.staging.name])
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
