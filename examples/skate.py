@@ -16,10 +16,11 @@ import sys
 from pathlib import Path
 
 import chester_qp as cq
+from chester_qp.app.files import OutputFolder
 from chester_qp.app.plots import save_figures
 from chester_qp.app.progress import ProgressBar
 from chester_qp.app.render import render_rollout
-from chester_qp.app.summary import format_summary, save_summary
+from chester_qp.app.summary import format_summary, run_labels
 
 
 def main() -> None:
@@ -34,32 +35,41 @@ def main() -> None:
 
     scenario = cq.load_scenario("skate")  # tasks/skate.toml
     modes = ["hqp", "dls"] if args.compare else [args.mode]
-    rollouts = []
-    for mode in modes:
-        with ProgressBar(f"skate {mode}") as bar:
-            rollouts.append(
-                scenario.run(duration=args.duration, mode=mode, solver=args.solver, progress=bar)
-            )
+    # The files go into args.out together once all are written (summary.json last,
+    # recording each file's SHA-256): interrupted, the folder keeps the previous run.
+    with OutputFolder(args.out) as out:
+        rollouts = []
+        for mode in modes:
+            with ProgressBar(f"skate {mode}") as bar:
+                rollouts.append(
+                    scenario.run(
+                        duration=args.duration, mode=mode, solver=args.solver, progress=bar
+                    )
+                )
 
-    # One summary dict per run; format_summary puts several side by side.
-    summaries = [rollout.summary() for rollout in rollouts]
-    print(format_summary(summaries))
+        # One summary dict per run; format_summary puts several side by side.
+        summaries = [rollout.summary() for rollout in rollouts]
+        print(format_summary(summaries))
 
-    # Files: a log per run (Rollout.load reads it back), the summaries, the figures
-    # with every run drawn on the same axes.
-    for rollout in rollouts:
-        name = f"log_{rollout.mode}.npz" if args.compare else "log.npz"
-        rollout.save(args.out / name)
-    save_summary(summaries if args.compare else summaries[0], args.out / "summary.json")
-    figures = save_figures(rollouts, args.out)
-    print(f"\nwrote {len(figures)} figures, the logs and summary.json into {args.out}/")
-
-    if args.video:
-        for rollout in rollouts:
-            video = args.out / (f"skate_{rollout.mode}.mp4" if args.compare else "skate.mp4")
-            with ProgressBar(f"render {video.name}") as bar:
-                render_rollout(rollout, scenario, video, progress=bar)
-            print(f"wrote {video}")
+        # A log per run (Rollout.load reads it back), the figures with every run drawn
+        # on the same axes, and the videos.
+        staged = [
+            rollout.save(out.staging / (f"log_{rollout.mode}.npz" if args.compare else "log.npz"))
+            for rollout in rollouts
+        ]
+        staged += save_figures(rollouts, out.staging)
+        if args.video:
+            for rollout in rollouts:
+                name = f"skate_{rollout.mode}.mp4" if args.compare else "skate.mp4"
+                with ProgressBar(f"render {name}") as bar:
+                    staged.append(
+                        render_rollout(rollout, scenario, out.staging / name, progress=bar)
+                    )
+        if args.compare:
+            written = out.commit(staged, dict(zip(run_labels(rollouts), summaries)), True)
+        else:
+            written = out.commit(staged, summaries[0])
+    print(f"\nwrote {len(written)} files into {args.out}/: " + ", ".join(p.name for p in written))
 
 
 if __name__ == "__main__":

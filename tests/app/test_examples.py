@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import chester_qp as cq
+from chester_qp.app.files import check_outputs
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -46,6 +47,7 @@ def test_skate_writes_summary_figures_and_log(tmp_path):
         ]
     )
     assert json.loads((out / "summary.json").read_text())["steps"] == 50
+    assert sorted(check_outputs(out)) == sorted(n for n in names if n != "summary.json")
     assert cq.Rollout.load(out / "log.npz").mode == "hqp"
 
 
@@ -56,7 +58,11 @@ def test_skate_compare(tmp_path):
     assert result.stdout.splitlines()[0].split()[-2:] == ["hqp", "dls"]
     assert cq.Rollout.load(out / "log_dls.npz").mode == "dls"
     summaries = json.loads((out / "summary.json").read_text())
-    assert [s["mode"] for s in summaries] == ["hqp", "dls"]
+    assert [s["mode"] for s in summaries.values()] == ["hqp", "dls"]
+    # Written as one run: summary.json records every file beside it, with its SHA-256.
+    assert sorted(check_outputs(out)) == sorted(
+        p.name for p in out.iterdir() if p.suffix != ".json"
+    )
 
 
 def test_skate_unknown_mode_exits_2(tmp_path):
