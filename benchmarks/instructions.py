@@ -1,0 +1,140 @@
+"""Instructions per controller step of one or more revisions, counted by callgrind.
+
+Wall time on a shared machine moves with its load; the number of instructions a step
+executes does not (callgrind counts them, and gives the same count on a rerun
+whatever else the machine is doing). So this is how two revisions are told apart
+when the difference is smaller than the machine's noise: each revision is checked
+out into a temporary git worktree, and its own ``benchmarks/_common.py`` replays the
+skate under ``valgrind --tool=callgrind`` with instrumentation switched on only
+around ``Controller.step`` (``callgrind_control -i on/off``, then a dump per
+contender). Setup, imports and the kernels' compilation are not counted.
+
+Instructions are not time (a cache miss costs many), so read this next to
+``revisions.py``, which measures time with mink and pink as the load's witnesses.
+
+Usage::
+
+    python benchmarks/instructions.py --revisions 85786f2 HEAD --steps 300
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+MODES = ("hqp", "weighted", "dls")
+
+# Run inside valgrind, in the revision's tree: step every mode's controller over the
+# recorded skate, instrumented only while stepping, one dump per mode.
+_CHILD = r"""
+import subprocess, sys
+tree, steps, modes = sys.argv[1], int(sys.argv[2]), sys.argv[3].split(",")
+sys.path[:0] = [tree, tree + "/benchmarks"]
+from _common import SkateReplay
+replay = SkateReplay.record(250)
+pid = str(__import__("os").getpid())
+def control(*flags):
+    subprocess.run(["callgrind_control", *flags, pid], check=True, capture_output=True)
+for mode in modes:
+    ctrl, prescribed = replay.scenario.build_controller(mode=mode, solver="daqp")
+    for i in range(50):  # warm: kernels loaded, backends' workspaces sized
+        k = 50 + i % (len(replay) - 50)
+        replay.apply(k, prescribed)
+        ctrl.step(replay.q[k], replay.dt)
+    states = [replay.q[50 + i % (len(replay) - 50)] for i in range(steps)]
+    control("-i", "on")
+    for q in states:  # the last targets held: only the step is counted
+        ctrl.step(q, replay.dt)
+    control("-i", "off")
+    control("-d", mode)
+"""
+
+
+def checkout(revision: str, folder: Path) -> Path:
+    """A detached worktree of ``revision`` in ``folder``."""
+    subprocess.run(
+        ["git", "-C", str(ROOT), "worktree", "add", "--detach", "-f", str(folder), revision],
+        check=True,
+        capture_output=True,
+    )
+    return folder
+
+
+def total_instructions(dump: Path) -> int:
+    """The ``totals:`` line of a callgrind dump."""
+    text = dump.read_text(errors="replace")
+    match = re.search(r"^totals:\s*(\d+)", text, flags=re.MULTILINE)
+    if match is None:
+        raise RuntimeError(f"no instruction total in {dump}")
+    return int(match.group(1))
+
+
+def count(tree: Path, steps: int, modes: list[str], folder: Path) -> dict[str, float]:
+    """``{mode: instructions per step}`` of ``tree``'s controller."""
+    out = folder / "callgrind.out"
+    command = [
+        "valgrind",
+        "--tool=callgrind",
+        "--instr-atstart=no",
+        f"--callgrind-out-file={out}",
+        sys.executable,
+        "-c",
+        _CHILD,
+        str(tree),
+        str(steps),
+        ",".join(modes),
+    ]
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    subprocess.run(command, check=True, capture_output=True, env=env, cwd=tree)
+    # One dump per mode, numbered in the order the modes ran (callgrind.out.1, .2, …).
+    dumps = sorted(folder.glob("callgrind.out.*"), key=lambda p: int(p.suffix[1:]))
+    if len(dumps) < len(modes):
+        raise RuntimeError(f"expected {len(modes)} callgrind dumps in {folder}, got {dumps}")
+    per_step = {mode: total_instructions(d) / steps for mode, d in zip(modes, dumps)}
+    return per_step
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--revisions", nargs="+", default=["HEAD"], help="git revisions")
+    parser.add_argument("--steps", type=int, default=300, help="counted steps per mode")
+    parser.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
+    args = parser.parse_args(argv)
+    if shutil.which("valgrind") is None or shutil.which("callgrind_control") is None:
+        raise SystemExit("valgrind (with callgrind_control) is needed: apt-get install valgrind")
+    results: dict[str, dict[str, float]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for i, revision in enumerate(args.revisions):
+            tree = checkout(revision, Path(tmp) / f"tree{i}")
+            dumps = Path(tmp) / f"dumps{i}"
+            dumps.mkdir()
+            try:
+                results[revision] = count(tree, args.steps, args.modes, dumps)
+            finally:
+                subprocess.run(
+                    ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
+                    capture_output=True,
+                )
+    first = args.revisions[0]
+    header = "| mode | " + " | ".join(f"{r} instr/step" for r in args.revisions)
+    header += "".join(f" | {r} / {first}" for r in args.revisions[1:]) + " |"
+    print(f"## Instructions per controller step ({args.steps} steps of the skate, daqp)\n")
+    print(header)
+    print("|" + "---|" * (1 + 2 * len(args.revisions) - 1))
+    for mode in args.modes:
+        counts = [results[r].get(mode, float("nan")) for r in args.revisions]
+        cells = [f"{c / 1e3:.1f} k" for c in counts]
+        cells += [f"{c / counts[0]:.3f}" for c in counts[1:]]
+        print(f"| {mode} | " + " | ".join(cells) + " |")
+    print("\n- callgrind (valgrind) counts: repeatable, independent of the machine's load.")
+
+
+if __name__ == "__main__":
+    main()
