@@ -308,7 +308,8 @@ def relative_frames(xpos, xmat, xanchor, xaxis, layout, placements, pairs, pose,
         frame and of the reference: bit 0 if its offset is not zero, bit 1 if its
         rotation is not the identity (otherwise they are not read: a body's own frame
         is ``xpos`` and ``xmat`` exactly); bit 2 of the frame's: not a frame (the row
-        is skipped).
+        is skipped); bit 3 of the frame's: its position only (its rotation and angular
+        Jacobian are not computed, and stay as they are).
     placements
         ``(n, 2, 4, 3)``: for the frame (0) and its reference (1), the offset
         :math:`o` (row 0) and the rotation :math:`Q` (rows 1–3) in the body's frame.
@@ -329,17 +330,18 @@ def relative_frames(xpos, xmat, xanchor, xaxis, layout, placements, pairs, pose,
         f, r, f_flags, r_flags = layout[i, 0], layout[i, 1], layout[i, 2], layout[i, 3]
         if f_flags & 4:
             continue
-        x0, x1, x2 = _placed_origin(xpos, xmat, f, f_flags, placements[i, 0])
-        y0, y1, y2 = _placed_origin(xpos, xmat, r, r_flags, placements[i, 1])
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _placed_axes(
-            xmat, r, r_flags, placements[i, 1]
-        )
+        # Indices, not slices, are passed on: a slice is a new array to count
+        # references of, and that costs more than the arithmetic here.
+        x0, x1, x2 = _placed_origin(xpos, xmat, f, f_flags, placements, i, 0)
+        y0, y1, y2 = _placed_origin(xpos, xmat, r, r_flags, placements, i, 1)
+        r00, r01, r02, r10, r11, r12, r20, r21, r22 = _placed_axes(xmat, r, r_flags, placements, i)
         d0, d1, d2 = x0 - y0, x1 - y1, x2 - y2
         pose[i, 0, 3] = 0.0 + r00 * d0 + r10 * d1 + r20 * d2
         pose[i, 1, 3] = 0.0 + r01 * d0 + r11 * d1 + r21 * d2
         pose[i, 2, 3] = 0.0 + r02 * d0 + r12 * d1 + r22 * d2
         # R = R_rᵀ R_f, column by column of R_f.
-        for b in range(3):
+        oriented = not f_flags & 8
+        for b in range(3 if oriented else 0):
             f0, f1, f2 = xmat[f, b], xmat[f, 3 + b], xmat[f, 6 + b]
             if f_flags & 2:
                 q0, q1, q2 = placements[i, 0, 1, b], placements[i, 0, 2, b], placements[i, 0, 3, b]
@@ -351,19 +353,19 @@ def relative_frames(xpos, xmat, xanchor, xaxis, layout, placements, pairs, pose,
             pose[i, 2, b] = r02 * f0 + r12 * f1 + r22 * f2
         while k < pairs.shape[0] and pairs[k, 0] == i:
             _dof_columns(
-                xmat, xanchor, xaxis, pairs[k], i, x0, x1, x2,
-                r00, r01, r02, r10, r11, r12, r20, r21, r22, jacobian,
+                xmat, xanchor, xaxis, pairs, k, i, x0, x1, x2,
+                r00, r01, r02, r10, r11, r12, r20, r21, r22, oriented, jacobian,
             )  # fmt: skip
             k += 1
 
 
 @kernel
-def _placed_origin(xpos, xmat, body, flags, placement):
+def _placed_origin(xpos, xmat, body, flags, placements, i, side):
     """World origin :math:`x_b + R_b o` of a frame fixed in ``body`` (``o``, row 0 of
-    ``placement``, read only if bit 0 of ``flags`` is set)."""
+    ``placements[i, side]``, read only if bit 0 of ``flags`` is set)."""
     x0, x1, x2 = xpos[body, 0], xpos[body, 1], xpos[body, 2]
     if flags & 1:
-        o0, o1, o2 = placement[0, 0], placement[0, 1], placement[0, 2]
+        o0, o1, o2 = placements[i, side, 0, 0], placements[i, side, 0, 1], placements[i, side, 0, 2]
         x0 += xmat[body, 0] * o0 + xmat[body, 1] * o1 + xmat[body, 2] * o2
         x1 += xmat[body, 3] * o0 + xmat[body, 4] * o1 + xmat[body, 5] * o2
         x2 += xmat[body, 6] * o0 + xmat[body, 7] * o1 + xmat[body, 8] * o2
@@ -371,14 +373,15 @@ def _placed_origin(xpos, xmat, body, flags, placement):
 
 
 @kernel
-def _placed_axes(xmat, body, flags, placement):
-    """World rotation :math:`R_b Q` of a frame fixed in ``body``, row by row (``Q``,
-    rows 1–3 of ``placement``, read only if bit 1 of ``flags`` is set)."""
+def _placed_axes(xmat, body, flags, placements, i):
+    """World rotation :math:`R_b Q` of the reference frame ``i``, fixed in ``body``, row
+    by row (``Q``, rows 1–3 of ``placements[i, 1]``, read only if bit 1 of ``flags`` is
+    set)."""
     r00, r01, r02 = xmat[body, 0], xmat[body, 1], xmat[body, 2]
     r10, r11, r12 = xmat[body, 3], xmat[body, 4], xmat[body, 5]
     r20, r21, r22 = xmat[body, 6], xmat[body, 7], xmat[body, 8]
     if flags & 2:
-        q = placement  # rows 1-3: Q
+        q = placements[i, 1]  # rows 1-3: Q (a slice, rare: a rotated reference)
         r00, r01, r02, r10, r11, r12, r20, r21, r22 = (
             r00 * q[1, 0] + r01 * q[2, 0] + r02 * q[3, 0],
             r00 * q[1, 1] + r01 * q[2, 1] + r02 * q[3, 1],
@@ -395,13 +398,14 @@ def _placed_axes(xmat, body, flags, placement):
 
 @kernel
 def _dof_columns(
-    xmat, xanchor, xaxis, pair, i, x0, x1, x2,
-    r00, r01, r02, r10, r11, r12, r20, r21, r22, jacobian,
+    xmat, xanchor, xaxis, pairs, k, i, x0, x1, x2,
+    r00, r01, r02, r10, r11, r12, r20, r21, r22, oriented, jacobian,
 ):  # fmt: skip
-    """The columns of one (frame, dof) pair of :func:`relative_frames` (see there),
-    with the frame's origin ``x`` and the reference's axes ``r`` (row by row)."""
-    dof, joint, kind, axis, body = pair[1], pair[2], pair[3], pair[4], pair[5]
-    sign = float(pair[6])
+    """The columns of (frame, dof) pair ``k`` of :func:`relative_frames` (see there),
+    with the frame's origin ``x`` and the reference's axes ``r`` (row by row); the
+    angular rows only if ``oriented``."""
+    dof, joint, kind, axis, body = pairs[k, 1], pairs[k, 2], pairs[k, 3], pairs[k, 4], pairs[k, 5]
+    sign = float(pairs[k, 6])
     if kind == 0 or kind == 1:
         ax, ay, az = xaxis[joint, 0], xaxis[joint, 1], xaxis[joint, 2]
     elif kind == 2:
@@ -415,11 +419,12 @@ def _dof_columns(
         dy = x1 - xanchor[joint, 1]
         dz = x2 - xanchor[joint, 2]
         w0, w1, w2 = ay * dz - az * dy, az * dx - ax * dz, ax * dy - ay * dx
+    else:
+        w0, w1, w2 = ax, ay, az
+    if oriented and (kind == 1 or kind == 3):
         jacobian[i, 3, dof] = sign * (r00 * ax + r10 * ay + r20 * az)
         jacobian[i, 4, dof] = sign * (r01 * ax + r11 * ay + r21 * az)
         jacobian[i, 5, dof] = sign * (r02 * ax + r12 * ay + r22 * az)
-    else:
-        w0, w1, w2 = ax, ay, az
     jacobian[i, 0, dof] = sign * (r00 * w0 + r10 * w1 + r20 * w2)
     jacobian[i, 1, dof] = sign * (r01 * w0 + r11 * w1 + r21 * w2)
     jacobian[i, 2, dof] = sign * (r02 * w0 + r12 * w1 + r22 * w2)
@@ -533,6 +538,10 @@ class FrameBatch:
     com
         The index (among ``frames``) that holds the robot's centre of mass instead of
         a frame, if any (its frame and reference are then not read).
+    oriented
+        Per frame, whether its rotation and angular Jacobian are wanted (by default
+        all); for the others only the position and its Jacobian are computed, and
+        their rotations and angular Jacobians are not read.
 
     Attributes
     ----------
@@ -554,6 +563,7 @@ class FrameBatch:
         frames: Sequence[int | FramePoint],
         references: Sequence[int | FramePoint],
         com: int | None = None,
+        oriented: Sequence[bool] | None = None,
     ) -> None:
         self.model = model
         self.frames = [f if isinstance(f, FramePoint) else FramePoint(int(f)) for f in frames]
@@ -579,6 +589,8 @@ class FrameBatch:
                 self._placements[i, side, 0] = part.offset
                 self._placements[i, side, 1:] = np.reshape(part.rotation, (3, 3))
                 self._layout[i, 2 + side] = int(part.has_offset) | 2 * int(part.has_rotation)
+            if oriented is not None and not oriented[i]:
+                self._layout[i, 2] |= 8  # the position only: half the work
         # Every (frame, dof) pair that moves a frame relative to its reference, with
         # +1 for a dof on the frame's chain only and -1 on the reference's only; dofs
         # on both chains move the two rigidly.
@@ -698,6 +710,7 @@ class FrameRequests:
     def __init__(self, model: mujoco.MjModel) -> None:
         self.model = model
         self._index: dict[object, int] = {}
+        self._oriented: set[int] = set()  # the requests that want rotations too
         self.batch: FrameBatch | None = None
         self.pose = np.zeros((0, 3, 4))
         self.jacobian = np.zeros((0, 6, model.nv))
@@ -711,12 +724,15 @@ class FrameRequests:
         frame: int | FramePoint,
         reference: int | FramePoint | None = 0,
         offset: ArrayLike | None = None,
+        orientation: bool = True,
     ) -> int:
         """Ask for ``frame`` in ``reference`` (0 or ``None``: the world); its index.
 
         Both are a body id or a :class:`FramePoint`; ``offset`` moves the frame's
         origin to that point of the frame (in its axes). Equal requests share one
-        index.
+        index. ``orientation=False`` asks for the position and its Jacobian only (the
+        rotation and angular Jacobian are then not computed, unless another request
+        of the same frame asks for them).
         """
         if self.batch is not None:
             raise RuntimeError("FrameRequests.add after build()")
@@ -728,7 +744,10 @@ class FrameRequests:
         if reference is None:
             reference = 0
         r = reference if isinstance(reference, FramePoint) else FramePoint(int(reference))
-        return self._index.setdefault((f, r), len(self._index))
+        index = self._index.setdefault((f, r), len(self._index))
+        if orientation:
+            self._oriented.add(index)
+        return index
 
     def add_com(self) -> int:
         """Ask for the robot's centre of mass (the tree of body 1, in the world, as
@@ -746,7 +765,8 @@ class FrameRequests:
             world = FramePoint(0)
             frames = [world if k == self._COM else k[0] for k in requests]  # type: ignore[index]
             references = [world if k == self._COM else k[1] for k in requests]  # type: ignore[index]
-            self.batch = FrameBatch(self.model, frames, references, com=com)
+            oriented = [i in self._oriented for i in range(len(requests))]
+            self.batch = FrameBatch(self.model, frames, references, com=com, oriented=oriented)
             self.pose, self.jacobian = self.batch.pose, self.batch.jacobian
             self.positions, self.jacobians = self.batch.positions, self.batch.jacobians
             self.rotations = self.batch.rotations

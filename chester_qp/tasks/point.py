@@ -403,8 +403,8 @@ class PointRows(AxisRows[PointTask]):
     """Every point task of a stack, evaluated by one :func:`point_rows` call."""
 
     def frame_of(self, task: PointTask, model: mujoco.MjModel, frames: FrameRequests) -> int:
-        """The task's frame in its reference."""
-        return frames.add(*task.frame_points(model))
+        """The task's frame in its reference (its position only)."""
+        return frames.add(*task.frame_points(model), orientation=False)
 
 
 PointTask.rows_type = PointRows

@@ -351,3 +351,38 @@ def test_frames_are_named_as_the_robot_names_them():
         assert frame.body == body
         np.testing.assert_allclose(frame.offset, position, atol=1e-15)
         np.testing.assert_allclose(np.reshape(frame.rotation, (3, 3)), rotation, atol=1e-15)
+
+
+def test_position_only_frames_give_the_same_positions_and_jacobians(rng):
+    """Frames asked for without their orientation skip the rotation and angular rows
+    (left at zero) and give exactly the positions and position Jacobians of the full
+    evaluation, on every joint type and reference kind."""
+    model, data = _floating()
+    frames, references = _frame_cases(model)
+    full = FrameBatch(model, frames, references)
+    positions_only = FrameBatch(model, frames, references, oriented=[False] * len(frames))
+    for _ in range(10):
+        data.qpos[:] = _tangent_configuration(model, rng, scale=2.0)
+        mujoco.mj_kinematics(model, data)
+        full.evaluate(data)
+        positions_only.evaluate(data)
+        np.testing.assert_array_equal(positions_only.positions, full.positions)
+        np.testing.assert_array_equal(positions_only.jacobians, full.jacobians)
+        assert not positions_only.rotations.any() and not positions_only.angular_jacobians.any()
+
+
+def test_a_frame_asked_for_with_and_without_orientation_gets_it():
+    model, data = _floating()
+    requests = FrameRequests(model)
+    toe = resolve_frame(model, "toe")
+    point = requests.add(toe, 0, orientation=False)
+    calf = requests.add(resolve_frame(model, "calf"), 0, orientation=False)
+    assert requests.add(toe, 0) == point  # a frame task on the same frame
+    requests.build()
+    mujoco.mj_kinematics(model, data)
+    requests.evaluate(data)
+    site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, "toe")
+    np.testing.assert_allclose(
+        requests.rotations[point], data.site_xmat[site].reshape(3, 3), atol=1e-14
+    )
+    assert not requests.rotations[calf].any()
