@@ -153,6 +153,11 @@ class DLSStepper:
                 "remove them, or use mode 'hqp' or 'weighted'"
             )
         for name, task in zip(self.names, self.tasks):
+            if task.bounded:
+                raise TaskDefinitionError(
+                    f"mode 'dls' has no inequality tasks (the report's controller): task "
+                    f"{name!r} bounds its value; use mode 'hqp' or 'weighted'"
+                )
             if np.any(task.cost != 1.0):
                 raise TaskDefinitionError(
                     f"mode 'dls' has no task costs (the report's controller): task {name!r} "

@@ -21,8 +21,24 @@ change a higher one's value by up to that price: that is what keeps both from ta
 turns. There are never dependent equalities for a backend to refuse, and every QP
 below the first is feasible (:math:`u = 0`).
 
+**Inequality rows** (Kanoun, Lamiraux & Wieber 2011): a level may also ask
+:math:`lo_k \le G_k y \le hi_k`. Its QP then has a slack :math:`w` per row,
+
+.. math:: \min_{u, w} \tfrac12\|M_k (y_p + N u) - b_k\|^2 + \tfrac12 \varepsilon_k \|u\|^2
+          + \tfrac12 \|w\|^2 \quad\text{s.t.}\quad
+          lo_k - w \le G_k (y_p + N u) \le hi_k + w
+
+(and the hard inequalities): the rows are met where they can be, and where they cannot,
+their violation is the least the levels above allow. The rows then join the hard
+inequalities of every level below with the violation :math:`v` the level accepted,
+:math:`lo_k - v \le G_k y \le hi_k + v`: a met bound stays met, an accepted violation
+does not grow. :math:`N` shrinks for the level's equality rows only.
+
 **Weighted** (:func:`solve_weighted_rows`): one QP with the cost
-:math:`\sum_k \tfrac12 w_k^2 \|M_k y - b_k\|^2 + \tfrac12 \varepsilon \|y\|^2`.
+:math:`\sum_k \tfrac12 w_k^2 (\|M_k y - b_k\|^2 + \|s_k\|^2) + \tfrac12 \varepsilon \|y\|^2`,
+:math:`s_k` the slacks of level :math:`k`'s inequality rows,
+:math:`lo_k - s_k \le G_k y \le hi_k + s_k`: a penalty on their violation at the level's
+weight.
 """
 
 from __future__ import annotations
@@ -40,7 +56,13 @@ from ..errors import SolverError
 from ..kernels import hand_down, level_cost, normal_equations, restrict_level
 from ..solvers import QPBackend
 
-__all__ = ["HierarchyResult", "Level", "solve_cascade", "solve_weighted_rows"]
+__all__ = [
+    "HierarchyResult",
+    "Level",
+    "bound_violation",
+    "solve_cascade",
+    "solve_weighted_rows",
+]
 
 # Keeps every level's Hessian positive definite when ε = 0 (a backend may refuse a
 # semi-definite one); far below any task's scale.
@@ -54,10 +76,31 @@ _NO_VALUES = np.zeros(0)  # the bounds of a hierarchy without bounds
 
 
 class Level(NamedTuple):
-    """One priority level: rows ``M`` and wanted values ``b`` of ``M y ≈ b``."""
+    """One priority level: rows ``M`` and wanted values ``b`` of ``M y ≈ b``, and
+    inequality rows ``lo ≤ G y ≤ hi`` (``G=None`` for none; ``∓inf`` for a side
+    without a bound)."""
 
     M: np.ndarray
     b: np.ndarray
+    G: np.ndarray | None = None
+    lo: np.ndarray | None = None
+    hi: np.ndarray | None = None
+
+    @property
+    def has_bounds(self) -> bool:
+        """Whether the level has inequality rows."""
+        return self.G is not None and self.G.shape[0] > 0
+
+    def bound_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``(G, lo, hi)``, or ``None`` for a level without inequality rows."""
+        if self.G is None or self.lo is None or self.hi is None or not self.G.shape[0]:
+            return None
+        return self.G, self.lo, self.hi
+
+
+def bound_violation(Gy: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """How far every row of ``G y`` lies outside ``[lo, hi]`` (0 inside)."""
+    return np.maximum(np.maximum(lo - Gy, Gy - hi), 0.0)
 
 
 @dataclass
@@ -75,6 +118,21 @@ class HierarchyResult:
     unsolved: list[int] = field(default_factory=list)
     levels: Sequence[Level] = field(default_factory=list, repr=False)
     stacked: tuple[np.ndarray, np.ndarray, Sequence[slice]] | None = field(default=None, repr=False)
+    bounds: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = field(
+        default_factory=list, repr=False
+    )
+
+    def violations(self) -> list[np.ndarray]:
+        """Every level's inequality rows' violation at the final ``y`` (empty for a
+        level without them)."""
+        out = []
+        for rows in self.bounds or [None] * len(self.freedom):
+            if rows is None:
+                out.append(np.zeros(0))
+                continue
+            G, lo, hi = rows
+            out.append(bound_violation(G @ self.y, lo, hi))
+        return out
 
     @cached_property
     def residuals(self) -> np.ndarray:
@@ -178,22 +236,95 @@ def solve_cascade(
         freedom.append(dim)
         if dim == 0:
             times.append(0.0)
+            if level.has_bounds:
+                C, lower, upper = _keep_bounds(level, y, C, lower, upper)
             continue
         MN, r, CN, lo, hi = _restrict(level, N, y, C, lower, upper)
         G, H, g = _level_cost(MN, r, damping[k], penalty)
         start = time.perf_counter()
         chosen = backends if level_backends is None else level_backends[k]
+        if level.has_bounds:
+            H, g, CN, lo, hi = _with_slacks(level, N, y, H, g, CN, lo, hi, dim)
         u, used, solved = _solve_level(chosen, k, H, g, CN, lo, hi)
         times.append(time.perf_counter() - start)
         if not solved:
             unsolved.append(k)
         fallback = fallback or used
+        u = u[:dim]  # without the slacks
         y = y + (u if N is None else N @ u)
+        if level.has_bounds:
+            C, lower, upper = _keep_bounds(level, y, C, lower, upper)
+            if N is None:  # y has moved: the freedom is no longer "y = 0 and all of it"
+                N = np.eye(ny)
         if k + 1 < len(levels) and MN.shape[0]:
             N, penalty = _hand_down(G, MN.shape[0], threshold[k], sv_tolerance, N, penalty, k)
     # Residuals are those of the final y (lower levels may have moved along directions
     # a level left free), computed when first read.
-    return HierarchyResult(y, freedom, times, fallback, unsolved, levels)
+    bounds = [lv.bound_rows() for lv in levels]
+    return HierarchyResult(y, freedom, times, fallback, unsolved, levels, bounds=bounds)
+
+
+def _slack_rows(
+    Gu: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""Rows of :math:`lo - w \le G u \le hi + w` over :math:`(u, w)`, one slack per
+    row: :math:`G u + w \ge lo` where :math:`lo` is finite, :math:`G u - w \le hi`
+    where :math:`hi` is; returns the rows and their two-sided bounds."""
+    m = Gu.shape[0]
+    below, above = np.flatnonzero(np.isfinite(lo)), np.flatnonzero(np.isfinite(hi))
+    eye = np.eye(m)
+    rows = np.vstack([np.hstack([Gu[below], eye[below]]), np.hstack([Gu[above], -eye[above]])])
+    low = np.concatenate([lo[below], np.full(above.size, -np.inf)])
+    high = np.concatenate([np.full(below.size, np.inf), hi[above]])
+    return rows, low, high
+
+
+def _with_slacks(
+    level: Level,
+    N: np.ndarray | None,
+    y: np.ndarray,
+    H: np.ndarray,
+    g: np.ndarray,
+    CN: np.ndarray | None,
+    lo: np.ndarray | None,
+    hi: np.ndarray | None,
+    dim: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    r"""The level's QP over :math:`(u, w)`: its cost plus :math:`\tfrac12\|w\|^2`, the
+    hard rows (no slack) and the level's inequality rows with their slacks."""
+    assert level.G is not None and level.lo is not None and level.hi is not None
+    m = level.G.shape[0]
+    GN = level.G if N is None else level.G @ N
+    Gy = level.G @ y
+    rows, low, high = _slack_rows(GN, level.lo - Gy, level.hi - Gy)
+    Hs = np.zeros((dim + m, dim + m))
+    Hs[:dim, :dim] = H
+    Hs[dim:, dim:] = (1.0 + _REGULARISATION) * np.eye(m)
+    gs = np.concatenate([g, np.zeros(m)])
+    if CN is None:
+        return Hs, gs, rows, low, high
+    assert lo is not None and hi is not None
+    hard = np.hstack([CN, np.zeros((CN.shape[0], m))])
+    return Hs, gs, np.vstack([hard, rows]), np.concatenate([lo, low]), np.concatenate([hi, high])
+
+
+def _keep_bounds(
+    level: Level,
+    y: np.ndarray,
+    C: np.ndarray | None,
+    lower: np.ndarray | None,
+    upper: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    r"""The hard inequalities of the levels below: ``C``'s and the level's rows with
+    the violation :math:`v` it accepted, :math:`lo - v \le G y \le hi + v`."""
+    assert level.G is not None and level.lo is not None and level.hi is not None
+    Gy = level.G @ y
+    v = bound_violation(Gy, level.lo, level.hi)
+    lo, hi = level.lo - v, level.hi + v
+    if C is None:
+        return level.G, lo, hi
+    assert lower is not None and upper is not None
+    return np.vstack([C, level.G]), np.concatenate([lower, lo]), np.concatenate([upper, hi])
 
 
 def _restrict(
@@ -327,6 +458,7 @@ def solve_weighted_rows(
     upper: np.ndarray | None,
     backends: Sequence[QPBackend],
     damping: float,
+    bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Sequence[slice]] | None = None,
 ) -> HierarchyResult:
     r"""Weighted priorities: one QP over all levels, stacked in ``M`` and ``b``.
 
@@ -353,6 +485,10 @@ def solve_weighted_rows(
         The QP backend, then fall-backs tried in order if it fails.
     damping
         ``ε``.
+    bounds
+        Every level's inequality rows stacked, ``(G, lo, hi, weights, slices)``:
+        ``lo − s ≤ G y ≤ hi + s`` with the cost :math:`\tfrac12 \sum w^2 s^2`, the
+        weight of each row's level, and each level's rows in ``G`` (``None`` for none).
 
     Returns
     -------
@@ -367,14 +503,52 @@ def solve_weighted_rows(
     ny = M.shape[1]
     H, g = np.empty((ny, ny)), np.empty(ny)
     normal_equations(M, b, row_weights, damping + _REGULARISATION, H, g)
+    per_level: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = []
+    if bounds is not None and bounds[0].shape[0]:
+        G, lo, hi, weights, slices = bounds
+        H, g, C, lower, upper = _weighted_slacks(H, g, C, lower, upper, G, lo, hi, weights)
+        per_level = [(G[s], lo[s], hi[s]) if s.stop > s.start else None for s in slices]
     start = time.perf_counter()
-    y, fallback = _solve_qp(backends, 0, H, g, C, lower, upper)
+    z, fallback = _solve_qp(backends, 0, H, g, C, lower, upper)
     elapsed = time.perf_counter() - start
     return HierarchyResult(
-        y,
+        z[:ny],
         [ny] * len(level_slices),
         [elapsed],
         fallback,
         [],
         stacked=(M, b, level_slices),
+        bounds=per_level,
+    )
+
+
+def _weighted_slacks(
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray | None,
+    lower: np.ndarray | None,
+    upper: np.ndarray | None,
+    G: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    weights: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    r"""The weighted QP over :math:`(y, s)`: :math:`\tfrac12 \sum w^2 s^2` more in the
+    cost, the hard rows (no slack) and :math:`lo - s \le G y \le hi + s`."""
+    ny, m = g.size, G.shape[0]
+    rows, low, high = _slack_rows(G, lo, hi)
+    Hs = np.zeros((ny + m, ny + m))
+    Hs[:ny, :ny] = H
+    Hs[ny:, ny:] = np.diag(weights * weights + _REGULARISATION)
+    gs = np.concatenate([g, np.zeros(m)])
+    if C is None:
+        return Hs, gs, rows, low, high
+    assert lower is not None and upper is not None
+    hard = np.hstack([C, np.zeros((C.shape[0], m))])
+    return (
+        Hs,
+        gs,
+        np.vstack([hard, rows]),
+        np.concatenate([lower, low]),
+        np.concatenate([upper, high]),
     )

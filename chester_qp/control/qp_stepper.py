@@ -12,18 +12,36 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from itertools import pairwise
+from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import InvalidInputError
 from ..kernels import squares_finite
-from .hierarchy import HierarchyResult, Level, solve_cascade, solve_weighted_rows
+from .hierarchy import (
+    HierarchyResult,
+    Level,
+    bound_violation,
+    solve_cascade,
+    solve_weighted_rows,
+)
 from .kinematics import KinematicsUpdate
 from .records import StepDetails, StepInfo
 from .reduction import Reduction
 from .stack import TaskStack
 
-__all__ = ["QPSettings", "QPStepper", "TaskReport"]
+__all__ = ["QPSettings", "QPStepper", "TaskBounds", "TaskReport"]
+
+
+class TaskBounds(NamedTuple):
+    """The bounded tasks' rows of a step in the free unknowns, ``lo ≤ G y ≤ hi``, and
+    which of them every level keeps this step (indices into them)."""
+
+    G: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    per_level: list[np.ndarray]
 
 
 @dataclass
@@ -58,19 +76,30 @@ class TaskReport:
         misfit: np.ndarray,
         level_residuals: np.ndarray,
         active: list[str],
+        result: HierarchyResult | None = None,
+        bounds: TaskBounds | None = None,
     ) -> StepDetails:
-        """Per-task figures of a step from its rows ``A`` and misfit ``A Δq − r``."""
+        """Per-task figures of a step from its rows ``A`` and misfit ``A Δq − r``
+        (tasks that only bound their value have no residual), and the state of every
+        level's inequality rows from the ``result`` and its task ``bounds``."""
         norms = stack.task_norms(misfit)
         cond = stack.condition_numbers(A, self.condition_tasks, self.condition_columns)
-        return StepDetails(
+        tracking = [getattr(t, "tracks", True) for t in stack.tasks]
+        far = norms > self.reach_tolerance
+        details = StepDetails(
             level_residuals=level_residuals,
-            task_residuals=dict(zip(self.names, norms.tolist())),
+            task_residuals={n: v for n, v, t in zip(self.names, norms.tolist(), tracking) if t},
             out_of_reach={
-                self.names[i]: float(norms[i]) for i in np.flatnonzero(norms > self.reach_tolerance)
+                self.names[i]: float(norms[i]) for i in np.flatnonzero(far) if tracking[i]
             },
             condition={self.names[i]: c for i, c in zip(self.condition_tasks, cond.tolist())},
             active=active,
         )
+        if result is not None and bounds is not None:
+            details.active_bounds, details.bound_violations = _bound_states(
+                stack.row_labels(), result, bounds
+            )
+        return details
 
     def non_finite_error(self, stack: TaskStack, r: np.ndarray) -> InvalidInputError:
         """The error for tasks whose wanted change is not finite, or so large that its
@@ -80,6 +109,23 @@ class TaskReport:
             f"tasks {bad} have a non-finite or overflowing gain, cost or target (their "
             "wanted change squared is not finite): set ones of a robot's scale"
         )
+
+
+def _bound_states(
+    labels: list[str], result: HierarchyResult, bounds: TaskBounds, tol: float = 1e-9
+) -> tuple[list[list[str]], list[dict[str, float]]]:
+    """Every level's bounded rows that end the step on their bound (active), and those
+    outside it with by how much (violated), in the rows' cost-weighted units per step."""
+    active: list[list[str]] = []
+    violated: list[dict[str, float]] = []
+    Gy = bounds.G @ result.y
+    for index in bounds.per_level:
+        value, lo, hi = Gy[index], bounds.lo[index], bounds.hi[index]
+        miss = bound_violation(value, lo, hi)
+        at = (np.abs(value - lo) <= tol) | (np.abs(value - hi) <= tol)
+        active.append([labels[i] for i, a, m in zip(index, at, miss) if a and m <= tol])
+        violated.append({labels[i]: float(m) for i, m in zip(index, miss) if m > tol})
+    return active, violated
 
 
 class QPStepper:
@@ -116,7 +162,7 @@ class QPStepper:
         """One step from ``q`` with the fixed joints' change ``dq_fixed``."""
         t0 = time.perf_counter()
         self.kinematics(q)
-        A, r = self.stack.evaluate(self.kinematics.configuration, dt)
+        A, r, E = self.stack.evaluate_errors(self.kinematics.configuration, dt)
         if not squares_finite(r):
             raise self.report.non_finite_error(self.stack, r)
         t1 = time.perf_counter()
@@ -124,8 +170,9 @@ class QPStepper:
         # couplings force (x₀); the free rest is Δq_F = x₀ + Z y.
         known, M, b = self.reduction.reduce(A, r, q, dq_fixed)
         C, lower, upper = self.reduction.inequalities(q, known, dt, self.kinematics.configuration)
+        bounds = self._task_bounds(M, b, r, E, dt) if self.stack.has_bounds else None
         t2 = time.perf_counter()
-        result = self._solve(M, b, C, lower, upper)
+        result = self._solve(M, b, C, lower, upper, bounds)
         t3 = time.perf_counter()
         dq, q_next = self.reduction.finish(q, known, result.y)
         q_seen = q_next.copy()  # q_next is the caller's: the details keep their own
@@ -147,9 +194,29 @@ class QPStepper:
                 A @ dq - r,
                 result.residuals,
                 self.reduction.bounds.active(q_seen),
+                result,
+                bounds,
             ),
         )
         return q_next, info
+
+    def _task_bounds(
+        self, M: np.ndarray, b: np.ndarray, r: np.ndarray, E: np.ndarray, dt: float
+    ) -> TaskBounds:
+        r"""The bounded tasks' rows in the free unknowns, level by level: with
+        :math:`A\,\Delta q = A x_k + M y` and :math:`A x_k = r - b`,
+        :math:`lo - (r - b) \le M y \le hi - (r - b)`; rows without a bound this step
+        are left out."""
+        rows = self.stack.bound_rows
+        lo, hi = self.stack.bounds(E, dt)
+        shift = r[rows] - b[rows]
+        lo, hi, G = lo - shift, hi - shift, M[rows]
+        kept = np.isfinite(lo) | np.isfinite(hi)
+        per_level = []
+        for s in self.stack.bound_slices:
+            index = s.start + np.flatnonzero(kept[s])
+            per_level.append(index)
+        return TaskBounds(G, lo, hi, per_level)
 
     def _solve(
         self,
@@ -158,8 +225,11 @@ class QPStepper:
         C: np.ndarray | None,
         lower: np.ndarray | None,
         upper: np.ndarray | None,
+        bounds: TaskBounds | None,
     ) -> HierarchyResult:
         s = self.settings
+        if bounds is not None:
+            return self._solve_bounded(M, b, C, lower, upper, bounds)
         if s.mode == "hqp":
             return solve_cascade(
                 [Level(M[rows], b[rows]) for rows in self.stack.level_slices],
@@ -182,4 +252,59 @@ class QPStepper:
             upper,
             s.backends,
             self._weighted_damping,
+        )
+
+    def _solve_bounded(
+        self,
+        M: np.ndarray,
+        b: np.ndarray,
+        C: np.ndarray | None,
+        lower: np.ndarray | None,
+        upper: np.ndarray | None,
+        bounds: TaskBounds,
+    ) -> HierarchyResult:
+        """:meth:`_solve` for a stack with bounded tasks: every level's equality rows
+        (of the tasks that track) and its inequality rows."""
+        s = self.settings
+        G, lo, hi, index = bounds
+        equalities = self.stack.equality_rows
+        if s.mode == "hqp":
+            levels = [
+                Level(M[rows], b[rows], G[ix], lo[ix], hi[ix])
+                for rows, ix in zip(equalities, index)
+            ]
+            return solve_cascade(
+                levels,
+                C,
+                lower,
+                upper,
+                s.backends,
+                s.damping,
+                s.sv_tolerance,
+                s.singular_threshold,
+                s.level_backends,
+            )
+        every = np.concatenate([np.arange(M.shape[0])[rows] for rows in equalities])
+        sizes = np.cumsum([0] + [np.arange(M.shape[0])[rows].size for rows in equalities])
+        slices = [slice(int(a), int(z)) for a, z in pairwise(sizes)]
+        kept = np.concatenate(index)
+        counts = np.cumsum([0] + [ix.size for ix in index])
+        weights = np.repeat(s.level_weights, [ix.size for ix in index])
+        return solve_weighted_rows(
+            M[every],
+            b[every],
+            self._row_weights[every],
+            slices,
+            C,
+            lower,
+            upper,
+            s.backends,
+            self._weighted_damping,
+            (
+                G[kept],
+                lo[kept],
+                hi[kept],
+                weights,
+                [slice(int(a), int(z)) for a, z in pairwise(counts)],
+            ),
         )

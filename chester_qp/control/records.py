@@ -26,6 +26,8 @@ class StepDetails:
     out_of_reach: dict[str, float] = field(default_factory=dict)
     condition: dict[str, float] = field(default_factory=dict)
     active: list[str] = field(default_factory=list)
+    active_bounds: list[list[str]] = field(default_factory=list)
+    bound_violations: list[dict[str, float]] = field(default_factory=list)
 
 
 @dataclass
@@ -60,6 +62,13 @@ class StepInfo:
         (``inf`` where it has fewer such joints than rows, or lost rank).
     active
         The joints that end the step on a limit, as ``"joint>=lower"``/``"joint<=upper"``.
+    active_bounds
+        Per level, the bounded tasks' rows that end the step on their bound (named
+        ``"task[row]"``, or by the pair of shapes for collision avoidance).
+    bound_violations
+        Per level, the bounded rows the step could not keep within their bounds, with
+        by how much (in the rows' cost-weighted units per step, as the residuals): a
+        violation the level accepted because the levels above left no way to avoid it.
     """
 
     mode: str
@@ -99,6 +108,16 @@ class StepInfo:
     def active(self) -> list[str]:
         """The joints that end the step on a limit."""
         return self._details.active
+
+    @property
+    def active_bounds(self) -> list[list[str]]:
+        """Per level, the bounded rows on their bound."""
+        return self._details.active_bounds
+
+    @property
+    def bound_violations(self) -> list[dict[str, float]]:
+        """Per level, the bounded rows outside their bound, with by how much."""
+        return self._details.bound_violations
 
     @property
     def solve_time(self) -> float:

@@ -10,7 +10,7 @@ one pass of frame kinematics for all of them
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import mink
 import mujoco
@@ -18,7 +18,7 @@ import numpy as np
 
 from ..kernels import squares_finite
 from ..model.frames import FrameRequests
-from ..tasks import TaskRows, row_count, rows_type_of
+from ..tasks import Task, TaskRows, row_count, rows_type_of
 from .linalg import condition_numbers
 
 __all__ = ["TaskStack"]
@@ -61,6 +61,69 @@ class TaskStack:
             for kind, members in by_type.items()
         ]
         self.frames.build()
+        self._lay_out_bounds(levels)
+
+    def _lay_out_bounds(self, levels: Sequence[Sequence[mink.Task]]) -> None:
+        """Which rows of every level are equalities (tasks that track their target)
+        and which bound a value (bounded tasks), fixed when the stack is built."""
+        bounded = [isinstance(t, Task) and t.bounded for t in self.tasks]
+        tracking = [not isinstance(t, Task) or t.tracks for t in self.tasks]
+        #: The tasks that bound their values, in stack order.
+        self.bounded_tasks = [i for i, b in enumerate(bounded) if b]
+        self.has_bounds = bool(self.bounded_tasks)
+        #: Every level's equality rows: its slice when all its tasks track.
+        self.equality_rows: list[slice | np.ndarray] = []
+        #: Every level's bounded rows, as a slice of :meth:`bounds`' rows.
+        self.bound_slices: list[slice] = []
+        first, start = 0, 0
+        for level, rows in zip(levels, self.level_slices):
+            members = range(first, first + len(level))
+            if all(tracking[i] for i in members):
+                self.equality_rows.append(rows)
+            else:
+                self.equality_rows.append(
+                    np.concatenate(
+                        [
+                            np.arange(self.starts[i], self.starts[i] + self.sizes[i])
+                            for i in members
+                            if tracking[i]
+                        ]
+                        + [np.zeros(0, dtype=int)]
+                    )
+                )
+            count = sum(int(self.sizes[i]) for i in members if bounded[i])
+            self.bound_slices.append(slice(start, start + count))
+            start += count
+            first += len(level)
+        self.bound_rows = np.concatenate(
+            [np.arange(self.starts[i], self.starts[i] + self.sizes[i]) for i in self.bounded_tasks]
+            + [np.zeros(0, dtype=int)]
+        ).astype(int)
+
+    def bounds(
+        self, E: np.ndarray, dt: float, weighted: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        r"""``(lo, hi)`` of the bounded tasks' rows this step, ``lo ≤ A[bound_rows] Δq ≤ hi``
+        (see :meth:`chester_qp.tasks.Task.bound_rows`), from the errors ``E`` of
+        :meth:`evaluate_errors`; ``∓inf`` where a row has no bound this step."""
+        los, his = [], []
+        for i in self.bounded_tasks:
+            task = cast(Task, self.tasks[i])
+            cost = task.cost if weighted else np.ones(task.dim)
+            lo, hi = task.bound_rows(E[self.task_slices[i]], dt, cost)
+            los.append(lo)
+            his.append(hi)
+        if not los:
+            return np.zeros(0), np.zeros(0)
+        return np.concatenate(los), np.concatenate(his)
+
+    def row_labels(self) -> list[str]:
+        """A label for every bounded row (see :meth:`bounds`)."""
+        return [
+            cast(Task, self.tasks[i]).row_label(k)
+            for i in self.bounded_tasks
+            for k in range(self.sizes[i])
+        ]
 
     @property
     def needs_com(self) -> bool:
@@ -74,11 +137,18 @@ class TaskStack:
         r"""``(A, r)``: every task's rows and wanted change, cost-weighted unless
         ``weighted`` is false (new arrays at every call, so that a step's record may
         keep them)."""
+        A, r, _ = self.evaluate_errors(configuration, dt, weighted)
+        return A, r
+
+    def evaluate_errors(
+        self, configuration: mink.Configuration, dt: float, weighted: bool = True
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(A, r, E)``: :meth:`evaluate`'s rows with every row's error ``E``."""
         A, r, E = np.zeros((self.rows, self.nv)), np.empty(self.rows), np.zeros(self.rows)
         self.frames.evaluate(configuration.data)
         for group in self.groups:
             group.evaluate(configuration, self.frames, dt, weighted, A, r, E)
-        return A, r
+        return A, r, E
 
     def task_norms(self, values: np.ndarray) -> np.ndarray:
         """Norm of every task's slice of a stacked vector."""

@@ -8,6 +8,18 @@ A task gives rows :math:`J` and a wanted change :math:`r` per control step,
 
 both weighted by the task's cost :math:`W`: the rows are :math:`(WJ,\ Wr)`.
 
+Any task may also bound its value :math:`v = e + o` (:math:`o` the task's
+:meth:`~Task.value_offset`, its target where it has one) instead of, or as well as,
+tracking its target: per row, :math:`l \le v \le h` is asked of the step with the
+same rate convention,
+
+.. math:: \Delta t\,\lambda\,(l - v) \;\le\; J\,\Delta q \;\le\; \Delta t\,\lambda\,(h - v),
+
+both sides weighted by the cost: a value inside its band may approach a bound at the
+task's rate, never cross it; one outside is brought back at that rate. The stack
+turns these rows into the inequality rows of the task's level
+(:meth:`~Task.bound_rows`).
+
 A task type is one file: a :class:`Task` subclass (its parameters, targets and checks)
 and a :class:`TaskRows` subclass (the compiled evaluation of :math:`e` and :math:`J`
 for every task of that type in a stack, at once). The controller's stack only calls
@@ -39,7 +51,11 @@ from ..errors import (
 from ..model.frames import FrameRequests
 from ..model.robot import Robot
 
-__all__ = ["ModelNames", "Task", "TaskRows", "finite_vector"]
+__all__ = ["ModelNames", "Task", "TaskRows", "bound_vector", "finite_vector"]
+
+_NO_RATE = (
+    "{}: a bounded task needs a gain > 0, the rate (1/s) at which its value may approach a bound"
+)
 
 # The kind of task a TaskRows serves: a chester_qp task type, or any mink.Task.
 TaskT = TypeVar("TaskT", bound=mink.Task)
@@ -57,6 +73,26 @@ def finite_vector(value: ArrayLike, size: int, what: str) -> np.ndarray:
         raise InvalidInputError(f"{what} must have {size} values, got shape {np.shape(value)}")
     if not np.all(np.isfinite(array)):
         raise InvalidInputError(f"{what} must be finite, got {array}")
+    return array
+
+
+def bound_vector(value: ArrayLike | None, size: int, what: str, infinite: float) -> np.ndarray:
+    """Bounds of ``size`` rows: one number or ``size`` numbers, NaN refused; ``None``
+    (no bound) gives ``infinite`` (``-inf`` for lower bounds, ``inf`` for upper)."""
+    if value is None:
+        return np.full(size, infinite)
+    if holds_bool_or_text(value):
+        raise InvalidInputError(f"{what} must be numbers, not bools or text; got {value!r}")
+    try:
+        array = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{what} must be 1 or {size} numbers, got {value!r}") from None
+    if array.size == 1:
+        array = np.full(size, array[0])
+    if array.shape != (size,) or np.isnan(array).any():
+        raise InvalidInputError(
+            f"{what} must be 1 or {size} numbers (one per row), not NaN; got {value!r}"
+        )
     return array
 
 
@@ -173,6 +209,9 @@ class Task(mink.Task):
         locked or prescribed joint then cannot be served).
     reports_condition
         Whether a step's record gives the condition number of its Jacobian.
+    tracks
+        Whether the task's rows ask for its target (its equality rows). A task with
+        bounds and no target only bounds its value.
     """
 
     rows_type: ClassVar[type[TaskRows[Any]]]
@@ -194,6 +233,102 @@ class Task(mink.Task):
         super().__init__(cost=self._checked_cost(cost))
         self.gain = gain
         self._own: tuple[mujoco.MjModel, FrameRequests, TaskRows] | None = None
+        self._lower: np.ndarray | None = None
+        self._upper: np.ndarray | None = None
+        self.tracks = True
+
+    # -- bounds ----------------------------------------------------------------------
+
+    def set_bounds(
+        self,
+        lower: ArrayLike | None = None,
+        upper: ArrayLike | None = None,
+        track: bool | None = None,
+    ) -> None:
+        r"""Bound the task's value :math:`v = e + o` per row: :math:`l \le v \le h`.
+
+        Parameters
+        ----------
+        lower, upper
+            One number or one per row; ``None`` (or ``∓inf``) for no bound. Both
+            ``None`` removes the bounds.
+        track
+            Whether the task still tracks its target; default: only when it has no
+            bounds (a bounded task without a target only bounds its value).
+
+        Raises
+        ------
+        InvalidInputError
+            Bounds of the wrong size, NaN, or a lower bound above an upper one.
+        """
+        lo = bound_vector(lower, self.dim, f"{self.label}: lower", -np.inf)
+        hi = bound_vector(upper, self.dim, f"{self.label}: upper", np.inf)
+        bad = np.flatnonzero(lo > hi)
+        if bad.size:
+            raise InvalidInputError(
+                f"{self.label}: lower bound above upper bound on rows {bad.tolist()} "
+                f"({lo[bad].tolist()} > {hi[bad].tolist()})"
+            )
+        if (lo == np.inf).any() or (hi == -np.inf).any():
+            raise InvalidInputError(
+                f"{self.label}: a lower bound of +inf or an upper bound of -inf can never hold"
+            )
+        bounded = bool(np.isfinite(lo).any() or np.isfinite(hi).any())
+        if bounded and self.gain == 0.0:
+            raise TaskDefinitionError(_NO_RATE.format(self.label))
+        if track is not None and not isinstance(track, bool):
+            raise InvalidInputError(f"{self.label}: track must be True or False, got {track!r}")
+        if track is False and not bounded:
+            raise TaskDefinitionError(
+                f"{self.label}: a task that does not track its target needs a bound"
+            )
+        self._lower, self._upper = (lo, hi) if bounded else (None, None)
+        self.tracks = (not bounded) if track is None else track
+
+    @property
+    def bounded(self) -> bool:
+        """Whether the task bounds its value on some row."""
+        return self._lower is not None
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower bound of every row's value (``-inf`` where none)."""
+        return np.full(self.dim, -np.inf) if self._lower is None else self._lower
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper bound of every row's value (``inf`` where none)."""
+        return np.full(self.dim, np.inf) if self._upper is None else self._upper
+
+    def value_offset(self) -> np.ndarray:
+        r"""What turns the error into the bounded value, :math:`v = e + o`: the target
+        on the rows of a task that has one (its value is then the frame's position, the
+        joint's angle, ...), zeros otherwise (the error itself is bounded)."""
+        return np.zeros(self.dim)
+
+    def row_label(self, row: int) -> str:
+        """How records name one of the task's rows."""
+        return f"{self.name}[{row}]"
+
+    def bound_rows(
+        self, value_error: np.ndarray, dt: float, cost: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        r"""The step's bounds on the task's (cost-weighted) rows :math:`c J \Delta q`,
+        from the error :math:`e` of every row:
+        :math:`c\,\Delta t\,\lambda\,(l - e - o)` and :math:`c\,\Delta t\,\lambda\,(h - e - o)`.
+
+        An infinite bound, or an infinite error (a row with nothing to bound this
+        step), gives an infinite bound on the row.
+        """
+        value = value_error + self.value_offset()
+        rate = cost * (dt * self.gain)
+        with np.errstate(invalid="ignore"):
+            lo = rate * (self.lower - value)
+            hi = rate * (self.upper - value)
+        # ∞ − ∞ (a far row with an upper bound) and 0 · ∞ (no gain or cost) are no bound.
+        lo[~np.isfinite(self.lower) | ~np.isfinite(value)] = -np.inf
+        hi[~np.isfinite(self.upper) | ~np.isfinite(value)] = np.inf
+        return lo, hi
 
     # -- parameters ------------------------------------------------------------------
 
@@ -209,9 +344,12 @@ class Task(mink.Task):
 
     @gain.setter
     def gain(self, value: float) -> None:
-        self._gain = as_number(
+        gain = as_number(
             value, f"{self.label}: gain (a rate in 1/s)", TaskDefinitionError, minimum=0.0
         )
+        if gain == 0.0 and getattr(self, "_lower", None) is not None:
+            raise TaskDefinitionError(_NO_RATE.format(self.label))
+        self._gain = gain
 
     @property
     def cost(self) -> np.ndarray:

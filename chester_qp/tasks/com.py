@@ -112,8 +112,16 @@ class ComTask(Task):
         return self._target_velocity
 
     def missing_target(self) -> str | None:
-        """Why the task cannot be evaluated yet, or ``None``."""
-        return "set_target() was never called" if self._target_position is None else None
+        """Why the task cannot be evaluated yet, or ``None`` (a task that only bounds
+        the centre of mass needs no target)."""
+        if self._target_position is None and self.tracks:
+            return "set_target() was never called"
+        return None
+
+    def value_offset(self) -> np.ndarray:
+        """The target on the task's axes (zeros without one): the bounds are on the
+        centre of mass itself."""
+        return np.zeros(self.dim) if self._target_position is None else self._target_position
 
     # -- the model -------------------------------------------------------------------
 

@@ -194,6 +194,12 @@ class PointTask(Task):
     offset
         A point fixed in ``frame``, in its axes, to place instead of its origin
         (``None``: the origin).
+    lower, upper
+        Bounds on the position on every axis (one number or one per axis; ``None``
+        for none): the task keeps :math:`l \le S p \le h` at its level (see
+        :meth:`~chester_qp.tasks.Task.set_bounds`), e.g. ``axes="z", lower=0.0``.
+    track
+        Whether the task also tracks a target (default: only without bounds).
     """
 
     dls_role = "chain"
@@ -208,6 +214,9 @@ class PointTask(Task):
         cost: float | Sequence[float] | np.ndarray = 1.0,
         name: str | None = None,
         offset: Sequence[float] | np.ndarray | None = None,
+        lower: float | Sequence[float] | np.ndarray | None = None,
+        upper: float | Sequence[float] | np.ndarray | None = None,
+        track: bool | None = None,
     ) -> None:
         if not isinstance(frame, str) or not (relative_to is None or isinstance(relative_to, str)):
             raise TaskDefinitionError(
@@ -225,6 +234,8 @@ class PointTask(Task):
         self._shape = (len(axes),)
         self._target_velocity = np.zeros(len(axes))
         self._frames: tuple[mujoco.MjModel, FramePoint, FramePoint] | None = None
+        if lower is not None or upper is not None or track is not None:
+            self.set_bounds(lower, upper, track)
 
     @staticmethod
     def _checked_offset(frame: str, offset: Sequence[float] | np.ndarray) -> np.ndarray:
@@ -290,8 +301,16 @@ class PointTask(Task):
         self._target_velocity = self._finite_on_axes(value, "target velocity")
 
     def missing_target(self) -> str | None:
-        """Why the task cannot be evaluated yet, or ``None``."""
-        return "set_target() was never called" if self._target_position is None else None
+        """Why the task cannot be evaluated yet, or ``None`` (a task that only bounds
+        its position needs no target)."""
+        if self._target_position is None and self.tracks:
+            return "set_target() was never called"
+        return None
+
+    def value_offset(self) -> np.ndarray:
+        """The target on the task's axes (zeros without one): the bounds are on the
+        position itself."""
+        return np.zeros(self.dim) if self._target_position is None else self._target_position
 
     def on_axes(self, vector: Sequence[float] | np.ndarray) -> np.ndarray:
         """The task's axes of a full ``(3,)`` vector (a position or a velocity)."""
@@ -388,7 +407,9 @@ class AxisRows(TaskRows[AxisTaskT]):
             frames.positions,
             frames.jacobians,
             self.row_map,
-            tuple([t.target_position for t in tasks]),  # type: ignore[attr-defined]
+            # A task that only bounds its point may have no target: its errors are
+            # then the positions themselves.
+            tuple([t.value_offset() for t in tasks]),
             tuple([t.target_velocity for t in tasks]),
             tuple([t.cost for t in tasks]) if weighted else self._unit_costs,
             tuple([t.gain for t in tasks]),

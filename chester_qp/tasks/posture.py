@@ -68,6 +68,13 @@ class PostureTask(Task):
         Weight of the rows inside the level, one number or one per joint.
     name
         Name used in records.
+    lower, upper
+        Bounds on the joints' values (one number or one per joint; ``None`` for
+        none): a band :math:`l \le q_S \le h` kept at the task's level (see
+        :meth:`~chester_qp.tasks.Task.set_bounds`); hinges and slides only.
+    track
+        Whether the task also drives the joints toward ``targets`` (default: only
+        without bounds).
     """
 
     dls_role = "posture"
@@ -79,6 +86,9 @@ class PostureTask(Task):
         gain: float = 1.0,
         cost: float | Sequence[float] | np.ndarray = 1.0,
         name: str = "posture",
+        lower: float | Sequence[float] | np.ndarray | None = None,
+        upper: float | Sequence[float] | np.ndarray | None = None,
+        track: bool | None = None,
     ) -> None:
         if not isinstance(targets, Mapping) or not targets:
             raise TaskDefinitionError(
@@ -100,6 +110,22 @@ class PostureTask(Task):
         self._target_velocity = np.zeros(self.dim)
         self.names = ModelNames()
         self._dofs: np.ndarray | None = None
+        if lower is not None or upper is not None or track is not None:
+            self.set_bounds(lower, upper, track)
+
+    def set_bounds(self, lower=None, upper=None, track=None) -> None:  # type: ignore[no-untyped-def]
+        """Bound the joints' values (see :meth:`Task.set_bounds`); hinges and slides
+        only: a ball or free joint has no value to bound."""
+        if self.on_manifold and (lower is not None or upper is not None):
+            raise TaskDefinitionError(
+                f"PostureTask {self.name!r}: bounds are for hinges and slides; "
+                "a ball or free joint has no value to bound"
+            )
+        super().set_bounds(lower, upper, track)
+
+    def value_offset(self) -> np.ndarray:
+        """The targets: the bounds are on the joints' values."""
+        return self.target
 
     def set_target(
         self,
