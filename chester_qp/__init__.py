@@ -30,6 +30,7 @@ if (
 from .app.rollout import Rollout
 from .app.scenario import Scenario, list_scenarios, load_scenario
 from .constraints import (
+    CollisionAvoidance,
     Constraint,
     Coupling,
     JointLimits,
@@ -63,6 +64,7 @@ __all__ = [
     "MODES",
     "Chester",
     "ChesterError",
+    "CollisionAvoidance",
     "ComTask",
     "ConcurrentUseError",
     "Constraint",

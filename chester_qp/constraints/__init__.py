@@ -2,6 +2,7 @@
 (:mod:`.mink_limit`)."""
 
 from .base import Constraint, JointSet
+from .collision_avoidance import CollisionAvoidance
 from .coupling import Coupling
 from .joint_limits import JointLimits
 from .joint_lock import JointLock
@@ -10,6 +11,7 @@ from .prescribed import Prescribed
 from .velocity_limits import VelocityLimits
 
 __all__ = [
+    "CollisionAvoidance",
     "Constraint",
     "Coupling",
     "JointLimits",

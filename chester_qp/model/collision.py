@@ -1,0 +1,419 @@
+r"""Collision shapes of a model: which ones, which pairs, their distances and the
+distances' Jacobians.
+
+A model's collision shapes are its geoms that take part in contacts (``contype`` or
+``conaffinity`` non-zero). They are selected by name (:func:`select_geoms`): a geom's
+name, a body's name (all its collision shapes), a prefix ending in ``*`` (the shapes of
+every body whose name starts with it, as the legs ``front_left_*`` of a quadruped), or
+``*`` for all of them.
+
+The distance :math:`d` between two shapes and its witness points :math:`p_a, p_b` (the
+closest points, on either shape) come from MuJoCo's ``mj_geomDistance`` (negative when
+the shapes overlap, then the depth). With :math:`n = (p_b - p_a)/d` the unit normal
+from :math:`a` to :math:`b` (its direction for :math:`d < 0` too),
+
+.. math:: \dot d = n^T \big(J_b(p_b) - J_a(p_a)\big)\,\dot q,
+
+:math:`J_x(p)` the Jacobian of the point :math:`p` fixed on shape :math:`x`'s body
+(``mj_jac``): the witness points slide on the shapes, but their sliding is tangent
+to both surfaces and does not change :math:`d` to first order.
+
+A broad phase (:class:`ShapePairs`, :func:`broad_phase`) skips the pairs whose
+bounding capsules lie farther apart than a detection distance: every shape lies
+within a radius of a segment (a box within :math:`\sqrt{a^2 + b^2}` of its longest
+axis, a capsule or cylinder within its radius of its axis, a sphere within its
+radius of its centre, any other shape within ``geom_rbound`` of its centre), and two
+shapes are at least the distance between their segments less both radii apart.
+
+On robots of hinges and slides, the Jacobians of all the pairs found are computed in
+one compiled pass from the joints' axes and anchors (:func:`distance_rows`,
+:math:`\partial p/\partial q_j = a_j \times (p - o_j)` for a hinge, :math:`a_j` for a
+slide); otherwise by ``mj_jac`` (:func:`distance_jacobian`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import mujoco
+import numpy as np
+
+from ..errors import InvalidInputError, UnknownNameError
+from ..jit import kernel
+from .frames import moving_dofs
+
+__all__ = [
+    "ShapePairs",
+    "broad_phase",
+    "collision_geoms",
+    "distance_jacobian",
+    "distance_rows",
+    "geom_label",
+    "geom_pairs",
+    "select_geoms",
+]
+
+_TOUCHING = 1e-10  # below this |d| the witness points give no normal: the centres do
+_HINGE, _SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
+_BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
+_ELLIPSOID = int(mujoco.mjtGeom.mjGEOM_ELLIPSOID)
+_ALONG_Z = (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER))
+_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
+
+
+def collision_geoms(model: mujoco.MjModel) -> list[int]:
+    """The geoms that take part in contacts (``contype`` or ``conaffinity`` non-zero)."""
+    return [
+        int(g) for g in np.flatnonzero((model.geom_contype != 0) | (model.geom_conaffinity != 0))
+    ]
+
+
+def _names(model: mujoco.MjModel, kind: mujoco.mjtObj, count: int) -> list[str]:
+    return [mujoco.mj_id2name(model, kind, i) or "" for i in range(count)]
+
+
+def select_geoms(model: mujoco.MjModel, selector: str | Sequence[str]) -> list[int]:
+    """The collision shapes a selector names, in model order.
+
+    Parameters
+    ----------
+    model
+        The MuJoCo model.
+    selector
+        A geom's name, a body's name (its collision shapes), ``"prefix*"`` (the
+        shapes of the bodies whose names start with ``prefix``), ``"*"`` (every
+        collision shape), or a list of those.
+
+    Raises
+    ------
+    UnknownNameError
+        A name that is no geom or body (the message suggests close ones).
+    InvalidInputError
+        A selector that is not text, or that selects no collision shape.
+    """
+    if isinstance(selector, str):
+        selectors: list[str] = [selector]
+    elif isinstance(selector, Sequence) and all(isinstance(s, str) for s in selector):
+        selectors = list(selector)
+    else:
+        raise InvalidInputError(
+            f"a collision shape selector is a geom or body name, 'prefix*', '*', or a "
+            f"list of those; got {selector!r}"
+        )
+    colliding = collision_geoms(model)
+    bodies = _names(model, mujoco.mjtObj.mjOBJ_BODY, model.nbody)
+    geoms = _names(model, mujoco.mjtObj.mjOBJ_GEOM, model.ngeom)
+    chosen: set[int] = set()
+    for s in selectors:
+        if s.endswith("*"):
+            prefix = s[:-1]
+            found = [g for g in colliding if bodies[model.geom_bodyid[g]].startswith(prefix)]
+        elif s in geoms and s:
+            g = geoms.index(s)
+            if g not in colliding:
+                raise InvalidInputError(f"geom {s!r} is no collision shape (contype 0)")
+            found = [g]
+        elif s in bodies:
+            body = bodies.index(s)
+            found = [g for g in colliding if model.geom_bodyid[g] == body]
+        else:
+            raise UnknownNameError("geom or body", s, [n for n in geoms + bodies if n])
+        if not found:
+            raise InvalidInputError(f"{s!r} selects no collision shape of the model")
+        chosen.update(found)
+    return sorted(chosen)
+
+
+def geom_pairs(
+    model: mujoco.MjModel,
+    first: Sequence[int],
+    second: Sequence[int],
+    exclude_adjacent: bool = True,
+) -> list[tuple[int, int]]:
+    """Every pair ``(a, b)``, ``a < b``, of a shape of ``first`` and one of ``second``
+    that a motion can bring together: not on one body, not on bodies no joint moves
+    apart (welded), nor, with ``exclude_adjacent``, on a body and its parent (their
+    shapes usually overlap at the joint by design). Each pair once, in order."""
+    pairs: set[tuple[int, int]] = set()
+    for a in first:
+        for b in second:
+            if a == b:
+                continue
+            ba, bb = int(model.geom_bodyid[a]), int(model.geom_bodyid[b])
+            if ba == bb or not moving_dofs(model, ba, bb):
+                continue
+            if exclude_adjacent and (
+                model.body_parentid[ba] == bb or model.body_parentid[bb] == ba
+            ):
+                continue
+            pairs.add((min(a, b), max(a, b)))
+    return sorted(pairs)
+
+
+def geom_label(model: mujoco.MjModel, geom: int) -> str:
+    """A geom's name, or ``body#k`` (its ``k``-th collision shape) for an unnamed one."""
+    name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom)
+    if name:
+        return name
+    body = int(model.geom_bodyid[geom])
+    same = [g for g in collision_geoms(model) if model.geom_bodyid[g] == body]
+    k = same.index(geom) if geom in same else geom
+    return f"{model.body(body).name}#{k}"
+
+
+def distance_jacobian(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    a: int,
+    b: int,
+    distmax: float,
+    jac_a: np.ndarray | None = None,
+    jac_b: np.ndarray | None = None,
+) -> tuple[float, np.ndarray | None]:
+    r"""The signed distance between shapes ``a`` and ``b`` and its Jacobian
+    :math:`\partial d/\partial q` (``(nv,)``; see the module docstring), or
+    ``(distmax, None)`` when they are at least ``distmax`` apart.
+
+    ``data`` holds the kinematics (``mj_kinematics`` and ``mj_comPos``); ``jac_a`` and
+    ``jac_b`` are ``(3, nv)`` scratch arrays (new ones if not given).
+    """
+    fromto = np.empty(6)
+    d = mujoco.mj_geomDistance(model, data, a, b, distmax, fromto)
+    if d >= distmax:
+        return float(distmax), None
+    pa, pb = fromto[:3], fromto[3:]
+    if abs(d) > _TOUCHING:
+        normal = (pb - pa) / d
+    else:  # touching: no witness direction; the centres' is the best there is
+        normal = data.geom_xpos[b] - data.geom_xpos[a]
+        normal = normal / max(np.linalg.norm(normal), _TOUCHING)
+    nv = model.nv
+    jac_a = np.empty((3, nv)) if jac_a is None else jac_a
+    jac_b = np.empty((3, nv)) if jac_b is None else jac_b
+    mujoco.mj_jac(model, data, jac_a, None, pa, int(model.geom_bodyid[a]))
+    mujoco.mj_jac(model, data, jac_b, None, pb, int(model.geom_bodyid[b]))
+    return float(d), normal @ (jac_b - jac_a)
+
+
+@kernel
+def _segment_distance(p, u, hp, q, v, hq):
+    """Distance between the segments ``p + s u``, ``|s| ≤ hp`` and ``q + t v``,
+    ``|t| ≤ hq`` (``u``, ``v`` unit vectors): the closest pair by clamping each
+    parameter in turn (exact for segments)."""
+    w0 = p[0] - q[0], p[1] - q[1], p[2] - q[2]
+    b = u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+    d = u[0] * w0[0] + u[1] * w0[1] + u[2] * w0[2]
+    e = v[0] * w0[0] + v[1] * w0[1] + v[2] * w0[2]
+    denom = 1.0 - b * b
+    s = 0.0
+    if denom > 1e-12:
+        s = (b * e - d) / denom
+    s = min(hp, max(-hp, s))
+    t = min(hq, max(-hq, b * s + e))
+    s = min(hp, max(-hp, b * t - d))
+    x = w0[0] + s * u[0] - t * v[0]
+    y = w0[1] + s * u[1] - t * v[1]
+    z = w0[2] + s * u[2] - t * v[2]
+    return np.sqrt(x * x + y * y + z * z)
+
+
+@kernel
+def broad_phase(pairs, xpos, xmat, axis, half, radius, detection, out):
+    r"""The pairs whose bounding capsules come within ``detection``: their indices
+    into ``out``, and how many. Shape :math:`g` lies within ``radius[g]`` of the
+    segment through its centre ``xpos[g]`` along its frame's axis ``axis[g]``
+    (column of ``xmat[g]``, row-major 3×3) of half-length ``half[g]``."""
+    count = 0
+    u = np.empty(3)
+    v = np.empty(3)
+    for i in range(pairs.shape[0]):
+        a, b = pairs[i, 0], pairs[i, 1]
+        ka, kb = axis[a], axis[b]
+        for c in range(3):
+            u[c] = xmat[a, 3 * c + ka]
+            v[c] = xmat[b, 3 * c + kb]
+        gap = _segment_distance(xpos[a], u, half[a], xpos[b], v, half[b])
+        if gap - radius[a] - radius[b] < detection:
+            out[count] = i
+            count += 1
+    return count
+
+
+@kernel
+def distance_rows(bodies, fromto, distances, moves, dof_joint, joint_type, xaxis, xanchor, out):
+    r"""Rows :math:`\partial d/\partial q = n^T (J_b(p_b) - J_a(p_a))` of pairs of
+    shapes on a robot of hinges and slides: row ``i`` from the bodies
+    ``bodies[i] = (a, b)``, the witness points ``fromto[i] = (p_a, p_b)`` and the
+    distance ``distances[i]`` (normal :math:`n = (p_b - p_a)/d`; the caller gives
+    ``fromto`` with :math:`p_b - p_a = n` when the shapes touch). ``moves[x, j]``: whether
+    dof :math:`j` moves body :math:`x`; a hinge's column at :math:`p` is
+    :math:`a_j \times (p - o_j)`, a slide's :math:`a_j`."""
+    for i in range(bodies.shape[0]):
+        ba, bb = bodies[i, 0], bodies[i, 1]
+        d = distances[i]
+        n0 = (fromto[i, 3] - fromto[i, 0]) / d
+        n1 = (fromto[i, 4] - fromto[i, 1]) / d
+        n2 = (fromto[i, 5] - fromto[i, 2]) / d
+        for j in range(out.shape[1]):
+            ma, mb = moves[ba, j], moves[bb, j]
+            if ma == mb:
+                out[i, j] = 0.0
+                continue
+            jnt = dof_joint[j]
+            x0, x1, x2 = xaxis[jnt, 0], xaxis[jnt, 1], xaxis[jnt, 2]
+            if joint_type[jnt] != _HINGE:  # a slide moves every point alike
+                value = n0 * x0 + n1 * x1 + n2 * x2
+                out[i, j] = value if mb else -value
+                continue
+            k = 3 if mb else 0  # the witness point on the moved body
+            r0 = fromto[i, k] - xanchor[jnt, 0]
+            r1 = fromto[i, k + 1] - xanchor[jnt, 1]
+            r2 = fromto[i, k + 2] - xanchor[jnt, 2]
+            # n · (axis × r)
+            value = n0 * (x1 * r2 - x2 * r1) + n1 * (x2 * r0 - x0 * r2) + n2 * (x0 * r1 - x1 * r0)
+            out[i, j] = value if mb else -value
+
+
+def _capsules(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every geom's bounding capsule: the axis (0, 1, 2 of its frame), half-length
+    and radius of a segment through its centre that it lies within."""
+    n = model.ngeom
+    axis, half, radius = np.zeros(n, dtype=np.int64), np.zeros(n), model.geom_rbound.copy()
+    for g in range(n):
+        kind, size = int(model.geom_type[g]), model.geom_size[g]
+        if kind in (_BOX, _ELLIPSOID):  # within the box of its half-sizes
+            k = int(np.argmax(size))
+            others = np.delete(size, k)
+            axis[g], half[g], radius[g] = k, size[k], float(np.hypot(*others))
+        elif kind in _ALONG_Z:
+            axis[g], half[g], radius[g] = 2, size[1], size[0]
+        elif kind == _SPHERE:
+            radius[g] = size[0]
+    return axis, half, radius
+
+
+def _dof_moves(model: mujoco.MjModel) -> np.ndarray:
+    """``(nbody, nv)``: whether dof ``j`` is on body ``x``'s chain (moves it)."""
+    moves = np.zeros((model.nbody, model.nv), dtype=np.bool_)
+    for body in range(model.nbody):
+        x = body
+        while x > 0:
+            start, count = model.body_dofadr[x], model.body_dofnum[x]
+            if count:
+                moves[body, start : start + count] = True
+            x = model.body_parentid[x]
+    return moves
+
+
+class ShapePairs:
+    """Pairs of collision shapes, with a broad phase, measured at a configuration.
+
+    Parameters
+    ----------
+    model
+        The MuJoCo model.
+    pairs
+        ``(a, b)`` geom ids.
+    """
+
+    def __init__(self, model: mujoco.MjModel, pairs: Sequence[tuple[int, int]]) -> None:
+        self.model = model
+        self.pairs = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+        self.bodies = model.geom_bodyid[self.pairs].astype(np.int64)
+        self._axis, self._half, self._radius = _capsules(model)
+        self._found = np.empty(len(self), dtype=np.int64)
+        self._fromto = np.empty((len(self), 6))
+        #: Whether the compiled Jacobians serve (hinges and slides only); otherwise
+        #: ``mj_jac``, which reads ``mj_comPos``'s quantities.
+        self.compiled = bool(np.isin(model.jnt_type, (_HINGE, _SLIDE)).all())
+        self._moves = _dof_moves(model)
+        self._dof_joint = model.dof_jntid.astype(np.int64)
+        self._joint_type = model.jnt_type.astype(np.int64)
+        self._jac = (np.empty((3, model.nv)), np.empty((3, model.nv)))
+
+    def __len__(self) -> int:
+        return int(self.pairs.shape[0])
+
+    def near(self, data: mujoco.MjData, detection: float) -> np.ndarray:
+        """Indices of the pairs whose bounding capsules come within ``detection``
+        (the others are at least that far apart)."""
+        count = broad_phase(
+            self.pairs,
+            data.geom_xpos,
+            data.geom_xmat,
+            self._axis,
+            self._half,
+            self._radius,
+            float(detection),
+            self._found,
+        )
+        return self._found[:count].copy()
+
+    def distances(self, data: mujoco.MjData, cap: float) -> np.ndarray:
+        """Every pair's distance, those of at least ``cap`` given as ``cap``."""
+        out = np.full(len(self), float(cap))
+        for i in self.near(data, cap):
+            a, b = self.pairs[i]
+            out[i] = min(cap, mujoco.mj_geomDistance(self.model, data, int(a), int(b), cap, None))
+        return out
+
+    def rows(
+        self, data: mujoco.MjData, detection: float, jacobians: np.ndarray, values: np.ndarray
+    ) -> np.ndarray:
+        """The pairs within ``detection``: their distances into ``values`` and
+        Jacobians into the rows of ``jacobians`` (``(len(self), nv)``, written only on
+        those rows); returns their indices."""
+        model = self.model
+        if not self.compiled:
+            return self._rows_by_mj_jac(data, detection, jacobians, values)
+        found: list[int] = []
+        distance: list[float] = []
+        fromto = self._fromto
+        for i in self.near(data, detection):
+            a, b = self.pairs[i]
+            row = fromto[len(found)]
+            d = mujoco.mj_geomDistance(model, data, int(a), int(b), detection, row)
+            if d >= detection:
+                continue
+            if abs(d) <= _TOUCHING:  # no witness direction: the centres' (unit)
+                gap = data.geom_xpos[b] - data.geom_xpos[a]
+                row[3:] = row[:3] + gap / max(float(np.linalg.norm(gap)), _TOUCHING)
+                d = 1.0  # so that (p_b - p_a)/d is that unit normal
+                values[i] = 0.0
+            else:
+                values[i] = d
+            found.append(int(i))
+            distance.append(d)
+        if not found:
+            return np.zeros(0, dtype=np.int64)
+        index = np.array(found, dtype=np.int64)
+        out = np.empty((index.size, model.nv))
+        distance_rows(
+            self.bodies[index],
+            fromto[: index.size],
+            np.array(distance),
+            self._moves,
+            self._dof_joint,
+            self._joint_type,
+            data.xaxis,
+            data.xanchor,
+            out,
+        )
+        jacobians[index] = out
+        return index
+
+    def _rows_by_mj_jac(
+        self, data: mujoco.MjData, detection: float, jacobians: np.ndarray, values: np.ndarray
+    ) -> np.ndarray:
+        found = []
+        for i in self.near(data, detection):
+            a, b = self.pairs[i]
+            d, jac = distance_jacobian(
+                self.model, data, int(a), int(b), detection, self._jac[0], self._jac[1]
+            )
+            if jac is None:
+                continue
+            values[i] = d
+            jacobians[i] = jac
+            found.append(int(i))
+        return np.array(found, dtype=np.int64)

@@ -1,0 +1,158 @@
+"""Collision avoidance: the shapes' selection, the distances' Jacobians against
+central finite differences of MuJoCo's distances, the broad phase against every
+pair measured, and the constraint and task forms on the skating robot."""
+
+import mujoco
+import numpy as np
+import pytest
+
+import chester_qp as cq
+from chester_qp.model.collision import (
+    distance_jacobian,
+    geom_pairs,
+    select_geoms,
+)
+
+LEGS = ["front_left", "front_right", "rear_left", "rear_right"]
+PAIRS = [(f"{a}_*", f"{b}_*") for i, a in enumerate(LEGS) for b in LEGS[i + 1 :]] + [
+    ("front_right_*", "board"),
+    ("rear_right_*", "board"),
+]
+FD_STEP = 1e-6  # rad or m: central differences, error ~h² · curvature ≪ the tolerance
+# Central differences of distances between boxes and spheres: round-off of MuJoCo's
+# convex distance (~1e-10 m) over 2h, and the h² term; measured below 2e-6.
+FD_TOL = 2e-5
+
+
+@pytest.fixture(scope="module")
+def chester():
+    return cq.Chester()
+
+
+def random_configurations(robot, count, seed):
+    rng = np.random.default_rng(seed)
+    m = robot.mj_model
+    lo, hi = m.jnt_range[:, 0].copy(), m.jnt_range[:, 1].copy()
+    # The world's slides: a few cm; every hinge across its range.
+    slide = m.jnt_type == mujoco.mjtJoint.mjJNT_SLIDE
+    lo[slide], hi[slide] = -0.05, 0.05
+    return [rng.uniform(lo, hi) for _ in range(count)]
+
+
+def distance_at(model, data, q, a, b):
+    data.qpos[:] = q
+    mujoco.mj_kinematics(model, data)
+    return mujoco.mj_geomDistance(model, data, a, b, 10.0, None)
+
+
+def shape_kind(model, g):
+    return mujoco.mjtGeom(model.geom_type[g]).name
+
+
+def test_the_skate_pairs_are_boxes_and_spheres_of_different_legs_and_the_board(chester):
+    m = chester.mj_model
+    ca = cq.CollisionAvoidance(PAIRS, min_distance=0.02)
+    ca.check(chester)
+    shapes = ca.bind(m)
+    kinds = {tuple(sorted((shape_kind(m, a), shape_kind(m, b)))) for a, b in shapes.pairs}
+    assert kinds == {
+        ("mjGEOM_BOX", "mjGEOM_BOX"),
+        ("mjGEOM_BOX", "mjGEOM_SPHERE"),
+        ("mjGEOM_SPHERE", "mjGEOM_SPHERE"),
+    }
+    legs = {m.body(m.geom_bodyid[g]).name.rsplit("_", 2)[0] for g in shapes.pairs.ravel()}
+    assert legs <= {*LEGS, "board"}
+    for a, b in shapes.pairs:  # never two shapes of one leg
+        la, lb = (m.body(m.geom_bodyid[g]).name for g in (a, b))
+        assert la.split("_")[:2] != lb.split("_")[:2]
+    # 6 pairs of legs × 4 × 4 shapes, and 2 legs × 4 shapes against the board.
+    assert len(shapes) == 6 * 16 + 2 * 4
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_distance_jacobians_match_central_differences(chester, seed):
+    """Every skate pair type, at random configurations: the compiled rows and the
+    mj_jac rows against central differences of mj_geomDistance."""
+    m = chester.mj_model
+    d = mujoco.MjData(m)
+    ca = cq.CollisionAvoidance(PAIRS, min_distance=0.02)
+    shapes = ca.bind(m)
+    checked = set()
+    for q in random_configurations(chester, 4, seed):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        jac = np.zeros((len(shapes), m.nv))
+        values = np.full(len(shapes), np.inf)
+        found = shapes.rows(d, 10.0, jac, values)
+        assert found.size == len(shapes)  # all within 10 m
+        for i in range(0, len(shapes), 3):
+            a, b = (int(g) for g in shapes.pairs[i])
+            dist, reference = distance_jacobian(m, d, a, b, 10.0)
+            assert values[i] == pytest.approx(dist, abs=1e-12)
+            fd = np.empty(m.nv)
+            for j in range(m.nv):
+                step = np.zeros(m.nq)
+                step[j] = FD_STEP
+                fd[j] = (distance_at(m, d, q + step, a, b) - distance_at(m, d, q - step, a, b)) / (
+                    2 * FD_STEP
+                )
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            np.testing.assert_allclose(jac[i], fd, atol=FD_TOL)
+            np.testing.assert_allclose(reference, fd, atol=FD_TOL)
+            checked.add(tuple(sorted((shape_kind(m, a), shape_kind(m, b)))))
+    assert len(checked) == 3
+
+
+def test_broad_phase_drops_only_far_pairs(chester):
+    m = chester.mj_model
+    d = mujoco.MjData(m)
+    ca = cq.CollisionAvoidance(PAIRS, min_distance=0.02)
+    shapes = ca.bind(m)
+    for q in random_configurations(chester, 20, 5):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        for detection in (0.01, 0.05, 0.2):
+            near = set(shapes.near(d, detection).tolist())
+            for i, (a, b) in enumerate(shapes.pairs):
+                dist = mujoco.mj_geomDistance(m, d, int(a), int(b), 10.0, None)
+                if dist < detection:
+                    assert i in near, (i, dist, detection)
+
+
+def test_selections_name_what_they_select_and_refuse_the_rest(chester):
+    m = chester.mj_model
+    legs = select_geoms(m, "front_left_*")
+    assert len(legs) == 4
+    assert select_geoms(m, "board") == [
+        g for g in select_geoms(m, "*") if m.body(m.geom_bodyid[g]).name == "board"
+    ]
+    with pytest.raises(cq.UnknownNameError, match="did you mean"):
+        select_geoms(m, "bord")
+    with pytest.raises(cq.InvalidInputError, match="selects no collision shape"):
+        select_geoms(m, "nothing_here_*")
+    with pytest.raises(cq.InvalidInputError, match="pairs must be"):
+        cq.CollisionAvoidance(["board"])
+    with pytest.raises(cq.InvalidInputError, match="must exceed"):
+        cq.CollisionAvoidance(PAIRS, min_distance=0.02, detection_distance=0.01)
+    # A body against itself, or its parent, gives no pair.
+    assert (
+        geom_pairs(
+            m, select_geoms(m, "front_left_foot_link"), select_geoms(m, "front_left_leg_link")
+        )
+        == []
+    )
+    with pytest.raises(cq.TaskDefinitionError, match="no pair"):
+        cq.CollisionAvoidance(("front_left_foot_link", "front_left_toe_link")).check(chester)
+
+
+def test_dls_refuses_collision_avoidance(chester):
+    sc = cq.load_scenario("skate")
+    ca = cq.CollisionAvoidance(PAIRS)
+    levels = [[s.task for s in sc.task_specs if s.level == 0], [ca]]
+    with pytest.raises(cq.TaskDefinitionError, match="dls"):
+        cq.Controller(sc.robot, levels, mode="dls")
+    with pytest.raises(cq.TaskDefinitionError, match="dls"):
+        cq.Controller(sc.robot, levels[:1], [ca], mode="dls")
