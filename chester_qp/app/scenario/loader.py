@@ -45,7 +45,7 @@ from ..rollout import TASK_GROUPS
 from .motions import read_prescribed
 from .scenario import MAX_STEPS, Scenario
 from .tables import Table
-from .task_specs import TaskSpec, read_tasks
+from .task_specs import TaskSpec, read_collision_constraints, read_tasks
 from .travel import read_travel
 
 __all__ = ["list_scenarios", "load_scenario"]
@@ -115,7 +115,9 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
         robot = _MODELS[model](floor_height=render.number("floor_height", 0.0))
     settings, joint_limits, clip_start = _read_controller(top.table("controller", {}))
     q_start = _read_start(top.table("start", {}), robot, clip_start)
-    locked, couplings = _read_constraints(top.table("constraints", {}), robot)
+    constraints = top.table("constraints", {})
+    locked, couplings = _read_constraints(constraints, robot)
+    collisions = read_collision_constraints(constraints.tables("collision_avoidance"), robot)
     motions = read_prescribed(top.table("prescribed", {}), robot)
     travel = read_travel(top.table("travel"), robot, motions) if top.has("travel") else None
     specs = read_tasks(top.table("tasks"), robot, q_start, motions)
@@ -139,6 +141,7 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
         summary_settings=summary,
         clearance_checker=clearance,
         render=dict(render.data),
+        collision_avoidance=collisions,
     )
     try:  # the controller checks its settings, the constraints and the stack itself
         scenario.build_controller()
@@ -230,7 +233,7 @@ def _read_start(table: Table, robot: Robot, clip: bool) -> np.ndarray:
 
 def _read_constraints(table: Table, robot: Robot) -> tuple[list[str], list[Coupling]]:
     """``[constraints]``: the locked joints and the couplings."""
-    table.allow("locked", "coupling")
+    table.allow("locked", "coupling", "collision_avoidance")
     locked = table.get("locked", list, [])
     for joint in locked:
         table.resolve("locked", robot.joint_index, joint)

@@ -21,6 +21,7 @@ A run's length is checked before it starts (:meth:`Scenario.steps`): at most
 
 from __future__ import annotations
 
+import copy
 import os
 import time
 from collections.abc import Callable
@@ -30,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ...constraints import Coupling, JointLimits, JointLock, Prescribed
+from ...constraints import CollisionAvoidance, Coupling, JointLimits, JointLock, Prescribed
 from ...control.controller import Controller
 from ...errors import ScenarioError, UnknownNameError
 from ...model.robot import Robot
@@ -100,6 +101,9 @@ class Scenario:
     clearance_checker
         What measures the legs' clearance after a run (as ``[summary]`` names the
         legs and the board), or None.
+    collision_avoidance
+        Collision avoidance kept as hard constraints
+        (``[[constraints.collision_avoidance]]``).
     """
 
     name: str
@@ -119,6 +123,7 @@ class Scenario:
     summary_settings: dict[str, Any] = field(default_factory=dict)
     render: dict[str, Any] = field(default_factory=dict)
     clearance_checker: Clearance | None = None
+    collision_avoidance: list[CollisionAvoidance] = field(default_factory=list)
 
     # -- building --------------------------------------------------------------------
 
@@ -160,7 +165,12 @@ class Scenario:
         # The MuJoCo model is shared, not copied: the tasks' caches refer to it.
         model = self.robot.mj_model
         memo: dict[int, Any] = {id(self.robot): self.robot, id(model): model}
-        return replace(self, task_specs=[spec.copy(memo) for spec in self.task_specs])
+        return replace(
+            self,
+            task_specs=[spec.copy(memo) for spec in self.task_specs],
+            # Collision avoidance keeps scratch arrays of its own step.
+            collision_avoidance=copy.deepcopy(self.collision_avoidance, memo),
+        )
 
     def steps(self, duration: float | None = None) -> int:
         """The number of steps of a run of ``duration`` seconds (default: the file's).
@@ -233,6 +243,7 @@ class Scenario:
         if prescribed is not None:
             constraints.append(prescribed)
         constraints.extend(self.couplings)
+        constraints.extend(self.collision_avoidance)
         return Controller(self.robot, levels, constraints, **settings), prescribed
 
     # -- the motion ------------------------------------------------------------------

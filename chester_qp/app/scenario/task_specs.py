@@ -9,6 +9,14 @@ targets); the scenario only names the file and table when they refuse one.
 A spec pairs the task with what the scenario knows of it: its level and, for a point
 task, its goal. A run asks every spec for its targets before each step and for its
 error after it, without asking what kind of task it holds.
+
+Point and posture tasks may bound their values (``lower``, ``upper``: one number or
+one per row; ``track = false`` for a task that only bounds, which then needs no goal):
+their error is then how far their value lies outside its bounds. A
+``collision_avoidance`` task keeps pairs of collision shapes apart at its level
+(:class:`~chester_qp.CollisionAvoidance`); its error is how far its pairs come within
+``min_distance``. The same keys, in ``[[constraints.collision_avoidance]]``, make it a
+hard constraint (:func:`read_collision_constraints`).
 """
 
 from __future__ import annotations
@@ -21,14 +29,28 @@ from typing import Any, ClassVar
 import mink
 import numpy as np
 
+from ...constraints import CollisionAvoidance
 from ...errors import InvalidInputError, ScenarioError
 from ...model.robot import Robot
-from ...tasks import PointTask, PostureTask
+from ...tasks import PointTask, PostureTask, Task
 from .goals import read_goals
 from .tables import Table
 from .trajectories import JointMotion, PointGoal
 
-__all__ = ["TASK_KINDS", "PointSpec", "PostureSpec", "TaskSpec", "read_tasks"]
+__all__ = [
+    "TASK_KINDS",
+    "CollisionSpec",
+    "PointSpec",
+    "PostureSpec",
+    "TaskSpec",
+    "read_collision_constraints",
+    "read_tasks",
+]
+
+
+def bound_excess(task: Task, value: np.ndarray) -> np.ndarray:
+    """How far every row's value lies outside the task's bounds (0 within)."""
+    return np.maximum(np.maximum(task.lower - value, value - task.upper), 0.0)
 
 
 @dataclass
@@ -66,15 +88,22 @@ class PointSpec:
 
     def set_target(self, t_previous: float, t: float) -> None:
         """The target for the step from ``t_previous`` to ``t``: the goal's position at
-        ``t_previous`` (where the configuration is) and its velocity at ``t``."""
+        ``t_previous`` (where the configuration is) and its velocity at ``t`` (nothing
+        for a task that only bounds its point)."""
+        if self.goal is None and not self.task.tracks:
+            return
         position, _ = self.goal_at(t_previous)
         _, velocity = self.goal_at(t)
         self.task.set_target(position, velocity)
 
     def error(self, configuration: mink.Configuration, t: float) -> np.ndarray:
-        """:math:`p(q) - p_d(t)` on the task's axes, at the configuration."""
+        """:math:`p(q) - p_d(t)` on the task's axes, at the configuration; for a task
+        that only bounds its point, how far the point lies outside its bounds."""
+        position = self.task.on_axes(self.task.position(configuration))
+        if not self.task.tracks:
+            return bound_excess(self.task, position)
         goal, _ = self.goal_at(t)
-        return self.task.on_axes(self.task.position(configuration) - goal)
+        return position - self.task.on_axes(goal)
 
 
 @dataclass
@@ -104,11 +133,48 @@ class PostureSpec:
         """Nothing: a posture's targets do not move."""
 
     def error(self, configuration: mink.Configuration, t: float) -> np.ndarray:
-        """:math:`q_S - q_d` at the configuration."""
-        return configuration.data.qpos[self.task.dofs(configuration.model)] - self.task.target
+        """:math:`q_S - q_d` at the configuration; for a posture that only bounds its
+        joints, how far they lie outside their bounds."""
+        values = configuration.data.qpos[self.task.dofs(configuration.model)]
+        if not self.task.tracks:
+            return bound_excess(self.task, values)
+        return values - self.task.target
 
 
-TaskSpec = PointSpec | PostureSpec
+@dataclass
+class CollisionSpec:
+    """A collision avoidance task of a scenario.
+
+    Attributes
+    ----------
+    name, level, task
+        As for :class:`PointSpec`.
+    """
+
+    kind: ClassVar[str] = "collision_avoidance"
+    name: str
+    level: int
+    task: CollisionAvoidance
+
+    def copy(self, memo: dict[int, Any]) -> CollisionSpec:
+        """The spec with a copy of its task (see :meth:`PointSpec.copy`)."""
+        return replace(self, task=copy.deepcopy(self.task, memo))
+
+    def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """No point goal: an :class:`~chester_qp.InvalidInputError`."""
+        raise InvalidInputError(f"{self.name!r} is a collision avoidance task: it has no goal")
+
+    def set_target(self, t_previous: float, t: float) -> None:
+        """Nothing: the task has no target."""
+
+    def error(self, configuration: mink.Configuration, t: float) -> np.ndarray:
+        """How far every pair comes within ``min_distance`` (0 for those that keep it)."""
+        task = self.task
+        distances = task.distances(configuration.model, configuration.data)
+        return np.maximum(task.min_distance - distances, 0.0)
+
+
+TaskSpec = PointSpec | PostureSpec | CollisionSpec
 
 # Point specs whose goal is still to be read, with their goal tables, by name.
 _Goals = dict[str, tuple[PointSpec, Table]]
@@ -121,8 +187,33 @@ def _level(table: Table) -> int:
     return level
 
 
+def _bounds(table: Table) -> dict[str, Any]:
+    """``lower``, ``upper`` (one number or a list) and ``track`` (true or false) of a
+    task table, as its constructor's keywords (``None`` where not given)."""
+    bounds = {key: table.get(key, (float, list), None) for key in ("lower", "upper")}
+    for key, value in bounds.items():
+        if isinstance(value, list) and not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
+        ):
+            raise table.error(key, f"must be a number or a list of numbers, got {value!r}")
+    bounds["track"] = table.get("track", bool, None)
+    return bounds
+
+
 def _point(table: Table, name: str, robot: Robot, goals: _Goals) -> TaskSpec:
-    table.allow("type", "level", "frame", "relative_to", "axes", "gain", "cost", "goal")
+    table.allow(
+        "type",
+        "level",
+        "frame",
+        "relative_to",
+        "axes",
+        "gain",
+        "cost",
+        "goal",
+        "lower",
+        "upper",
+        "track",
+    )
     level = _level(table)
     frame = table.value("frame")
     table.resolve("frame", robot.body_id)
@@ -137,23 +228,73 @@ def _point(table: Table, name: str, robot: Robot, goals: _Goals) -> TaskSpec:
             gain=table.value("gain"),
             cost=table.value("cost", 1.0),
             name=name,
+            **_bounds(table),
         )
     spec = PointSpec(name, level, task)
-    goals[name] = (spec, table.table("goal"))
+    if task.tracks or table.has("goal"):
+        goals[name] = (spec, table.table("goal"))
     return spec
 
 
 def _posture(table: Table, name: str, robot: Robot, goals: _Goals) -> TaskSpec:
-    table.allow("type", "level", "gain", "cost", "targets")
+    table.allow("type", "level", "gain", "cost", "targets", "lower", "upper", "track")
     level = _level(table)
     targets = table.table("targets")
     for joint in targets.data:
         targets.resolve(joint, robot.joint_index, joint)
     with table.checking():
         task = PostureTask(
-            dict(targets.data), gain=table.value("gain"), cost=table.value("cost", 1.0), name=name
+            dict(targets.data),
+            gain=table.value("gain"),
+            cost=table.value("cost", 1.0),
+            name=name,
+            **_bounds(table),
         )
     return PostureSpec(name, level, task)
+
+
+_COLLISION_KEYS = ("pairs", "min_distance", "detection_distance", "gain", "cost")
+
+
+def _collision_avoidance(table: Table, name: str, robot: Robot) -> CollisionAvoidance:
+    """A :class:`~chester_qp.CollisionAvoidance` from its table's keys: ``pairs`` (a
+    list of ``[first, second]`` selections, each a geom or body name, ``"prefix*"``,
+    ``"*"``, or a list of those), ``min_distance``, ``detection_distance``, ``gain``,
+    ``cost``."""
+    pairs = table.get("pairs", list)
+    if not pairs or not all(isinstance(p, list) and len(p) == 2 for p in pairs):
+        raise table.error(
+            "pairs",
+            'must be a list of [first, second] selections, e.g. [["front_left_*", '
+            f'"front_right_*"]], got {pairs!r}',
+        )
+    with table.checking("pairs"):
+        task = CollisionAvoidance(
+            [(p[0], p[1]) for p in pairs],
+            min_distance=table.number("min_distance", 0.02, minimum=0.0),
+            detection_distance=table.number("detection_distance", None),
+            gain=table.number("gain", 20.0, positive=True),
+            cost=table.number("cost", 1.0, minimum=0.0),
+            name=name,
+        )
+        task.check(robot)
+    return task
+
+
+def _collision(table: Table, name: str, robot: Robot, goals: _Goals) -> TaskSpec:
+    table.allow("type", "level", *_COLLISION_KEYS)
+    return CollisionSpec(name, _level(table), _collision_avoidance(table, name, robot))
+
+
+def read_collision_constraints(tables: list[Table], robot: Robot) -> list[CollisionAvoidance]:
+    """``[[constraints.collision_avoidance]]``: collision avoidance as hard
+    constraints (the keys of a ``collision_avoidance`` task, and ``name``)."""
+    found = []
+    for i, table in enumerate(tables):
+        table.allow("name", *_COLLISION_KEYS)
+        name = table.get("name", str, f"collision_avoidance_{i}")
+        found.append(_collision_avoidance(table, name, robot))
+    return found
 
 
 #: The ``type`` of a ``[tasks.NAME]`` table → the function that reads it. A reader
@@ -162,6 +303,7 @@ def _posture(table: Table, name: str, robot: Robot, goals: _Goals) -> TaskSpec:
 TASK_KINDS: Mapping[str, Callable[[Table, str, Robot, _Goals], TaskSpec]] = {
     "point": _point,
     "posture": _posture,
+    "collision_avoidance": _collision,
 }
 
 
