@@ -1,8 +1,9 @@
 """Distances between the collision shapes of different legs, and to the board.
 
-The controller does not avoid collisions; this measures, after a run, how close the
-legs came to each other and the skating legs to the board (MuJoCo's distance queries
-on the model's collision shapes).
+This measures, after a run, how close the legs came to each other and the skating
+legs to the board (MuJoCo's distance queries on the model's collision shapes); a
+controller keeps them apart with :class:`~chester_qp.CollisionAvoidance`, which
+selects a leg's shapes the same way (``"{leg}_*"``).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import mujoco
 import numpy as np
 
 from ..errors import InvalidInputError
+from ..model.collision import collision_geoms, select_geoms
 from ..model.robot import Robot
 
 __all__ = ["Clearance"]
@@ -61,21 +63,17 @@ class Clearance:
         self.robot = robot
         m = robot.mj_model
         self.max_distance = float(max_distance)
-        colliding = [
-            int(g) for g in np.flatnonzero((m.geom_contype != 0) | (m.geom_conaffinity != 0))
-        ]
-        body_name = [m.body(m.geom_bodyid[g]).name for g in colliding]
         if isinstance(legs, str) or not legs:
             raise InvalidInputError(f"clearance: give the legs as a list of names, got {legs!r}")
-        groups = {
-            leg: [g for g, b in zip(colliding, body_name) if b.startswith(f"{leg}_")]
-            for leg in legs
-        }
-        for leg, geoms in groups.items():
-            if not geoms:
+        # The legs are selected as collision avoidance selects them: bodies {leg}_*.
+        groups = {}
+        for leg in legs:
+            try:
+                groups[leg] = select_geoms(m, f"{leg}_*")
+            except InvalidInputError:
                 raise InvalidInputError(
                     f"clearance: leg {leg!r} has no collision shape (no body {leg}_… has one)"
-                )
+                ) from None
         for leg in board_legs:
             if leg not in groups:
                 raise InvalidInputError(
@@ -89,8 +87,8 @@ class Clearance:
             if board_legs:
                 raise InvalidInputError("clearance: board legs are given but no board")
         else:
-            robot.body_id(board)
-            board_geoms = [g for g, b in zip(colliding, body_name) if b == board]
+            board_body = robot.body_id(board)
+            board_geoms = [g for g in collision_geoms(m) if m.geom_bodyid[g] == board_body]
             if not board_geoms:
                 raise InvalidInputError(f"clearance: the board {board!r} has no collision shape")
             self.board_pairs = [

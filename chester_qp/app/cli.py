@@ -6,7 +6,8 @@
     chester-qp scenarios                         the shipped scenarios
     chester-qp run [SCENARIO] [--mode hqp|weighted|dls] [--solver NAME]
                    [--duration S] [--out DIR] [--video] [--no-plots]
-    chester-qp compare [SCENARIO] [--modes hqp,dls] [--out DIR] [--video] [--no-plots]
+    chester-qp compare [SCENARIO] [--modes hqp,dls] [--with SCENARIO] [--out DIR]
+                       [--video] [--no-plots]
     chester-qp render LOG.npz [--scenario NAME] [--out FILE.mp4] [--fps N] [--floor fixed|follow]
 
 Errors of chester_qp (an unknown scenario, mode or solver, a malformed file, a
@@ -122,10 +123,14 @@ def _compare_command(args: argparse.Namespace) -> int:
         raise InvalidInputError(f"--modes needs at least one mode, got {args.modes!r}")
     _check_run_choices(modes, args.solver)
     scenario = load_scenario(args.scenario)
-    scenario.steps(args.duration)
+    scenarios = [scenario] + [load_scenario(name) for name in args.with_ or []]
+    for each in scenarios:
+        each.steps(args.duration)
     out = Path(args.out) if args.out else Path("runs") / scenario.name / "compare"
     with OutputFolder(out) as folder:
-        rollouts = [_run(scenario, mode, args.solver, args.duration) for mode in modes]
+        rollouts = [
+            _run(each, mode, args.solver, args.duration) for each in scenarios for mode in modes
+        ]
         summaries = [r.summary() for r in rollouts]
         labels = run_labels(rollouts)
         print(format_summary(summaries))
@@ -226,6 +231,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--modes", default="hqp,dls", help="comma-separated modes; default hqp,dls"
     )
     compare.add_argument("--out", help="output folder; default runs/SCENARIO/compare/")
+    compare.add_argument(
+        "--with",
+        dest="with_",
+        action="append",
+        metavar="SCENARIO",
+        help="another scenario run in the same modes, drawn on the same axes (e.g. "
+        "compare skate_clearance --with skate); may be given more than once",
+    )
     compare.set_defaults(handler=_compare_command)
 
     render = commands.add_parser(

@@ -36,6 +36,7 @@ from .rollout import TASK_GROUPS, Rollout
 from .summary import format_number, run_labels
 
 __all__ = [
+    "plot_clearance",
     "plot_condition",
     "plot_joints",
     "plot_tracking",
@@ -69,10 +70,7 @@ def _as_list(rollouts: Rollouts) -> list[Rollout]:
 
 
 def _labels(rollouts: list[Rollout]) -> list[str]:
-    labels = run_labels(rollouts)
-    if len({r.scenario for r in rollouts}) > 1:
-        labels = [f"{r.scenario} {label}" for r, label in zip(rollouts, labels)]
-    return labels
+    return run_labels(rollouts)
 
 
 def _figure(width: float, height: float) -> Figure:
@@ -336,6 +334,64 @@ def plot_tracking(rollouts: Rollouts, path: str | Path | None = None) -> Figure:
     return fig
 
 
+_CLEARANCE_TITLES = {"legs": "between different legs", "board": "board legs to the board"}
+
+
+def plot_clearance(rollouts: Rollouts, path: str | Path | None = None) -> Figure:
+    """The smallest distances between the legs' collision shapes, and from the board
+    legs to the board, over time, in mm (see :class:`~chester_qp.app.clearance.Clearance`).
+
+    Parameters
+    ----------
+    rollouts
+        One run or several (a colour per run: with and without collision avoidance,
+        say, on the same axes).
+    path
+        Where to save the figure; not saved if None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel per distance the runs measured, one line per run, its smallest value
+        in the legend.
+
+    Raises
+    ------
+    InvalidInputError
+        When no run measured clearances.
+    """
+    runs = [r for r in _as_list(rollouts) if r.clearance]
+    if not runs:
+        raise InvalidInputError("no clearance to plot: the runs measured none")
+    labels = _labels(runs)
+    keys = list(dict.fromkeys(k for r in runs for k in r.clearance))
+    fig = _figure(12.0, 2.8 * len(keys) + 0.6)
+    axes = fig.subplots(len(keys), 1, sharex=True, squeeze=False).ravel()
+    for ax, key in zip(axes, keys):
+        for i, (run, label) in enumerate(zip(runs, labels)):
+            if key not in run.clearance:
+                continue
+            distance = np.asarray(run.clearance[key]) * 1e3
+            t = np.asarray(run.t)[run.clearance_steps]
+            ax.plot(
+                t,
+                distance,
+                color=f"C{i}",
+                linewidth=1.1,
+                label=f"{label}: smallest {format_number(float(distance.min()))} mm",
+                gid="data",
+            )
+        ax.set_title(_CLEARANCE_TITLES.get(key, key))
+        ax.set_ylabel("distance (mm)")
+        ax.set_ylim(bottom=0.0)
+        ax.legend(loc="upper right", fontsize="small")
+        _time_axis(ax, runs)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(_title(runs, "clearance of the collision shapes"))
+    _save(fig, path)
+    return fig
+
+
 def save_figures(rollouts: Rollouts, folder: str | Path, prefix: str = "") -> list[Path]:
     """Write the report's figures and the tracking errors as PNG files.
 
@@ -352,7 +408,8 @@ def save_figures(rollouts: Rollouts, folder: str | Path, prefix: str = "") -> li
     -------
     list of Path
         ``joints.png``, ``condition_left.png``, ``condition_right.png`` (or
-        ``condition.png`` when the scenario names no sides) and ``tracking.png``.
+        ``condition.png`` when the scenario names no sides), ``tracking.png`` and,
+        when a run measured them, ``clearance.png``.
     """
     runs = _as_list(rollouts)
     folder = Path(folder)
@@ -365,4 +422,7 @@ def save_figures(rollouts: Rollouts, folder: str | Path, prefix: str = "") -> li
         plot_condition(runs, side, paths[-1])
     paths.append(folder / f"{prefix}tracking.png")
     plot_tracking(runs, paths[-1])
+    if any(r.clearance for r in runs):
+        paths.append(folder / f"{prefix}clearance.png")
+        plot_clearance(runs, paths[-1])
     return paths

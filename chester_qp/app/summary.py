@@ -32,12 +32,24 @@ def run_labels(runs: Sequence[Any]) -> list[str]:
     -------
     list of str
         ``"hqp"``, ``"dls"``, … ; ``"hqp (osqp)"`` when two runs share a mode; a
-        trailing ``#2`` when even that repeats.
+        trailing ``#2`` when even that repeats; runs of several scenarios are named
+        by scenario first (``"skate hqp"``, ``"skate_clearance hqp"``).
     """
 
     def field(run: Any, key: str) -> str:
         return str(run[key] if isinstance(run, Mapping) else getattr(run, key))
 
+    def scenario(run: Any) -> str:
+        return str(run.get("scenario", "") if isinstance(run, Mapping) else run.scenario)
+
+    names = list(dict.fromkeys(scenario(r) for r in runs))
+    if len(names) > 1:  # runs of several scenarios: each one's runs, named by scenario
+        labels = [""] * len(runs)
+        for name in names:
+            index = [i for i, r in enumerate(runs) if scenario(r) == name]
+            for i, label in zip(index, run_labels([runs[i] for i in index])):
+                labels[i] = f"{name} {label}"
+        return labels
     modes = [field(r, "mode") for r in runs]
     solvers = [field(r, "solver") for r in runs]
     labels = [

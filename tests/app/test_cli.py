@@ -20,7 +20,14 @@ import pytest
 import chester_qp as cq
 from chester_qp.app.cli import main
 
-FIGURES = ["condition_left.png", "condition_right.png", "joints.png", "tracking.png"]
+# Every run of the skate measures its clearance: clearance.png with the report's figures.
+FIGURES = [
+    "clearance.png",
+    "condition_left.png",
+    "condition_right.png",
+    "joints.png",
+    "tracking.png",
+]
 
 
 def test_no_command_prints_help(capsys):

@@ -12,6 +12,7 @@ import pytest
 
 import chester_qp as cq
 from chester_qp.app.plots import (
+    plot_clearance,
     plot_condition,
     plot_joints,
     plot_tracking,
@@ -183,3 +184,21 @@ def test_bad_input():
         plot_condition([], "top")
     with pytest.raises(cq.InvalidInputError, match="cannot plot"):
         plot_tracking([42])
+
+
+def test_clearance_with_and_without_avoidance_on_the_same_axes(tmp_path):
+    """The compare figure of clearance: a run of the skate and one of skate_clearance,
+    one panel per distance, one line per run with its smallest value."""
+    runs = [cq.load_scenario(n).run(duration=0.3, mode="hqp") for n in ("skate", "skate_clearance")]
+    path = tmp_path / "clearance.png"
+    fig = plot_clearance(runs, path)
+    assert path.stat().st_size > 0
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles == ["between different legs", "board legs to the board"]
+    for ax in fig.axes:
+        labels = [line.get_label() for line in ax.get_lines() if line.get_gid() == "data"]
+        assert len(labels) == 2
+        assert labels[0].startswith("skate hqp: smallest")
+        assert labels[1].startswith("skate_clearance hqp: smallest")
+    with pytest.raises(cq.InvalidInputError, match="no clearance"):
+        plot_clearance(cq.load_scenario("skate").run(duration=0.05, clearance=False))

@@ -76,7 +76,7 @@ def test_bounds_and_collision_tasks_in_a_file(tmp_path):
 @pytest.mark.parametrize(
     ("old", "new", "expected"),
     [
-        ('min_distance = 0.02 ', "min_distance = -0.02 ", ["min_distance", ">= 0"]),
+        ("min_distance = 0.02 ", "min_distance = -0.02 ", ["min_distance", ">= 0"]),
         ('["front_right_*", "board"]', '["front_right_*", "bord"]', ["pairs", "bord", "board"]),
         ('["front_right_*", "board"]', '["front_right_*"]', ["pairs", "[first, second]"]),
         ('["front_right_*", "board"]', '["frnt_right_*", "board"]', ["selects no collision shape"]),
@@ -101,7 +101,11 @@ def test_bad_collision_avoidance_names_the_file_key_and_choices(tmp_path, old, n
     [
         ("lower = -0.3", 'lower = "low"', ["lower", "a number or a list"]),
         ("upper = [0.5]", "upper = [0.5, 1.0]", ["upper", "1 or 1 numbers"]),
-        ("track = false\n\n[tasks.knees]", 'track = "no"\n\n[tasks.knees]', ["track", "true or false"]),
+        (
+            "track = false\n\n[tasks.knees]",
+            'track = "no"\n\n[tasks.knees]',
+            ["track", "true or false"],
+        ),
         ("lower = -2.0\nupper = 1.0", "lower = 2.0\nupper = 1.0", ["lower bound above upper"]),
     ],
 )
