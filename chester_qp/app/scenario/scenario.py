@@ -143,7 +143,7 @@ class Scenario:
         """Names of the scenario's tasks, in file order."""
         return [spec.name for spec in self.task_specs]
 
-    def task(self, name: str) -> PointTask | PostureTask:
+    def task(self, name: str) -> PointTask | PostureTask | CollisionAvoidance:
         """The task object called ``name``: the one :meth:`build_controller`'s
         controllers hold and :meth:`set_targets` moves (:meth:`run` works on copies
         of its own)."""
