@@ -3,8 +3,11 @@
 Every contender steps from the same recorded skate configurations (see
 :class:`_common.SkateReplay`): ``hqp`` and ``weighted`` with every installed backend,
 the report's ``dls`` once, and the same weighted problem written with mink's and
-with pink's own tasks (see :mod:`_peers`). Contenders take turns within every repeat,
-so that a change of machine load touches all of them alike.
+with pink's own tasks (see :mod:`_peers`). The skate with collision avoidance
+(``skate_clearance``: 20 mm between legs and to the board) steps in ``hqp`` and
+``weighted`` with daqp from its own recorded path, the same times. Contenders take
+turns within every repeat, so that a change of machine load touches all of them
+alike.
 
 Usage::
 
@@ -72,6 +75,8 @@ GOALS = (
     ("weighted + daqp", "≤ 0.3 × mink", 0.3),
 )
 DLS_GOAL_US = 30.0
+AVOIDANCE = "skate_clearance"
+AVOIDANCE_GOAL = (f"hqp + daqp, {AVOIDANCE}", "hqp + daqp", 1.5)  # ≤ 1.5 × the plain step
 _PARTS = ("kinematics", "assembly", "solve", "qp", "total")
 
 
@@ -121,12 +126,18 @@ class ChesterContender:
         The recorded skate.
     mode, solver
         Controller mode and QP backend (``solver`` is ignored by ``dls``).
+    suffix
+        Added to the row's name (the scenario, when it is not the skate).
     """
 
-    def __init__(self, replay: SkateReplay, mode: str, solver: str) -> None:
+    def __init__(
+        self, replay: SkateReplay, mode: str, solver: str, suffix: str | None = None
+    ) -> None:
         self.replay = replay
         self.mode = mode
         self.name = "dls" if mode == "dls" else f"{mode} + {solver}"
+        if suffix:
+            self.name += f", {suffix}"
         self.ctrl, self.prescribed = replay.scenario.build_controller(mode=mode, solver=solver)
         self.measured = Measured(self.name)
 
@@ -225,11 +236,17 @@ def _fmt(value: float | None, digits: int = 1) -> str:
     return f"{value:.{digits}f}"
 
 
-def contenders_for(replay: SkateReplay, solvers: Sequence[str]) -> list:
-    """Every chester_qp mode × backend, dls once, then mink and pink (daqp)."""
+def contenders_for(
+    replay: SkateReplay, solvers: Sequence[str], avoidance: SkateReplay | None = None
+) -> list:
+    """Every chester_qp mode × backend, the skate with collision avoidance (hqp and
+    weighted with daqp, from the ``avoidance`` replay), dls once, then mink and pink
+    (daqp)."""
     out: list = []
     for mode in ("hqp", "weighted"):
         out += [ChesterContender(replay, mode, s) for s in solvers]
+    if avoidance is not None:
+        out += [ChesterContender(avoidance, m, "daqp", AVOIDANCE) for m in ("hqp", "weighted")]
     out.append(ChesterContender(replay, "dls", "daqp"))
     spec = ProblemSpec(replay)
     out.append(PeerContender(MinkPeer(spec, "daqp")))
@@ -295,6 +312,16 @@ def goal_lines(by_name: dict[str, Measured]) -> list[str]:
         lines.append(
             f"goal {name} {text}: {ratio:.2f} × mink "
             f"({m.full_stats.median:.1f} µs vs {mink_median:.1f} µs) — {verdict}"
+        )
+    name, plain_name, limit = AVOIDANCE_GOAL
+    avoiding, plain = by_name.get(name), by_name.get(plain_name)
+    if avoiding is not None and plain is not None and avoiding.full and plain.full:
+        ratio = avoiding.full_stats.median / plain.full_stats.median
+        verdict = "met" if ratio <= limit else "NOT met"
+        lines.append(
+            f"goal {name} ≤ {limit:g} × {plain_name}: {ratio:.2f} × "
+            f"({avoiding.full_stats.median:.1f} µs vs {plain.full_stats.median:.1f} µs) "
+            f"— {verdict}"
         )
     dls = by_name.get("dls")
     if dls is not None and dls.step:
@@ -493,7 +520,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Measured] | str:
         return profile(args.profile, path=path)
     solvers = args.solvers or cq.installed_solvers()
     replay = SkateReplay.record(args.warmup + args.steps)
-    contenders = contenders_for(replay, solvers)
+    avoidance = SkateReplay.record(args.warmup + args.steps, cq.load_scenario(AVOIDANCE))
+    contenders = contenders_for(replay, solvers, avoidance)
     measure(contenders, args.warmup, args.steps, args.repeats)
     rows, by_name = table_rows(contenders)
     check, _ = equivalence(replay, args.check_steps)
@@ -506,6 +534,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Measured] | str:
         "(Prescribed.set_values, 4 × PointTask.set_target) + Controller.step; ctrl.step µs "
         "is Controller.step alone. Peers: configuration update + target updates + "
         "solve_ik + integrate, from q with the prescribed joints set.",
+        f"{AVOIDANCE}: the skate with collision avoidance as a hard constraint (104 "
+        "pairs of shapes, a broad phase, the pairs within 30 mm in the QPs), stepping "
+        "from its own recorded path (recorded with hqp + daqp), the same time span.",
         "spread: (max − min) of the per-repeat medians over the median.",
         "× mink: median over mink's median. Shares (medians over steps) are of "
         "Controller.step (info.timings): kin = configuration update + task rows, asm = levels and "

@@ -52,6 +52,9 @@ def test_step_time_prints_every_contender_and_finite_peer_times(tmp_path, capsys
     names = [row[0] for row in rows]
     for name in ("hqp + daqp", "hqp + quadprog", "weighted + daqp", "dls"):
         assert name in names
+    for name in ("hqp + daqp, skate_clearance", "weighted + daqp, skate_clearance"):
+        assert name in names  # the skate with collision avoidance, beside the plain one
+    assert any("≤ 1.5 × hqp + daqp" in line for line in out.splitlines())
     for peer in ("mink + daqp", "pink + daqp"):
         assert peer in names
         stats = measured[peer].full_stats

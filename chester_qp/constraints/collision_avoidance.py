@@ -215,25 +215,21 @@ class CollisionAvoidance(Task, Constraint):
         return self.bind(model).distances(data, self.detection_distance if cap is None else cap)
 
     def evaluate_rows(
-        self, model: mujoco.MjModel, data: mujoco.MjData, jacobians: np.ndarray, values: np.ndarray
-    ) -> np.ndarray:
-        """The pairs within the detection distance: their distances into ``values``
-        and their Jacobians into ``jacobians``' rows; returns their indices."""
-        return self.bind(model).rows(data, self.detection_distance, jacobians, values)
+        self, model: mujoco.MjModel, data: mujoco.MjData
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The pairs within the detection distance at ``data``'s kinematics: their
+        indices (rows), distances and distance Jacobians ``(k, nv)``."""
+        return self.bind(model).rows(data, self.detection_distance)
 
     def inequalities(
         self, configuration: mink.Configuration, dt: float
     ) -> tuple[np.ndarray, np.ndarray] | None:
         r"""As a hard constraint: :math:`-J_d\,\Delta q \le \Delta t\,\lambda\,(d - d_{min})`
         for the pairs within the detection distance (``None`` when there are none)."""
-        model = configuration.model
-        shapes = self.bind(model)
-        jac = np.zeros((len(shapes), model.nv))
-        d = np.full(len(shapes), np.inf)
-        near = self.evaluate_rows(model, configuration.data, jac, d)
+        near, d, jac = self.evaluate_rows(configuration.model, configuration.data)
         if near.size == 0:
             return None
-        return -jac[near], dt * self.gain * (d[near] - self.min_distance)
+        return -jac, dt * self.gain * (d - self.min_distance)
 
     def __repr__(self) -> str:
         return (
@@ -299,10 +295,11 @@ class CollisionRows(TaskRows[CollisionAvoidance]):
         for task, rows in zip(self.tasks, self._rows):
             E[rows] = np.inf
             r[rows] = 0.0
-            block = A[rows]
-            near = task.evaluate_rows(model, data, block, E[rows])
-            if weighted and near.size:
-                block[near] *= task.cost[0]
+            near, d, jac = task.evaluate_rows(model, data)
+            if near.size:
+                at = rows.start + near
+                A[at] = jac * task.cost[0] if weighted else jac
+                E[at] = d
 
 
 CollisionAvoidance.rows_type = CollisionRows

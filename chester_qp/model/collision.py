@@ -196,44 +196,33 @@ def distance_jacobian(
 
 
 @kernel
-def _segment_distance(p, u, hp, q, v, hq):
-    """Distance between the segments ``p + s u``, ``|s| ≤ hp`` and ``q + t v``,
-    ``|t| ≤ hq`` (``u``, ``v`` unit vectors): the closest pair by clamping each
-    parameter in turn (exact for segments)."""
-    w0 = p[0] - q[0], p[1] - q[1], p[2] - q[2]
-    b = u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
-    d = u[0] * w0[0] + u[1] * w0[1] + u[2] * w0[2]
-    e = v[0] * w0[0] + v[1] * w0[1] + v[2] * w0[2]
-    denom = 1.0 - b * b
-    s = 0.0
-    if denom > 1e-12:
-        s = (b * e - d) / denom
-    s = min(hp, max(-hp, s))
-    t = min(hq, max(-hq, b * s + e))
-    s = min(hp, max(-hp, b * t - d))
-    x = w0[0] + s * u[0] - t * v[0]
-    y = w0[1] + s * u[1] - t * v[1]
-    z = w0[2] + s * u[2] - t * v[2]
-    return np.sqrt(x * x + y * y + z * z)
-
-
-@kernel
 def broad_phase(pairs, xpos, xmat, axis, half, radius, detection, out):
     r"""The pairs whose bounding capsules come within ``detection``: their indices
     into ``out``, and how many. Shape :math:`g` lies within ``radius[g]`` of the
     segment through its centre ``xpos[g]`` along its frame's axis ``axis[g]``
-    (column of ``xmat[g]``, row-major 3×3) of half-length ``half[g]``."""
+    (column of ``xmat[g]``, row-major 3×3) of half-length ``half[g]``; two segments'
+    distance is found by clamping each one's parameter in turn (exact for segments).
+    """
     count = 0
-    u = np.empty(3)
-    v = np.empty(3)
     for i in range(pairs.shape[0]):
         a, b = pairs[i, 0], pairs[i, 1]
         ka, kb = axis[a], axis[b]
-        for c in range(3):
-            u[c] = xmat[a, 3 * c + ka]
-            v[c] = xmat[b, 3 * c + kb]
-        gap = _segment_distance(xpos[a], u, half[a], xpos[b], v, half[b])
-        if gap - radius[a] - radius[b] < detection:
+        hp, hq = half[a], half[b]
+        u0, u1, u2 = xmat[a, ka], xmat[a, 3 + ka], xmat[a, 6 + ka]
+        v0, v1, v2 = xmat[b, kb], xmat[b, 3 + kb], xmat[b, 6 + kb]
+        w0, w1, w2 = xpos[a, 0] - xpos[b, 0], xpos[a, 1] - xpos[b, 1], xpos[a, 2] - xpos[b, 2]
+        c = u0 * v0 + u1 * v1 + u2 * v2
+        d = u0 * w0 + u1 * w1 + u2 * w2
+        e = v0 * w0 + v1 * w1 + v2 * w2
+        denom = 1.0 - c * c
+        s = (c * e - d) / denom if denom > 1e-12 else 0.0
+        s = min(hp, max(-hp, s))
+        t = min(hq, max(-hq, c * s + e))
+        s = min(hp, max(-hp, c * t - d))
+        x = w0 + s * u0 - t * v0
+        y = w1 + s * u1 - t * v1
+        z = w2 + s * u2 - t * v2
+        if np.sqrt(x * x + y * y + z * z) - radius[a] - radius[b] < detection:
             out[count] = i
             count += 1
     return count
@@ -320,6 +309,7 @@ class ShapePairs:
         self.model = model
         self.pairs = np.array(pairs, dtype=np.int64).reshape(-1, 2)
         self.bodies = model.geom_bodyid[self.pairs].astype(np.int64)
+        self._pair_list = [(int(a), int(b)) for a, b in self.pairs]
         self._axis, self._half, self._radius = _capsules(model)
         self._found = np.empty(len(self), dtype=np.int64)
         self._fromto = np.empty((len(self), 6))
@@ -352,68 +342,67 @@ class ShapePairs:
     def distances(self, data: mujoco.MjData, cap: float) -> np.ndarray:
         """Every pair's distance, those of at least ``cap`` given as ``cap``."""
         out = np.full(len(self), float(cap))
-        for i in self.near(data, cap):
-            a, b = self.pairs[i]
-            out[i] = min(cap, mujoco.mj_geomDistance(self.model, data, int(a), int(b), cap, None))
+        for i in self.near(data, cap).tolist():
+            a, b = self._pair_list[i]
+            out[i] = min(cap, mujoco.mj_geomDistance(self.model, data, a, b, cap, None))
         return out
 
     def rows(
-        self, data: mujoco.MjData, detection: float, jacobians: np.ndarray, values: np.ndarray
-    ) -> np.ndarray:
-        """The pairs within ``detection``: their distances into ``values`` and
-        Jacobians into the rows of ``jacobians`` (``(len(self), nv)``, written only on
-        those rows); returns their indices."""
-        model = self.model
+        self, data: mujoco.MjData, detection: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The pairs within ``detection``: their indices, distances and Jacobians
+        ``(k, nv)``."""
         if not self.compiled:
-            return self._rows_by_mj_jac(data, detection, jacobians, values)
+            return self._rows_by_mj_jac(data, detection)
+        model, fromto, pairs = self.model, self._fromto, self._pair_list
         found: list[int] = []
-        distance: list[float] = []
-        fromto = self._fromto
-        for i in self.near(data, detection):
-            a, b = self.pairs[i]
+        values: list[float] = []
+        scales: list[float] = []  # what p_b - p_a is divided by for the unit normal
+        for i in self.near(data, detection).tolist():
+            a, b = pairs[i]
             row = fromto[len(found)]
-            d = mujoco.mj_geomDistance(model, data, int(a), int(b), detection, row)
+            d = mujoco.mj_geomDistance(model, data, a, b, detection, row)
             if d >= detection:
                 continue
             if abs(d) <= _TOUCHING:  # no witness direction: the centres' (unit)
                 gap = data.geom_xpos[b] - data.geom_xpos[a]
                 row[3:] = row[:3] + gap / max(float(np.linalg.norm(gap)), _TOUCHING)
-                d = 1.0  # so that (p_b - p_a)/d is that unit normal
-                values[i] = 0.0
+                scales.append(1.0)
             else:
-                values[i] = d
-            found.append(int(i))
-            distance.append(d)
-        if not found:
-            return np.zeros(0, dtype=np.int64)
+                scales.append(d)
+            found.append(i)
+            values.append(d)
         index = np.array(found, dtype=np.int64)
         out = np.empty((index.size, model.nv))
-        distance_rows(
-            self.bodies[index],
-            fromto[: index.size],
-            np.array(distance),
-            self._moves,
-            self._dof_joint,
-            self._joint_type,
-            data.xaxis,
-            data.xanchor,
-            out,
-        )
-        jacobians[index] = out
-        return index
+        if index.size:
+            distance_rows(
+                self.bodies[index],
+                fromto[: index.size],
+                np.array(scales),
+                self._moves,
+                self._dof_joint,
+                self._joint_type,
+                data.xaxis,
+                data.xanchor,
+                out,
+            )
+        return index, np.array(values, dtype=float), out
 
     def _rows_by_mj_jac(
-        self, data: mujoco.MjData, detection: float, jacobians: np.ndarray, values: np.ndarray
-    ) -> np.ndarray:
-        found = []
-        for i in self.near(data, detection):
-            a, b = self.pairs[i]
+        self, data: mujoco.MjData, detection: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        found: list[int] = []
+        values: list[float] = []
+        rows: list[np.ndarray] = []
+        for i in self.near(data, detection).tolist():
+            a, b = self._pair_list[i]
             d, jac = distance_jacobian(
-                self.model, data, int(a), int(b), detection, self._jac[0], self._jac[1]
+                self.model, data, a, b, detection, self._jac[0], self._jac[1]
             )
             if jac is None:
                 continue
-            values[i] = d
-            jacobians[i] = jac
-            found.append(int(i))
-        return np.array(found, dtype=np.int64)
+            found.append(i)
+            values.append(d)
+            rows.append(jac)
+        jacobians = np.array(rows).reshape(len(found), self.model.nv)
+        return np.array(found, dtype=np.int64), np.array(values, dtype=float), jacobians

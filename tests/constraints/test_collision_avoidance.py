@@ -82,10 +82,9 @@ def test_distance_jacobians_match_central_differences(chester, seed):
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        jac = np.zeros((len(shapes), m.nv))
-        values = np.full(len(shapes), np.inf)
-        found = shapes.rows(d, 10.0, jac, values)
-        assert found.size == len(shapes)  # all within 10 m
+        found, dist_found, jac_found = shapes.rows(d, 10.0)
+        assert found.tolist() == list(range(len(shapes)))  # all within 10 m
+        jac, values = jac_found, dist_found
         for i in range(0, len(shapes), 3):
             a, b = (int(g) for g in shapes.pairs[i])
             dist, reference = distance_jacobian(m, d, a, b, 10.0)
