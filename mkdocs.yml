@@ -34,6 +34,7 @@ nav:
   - Guides:
       - Adding a task: guides/adding-a-task.md
       - Adding a constraint: guides/adding-a-constraint.md
+      - Inequality tasks and collision avoidance: guides/inequalities-and-collisions.md
   - API:
       - Overview: api/index.md
       - Robot: api/robot.md
