@@ -67,10 +67,15 @@ class Controller:
         :math:`\Delta t\,(v_d - \lambda e)`); mink's is the fraction :math:`\alpha`
         of the error corrected in one step, in [0, 1] (the step wants :math:`-\alpha
         e`, whatever :math:`\Delta t`), checked in that range here. A mink task's
-        ``lm_damping`` adds its Levenberg–Marquardt rows to its level.
+        ``lm_damping`` adds its Levenberg–Marquardt rows to its level. A chester_qp
+        task may bound its value (``lower``/``upper``, see
+        :meth:`~chester_qp.tasks.Task.set_bounds`), and a
+        :class:`~chester_qp.CollisionAvoidance` may stand in a level: their
+        inequalities are kept at that level (``hqp``) or penalised at its weight
+        (``weighted``).
     constraints
         :class:`JointLimits`, :class:`VelocityLimits`, :class:`JointLock`,
-        :class:`Prescribed`, :class:`Coupling`, any other
+        :class:`Prescribed`, :class:`Coupling`, :class:`CollisionAvoidance`, any other
         :class:`~chester_qp.constraints.Constraint`, or any :class:`mink.Limit`.
     mode
         ``"hqp"`` (strict priority), ``"weighted"`` (one QP, levels as weights, as

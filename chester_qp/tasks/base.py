@@ -430,7 +430,15 @@ class Task(mink.Task):
     def compute_qp_residual(
         self, configuration: mink.Configuration
     ) -> tuple[np.ndarray, np.ndarray, float]:
-        """mink's residual ``(W J, W r, 0)``, with the time step given by :meth:`set_dt`."""
+        """mink's residual ``(W J, W r, 0)``, with the time step given by :meth:`set_dt`.
+
+        A bounded task has no such residual: mink's ``solve_ik`` takes objectives
+        only, so its bounds would be lost; a :class:`TaskDefinitionError` says so."""
+        if self.bounded:
+            raise TaskDefinitionError(
+                f"{self.label} bounds its value: mink's solve_ik has no inequality tasks; "
+                "step it with a chester_qp Controller"
+            )
         if self.dt is None:
             raise IntegrationTimestepNotSet(self.__class__.__name__)
         jac, wanted = self.rows(configuration, self.dt)

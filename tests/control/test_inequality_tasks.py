@@ -2,6 +2,7 @@
 against the levels below, violations reported per level, and the weighted and dls
 modes."""
 
+import mink
 import numpy as np
 import pytest
 
@@ -133,3 +134,11 @@ def test_bounds_are_checked_when_set():
     assert both.missing_target() is not None  # tracks: needs its target
     with pytest.raises(cq.TaskDefinitionError, match="ball or free"):
         cq.PostureTask({"root": [0, 0, 0, 1, 0, 0, 0]}, lower=0.0)
+
+
+def test_mink_cannot_take_a_bounded_task_as_an_objective():
+    task = cq.PointTask("front_right_toe_link", axes="z", gain=1.0, lower=0.0)
+    task.set_dt(0.01)
+    configuration = mink.Configuration(cq.Chester().mj_model)
+    with pytest.raises(cq.TaskDefinitionError, match="no inequality tasks"):
+        task.compute_qp_objective(configuration)
