@@ -2,6 +2,8 @@
 central finite differences of MuJoCo's distances, the broad phase against every
 pair measured, and the constraint and task forms on the skating robot."""
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -155,3 +157,49 @@ def test_dls_refuses_collision_avoidance(chester):
         cq.Controller(sc.robot, levels, mode="dls")
     with pytest.raises(cq.TaskDefinitionError, match="dls"):
         cq.Controller(sc.robot, levels[:1], [ca], mode="dls")
+
+
+QUADRUPED = Path(__file__).resolve().parents[1] / "control" / "models" / "floating_quadruped.xml"
+
+
+def test_jacobians_on_free_and_ball_joints_match_central_differences():
+    """A floating quadruped of capsules with a free trunk and a ball-jointed tail: the
+    rows come from mj_jac there (the compiled pass takes hinges and slides), checked
+    against central differences along every dof (mj_integratePos)."""
+    robot = cq.Robot(QUADRUPED)
+    m = robot.mj_model
+    d = mujoco.MjData(m)
+    ca = cq.CollisionAvoidance(
+        [("FR_*", "FL_*"), ("tail", ["RR_*", "RL_*"]), ("FR_*", "RR_*")], min_distance=0.01
+    )
+    shapes = ca.bind(m)
+    assert not shapes.compiled
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        q = m.key_qpos[0].copy() if m.nkey else m.qpos0.copy()
+        v = rng.normal(scale=0.3, size=m.nv)
+        mujoco.mj_integratePos(m, q, v, 1.0)
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        found, values, jac = shapes.rows(d, 10.0)
+        assert found.size == len(shapes)
+        for row, i in enumerate(found):
+            a, b = (int(g) for g in shapes.pairs[i])
+            assert values[row] == pytest.approx(
+                mujoco.mj_geomDistance(m, d, a, b, 10.0, None), abs=1e-12
+            )
+            fd = np.empty(m.nv)
+            for j in range(m.nv):
+                step = np.zeros(m.nv)
+                step[j] = FD_STEP
+                plus, minus = q.copy(), q.copy()
+                mujoco.mj_integratePos(m, plus, step, 1.0)
+                mujoco.mj_integratePos(m, minus, -step, 1.0)
+                fd[j] = (distance_at(m, d, plus, a, b) - distance_at(m, d, minus, a, b)) / (
+                    2 * FD_STEP
+                )
+            np.testing.assert_allclose(jac[row], fd, atol=FD_TOL)
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
