@@ -491,6 +491,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument("--repeats", type=int, default=5, help="repeats of the timed steps")
     parser.add_argument("--warmup", type=int, default=50, help="untimed steps before each run")
     parser.add_argument(
+        "--skip",
+        type=int,
+        default=0,
+        help="steps of the skate run before the recorded ones (e.g. 800: from t = 8 s, "
+        "where collision avoidance is at work)",
+    )
+    parser.add_argument(
         "--solvers", nargs="*", default=None, help="backends (default: every installed one)"
     )
     parser.add_argument(
@@ -507,8 +514,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="only profile N hqp + daqp steps (default N 2000)",
     )
     args = parser.parse_args(argv)
-    if args.steps < 1 or args.repeats < 1 or args.warmup < 0:
-        parser.error("--steps and --repeats must be >= 1, --warmup >= 0")
+    if args.steps < 1 or args.repeats < 1 or args.warmup < 0 or args.skip < 0:
+        parser.error("--steps and --repeats must be >= 1, --warmup and --skip >= 0")
     return args
 
 
@@ -519,8 +526,10 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Measured] | str:
         path = args.output or default_output(f"{SCRIPT}_profile").with_suffix(".txt")
         return profile(args.profile, path=path)
     solvers = args.solvers or cq.installed_solvers()
-    replay = SkateReplay.record(args.warmup + args.steps)
-    avoidance = SkateReplay.record(args.warmup + args.steps, cq.load_scenario(AVOIDANCE))
+    replay = SkateReplay.record(args.warmup + args.steps, skip=args.skip)
+    avoidance = SkateReplay.record(
+        args.warmup + args.steps, cq.load_scenario(AVOIDANCE), skip=args.skip
+    )
     contenders = contenders_for(replay, solvers, avoidance)
     measure(contenders, args.warmup, args.steps, args.repeats)
     rows, by_name = table_rows(contenders)

@@ -37,6 +37,7 @@ def test_skate_writes_summary_figures_and_log(tmp_path):
     names = sorted(p.name for p in out.iterdir())
     assert names == sorted(
         [
+            "clearance.png",  # every run of the skate measures its clearance
             "condition_left.png",
             "condition_right.png",
             "joints.png",
