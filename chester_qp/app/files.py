@@ -136,7 +136,7 @@ def remove_leftovers(folder: str | Path) -> list[Path]:
     list of Path
         What was removed.
     """
-    removed = []
+    removed: list[Path] = []
     try:
         entries = list(Path(folder).iterdir())
     except OSError:
