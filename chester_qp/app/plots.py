@@ -20,6 +20,7 @@ plots does not pile up open figures).
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Literal
@@ -81,7 +82,8 @@ def _figure(width: float, height: float) -> Figure:
 
 def _title(rollouts: list[Rollout], what: str) -> str:
     scenarios = ", ".join(dict.fromkeys(r.scenario for r in rollouts))
-    return f"Chester {scenarios}: {what} ({' vs '.join(_labels(rollouts))})"
+    # Wrapped: the labels of several runs would run past the figure's edges.
+    return textwrap.fill(f"Chester {scenarios}: {what} ({' vs '.join(_labels(rollouts))})", 90)
 
 
 def _style_legend(fig: Figure, rollouts: list[Rollout]) -> None:
