@@ -75,9 +75,11 @@ __all__ = [
     "RenderError",
     "SceneRenderer",
     "frame_indices",
+    "lowest_point",
     "render_frame",
     "render_rollout",
     "use_headless_gl",
+    "visible_robot_geoms",
 ]
 
 _HEADLESS = ("egl", "osmesa")
@@ -141,6 +143,27 @@ def use_headless_gl() -> str | None:
 use_headless_gl()
 
 
+def visible_robot_geoms(model: mujoco.MjModel) -> np.ndarray:
+    """Ids of the geoms drawn (:data:`VISIBLE_GROUPS`) that belong to the robot, not
+    to the world body (the floor)."""
+    return np.flatnonzero((model.geom_bodyid != 0) & np.isin(model.geom_group, VISIBLE_GROUPS))
+
+
+def lowest_point(
+    model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray, floor: int = -1
+) -> float:
+    """Height (world z, m) of the lowest point of ``geoms`` as ``data`` poses them
+    (their bounding boxes, turned with them); without geoms, the ``floor`` geom's
+    height (0 without a floor)."""
+    g = np.asarray(geoms, dtype=int)
+    if g.size == 0:
+        return float(data.geom_xpos[floor, 2]) if floor >= 0 else 0.0
+    z_row = data.geom_xmat[g].reshape(-1, 3, 3)[:, 2, :]
+    centre, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+    low = data.geom_xpos[g, 2] + np.sum(z_row * centre, axis=1)
+    return float(np.min(low - np.sum(np.abs(z_row) * half, axis=1)))
+
+
 class SceneRenderer:
     """An offscreen renderer of a robot: one OpenGL context, reused for every frame.
 
@@ -196,9 +219,7 @@ class SceneRenderer:
         if floor == "follow" and self._floor < 0:
             raise RenderError("floor='follow' needs a geom named 'floor' in the model")
         # The robot's visible geoms, whose lowest point the follow floor goes under.
-        self._visible = np.flatnonzero(
-            (model.geom_bodyid != 0) & np.isin(model.geom_group, VISIBLE_GROUPS)
-        )
+        self._visible = visible_robot_geoms(model)
         self.headlight = None if headlight is None else tuple(float(v) for v in headlight)
         use_headless_gl()
         try:
@@ -224,13 +245,7 @@ class SceneRenderer:
     def lowest_point(self) -> float:
         """Height (world z, m) of the lowest point of the robot's visible geoms, as
         last posed (their bounding boxes, turned with them)."""
-        data, model, g = self._data, self.model, self._visible
-        if g.size == 0:
-            return float(data.geom_xpos[self._floor, 2]) if self._floor >= 0 else 0.0
-        z_row = data.geom_xmat[g].reshape(-1, 3, 3)[:, 2, :]
-        centre, half = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
-        low = data.geom_xpos[g, 2] + np.sum(z_row * centre, axis=1)
-        return float(np.min(low - np.sum(np.abs(z_row) * half, axis=1)))
+        return lowest_point(self.model, self._data, self._visible, self._floor)
 
     def _update(self, q: np.ndarray) -> None:
         model, data = self.model, self._data
