@@ -46,7 +46,7 @@ def trace_segments(points: np.ndarray, max_segment: float = MAX_SEGMENT) -> np.n
 
 
 class GoalMarkers:
-    """Spheres at the goals and points of named tasks, under ``/goals``.
+    """Spheres at the goals and points of named tasks.
 
     Parameters
     ----------
@@ -54,17 +54,22 @@ class GoalMarkers:
         The viser server.
     names
         The point tasks.
+    name
+        The scene-tree folder of the markers.
     radius
         The goal spheres' radius (m); the point's is half of it.
     """
 
-    def __init__(self, server: Any, names: Sequence[str], radius: float = 0.012) -> None:
+    def __init__(
+        self, server: Any, names: Sequence[str], name: str = "/goals", radius: float = 0.012
+    ) -> None:
         self.server = server
+        self.name = root = name.rstrip("/")
         self.names = list(names)
         self.colours = {n: TASK_COLOURS[i % len(TASK_COLOURS)] for i, n in enumerate(self.names)}
         self.goal = {
             n: server.scene.add_icosphere(
-                f"/goals/{n}/goal", radius=radius, color=_pale(c), opacity=0.8,
+                f"{root}/{n}/goal", radius=radius, color=_pale(c), opacity=0.8,
                 cast_shadow=False,
             )
             for n, c in self.colours.items()
@@ -72,7 +77,7 @@ class GoalMarkers:
         self.traces: list[Any] = []
         self.point = {
             n: server.scene.add_icosphere(
-                f"/goals/{n}/point", radius=0.5 * radius, color=c, cast_shadow=False
+                f"{root}/{n}/point", radius=0.5 * radius, color=c, cast_shadow=False
             )
             for n, c in self.colours.items()
         }
@@ -98,7 +103,7 @@ class GoalMarkers:
                 if segments.shape[0]:
                     self.traces.append(
                         self.server.scene.add_line_segments(
-                            f"/goals/{name}/{kind}_trace", segments, colour, thickness=width
+                            f"{self.name}/{name}/{kind}_trace", segments, colour, thickness=width
                         )
                     )
 

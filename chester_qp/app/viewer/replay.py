@@ -19,7 +19,7 @@ import numpy as np
 from ...errors import InvalidInputError
 from ..camera import CameraSettings
 from ..rollout import Rollout
-from .follow import CameraFollower
+from .follow import ROOT, Follower
 from .goals import GoalTracks, goal_tracks
 from .markers import GoalMarkers
 from .plots import RunPlots
@@ -121,20 +121,20 @@ class ReplayViewer:
         self.url = page_address(server)
         settings = CameraSettings.from_mapping(scenario.render.get("camera"))
         self._body = settings.body
-        self.scenes = [RobotScene(server, robot, "/robot")]
+        start = robot.frame_pose(first.q[0], self._body)[0]
+        self.follower = Follower(server, settings, start)  # first: the root of the rest
+        self.scenes = [RobotScene(server, robot, f"{ROOT}/robot")]
         for i in range(1, len(self.rollouts)):
             self.scenes.append(
                 RobotScene(
-                    server, robot, f"/ghost{i}", opacity=GHOST_OPACITY,
+                    server, robot, f"{ROOT}/ghost{i}", opacity=GHOST_OPACITY,
                     tint=_GHOST_TINTS[(i - 1) % len(_GHOST_TINTS)], shapes=self.scenes[0].shapes,
                 )
             )  # fmt: skip
         floor = floor if floor is not None else scenario.render.get("floor", "fixed")
-        self.floor = Floor(server, self.scenes[0].shapes.floor_height, floor)
-        self.markers = GoalMarkers(server, self.tracks.names)
+        self.floor = Floor(server, self.scenes[0].shapes.floor_height, floor, name=f"{ROOT}/floor")
+        self.markers = GoalMarkers(server, self.tracks.names, f"{ROOT}/goals")
         self.markers.add_traces(self.tracks.goal, self.tracks.point)
-        self.scenes[0].pose(first.q[0])
-        self.follower = CameraFollower(server, settings, self.scenes[0].body_position(self._body))
         self._info = server.gui.add_markdown(self._describe())
         self.row = 0
         self.shown = threading.Event()  # set after every frame (for scripts waiting)

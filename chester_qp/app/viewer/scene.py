@@ -140,12 +140,21 @@ class Floor:
         travels).
     size
         The side of the grid (m).
+    name
+        Its node in the scene tree.
     """
 
     #: The side of a grid cell (m).
     CELL = 0.25
 
-    def __init__(self, server: Any, height: float, mode: str = "fixed", size: float = 8.0) -> None:
+    def __init__(
+        self,
+        server: Any,
+        height: float,
+        mode: str = "fixed",
+        size: float = 8.0,
+        name: str = "/floor",
+    ) -> None:
         from ...errors import InvalidInputError
 
         if mode not in FLOORS:
@@ -153,7 +162,7 @@ class Floor:
         self.mode = mode
         self.height = float(height)
         self.node = server.scene.add_grid(
-            "/floor",
+            name,
             width=size,
             height=size,
             cell_size=self.CELL,

@@ -1,0 +1,395 @@
+"""Live control in the browser: a scenario's controller stepped in real time, its goals
+taken from the user.
+
+:class:`LiveSession` runs the controller one ``dt`` at a time, at the scenario's rate,
+in a thread of its own, and shows the robot in the page at most ``fps`` times a second.
+Each point task follows its scenario goal until the user places it (dragging its
+gizmo, typing its position in the panel, or :meth:`LiveSession.set_goal` from a
+script); from then it holds that goal, in its task's frame (so that a toe target moves
+with the body, as the scenario's goals do), until :meth:`LiveSession.release_goals`.
+
+Everything that changes the controller (goals, mode, gains, damping, reset) is queued
+and applied by the control thread between two steps: a controller steps one call at a
+time, and a step never sees a half-made change. The same methods serve a script or a
+notebook, which may also drive the loop itself with :meth:`LiveSession.step` instead
+of :meth:`LiveSession.start`.
+
+Without ``scenario motion`` the scenario's clock stops: the prescribed joints keep
+their values and the goals stand still (zero feed-forward velocity).
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from ...control.controller import MODES, Controller
+from ...control.records import StepInfo
+from ...errors import ChesterError, InvalidInputError, as_number, as_numbers, check_name
+from ..camera import CameraSettings
+from .follow import ROOT, Follower
+from .goals import PointGoals
+from .markers import GoalMarkers
+from .scene import Floor, RobotScene
+from .server import DEFAULT_HOST, DEFAULT_PORT, page_address, start_server
+
+__all__ = ["LiveSession", "LiveState"]
+
+#: Steps whose times the readout's median covers.
+_TIMES = 200
+
+
+class LiveState:
+    """What the session last did: read by the panel and by scripts.
+
+    Attributes
+    ----------
+    steps
+        Control steps taken since the start (or the last reset).
+    t
+        The scenario's clock (s); it stands while the motion is off.
+    q
+        The configuration after the last step.
+    info
+        The last step's :class:`~chester_qp.control.records.StepInfo`, or None.
+    step_times
+        The last steps' controller times (s).
+    frames
+        Frames sent to the page.
+    error
+        The last error a step raised (the session then pauses), or None.
+    """
+
+    def __init__(self, q: np.ndarray) -> None:
+        self.steps = 0
+        self.t = 0.0
+        self.q = q.copy()
+        self.info: StepInfo | None = None
+        self.step_times: deque[float] = deque(maxlen=_TIMES)
+        self.frames = 0
+        self.error: str | None = None
+
+
+class LiveSession:
+    """A scenario's controller running live, shown and steered in the browser.
+
+    Parameters
+    ----------
+    scenario
+        The :class:`~chester_qp.Scenario` (its own tasks are copied: the session's
+        changes stay in the session).
+    host, port
+        Where the page is served.
+    mode, solver
+        Controller mode and QP backend; default the scenario's.
+    fps
+        Frames per second sent to the page, at most.
+    start
+        Start the real-time loop at once (else call :meth:`start`, or :meth:`step`
+        by hand).
+
+    Attributes
+    ----------
+    server, url
+        The viser server and the address to open.
+    state
+        The :class:`LiveState`.
+    goals
+        The point tasks between their frames and the world
+        (:class:`~chester_qp.app.viewer.goals.PointGoals`).
+    """
+
+    def __init__(
+        self,
+        scenario: Any,
+        host: str = DEFAULT_HOST,
+        port: int = DEFAULT_PORT,
+        mode: str | None = None,
+        solver: str | None = None,
+        fps: float = 50.0,
+        start: bool = True,
+    ) -> None:
+        from .live_panel import LivePanel
+
+        self.scenario = scenario.copy()
+        self.robot = self.scenario.robot
+        self.dt = float(self.scenario.dt)
+        self.fps = as_number(fps, "fps", minimum=1.0)
+        settings = self.scenario.controller_settings
+        self.mode = check_name("mode", mode or settings.get("mode", "hqp"), MODES, show_all=True)
+        self.solver = solver
+        # ε per level as the file gives it (one number for every level, or one each).
+        self.damping = np.atleast_1d(np.asarray(settings.get("damping", 1e-6), dtype=float))
+        self.dls_damping = float(settings.get("dls_damping", 0.1))
+        self.motion = True
+        self.goals = PointGoals(self.scenario)
+        self._held: dict[str, np.ndarray] = {}
+        self._commands: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._paused = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.on_frame: list[Callable[[LiveState], None]] = []
+        self.controller, self.prescribed = self._build()
+        self.state = LiveState(self.scenario.q_start)
+        self._camera = CameraSettings.from_mapping(self.scenario.render.get("camera"))
+        self.server = server = start_server(
+            host, port, label=f"chester_qp live · {self.scenario.name}"
+        )
+        self.url = page_address(server)
+        origin = self.robot.frame_pose(self.state.q, self._camera.body)[0]
+        self.follower = Follower(server, self._camera, origin)  # first: the root of the rest
+        self.scene = RobotScene(server, self.robot, f"{ROOT}/robot")
+        floor = self.scenario.render.get("floor", "fixed")
+        self.floor = Floor(server, self.scene.shapes.floor_height, floor, name=f"{ROOT}/floor")
+        self.markers = GoalMarkers(server, self.goals.names, f"{ROOT}/goals")
+        self.panel = LivePanel(server, self)
+        self._last_frame = 0.0
+        self.publish()
+        if start:
+            self.start()
+
+    # -- building --------------------------------------------------------------------
+
+    def _build(self) -> tuple[Controller, Any]:
+        overrides: dict[str, Any] = {"mode": self.mode, "dls_damping": self.dls_damping}
+        overrides["damping"] = (
+            self.damping.tolist() if self.damping.size > 1 else float(self.damping[0])
+        )
+        if self.solver is not None:
+            overrides["solver"] = self.solver
+        return self.scenario.build_controller(**overrides)
+
+    # -- commands, applied by the control thread between steps -------------------------
+
+    def _queue(self, command: Callable[[], None]) -> None:
+        self._commands.put(command)
+        if self._thread is None:  # stepped by hand: apply now
+            self._apply_commands()
+
+    def _apply_commands(self) -> None:
+        while True:
+            try:
+                command = self._commands.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                command()
+            except ChesterError as error:
+                self.state.error = str(error)
+
+    def set_goal(self, name: str, world: Sequence[float] | np.ndarray) -> None:
+        """Hold point task ``name``'s goal at a world position (taken into the task's
+        frame at the configuration of the next step)."""
+        check_name("point task", name, self.goals.names, show_all=True)
+        position = as_numbers(world, 3, f"goal of {name!r}")
+
+        def hold() -> None:
+            self._held[name] = self.goals.from_world(self.state.q, name, position)
+
+        self._queue(hold)
+
+    def release_goals(self) -> None:
+        """Let every point task follow its scenario goal again."""
+        self._queue(self._held.clear)
+
+    def held_goals(self) -> dict[str, np.ndarray]:
+        """The goals the user holds, in their tasks' frames."""
+        return {name: value.copy() for name, value in self._held.items()}
+
+    def set_mode(self, mode: str) -> None:
+        """Switch the controller to ``mode`` (``"hqp"``, ``"weighted"`` or ``"dls"``)."""
+        check_name("mode", mode, MODES, show_all=True)
+
+        def switch() -> None:
+            self.mode = mode
+            self.controller, self.prescribed = self._build()
+
+        self._queue(switch)
+
+    def set_gain(self, gain: float, task: str | None = None) -> None:
+        """Set the gain (1/s) of one point task, or of every point task."""
+        value = as_number(gain, "gain", minimum=0.0)
+        names = (
+            self.goals.names
+            if task is None
+            else [check_name("point task", task, self.goals.names, show_all=True)]
+        )
+
+        def apply() -> None:
+            for name in names:
+                self.scenario.task(name).gain = value
+
+        self._queue(apply)
+
+    def set_damping(
+        self, damping: float | None = None, dls_damping: float | None = None, level: int = 0
+    ) -> None:
+        """Set the damping ε of one priority level (the first by default) and/or the
+        ``dls`` mode's γ; the controller is rebuilt with them."""
+        eps = None if damping is None else as_number(damping, "damping", minimum=0.0)
+        gamma = None if dls_damping is None else as_number(dls_damping, "dls_damping", minimum=0.0)
+        levels = len(self.controller.levels)
+        if isinstance(level, bool) or not isinstance(level, int) or not 0 <= level < levels:
+            raise InvalidInputError(
+                f"level must be a priority level 0 to {levels - 1}, got {level!r}"
+            )
+
+        def apply() -> None:
+            if eps is not None:
+                damping = np.resize(self.damping, levels)
+                damping[level] = eps
+                self.damping = damping
+            if gamma is not None:
+                self.dls_damping = gamma
+            self.controller, self.prescribed = self._build()
+
+        self._queue(apply)
+
+    def set_motion(self, on: bool) -> None:
+        """Run (True) or stop (False) the scenario's clock: prescribed joints and goals."""
+        self._queue(lambda: setattr(self, "motion", bool(on)))
+
+    def reset(self) -> None:
+        """Back to the start configuration and time, every goal released."""
+
+        def apply() -> None:
+            self._held.clear()
+            self.state = LiveState(self.scenario.q_start)
+            self.controller, self.prescribed = self._build()
+
+        self._queue(apply)
+
+    def pause(self) -> None:
+        """Stop stepping (the page stays served)."""
+        self._paused.set()
+
+    def resume(self) -> None:
+        """Step again."""
+        self.state.error = None
+        self._paused.clear()
+
+    @property
+    def paused(self) -> bool:
+        """Whether the loop is paused."""
+        return self._paused.is_set()
+
+    # -- one step --------------------------------------------------------------------
+
+    def _set_targets(self, t_previous: float, t: float) -> None:
+        scenario = self.scenario
+        if self.motion:
+            scenario.set_targets(t_previous, t)
+        else:
+            for name in self.goals.names:
+                scenario.task(name).set_target(scenario.goal(name, t_previous)[0], np.zeros(3))
+        for name, position in self._held.items():
+            scenario.task(name).set_target(position, np.zeros(3))
+
+    def step(self) -> StepInfo:
+        """Apply the queued changes and take one control step.
+
+        Returns
+        -------
+        StepInfo
+            The step's record.
+        """
+        self._apply_commands()
+        state = self.state
+        q = state.q
+        t_previous = state.t
+        t = t_previous + self.dt if self.motion else t_previous
+        if self.prescribed is not None:
+            if self.motion:
+                values = self.scenario.prescribed_values(t, q)
+            else:
+                values = np.array(
+                    [q[self.robot.joint_index(j)] for j in self.scenario.prescribed_joints]
+                )
+            self.prescribed.set_values(values)
+        self._set_targets(t_previous, t)
+        start = time.perf_counter()
+        q_next, info = self.controller.step(q, self.dt)
+        state.step_times.append(time.perf_counter() - start)
+        state.q, state.t, state.info = q_next, t, info
+        state.steps += 1
+        return info
+
+    # -- the page ----------------------------------------------------------------------
+
+    def goal_positions(self) -> dict[str, np.ndarray]:
+        """Every point task's goal in the world, at the last configuration."""
+        q, t = self.state.q, self.state.t
+        out = {}
+        for name in self.goals.names:
+            held = self._held.get(name)
+            if held is None:
+                out[name] = self.goals.goal_world(q, name, t)
+            else:
+                out[name] = self.goals.to_world(q, name, self.goals.fill_free_axes(q, name, held))
+        return out
+
+    def publish(self) -> None:
+        """Send the robot, its goals and the readouts to the page."""
+        state = self.state
+        with self._lock:
+            self.scene.show(state.q)
+            self.floor.place(self.scene, self._camera.body)
+            goals = self.goal_positions()
+            points = {n: self.goals.tracked_world(state.q, n) for n in self.goals.names}
+            self.markers.show(goals, points)
+            self.panel.show(goals)
+            self.follower.move(self.scene.body_position(self._camera.body))
+            state.frames += 1
+        for callback in self.on_frame:
+            callback(state)
+
+    # -- the loop ----------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Run the controller in real time in a background thread."""
+        if self._thread is not None:
+            return
+        self._thread = threading.Thread(target=self._loop, name="chester_qp-live", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        period = 1.0 / self.fps
+        tick = time.perf_counter()
+        while not self._stop.is_set():
+            self._apply_commands()
+            if not self._paused.is_set():
+                try:
+                    self.step()
+                except ChesterError as error:
+                    self.state.error = f"{type(error).__name__}: {error}"
+                    self._paused.set()
+            now = time.perf_counter()
+            if now - self._last_frame >= period:
+                self._last_frame = now
+                self.publish()
+            tick += self.dt
+            wait = tick - time.perf_counter()
+            if wait > 0:
+                self._stop.wait(wait)
+            elif wait < -0.1:  # far behind (a slow machine): drop the backlog
+                tick = time.perf_counter()
+
+    def close(self) -> None:
+        """Stop the loop and the server."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        self.server.stop()
+
+    def __enter__(self) -> LiveSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
