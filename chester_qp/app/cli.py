@@ -8,6 +8,8 @@
                    [--duration S] [--out DIR] [--video] [--no-plots]
     chester-qp compare [SCENARIO] [--modes hqp,dls] [--out DIR] [--video] [--no-plots]
     chester-qp render LOG.npz [--scenario NAME] [--out FILE.mp4] [--fps N] [--floor fixed|follow]
+    chester-qp view LOG.npz [LOG.npz …] [--host H] [--port P]   replay in the browser
+    chester-qp live [SCENARIO] [--mode M] [--host H] [--port P]  live, with draggable goals
 
 Errors of chester_qp (an unknown scenario, mode or solver, a malformed file, a
 damaged log, an output folder that cannot be written to) print one line on stderr and
@@ -250,6 +252,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="where the scenario puts the floor (fixed) or just under Chester (follow)",
     )
     render.set_defaults(handler=_render_command)
+
+    from .viewer.commands import add_commands  # the browser viewer's view and live
+
+    add_commands(commands, _DEFAULT_SCENARIO)
     return parser
 
 
