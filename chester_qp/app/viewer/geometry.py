@@ -9,6 +9,12 @@ shape is a mesh placed in its body's frame, so that a frame only moves the bodie
 - primitives (box, sphere, capsule, cylinder, ellipsoid) tessellated with trimesh
   from MuJoCo's sizes (half extents, radii, half lengths along the geom's z).
 
+For drawing, :func:`shape_groups` gathers the same geoms into groups that share one
+mesh (every box is a unit box scaled per geom, likewise spheres, ellipsoids and
+cylinders; a capsule or a model mesh is its own mesh), so that a frame is a few
+arrays of geom poses (MuJoCo's ``geom_xpos`` and ``geom_xmat``) rather than a message
+per body.
+
 Planes and height fields are ground, drawn by the scene as its floor; geoms of other
 types (lines, arrows, SDFs) are left out and listed in :attr:`VisualShapes.skipped`.
 Textures are not drawn: a textured geom shows its material's colour.
@@ -16,6 +22,7 @@ Textures are not drawn: a textured geom shows its material's colour.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import mujoco
@@ -23,7 +30,15 @@ import numpy as np
 
 from ..render import VISIBLE_GROUPS
 
-__all__ = ["DEFAULT_RGBA", "Shape", "VisualShapes", "primitive_mesh", "visual_shapes"]
+__all__ = [
+    "DEFAULT_RGBA",
+    "Shape",
+    "ShapeGroup",
+    "VisualShapes",
+    "primitive_mesh",
+    "shape_groups",
+    "visual_shapes",
+]
 
 #: MuJoCo's default geom colour: a geom with a material and this colour shows the
 #: material's.
@@ -82,7 +97,9 @@ class VisualShapes:
         return sorted({s.body for s in self.shapes})
 
 
-def primitive_mesh(geom_type: int, size: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+def primitive_mesh(
+    geom_type: int, size: np.ndarray | Sequence[float]
+) -> tuple[np.ndarray, np.ndarray] | None:
     """Vertices and faces of a MuJoCo primitive in its geom's frame, or None.
 
     Parameters
@@ -174,3 +191,88 @@ def visual_shapes(model: mujoco.MjModel) -> VisualShapes:
             )
         )
     return VisualShapes(shapes, floor, floor_height, skipped)
+
+
+@dataclass(frozen=True)
+class ShapeGroup:
+    """Visual geoms drawn as instances of one mesh.
+
+    Attributes
+    ----------
+    key
+        What they share (``"box"``, ``"capsule-0.03-0.1"``, ``"mesh-2"``…).
+    vertices, faces
+        The shared mesh, in a geom's frame before its scale.
+    geoms
+        ``(N,)`` geom ids, one per instance.
+    scales
+        ``(N, 3)`` per-axis scale of every instance.
+    rgba
+        ``(N, 4)`` colours and opacities in [0, 1].
+    """
+
+    key: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    geoms: np.ndarray
+    scales: np.ndarray
+    rgba: np.ndarray
+
+
+_UNIT = np.ones(3)
+
+
+def _instance(model: mujoco.MjModel, g: int) -> tuple[str, np.ndarray, int, np.ndarray]:
+    """The group key of geom ``g``, its scale, and the (type, size) of the shared mesh."""
+    kind, size = int(model.geom_type[g]), np.asarray(model.geom_size[g], dtype=float)
+    if kind == _GEOM.mjGEOM_BOX:
+        return "box", size[:3].copy(), kind, _UNIT
+    if kind in (_GEOM.mjGEOM_SPHERE, _GEOM.mjGEOM_ELLIPSOID):
+        scale = np.full(3, size[0]) if kind == _GEOM.mjGEOM_SPHERE else size[:3].copy()
+        return "sphere", scale, int(_GEOM.mjGEOM_ELLIPSOID), _UNIT
+    if kind == _GEOM.mjGEOM_CYLINDER:
+        return "cylinder", np.array([size[0], size[0], size[1]]), kind, _UNIT
+    if kind == _GEOM.mjGEOM_CAPSULE:  # caps do not scale along the axis: one mesh per size
+        return f"capsule-{size[0]:.6g}-{size[1]:.6g}", _UNIT.copy(), kind, size
+    return f"mesh-{int(model.geom_dataid[g])}", _UNIT.copy(), kind, size
+
+
+def shape_groups(model: mujoco.MjModel) -> list[ShapeGroup]:
+    """The robot's visual geoms (those of :func:`visual_shapes`) grouped by shared mesh.
+
+    Parameters
+    ----------
+    model
+        A compiled MuJoCo model.
+
+    Returns
+    -------
+    list of ShapeGroup
+        In the order their first geom comes.
+    """
+    shapes = visual_shapes(model)
+    gathered: dict[str, tuple[np.ndarray, np.ndarray, list[int], list[np.ndarray]]] = {}
+    for shape in shapes.shapes:
+        g = shape.geom
+        key, scale, kind, size = _instance(model, g)
+        if key not in gathered:
+            if key.startswith("mesh-"):
+                mesh = _geom_mesh(model, g)
+            else:
+                mesh = primitive_mesh(kind, size)
+            assert mesh is not None  # visual_shapes kept only geoms it can mesh
+            gathered[key] = (mesh[0].astype(np.float32), mesh[1].astype(np.uint32), [], [])
+        gathered[key][2].append(g)
+        gathered[key][3].append(scale)
+    rgba = {s.geom: s.rgba for s in shapes.shapes}
+    return [
+        ShapeGroup(
+            key,
+            vertices,
+            faces,
+            np.array(geoms, dtype=int),
+            np.array(scales, dtype=float),
+            np.array([rgba[g] for g in geoms], dtype=float),
+        )
+        for key, (vertices, faces, geoms, scales) in gathered.items()
+    ]

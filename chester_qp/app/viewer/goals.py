@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from ...model.robot import Robot
@@ -38,11 +39,19 @@ class PointGoals:
     ----------
     scenario
         A :class:`~chester_qp.Scenario`; its point tasks are taken in file order.
+
+    Notes
+    -----
+    The frames' poses come from forward kinematics in MuJoCo data of its own (posed
+    once per configuration asked): one instance serves one thread, and no other
+    object's kinematics is touched.
     """
 
     def __init__(self, scenario: object) -> None:
         self.scenario = scenario
         self.robot: Robot = scenario.robot  # type: ignore[attr-defined]
+        self._data = mujoco.MjData(self.robot.mj_model)
+        self._posed: bytes | None = None
         self.points = [
             _Point(
                 spec.name,
@@ -56,10 +65,22 @@ class PointGoals:
         ]
         self.names = [p.name for p in self.points]
 
+    def _pose(self, q: np.ndarray, frame: str) -> tuple[np.ndarray, np.ndarray]:
+        """World position and rotation of ``frame`` at ``q``."""
+        q = np.asarray(q, dtype=float)
+        key = q.tobytes()
+        if key != self._posed:
+            self._data.qpos[:] = self.robot.check_configuration(q)
+            mujoco.mj_kinematics(self.robot.mj_model, self._data)
+            self._posed = key
+        body, offset, rotation = self.robot.frame_body(frame)
+        x_b, r_b = self._data.xpos[body], self._data.xmat[body].reshape(3, 3)
+        return x_b + r_b @ offset, r_b @ rotation
+
     def _reference(self, q: np.ndarray, point: _Point) -> tuple[np.ndarray, np.ndarray]:
         if point.relative_to is None:
             return np.zeros(3), np.eye(3)
-        return self.robot.frame_pose(q, point.relative_to)
+        return self._pose(q, point.relative_to)
 
     def to_world(self, q: np.ndarray, name: str, position: np.ndarray) -> np.ndarray:
         """A position in the task's ``relative_to`` frame, at ``q``, in the world."""
@@ -93,7 +114,7 @@ class PointGoals:
     def tracked_world(self, q: np.ndarray, name: str) -> np.ndarray:
         """Where the task's point is, in the world, at ``q``."""
         point = self.points[self.names.index(name)]
-        x, rotation = self.robot.frame_pose(q, point.frame)
+        x, rotation = self._pose(q, point.frame)
         return x if point.offset is None else x + rotation @ point.offset
 
 

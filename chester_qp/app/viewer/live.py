@@ -128,13 +128,20 @@ class LiveSession:
         self.damping = np.atleast_1d(np.asarray(settings.get("damping", 1e-6), dtype=float))
         self.dls_damping = float(settings.get("dls_damping", 0.1))
         self.motion = True
+        # Two views of the point goals, one per thread (each has its own kinematics).
         self.goals = PointGoals(self.scenario)
+        self._control_goals = PointGoals(self.scenario)
+        self._held_lock = threading.Lock()
         self._held: dict[str, np.ndarray] = {}
         self._commands: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._paused = threading.Event()
         self._thread: threading.Thread | None = None
+        self._publisher: threading.Thread | None = None
+        # Set by the control thread after a step that applied a change (a goal): the
+        # frame showing it goes out at once rather than at the next tick.
+        self._changed = threading.Event()
         self.on_frame: list[Callable[[LiveState], None]] = []
         self.controller, self.prescribed = self._build()
         self.state = LiveState(self.scenario.q_start)
@@ -150,7 +157,6 @@ class LiveSession:
         self.floor = Floor(server, self.scene.shapes.floor_height, floor, name=f"{ROOT}/floor")
         self.markers = GoalMarkers(server, self.goals.names, f"{ROOT}/goals")
         self.panel = LivePanel(server, self)
-        self._last_frame = 0.0
         self.publish()
         if start:
             self.start()
@@ -173,12 +179,15 @@ class LiveSession:
         if self._thread is None:  # stepped by hand: apply now
             self._apply_commands()
 
-    def _apply_commands(self) -> None:
+    def _apply_commands(self) -> bool:
+        """Run the queued changes; whether there were any."""
+        applied = False
         while True:
             try:
                 command = self._commands.get_nowait()
             except queue.Empty:
-                return
+                return applied
+            applied = True
             try:
                 command()
             except ChesterError as error:
@@ -191,17 +200,24 @@ class LiveSession:
         position = as_numbers(world, 3, f"goal of {name!r}")
 
         def hold() -> None:
-            self._held[name] = self.goals.from_world(self.state.q, name, position)
+            value = self._control_goals.from_world(self.state.q, name, position)
+            with self._held_lock:
+                self._held[name] = value
 
         self._queue(hold)
 
     def release_goals(self) -> None:
         """Let every point task follow its scenario goal again."""
-        self._queue(self._held.clear)
+        self._queue(self._release)
+
+    def _release(self) -> None:
+        with self._held_lock:
+            self._held.clear()
 
     def held_goals(self) -> dict[str, np.ndarray]:
         """The goals the user holds, in their tasks' frames."""
-        return {name: value.copy() for name, value in self._held.items()}
+        with self._held_lock:
+            return {name: value.copy() for name, value in self._held.items()}
 
     def set_mode(self, mode: str) -> None:
         """Switch the controller to ``mode`` (``"hqp"``, ``"weighted"`` or ``"dls"``)."""
@@ -260,7 +276,7 @@ class LiveSession:
         """Back to the start configuration and time, every goal released."""
 
         def apply() -> None:
-            self._held.clear()
+            self._release()
             self.state = LiveState(self.scenario.q_start)
             self.controller, self.prescribed = self._build()
 
@@ -289,11 +305,17 @@ class LiveSession:
         else:
             for name in self.goals.names:
                 scenario.task(name).set_target(scenario.goal(name, t_previous)[0], np.zeros(3))
-        for name, position in self._held.items():
+        for name, position in self.held_goals().items():
             scenario.task(name).set_target(position, np.zeros(3))
 
-    def step(self) -> StepInfo:
+    def step(self, show: bool = True) -> StepInfo:
         """Apply the queued changes and take one control step.
+
+        Parameters
+        ----------
+        show
+            Send the result to the page (:meth:`publish`) too, unless the session's
+            own threads run (:meth:`start`), which send at ``fps``.
 
         Returns
         -------
@@ -319,6 +341,8 @@ class LiveSession:
         state.step_times.append(time.perf_counter() - start)
         state.q, state.t, state.info = q_next, t, info
         state.steps += 1
+        if show and self._thread is None:
+            self.publish()
         return info
 
     # -- the page ----------------------------------------------------------------------
@@ -326,9 +350,10 @@ class LiveSession:
     def goal_positions(self) -> dict[str, np.ndarray]:
         """Every point task's goal in the world, at the last configuration."""
         q, t = self.state.q, self.state.t
+        held_goals = self.held_goals()
         out = {}
         for name in self.goals.names:
-            held = self._held.get(name)
+            held = held_goals.get(name)
             if held is None:
                 out[name] = self.goals.goal_world(q, name, t)
             else:
@@ -347,33 +372,36 @@ class LiveSession:
             self.panel.show(goals)
             self.follower.move(self.scene.body_position(self._camera.body))
             state.frames += 1
+        self.server.flush()  # now, not at the end of viser's sending window
         for callback in self.on_frame:
             callback(state)
 
     # -- the loop ----------------------------------------------------------------------
 
     def start(self) -> None:
-        """Run the controller in real time in a background thread."""
+        """Run the controller in real time, and send frames at ``fps``, in two
+        background threads (sending a frame never delays a step)."""
         if self._thread is not None:
             return
-        self._thread = threading.Thread(target=self._loop, name="chester_qp-live", daemon=True)
+        self._thread = threading.Thread(target=self._control, name="chester_qp-live", daemon=True)
+        self._publisher = threading.Thread(
+            target=self._frames, name="chester_qp-live-frames", daemon=True
+        )
         self._thread.start()
+        self._publisher.start()
 
-    def _loop(self) -> None:
-        period = 1.0 / self.fps
+    def _control(self) -> None:
         tick = time.perf_counter()
         while not self._stop.is_set():
-            self._apply_commands()
+            changed = self._apply_commands()
             if not self._paused.is_set():
                 try:
                     self.step()
                 except ChesterError as error:
                     self.state.error = f"{type(error).__name__}: {error}"
                     self._paused.set()
-            now = time.perf_counter()
-            if now - self._last_frame >= period:
-                self._last_frame = now
-                self.publish()
+            if changed:
+                self._changed.set()
             tick += self.dt
             wait = tick - time.perf_counter()
             if wait > 0:
@@ -381,11 +409,25 @@ class LiveSession:
             elif wait < -0.1:  # far behind (a slow machine): drop the backlog
                 tick = time.perf_counter()
 
+    def _frames(self) -> None:
+        period = 1.0 / self.fps
+        tick = time.perf_counter()
+        while not self._stop.is_set():
+            self._changed.clear()
+            self.publish()
+            tick += period
+            wait = tick - time.perf_counter()
+            if wait > 0:
+                self._changed.wait(wait)  # a change cuts the wait short
+            else:
+                tick = time.perf_counter()
+
     def close(self) -> None:
         """Stop the loop and the server."""
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
+        for thread in (self._thread, self._publisher):
+            if thread is not None:
+                thread.join(timeout=5.0)
         self.server.stop()
 
     def __enter__(self) -> LiveSession:

@@ -2,9 +2,11 @@
 the traces both leave over a run.
 
 Colours tell the tasks apart (one per task, in turn); the goal is the larger, paler
-sphere, the tracked point the smaller, darker one. A trace is a polyline of line
-segments; a jump longer than :data:`MAX_SEGMENT` (the skate's wrap-around from the end
-of its path back to the start) is left out rather than drawn across the floor.
+sphere, the tracked point the smaller, darker one. All goals are instances of one
+sphere mesh, all points of another, so that a frame moves them with two arrays. A
+trace is a polyline of line segments; a jump longer than :data:`MAX_SEGMENT` (the
+skate's wrap-around from the end of its path back to the start) is left out rather
+than drawn across the floor.
 """
 
 from __future__ import annotations
@@ -12,7 +14,10 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import mujoco
 import numpy as np
+
+from .geometry import primitive_mesh
 
 __all__ = ["MAX_SEGMENT", "TASK_COLOURS", "GoalMarkers", "trace_segments"]
 
@@ -67,28 +72,48 @@ class GoalMarkers:
         self.name = root = name.rstrip("/")
         self.names = list(names)
         self.colours = {n: TASK_COLOURS[i % len(TASK_COLOURS)] for i, n in enumerate(self.names)}
-        self.goal = {
-            n: server.scene.add_icosphere(
-                f"{root}/{n}/goal", radius=radius, color=_pale(c), opacity=0.8,
-                cast_shadow=False,
-            )
-            for n, c in self.colours.items()
-        }  # fmt: skip
         self.traces: list[Any] = []
-        self.point = {
-            n: server.scene.add_icosphere(
-                f"{root}/{n}/point", radius=0.5 * radius, color=c, cast_shadow=False
+        # One instanced sphere for the goals and one for the points: a frame is two
+        # arrays of positions, whatever the number of tasks.
+        sphere = primitive_mesh(int(mujoco.mjtGeom.mjGEOM_SPHERE), [1.0, 0.0, 0.0])
+        assert sphere is not None  # a sphere is a primitive
+        vertices, faces = sphere
+        count = max(len(self.names), 1)
+        colours = np.array([self.colours[n] for n in self.names] or [(0, 0, 0)], dtype=np.uint8)
+        pale = np.array([_pale(tuple(c)) for c in colours], dtype=np.uint8)
+        self._positions = {
+            "goal": np.zeros((count, 3), dtype=np.float32),
+            "point": np.zeros((count, 3), dtype=np.float32),
+        }
+        self.nodes = {
+            kind: server.scene.add_batched_meshes_simple(
+                f"{root}/{kind}s",
+                vertices.astype(np.float32),
+                faces,
+                batched_wxyzs=np.tile(np.array([1.0, 0, 0, 0], dtype=np.float32), (count, 1)),
+                batched_positions=self._positions[kind],
+                batched_scales=np.full(count, size, dtype=np.float32),
+                batched_colors=colour,
+                opacity=opacity,
+                lod="off",
+                cast_shadow=False,
+                receive_shadow=False,
             )
-            for n, c in self.colours.items()
+            for kind, size, colour, opacity in (
+                ("goal", radius, pale, 0.8),
+                ("point", 0.5 * radius, colours, None),
+            )
         }
 
     def show(self, goals: Mapping[str, np.ndarray], points: Mapping[str, np.ndarray]) -> None:
         """Place the spheres (world positions by task; a missing task stays)."""
         with self.server.atomic():
-            for name, position in goals.items():
-                self.goal[name].position = np.asarray(position, dtype=float)
-            for name, position in points.items():
-                self.point[name].position = np.asarray(position, dtype=float)
+            for kind, given in (("goal", goals), ("point", points)):
+                positions = self._positions[kind].copy()
+                for name, position in given.items():
+                    positions[self.names.index(name)] = position
+                self._positions[kind] = positions
+                self.nodes[kind].batched_positions = positions
 
     def add_traces(self, goals: Mapping[str, np.ndarray], points: Mapping[str, np.ndarray]) -> None:
         """Draw each task's goal trace (pale, thin) and point trace (its colour)."""

@@ -128,7 +128,7 @@ class ReplayViewer:
             self.scenes.append(
                 RobotScene(
                     server, robot, f"{ROOT}/ghost{i}", opacity=GHOST_OPACITY,
-                    tint=_GHOST_TINTS[(i - 1) % len(_GHOST_TINTS)], shapes=self.scenes[0].shapes,
+                    tint=_GHOST_TINTS[(i - 1) % len(_GHOST_TINTS)], groups=self.scenes[0].groups,
                 )
             )  # fmt: skip
         floor = floor if floor is not None else scenario.render.get("floor", "fixed")

@@ -1,8 +1,8 @@
-"""A robot in a viser scene: one node per body, posed from a configuration.
+"""A robot in a viser scene, posed from a configuration.
 
-:class:`RobotScene` adds the robot's visual shapes (:mod:`.geometry`) once, each under
-its body's node, and afterwards only moves the bodies: a frame sends one pose per
-body (its ``xpos`` and ``xquat`` after MuJoCo's forward kinematics), never a mesh.
+:class:`RobotScene` adds the robot's visual shapes (:mod:`.geometry`) once, as
+instanced meshes (one per group of like shapes), and afterwards only moves them: a
+frame sends the geoms' poses after MuJoCo's forward kinematics, never a mesh.
 A second scene of the same robot, see-through, is a ghost (another run beside the
 first). :class:`Floor` is the model's ground as a grid, where the model has it or
 following the robot down, as the video's floor does.
@@ -10,6 +10,7 @@ following the robot down, as the video's floor does.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import mujoco
@@ -18,23 +19,13 @@ import numpy as np
 from ...model.robot import Robot
 from ..camera import FLOORS, CameraSettings
 from ..render import lowest_point, visible_robot_geoms
-from .geometry import VisualShapes, visual_shapes
+from .geometry import ShapeGroup, shape_groups, visual_shapes
 
 __all__ = ["Floor", "RobotScene", "camera_pose"]
 
 
-def _rgb(rgba: tuple[float, ...]) -> tuple[int, int, int]:
-    red, green, blue = (round(255 * c) for c in rgba[:3])
-    return red, green, blue
-
-
-def _own_opacity(rgba: tuple[float, ...]) -> float | None:
-    """A shape's own opacity: None (solid) unless its alpha is below 1."""
-    return rgba[3] if rgba[3] < 1 else None
-
-
 class RobotScene:
-    """The robot drawn in a viser scene, one node per body.
+    """The robot drawn in a viser scene: one instanced mesh per group of like shapes.
 
     Parameters
     ----------
@@ -45,12 +36,20 @@ class RobotScene:
     name
         The scene-tree folder of its nodes (``"/robot"``).
     opacity
-        None for solid shapes; a number in (0, 1) draws a see-through ghost.
+        None for the shapes' own opacity; a number in (0, 1) draws a see-through ghost.
     tint
         An RGB colour (0–255) every shape takes instead of its own (a ghost's), or
         None.
-    shapes
-        The shapes to draw (default :func:`~.geometry.visual_shapes` of the robot).
+    groups
+        The shape groups to draw (default :func:`~.geometry.shape_groups` of the
+        robot's model; another scene of the same robot may share them).
+
+    Notes
+    -----
+    A frame sends, per group, the instances' positions and orientations (MuJoCo's
+    ``geom_xpos`` and ``geom_xmat`` after forward kinematics): for Chester three
+    groups (boxes, cylinders, spheres), six arrays, whatever the number of bodies.
+    viser sends nothing for an array that did not change.
     """
 
     def __init__(
@@ -60,40 +59,54 @@ class RobotScene:
         name: str = "/robot",
         opacity: float | None = None,
         tint: tuple[int, int, int] | None = None,
-        shapes: VisualShapes | None = None,
+        groups: Sequence[ShapeGroup] | None = None,
     ) -> None:
         self.server = server
         self.robot = robot
         self.name = name.rstrip("/")
-        self.shapes = shapes if shapes is not None else visual_shapes(robot.mj_model)
-        self.data = mujoco.MjData(robot.mj_model)
-        self._bodies = np.array(self.shapes.bodies, dtype=int)
-        self._visible = visible_robot_geoms(robot.mj_model)
-        body_names = robot.body_names
+        model = robot.mj_model
+        self.shapes = visual_shapes(model)
+        self.groups = list(groups) if groups is not None else shape_groups(model)
+        self.data = mujoco.MjData(model)
+        mujoco.mj_kinematics(model, self.data)
+        self._visible = visible_robot_geoms(model)
         self._nodes = []
-        for body in self._bodies:
+        for group in self.groups:
+            colours = np.round(255 * group.rgba[:, :3]).astype(np.uint8)
+            if tint is not None:
+                colours[:] = tint
+            alpha = group.rgba[:, 3]
+            positions, wxyzs = self._poses(group)
             self._nodes.append(
-                server.scene.add_frame(f"{self.name}/{body_names[body]}", show_axes=False)
-            )
-        for shape in self.shapes.shapes:
-            server.scene.add_mesh_simple(
-                f"{self.name}/{body_names[shape.body]}/{shape.name}",
-                shape.vertices,
-                shape.faces,
-                color=tint if tint is not None else _rgb(shape.rgba),
-                opacity=opacity
-                if opacity is not None
-                else (shape.rgba[3] if shape.rgba[3] < 1 else None),
-                flat_shading=False,
-                cast_shadow=opacity is None,
-                receive_shadow=opacity is None,
+                server.scene.add_batched_meshes_simple(
+                    f"{self.name}/{group.key}",
+                    group.vertices,
+                    group.faces,
+                    batched_wxyzs=wxyzs,
+                    batched_positions=positions,
+                    batched_scales=group.scales.astype(np.float32),
+                    batched_colors=colours,
+                    batched_opacities=None if np.all(alpha >= 1) else alpha.astype(np.float32),
+                    opacity=opacity,
+                    lod="off",
+                    cast_shadow=opacity is None,
+                    receive_shadow=opacity is None,
+                )
             )
         self.q: np.ndarray | None = None
 
+    def _poses(self, group: ShapeGroup) -> tuple[np.ndarray, np.ndarray]:
+        """World positions ``(N, 3)`` and quaternions ``(N, 4)`` of a group's geoms."""
+        positions = np.array(self.data.geom_xpos[group.geoms], dtype=np.float32)
+        wxyzs = np.zeros((group.geoms.size, 4))
+        for i, g in enumerate(group.geoms):
+            mujoco.mju_mat2Quat(wxyzs[i], self.data.geom_xmat[g])
+        return positions, wxyzs.astype(np.float32)
+
     @property
     def updates(self) -> int:
-        """Pose messages one :meth:`show` sends (one per drawn body)."""
-        return int(self._bodies.size)
+        """Arrays one :meth:`show` sends at most (positions and orientations per group)."""
+        return 2 * len(self.groups)
 
     def pose(self, q: np.ndarray) -> None:
         """Forward kinematics of ``q`` into :attr:`data`, without sending anything."""
@@ -102,13 +115,13 @@ class RobotScene:
         self.q = np.array(q, dtype=float)
 
     def show(self, q: np.ndarray) -> None:
-        """Pose every body at ``q`` in the page (one batch of pose messages)."""
+        """Pose every shape at ``q`` in the page (one batch of messages)."""
         self.pose(q)
-        xpos, xquat = self.data.xpos, self.data.xquat
         with self.server.atomic():
-            for node, body in zip(self._nodes, self._bodies):
-                node.position = xpos[body]
-                node.wxyz = xquat[body]
+            for node, group in zip(self._nodes, self.groups):
+                positions, wxyzs = self._poses(group)
+                node.batched_positions = positions
+                node.batched_wxyzs = wxyzs
 
     def body_position(self, body: str) -> np.ndarray:
         """World position of a body as last posed."""
@@ -119,7 +132,7 @@ class RobotScene:
         return lowest_point(self.robot.mj_model, self.data, self._visible)
 
     def set_visible(self, visible: bool) -> None:
-        """Show or hide every node of the robot."""
+        """Show or hide the robot."""
         for node in self._nodes:
             node.visible = bool(visible)
 

@@ -1,15 +1,15 @@
 """A headless Chromium for the viewer's browser tests, driven by Playwright.
 
-Debian's ``chromium`` (``.ci/run`` installs it) is launched directly: Playwright's own
-browser download cannot work offline. WebGL then runs on SwiftShader, Chromium's CPU
-renderer, which is what draws the 3D canvas on a machine without a GPU. Screenshots
-go to ``test-artefacts/viewer/`` at the top of the checkout.
+Debian's ``chromium`` (``.ci/run`` installs it) is launched directly
+(:func:`chester_qp.app.viewer.browser.launch_chromium`): Playwright's own browser
+download cannot work offline. WebGL then runs on SwiftShader, Chromium's CPU renderer,
+which is what draws the 3D canvas on a machine without a GPU. Screenshots go to
+``test-artefacts/viewer/`` at the top of the checkout.
 """
 
 from __future__ import annotations
 
 import io
-import shutil
 import socket
 import time
 from collections.abc import Iterator
@@ -19,20 +19,9 @@ from typing import Any
 import numpy as np
 import pytest
 
+from chester_qp.app.viewer.browser import chromium_path, launch_chromium
+
 ARTEFACTS = Path(__file__).resolve().parents[3] / "test-artefacts" / "viewer"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    # WebGL on the CPU: SwiftShader through ANGLE.
-    "--use-angle=swiftshader",
-    "--enable-unsafe-swiftshader",
-]
 VIEWPORT = {"width": 1000, "height": 650}
 #: How long a page may take to load and draw on a busy CPU-only machine (s).
 PAGE_TIMEOUT = 120.0
@@ -46,13 +35,12 @@ def free_port() -> int:
 
 @pytest.fixture(scope="session")
 def browser() -> Iterator[Any]:
-    chromium = shutil.which("chromium")
-    if chromium is None:
+    if chromium_path() is None:
         pytest.skip("Debian's chromium is not installed (apt-get install chromium; .ci/run does)")
     playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
     pytest.importorskip("viser", reason="the viewer extra (viser) is not installed")
     with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=chromium, args=CHROMIUM_ARGS)
+        browser = launch_chromium(p)
         try:
             yield browser
         finally:

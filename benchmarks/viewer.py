@@ -1,0 +1,255 @@
+"""The live viewer as a page sees it: updates per second received while the controller
+runs at 100 Hz on Chester, and the delay from a goal typed in the page to the robot's
+response arriving in it.
+
+A :class:`~chester_qp.app.viewer.live.LiveSession` runs the skate (``dt`` = 10 ms) and
+serves its page to a headless Chromium (Debian's, WebGL on SwiftShader). Playwright
+hands this script every WebSocket message the page receives (viser's client keeps its
+socket in a worker, out of reach of page scripts), as it arrives; the script notes
+the time and decodes the message (viser's wire format: zstd-compressed msgpack) to
+tell which carry a pose of the robot. The arrival time so taken is an upper bound:
+it includes Playwright's own relay from the browser.
+
+- **Rate**: over ``--seconds`` windows (``--repeats`` of them), the messages carrying a
+  pose of the robot's base received per second, the controller steps per second
+  taken, and the frames per second the session sent.
+- **Delay**: with the scenario's motion stopped (the robot still), a new height is
+  typed into the front right toe's goal field (an input event dispatched in the page,
+  timed there with the machine's clock); the delay is from that event to the arrival
+  of the first message that moves the robot (the robot responding), split at the
+  moment the session received the goal. Goals alternate ±20 mm, ``--trials`` of them.
+
+Goals: at least 30 updates per second, a response within 50 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks._common import default_output, machine_line, markdown_table, write_table
+
+_TYPE = """(input, value) => {
+  const setter = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set;
+  const start = performance.timeOrigin + performance.now();
+  setter.call(input, value);
+  input.dispatchEvent(new Event("input", { bubbles: true }));
+  return start;
+}"""
+ROBOT = "/world/robot/"
+#: One of Chester's shape groups: each update of its poses is one frame of the robot.
+BOXES = ROBOT + "box"
+TOE = "front_right_toe"
+
+
+def _decode(payload: bytes) -> list[dict]:
+    import msgspec
+    import zstandard
+
+    size = int.from_bytes(payload[:8], "little")
+    compressed = int.from_bytes(payload[8:16], "little")
+    inner = zstandard.ZstdDecompressor().decompress(
+        payload[16 : 16 + compressed], max_output_size=size
+    )
+    return list(msgspec.msgpack.decode(inner)["messages"])
+
+
+def _robot_frames(messages: list[dict]) -> int:
+    """How many poses of the robot's boxes a message carries (a message may hold
+    several frames)."""
+    return sum(
+        1
+        for m in messages
+        if m.get("name") == BOXES and "batched_positions" in m.get("updates", {})
+    )
+
+
+def _moves_robot(messages: list[dict]) -> bool:
+    """Whether a message moves the robot: an update of its shapes' poses (viser sends
+    one only when a pose changed)."""
+    return any(
+        str(m.get("name", "")).startswith(ROBOT) and "batched_positions" in m.get("updates", {})
+        for m in messages
+    )
+
+
+class Recorder:
+    """The page's messages: their arrival times (epoch s) and decoded contents."""
+
+    def __init__(self, page) -> None:
+        self.page = page
+        self.payloads: list[bytes] = []
+        self.arrivals: list[float] = []
+        self._decoded: list[list[dict]] = []
+        page.on("websocket", lambda ws: ws.on("framereceived", self._received))
+
+    def _received(self, payload) -> None:
+        if isinstance(payload, bytes):
+            self.arrivals.append(time.time())
+            self.payloads.append(payload)
+
+    def messages(self) -> list[tuple[float, list[dict]]]:
+        count = len(self.payloads)
+        while len(self._decoded) < count:  # each message decoded once
+            self._decoded.append(_decode(self.payloads[len(self._decoded)]))
+        return [(self.arrivals[i], self._decoded[i]) for i in range(count)]
+
+
+def _rates(session, page, recorder, seconds: float, repeats: int) -> list[list[float]]:
+    rows = []
+    for _ in range(repeats):
+        steps0, frames0, start = session.state.steps, session.state.frames, time.time()
+        page.wait_for_timeout(seconds * 1e3)
+        end = time.time()
+        steps, frames = session.state.steps - steps0, session.state.frames - frames0
+        page.wait_for_timeout(500)  # the last messages of the window arrive
+        received = sum(
+            _robot_frames(messages) for t, messages in recorder.messages() if start <= t <= end
+        )
+        span = end - start
+        rows.append([received / span, steps / span, frames / span])
+    return rows
+
+
+def _inputs(page, name: str):
+    label = page.locator("label", has_text=name).first
+    first = page.locator(f'[id="{label.get_attribute("for")}"]')
+    row = first.locator("xpath=ancestor::div[contains(@class, 'mantine-Flex-root')][1]")
+    return row.locator("input")
+
+
+def _delays(session, page, recorder, trials: int) -> list[tuple[float, float]]:
+    received_at: list[float] = []
+    set_goal = session.set_goal
+
+    def timed_set_goal(name, world):
+        received_at.append(time.time())
+        set_goal(name, world)
+
+    session.set_goal = timed_set_goal  # type: ignore[method-assign]
+    page.get_by_text("scenario motion").click(timeout=120_000)
+    while session.motion:
+        page.wait_for_timeout(20)
+    page.wait_for_timeout(1500)
+    z_input = _inputs(page, TOE).nth(2)
+    # The field keeps what was typed last: start from where the toe stands.
+    point = session.goals.tracked_world(session.state.q, TOE)
+    for i, value in enumerate(point):
+        field = _inputs(page, TOE).nth(i)
+        field.fill(f"{value:.4f}")
+        field.press("Tab")
+    page.wait_for_timeout(1500)
+    out = []
+    for trial in range(trials):
+        height = float(point[2]) + (0.02 if trial % 2 == 0 else 0.0)
+        before = len(recorder.messages())
+        still = not any(_moves_robot(m) for _, m in recorder.messages()[-10:])
+        received_at.clear()
+        # Typed as the page's own input event (React's value setter, then "input"),
+        # timed in the page: Playwright's fill() first waits for the element to be
+        # stable over animation frames, which SwiftShader draws slowly.
+        start = z_input.evaluate(_TYPE, f"{height:.4f}") / 1e3
+        response = None
+        deadline = start + 5.0
+        while response is None and time.time() < deadline:
+            page.wait_for_timeout(2)
+            response = next((t for t, m in recorder.messages()[before:] if _moves_robot(m)), None)
+        if response is None or not received_at:
+            raise RuntimeError(f"trial {trial}: no response within 5 s")
+        out.append((received_at[0] - start, response - start, float(still)))
+        page.wait_for_timeout(1500)  # the toe settles before the next goal
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seconds", type=float, default=5.0, help="length of a rate window")
+    parser.add_argument("--repeats", type=int, default=3, help="rate windows")
+    parser.add_argument("--trials", type=int, default=10, help="goals typed for the delay")
+    parser.add_argument("--fps", type=float, default=50.0, help="the session's frames per second")
+    parser.add_argument("--output", type=Path, default=default_output("viewer"))
+    args = parser.parse_args(argv)
+
+    from playwright.sync_api import sync_playwright
+
+    import chester_qp as cq
+    from chester_qp.app.viewer.browser import launch_chromium
+    from chester_qp.app.viewer.live import LiveSession
+
+    with (
+        LiveSession(cq.load_scenario("skate"), port=_free_port(), fps=args.fps) as session,
+        sync_playwright() as playwright,
+    ):
+        browser = launch_chromium(playwright)
+        page = browser.new_page(viewport={"width": 1000, "height": 650})
+        recorder = Recorder(page)
+        page.goto(session.url, timeout=120_000)
+        page.wait_for_selector("canvas", timeout=120_000)
+        try:  # the notice that WebGL runs in software
+            page.locator(".mantine-Notification-closeButton").first.click(timeout=20_000)
+        except Exception:
+            pass
+        page.wait_for_timeout(5000)  # the scene is built and drawing
+        rates = np.array(_rates(session, page, recorder, args.seconds, args.repeats))
+        trials = np.array(_delays(session, page, recorder, args.trials))
+        browser.close()
+
+    def spread(column: np.ndarray) -> str:
+        return f"{column.min():.1f}–{column.max():.1f}"
+
+    rate_rows = [
+        [what, f"{np.median(rates[:, i]):.1f}", spread(rates[:, i]), goal]
+        for i, (what, goal) in enumerate(
+            [
+                ("robot updates received by the page per s", "≥ 30"),
+                ("controller steps per s (dt = 10 ms)", "100"),
+                (f"frames sent per s (fps = {args.fps:g})", ""),
+            ]
+        )
+    ]
+    still = int(trials[:, 2].sum())
+    delays = trials[:, :2] * 1e3
+    delay_rows = [
+        [what, f"{np.median(delays[:, i]):.1f}", f"{np.percentile(delays[:, i], 90):.1f}",
+         f"{delays[:, i].max():.1f}", goal]
+        for i, (what, goal) in enumerate(
+            [("typed goal → session receives it (ms)", ""),
+             ("typed goal → robot's response arrives in the page (ms)", "≤ 50")]
+        )
+    ]  # fmt: skip
+    notes = [
+        f"{args.repeats} windows of {args.seconds:g} s; {args.trials} goals typed (±20 mm); "
+        f"the robot was still (no pose sent in the 10 messages before) in {still} of them.",
+        "Headless Chromium with WebGL on SwiftShader (the CPU), on the same machine as the "
+        "server; arrival = when Playwright relays the message to this script (an upper "
+        "bound of when the page got it).",
+        machine_line(),
+    ]
+    write_table(
+        "Live viewer on Chester: rate",
+        ["measure", "median", "range over windows", "goal"],
+        rate_rows,
+        args.output,
+        notes,
+        extra="## Live viewer on Chester: goal-to-response delay\n\n"
+        + markdown_table(["measure", "median", "p90", "max", "goal"], delay_rows),
+    )
+    return 0
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return int(probe.getsockname()[1])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
