@@ -42,6 +42,7 @@ nav:
       - Controller: api/controller.md
       - Solvers: api/solvers.md
       - Scenarios and rollouts: api/scenarios.md
+      - Browser viewer: api/viewer.md
       - Errors: api/errors.md
 
 validation:

@@ -16,8 +16,9 @@ it includes Playwright's own relay from the browser.
 - **Delay**: with the scenario's motion stopped (the robot still), a new height is
   typed into the front right toe's goal field (an input event dispatched in the page,
   timed there with the machine's clock); the delay is from that event to the arrival
-  of the first message that moves the robot (the robot responding), split at the
-  moment the session received the goal. Goals alternate ±20 mm, ``--trials`` of them.
+  of the first message in which the toe's point has moved by more than 0.5 mm (the
+  robot responding), split at the moment the session received the goal. Goals
+  alternate ±20 mm, ``--trials`` of them.
 
 Goals: at least 30 updates per second, a response within 50 ms.
 """
@@ -43,6 +44,8 @@ _TYPE = """(input, value) => {
   return start;
 }"""
 ROBOT = "/world/robot/"
+#: The tracked points' markers: where each point task's point is, every frame.
+POINTS = "/world/goals/points"
 #: One of Chester's shape groups: each update of its poses is one frame of the robot.
 BOXES = ROBOT + "box"
 TOE = "front_right_toe"
@@ -57,7 +60,24 @@ def _decode(payload: bytes) -> list[dict]:
     inner = zstandard.ZstdDecompressor().decompress(
         payload[16 : 16 + compressed], max_output_size=size
     )
-    return list(msgspec.msgpack.decode(inner)["messages"])
+    decoded = msgspec.msgpack.decode(inner)
+    # The arrays follow the msgpack, each 8-byte aligned; placeholders name them.
+    buffers, offset = [], 16 + compressed
+    for length in decoded["binaryBufferLengths"]:
+        offset += (8 - offset % 8) % 8
+        buffers.append(payload[offset : offset + length])
+        offset += length
+
+    def arrays(value):
+        if isinstance(value, dict):
+            if "__binary_index" in value and "dtype" in value:
+                return np.frombuffer(buffers[value["__binary_index"]], dtype=value["dtype"])
+            return {k: arrays(v) for k, v in value.items()}
+        if isinstance(value, list):
+            return [arrays(v) for v in value]
+        return value
+
+    return arrays(list(decoded["messages"]))
 
 
 def _robot_frames(messages: list[dict]) -> int:
@@ -68,6 +88,14 @@ def _robot_frames(messages: list[dict]) -> int:
         for m in messages
         if m.get("name") == BOXES and "batched_positions" in m.get("updates", {})
     )
+
+
+def _toe(messages: list[dict], index: int) -> np.ndarray | None:
+    """The front right toe's position in a message's update of the point markers."""
+    for m in messages:
+        if m.get("name") == POINTS and "batched_positions" in m.get("updates", {}):
+            return np.asarray(m["updates"]["batched_positions"], dtype=float).reshape(-1, 3)[index]
+    return None
 
 
 def _moves_robot(messages: list[dict]) -> bool:
@@ -145,10 +173,13 @@ def _delays(session, page, recorder, trials: int) -> list[tuple[float, float]]:
         field.fill(f"{value:.4f}")
         field.press("Tab")
     page.wait_for_timeout(1500)
+    index = session.goals.names.index(TOE)
     out = []
     for trial in range(trials):
         height = float(point[2]) + (0.02 if trial % 2 == 0 else 0.0)
         before = len(recorder.messages())
+        toes = [p for _, m in recorder.messages() if (p := _toe(m, index)) is not None]
+        toe = toes[-1]
         still = not any(_moves_robot(m) for _, m in recorder.messages()[-10:])
         received_at.clear()
         # Typed as the page's own input event (React's value setter, then "input"),
@@ -159,7 +190,14 @@ def _delays(session, page, recorder, trials: int) -> list[tuple[float, float]]:
         deadline = start + 5.0
         while response is None and time.time() < deadline:
             page.wait_for_timeout(2)
-            response = next((t for t, m in recorder.messages()[before:] if _moves_robot(m)), None)
+            for t, m in recorder.messages()[before:]:
+                now = _toe(m, index)
+                # The toe moving by more than 0.5 mm: a step towards the 20 mm goal
+                # (the first step of gain 20/s at 10 ms closes 4 mm), not the
+                # settling of the rest of the body.
+                if now is not None and np.linalg.norm(now - toe) > 5e-4:
+                    response = t
+                    break
         if response is None or not received_at:
             raise RuntimeError(f"trial {trial}: no response within 5 s")
         out.append((received_at[0] - start, response - start, float(still)))

@@ -26,7 +26,7 @@ __all__ = ["READOUT_PERIOD", "LivePanel"]
 #: Seconds between two rewrites of the readouts.
 READOUT_PERIOD = 0.25
 #: Gizmo size (m).
-_GIZMO = 0.12
+_GIZMO = 0.09
 
 
 class LivePanel:

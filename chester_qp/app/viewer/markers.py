@@ -18,6 +18,7 @@ import mujoco
 import numpy as np
 
 from .geometry import primitive_mesh
+from .scene import instance_colours
 
 __all__ = ["MAX_SEGMENT", "TASK_COLOURS", "GoalMarkers", "trace_segments"]
 
@@ -79,8 +80,9 @@ class GoalMarkers:
         assert sphere is not None  # a sphere is a primitive
         vertices, faces = sphere
         count = max(len(self.names), 1)
-        colours = np.array([self.colours[n] for n in self.names] or [(0, 0, 0)], dtype=np.uint8)
-        pale = np.array([_pale(tuple(c)) for c in colours], dtype=np.uint8)
+        own = [self.colours[n] for n in self.names] or [(0, 0, 0)]
+        colours = instance_colours(np.array(own) / 255)
+        pale = instance_colours(np.array([_pale(c) for c in own]) / 255)
         self._positions = {
             "goal": np.zeros((count, 3), dtype=np.float32),
             "point": np.zeros((count, 3), dtype=np.float32),

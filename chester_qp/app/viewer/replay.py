@@ -30,7 +30,7 @@ from .timeline import Timeline
 __all__ = ["GHOST_OPACITY", "ReplayViewer", "nearest_rows", "view_rollouts"]
 
 #: Opacity of the runs drawn after the first.
-GHOST_OPACITY = 0.45
+GHOST_OPACITY = 0.3
 _GHOST_TINTS = ((90, 140, 230), (230, 140, 60), (120, 200, 120))
 
 

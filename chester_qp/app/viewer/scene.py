@@ -21,7 +21,20 @@ from ..camera import FLOORS, CameraSettings
 from ..render import lowest_point, visible_robot_geoms
 from .geometry import ShapeGroup, shape_groups, visual_shapes
 
-__all__ = ["Floor", "RobotScene", "camera_pose"]
+__all__ = ["Floor", "RobotScene", "camera_pose", "instance_colours"]
+
+
+def instance_colours(rgb: np.ndarray) -> np.ndarray:
+    """``(N, 3)`` uint8 colours for viser's instanced meshes from sRGB colours in [0, 1].
+
+    viser's client applies per-instance colours as linear values (three.js converts
+    linear to sRGB on output), where a plain mesh's colour is taken as sRGB: the
+    colours are converted to linear first, so that an instance shows the colour the
+    video shows.
+    """
+    rgb = np.clip(np.asarray(rgb, dtype=float), 0.0, 1.0)
+    linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    return np.round(255 * linear).astype(np.uint8)
 
 
 class RobotScene:
@@ -72,9 +85,11 @@ class RobotScene:
         self._visible = visible_robot_geoms(model)
         self._nodes = []
         for group in self.groups:
-            colours = np.round(255 * group.rgba[:, :3]).astype(np.uint8)
+            colours = instance_colours(
+                group.rgba[:, :3] if tint is None else np.array([tint]) / 255
+            )
             if tint is not None:
-                colours[:] = tint
+                colours = np.repeat(colours, group.geoms.size, axis=0)
             alpha = group.rgba[:, 3]
             positions, wxyzs = self._poses(group)
             self._nodes.append(
