@@ -78,3 +78,29 @@ def test_mesh_geoms_keep_the_models_vertices_and_material_colours():
     local = _in_geom_frame(model, shape.geom, shape.vertices.astype(float))
     np.testing.assert_allclose(local, model.mesh_vert, atol=1e-6)
     assert shapes.floor_height == pytest.approx(-0.3)
+
+
+def test_instanced_groups_draw_every_geom_where_its_body_puts_it(rng):
+    """Each instance (unit mesh, scaled, at the geom's world pose) covers the same
+    points as the geom's own mesh placed by its body's pose (to 1e-5 m, float32)."""
+    from chester_qp.app.viewer.geometry import shape_groups
+
+    robot = cq.Chester()
+    model = robot.mj_model
+    data = mujoco.MjData(model)
+    data.qpos[:] = np.clip(rng.uniform(-1, 1, robot.nq), robot.lower, robot.upper)
+    mujoco.mj_kinematics(model, data)
+    own = {s.geom: s for s in visual_shapes(model).shapes}
+    groups = shape_groups(model)
+    assert sorted(g for group in groups for g in group.geoms) == sorted(own)
+    assert [g.key for g in groups] == ["box", "cylinder", "sphere"]
+    for group in groups:
+        for i, g in enumerate(group.geoms):
+            rotation = data.geom_xmat[g].reshape(3, 3)
+            drawn = (group.vertices * group.scales[i]) @ rotation.T + data.geom_xpos[g]
+            shape = own[g]
+            body_rotation = data.xmat[shape.body].reshape(3, 3)
+            placed = shape.vertices @ body_rotation.T + data.xpos[shape.body]
+            # Same mesh construction for both: vertex for vertex.
+            np.testing.assert_allclose(drawn, placed, atol=1e-5)
+            np.testing.assert_allclose(group.rgba[i], shape.rgba)
