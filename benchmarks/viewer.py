@@ -38,7 +38,7 @@ from benchmarks._common import default_output, machine_line, markdown_table, wri
 
 _TYPE = """(input, value) => {
   const setter = Object.getOwnPropertyDescriptor(HTMLInputElement.prototype, "value").set;
-  const start = performance.timeOrigin + performance.now();
+  const start = Date.now();  // the machine's clock, as time.time() reads it
   setter.call(input, value);
   input.dispatchEvent(new Event("input", { bubbles: true }));
   return start;
@@ -198,9 +198,10 @@ def _delays(session, page, recorder, trials: int) -> list[tuple[float, float]]:
                 if now is not None and np.linalg.norm(now - toe) > 5e-4:
                     response = t
                     break
-        if response is None or not received_at:
-            raise RuntimeError(f"trial {trial}: no response within 5 s")
-        out.append((received_at[0] - start, response - start, float(still)))
+        if response is None or not received_at:  # counted, not timed
+            out.append((np.nan, np.nan, float(still)))
+        else:
+            out.append((received_at[0] - start, response - start, float(still)))
         page.wait_for_timeout(1500)  # the toe settles before the next goal
     return out
 
@@ -252,7 +253,8 @@ def main(argv: list[str] | None = None) -> int:
         )
     ]
     still = int(trials[:, 2].sum())
-    delays = trials[:, :2] * 1e3
+    missed = int(np.count_nonzero(np.isnan(trials[:, 1])))
+    delays = trials[~np.isnan(trials[:, 1]), :2] * 1e3
     delay_rows = [
         [what, f"{np.median(delays[:, i]):.1f}", f"{np.percentile(delays[:, i], 90):.1f}",
          f"{delays[:, i].max():.1f}", goal]
@@ -263,7 +265,8 @@ def main(argv: list[str] | None = None) -> int:
     ]  # fmt: skip
     notes = [
         f"{args.repeats} windows of {args.seconds:g} s; {args.trials} goals typed (±20 mm); "
-        f"the robot was still (no pose sent in the 10 messages before) in {still} of them.",
+        f"the robot was still (no pose sent in the 10 messages before) in {still} of them; "
+        f"{missed} goals brought no response within 5 s (left out of the delays).",
         "Headless Chromium with WebGL on SwiftShader (the CPU), on the same machine as the "
         "server; arrival = when Playwright relays the message to this script (an upper "
         "bound of when the page got it).",

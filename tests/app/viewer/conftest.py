@@ -9,28 +9,15 @@ which is what draws the 3D canvas on a machine without a GPU. Screenshots go to
 
 from __future__ import annotations
 
-import io
-import socket
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 
 from chester_qp.app.viewer.browser import chromium_path, launch_chromium
 
 ARTEFACTS = Path(__file__).resolve().parents[3] / "test-artefacts" / "viewer"
-VIEWPORT = {"width": 1000, "height": 650}
-#: How long a page may take to load and draw on a busy CPU-only machine (s).
-PAGE_TIMEOUT = 120.0
-
-
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return int(probe.getsockname()[1])
 
 
 @pytest.fixture(scope="session")
@@ -52,58 +39,3 @@ def artefacts() -> Path:
     ARTEFACTS.mkdir(parents=True, exist_ok=True)
     print(f"\nviewer screenshots: {ARTEFACTS}")
     return ARTEFACTS
-
-
-class Page:
-    """A page of the viewer and what the tests read of it."""
-
-    def __init__(self, browser: Any, url: str) -> None:
-        self.page = browser.new_page(viewport=VIEWPORT)
-        self.page.goto(url, timeout=PAGE_TIMEOUT * 1e3)
-        self.page.wait_for_selector("canvas", timeout=PAGE_TIMEOUT * 1e3)
-        # The notice that WebGL runs in software covers a corner of the view.
-        close = self.page.locator(".mantine-Notification-closeButton")
-        try:
-            close.first.click(timeout=20_000)
-        except Exception:  # no notice (a GPU), or it went by itself
-            pass
-
-    def shot(self, path: Path | None = None) -> np.ndarray:
-        """The page as an ``(H, W, 3)`` uint8 array (also written to ``path``)."""
-        from PIL import Image
-
-        png = self.page.screenshot(timeout=PAGE_TIMEOUT * 1e3)
-        if path is not None:
-            path.write_bytes(png)
-        return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
-
-    @staticmethod
-    def view(image: np.ndarray) -> np.ndarray:
-        """The part of the picture the 3D view has to itself (left of the panel)."""
-        height, width = image.shape[:2]
-        return image[:height, : int(0.64 * width)]
-
-    def wait_for(self, test: Any, what: str, timeout: float = PAGE_TIMEOUT) -> np.ndarray:
-        """Screenshots until ``test(image)`` holds; the last image."""
-        deadline = time.monotonic() + timeout
-        while True:
-            image = self.shot()
-            if test(image):
-                return image
-            if time.monotonic() > deadline:
-                raise AssertionError(f"the page did not show {what} within {timeout:.0f} s")
-            time.sleep(1.0)
-
-    def close(self) -> None:
-        self.page.close()
-
-
-def changed_fraction(a: np.ndarray, b: np.ndarray, level: int = 30) -> float:
-    """Share of pixels whose colour differs by more than ``level`` (of 255) in a channel."""
-    return float(np.mean(np.abs(a.astype(int) - b.astype(int)).max(axis=2) > level))
-
-
-def drawn(image: np.ndarray) -> bool:
-    """Whether the 3D view shows something: not one flat colour (its pixels' spread,
-    over 255 levels, above 20)."""
-    return float(Page.view(image).std()) > 20.0

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from conftest import Page, changed_fraction, drawn, free_port
+from viewer_page import Page, changed_fraction, drawn, free_port
 
 import chester_qp as cq
 from chester_qp.app.viewer.live import LiveSession
