@@ -4,19 +4,52 @@ Replay: the page draws the robot (a screenshot differs from the same view with t
 robot hidden, over more than 1 % of the 3D view) and moving the timeline changes the
 picture. Live: a goal typed into the page's panel becomes the controller's target,
 and the robot then moves its toe to it. Screenshots: ``test-artefacts/viewer/``.
+
+Debian's ``chromium`` (``.ci/run`` installs it) is launched directly
+(:func:`chester_qp.app.viewer.browser.launch_chromium`): Playwright's own browser
+download cannot work offline. WebGL then runs on SwiftShader, Chromium's CPU renderer,
+which is what draws the 3D canvas on a machine without a GPU.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 from viewer_page import Page, changed_fraction, drawn, free_port
 
 import chester_qp as cq
+from chester_qp.app.viewer.browser import chromium_path, launch_chromium
 from chester_qp.app.viewer.live import LiveSession
 from chester_qp.app.viewer.replay import ReplayViewer
+
+ARTEFACTS = Path(__file__).resolve().parents[3] / "test-artefacts" / "viewer"
+
+
+@pytest.fixture(scope="session")
+def browser() -> Iterator[Any]:
+    if chromium_path() is None:
+        pytest.skip("Debian's chromium is not installed (apt-get install chromium; .ci/run does)")
+    playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+    pytest.importorskip("viser", reason="the viewer extra (viser) is not installed")
+    with playwright.sync_playwright() as p:
+        browser = launch_chromium(p)
+        try:
+            yield browser
+        finally:
+            browser.close()
+
+
+@pytest.fixture(scope="session")
+def artefacts() -> Path:
+    ARTEFACTS.mkdir(parents=True, exist_ok=True)
+    print(f"\nviewer screenshots: {ARTEFACTS}")
+    return ARTEFACTS
+
 
 #: Least share of the 3D view the robot covers at the scenario's camera distance.
 ROBOT_SHARE = 0.01
