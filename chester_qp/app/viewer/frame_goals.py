@@ -19,7 +19,7 @@ from ...errors import InvalidInputError, check_name
 from ...model.robot import Robot
 from ...tasks import PointTask, PostureTask
 from ..scenario import Scenario
-from ..scenario.task_specs import PointSpec, PostureSpec
+from ..scenario.task_specs import PointSpec, PostureSpec, TaskSpec
 from ..scenario.trajectories import Hold
 
 __all__ = ["frame_scenario"]
@@ -73,7 +73,7 @@ def frame_scenario(
     if not moving:
         raise InvalidInputError("the robot has no hinge or slide joint for a controller to move")
     locked = [j for j in robot.joint_names if robot.joint_type(j) == "free"]
-    specs: list[PointSpec | PostureSpec] = []
+    specs: list[TaskSpec] = []
     for frame in frames:
         task = PointTask(frame, None, gain=gain, name=frame)
         spec = PointSpec(frame, 0, task, Hold(robot.frame_position(q_start, frame)))
