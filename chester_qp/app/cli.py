@@ -5,8 +5,9 @@
     chester-qp info                              the model's joints, limits and frames
     chester-qp scenarios                         the shipped scenarios
     chester-qp run [SCENARIO] [--mode hqp|weighted|dls] [--solver NAME]
-                   [--duration S] [--out DIR] [--video] [--no-plots]
+                   [--duration S] [--out DIR] [--video] [--no-plots] [--set KEY=VALUE ...]
     chester-qp compare [SCENARIO] [--modes hqp,dls] [--out DIR] [--video] [--no-plots]
+                   [--set KEY=VALUE ...]
     chester-qp render LOG.npz [--scenario NAME] [--out FILE.mp4] [--fps N] [--floor fixed|follow]
 
 Errors of chester_qp (an unknown scenario, mode or solver, a malformed file, a
@@ -92,7 +93,7 @@ def _run_command(args: argparse.Namespace) -> int:
     from .summary import format_summary
 
     _check_run_choices([args.mode] if args.mode else [], args.solver)
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, overrides=_overrides(args))
     scenario.steps(args.duration)  # a duration too long for the machine, before anything
     out = Path(args.out) if args.out else Path("runs") / scenario.name
     mode = args.mode or scenario.controller_settings.get("mode", "hqp")
@@ -121,7 +122,7 @@ def _compare_command(args: argparse.Namespace) -> int:
     if not modes:
         raise InvalidInputError(f"--modes needs at least one mode, got {args.modes!r}")
     _check_run_choices(modes, args.solver)
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, overrides=_overrides(args))
     scenario.steps(args.duration)
     out = Path(args.out) if args.out else Path("runs") / scenario.name / "compare"
     with OutputFolder(out) as folder:
@@ -142,6 +143,13 @@ def _compare_command(args: argparse.Namespace) -> int:
         written = folder.commit(staged, dict(zip(labels, summaries)), labelled=True)
     _print_written(written)
     return 0
+
+
+def _overrides(args: argparse.Namespace) -> dict:
+    """The ``--set KEY=VALUE`` options as the overrides of :func:`load_scenario`."""
+    from .scenario.overrides import parse_assignment
+
+    return dict(parse_assignment(text) for text in args.set or [])
 
 
 def _file_part(label: str) -> str:
@@ -187,6 +195,13 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
         help="video floor: where the scenario puts it (fixed) or just under Chester (follow)",
     )
     parser.add_argument("--no-plots", action="store_true", help="do not write the figures")
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="KEY=VALUE",
+        help="replace a value of the scenario file, by its dotted TOML path "
+        "(tasks.front_right_toe.gain=30, controller.damping=[1e-4,1e-6]); repeatable",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -24,6 +24,7 @@ anything else, a path in particular, is refused rather than changed. A task's na
 from __future__ import annotations
 
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +44,7 @@ from ..clearance import Clearance
 from ..files import PLAIN_NAME_RULE, is_plain_name
 from ..rollout import TASK_GROUPS
 from .motions import read_prescribed
+from .overrides import apply_overrides
 from .scenario import MAX_STEPS, Scenario
 from .tables import Table
 from .task_specs import TaskSpec, read_tasks
@@ -71,7 +73,11 @@ def list_scenarios() -> list[str]:
     return sorted(p.stem for p in tasks_dir().glob("*.toml"))
 
 
-def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scenario:
+def load_scenario(
+    name_or_path: str | Path,
+    robot: Robot | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> Scenario:
     """Read and validate a scenario.
 
     Parameters
@@ -80,6 +86,12 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
         A name in ``tasks/`` (``"skate"``) or the path of a ``.toml`` file.
     robot
         The robot to run on; by default the file's model is loaded.
+    overrides
+        ``{dotted key: value}`` replacing values of the file before it is validated
+        (``{"tasks.front_right_toe.gain": 30.0, "controller.damping": [1e-4, 1e-6]}``;
+        see :mod:`~chester_qp.app.scenario.overrides`): each is checked exactly as the
+        same value written in the file. The scenario keeps them as
+        :attr:`~chester_qp.Scenario.overrides`.
 
     Returns
     -------
@@ -91,10 +103,27 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
     ScenarioError
         Malformed TOML (with its line), an unknown key, frame, joint, axis string,
         trajectory kind, or a negative gain: the message names the file and the table
-        or key.
+        or key. With ``overrides``, also a key that is no dotted path or leads through
+        a table the file does not have; the message then lists the overrides.
     """
     path = _resolve(name_or_path)
-    top = Table(_parse(path), "top level", path.name)
+    data = _parse(path)
+    if not overrides:
+        return _read(path, data, robot, {})
+    given = dict(overrides)
+    data = apply_overrides(data, given, path.name, _TABLES)
+    try:
+        return _read(path, data, robot, given)
+    except ScenarioError as error:
+        listed = ", ".join(f"{k} = {v!r}" for k, v in given.items())
+        raise ScenarioError(f"{error} (overrides: {listed})") from None
+
+
+def _read(
+    path: Path, data: dict[str, Any], robot: Robot | None, overrides: dict[str, Any]
+) -> Scenario:
+    """The scenario of a parsed (and overridden) file."""
+    top = Table(data, "top level", path.name)
     if top.has("report"):  # its former name
         raise top.error(None, "the [report] table is now called [summary]: rename it")
     top.allow(*_TABLES)
@@ -139,6 +168,7 @@ def load_scenario(name_or_path: str | Path, robot: Robot | None = None) -> Scena
         summary_settings=summary,
         clearance_checker=clearance,
         render=dict(render.data),
+        overrides=overrides,
     )
     try:  # the controller checks its settings, the constraints and the stack itself
         scenario.build_controller()

@@ -100,6 +100,9 @@ class Scenario:
     clearance_checker
         What measures the legs' clearance after a run (as ``[summary]`` names the
         legs and the board), or None.
+    overrides
+        The ``{dotted key: value}`` the file's values were replaced by when it was
+        loaded (:func:`~chester_qp.load_scenario`); empty for the file as written.
     """
 
     name: str
@@ -119,6 +122,7 @@ class Scenario:
     summary_settings: dict[str, Any] = field(default_factory=dict)
     render: dict[str, Any] = field(default_factory=dict)
     clearance_checker: Clearance | None = None
+    overrides: dict[str, Any] = field(default_factory=dict)
 
     # -- building --------------------------------------------------------------------
 
