@@ -29,6 +29,7 @@ if (
 
 from .app.rollout import Rollout
 from .app.scenario import Scenario, list_scenarios, load_scenario
+from .app.sweep import sweep, tune
 from .constraints import (
     Constraint,
     Coupling,
@@ -92,4 +93,6 @@ __all__ = [
     "installed_solvers",
     "list_scenarios",
     "load_scenario",
+    "sweep",
+    "tune",
 ]

@@ -18,6 +18,7 @@ __all__ = [
     "ConstraintConflictError",
     "InfeasibleStep",
     "InvalidInputError",
+    "MissingDependencyError",
     "ScenarioError",
     "SolverError",
     "TaskDefinitionError",
@@ -119,6 +120,11 @@ class SolverError(ChesterError):
 
 class ScenarioError(ChesterError, ValueError):
     """A scenario file that cannot be read or does not describe a valid scenario."""
+
+
+class MissingDependencyError(ChesterError, ImportError):
+    """An optional dependency that a feature needs is not installed; the message says
+    which extra of chester_qp installs it (``pip install "chester_qp[sweep]"``)."""
 
 
 def check_name(kind: str, name: str, choices: Iterable[str], show_all: bool = False) -> str:

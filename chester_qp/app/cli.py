@@ -9,6 +9,8 @@
     chester-qp compare [SCENARIO] [--modes hqp,dls] [--out DIR] [--video] [--no-plots]
                    [--set KEY=VALUE ...]
     chester-qp render LOG.npz [--scenario NAME] [--out FILE.mp4] [--fps N] [--floor fixed|follow]
+    chester-qp sweep [SCENARIO] [--grid KEY=[...]] ... [--engine processes|dask]
+    chester-qp tune [SCENARIO] --objective EXPR --trials N [--uniform KEY=[LOW,HIGH]] ...
 
 Errors of chester_qp (an unknown scenario, mode or solver, a malformed file, a
 damaged log, an output folder that cannot be written to) print one line on stderr and
@@ -265,6 +267,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="where the scenario puts the floor (fixed) or just under Chester (follow)",
     )
     render.set_defaults(handler=_render_command)
+
+    from .sweep.cli import add_commands as add_sweep_commands
+
+    add_sweep_commands(commands)
     return parser
 
 

@@ -31,6 +31,13 @@ class ProgressBar:
         Draw at all; ``False`` for a silent bar.
     width
         Characters of the bar itself.
+    eta
+        Also show the time left, from the rate so far.
+
+    Attributes
+    ----------
+    note
+        Text drawn after the counts (``"3 failed"``); empty by default.
 
     Examples
     --------
@@ -46,12 +53,15 @@ class ProgressBar:
         delay: float = 1.0,
         enabled: bool = True,
         width: int = 30,
+        eta: bool = False,
     ) -> None:
         self.label = label
         self.stream = stream if stream is not None else sys.stderr
         self.delay = float(delay)
         self.enabled = enabled
         self.width = int(width)
+        self.eta = eta
+        self.note = ""
         self._start = time.perf_counter()
         self._last_draw = -1.0
         self._shown = False
@@ -77,10 +87,13 @@ class ProgressBar:
         fraction = self._done / self._total if self._total else 1.0
         filled = round(self.width * fraction)
         bar = "#" * filled + "-" * (self.width - filled)
-        return (
+        line = (
             f"{self.label} [{bar}] {100 * fraction:3.0f}% "
             f"{self._done}/{self._total} {elapsed:5.1f} s"
         )
+        if self.eta and 0 < self._done < self._total:
+            line += f", {elapsed * (self._total - self._done) / self._done:.0f} s left"
+        return line + (f"  {self.note}" if self.note else "")
 
     def close(self) -> None:
         """End the line; prints a final line if the work was slow enough to be shown."""

@@ -50,7 +50,7 @@ from .tables import Table
 from .task_specs import TaskSpec, read_tasks
 from .travel import read_travel
 
-__all__ = ["list_scenarios", "load_scenario"]
+__all__ = ["list_scenarios", "load_scenario", "resolve_scenario"]
 
 # The robots a scenario's [scenario] model may name.
 _MODELS = {"chester": Chester}
@@ -106,7 +106,7 @@ def load_scenario(
         or key. With ``overrides``, also a key that is no dotted path or leads through
         a table the file does not have; the message then lists the overrides.
     """
-    path = _resolve(name_or_path)
+    path = resolve_scenario(name_or_path)
     data = _parse(path)
     if not overrides:
         return _read(path, data, robot, {})
@@ -180,8 +180,9 @@ def _read(
     return scenario
 
 
-def _resolve(name_or_path: str | Path) -> Path:
-    """The file of a scenario name or path."""
+def resolve_scenario(name_or_path: str | Path) -> Path:
+    """The file of a scenario name (one in ``tasks/``) or path; a ScenarioError for
+    neither."""
     path = Path(name_or_path)
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():

@@ -6,7 +6,10 @@ overridden value is checked exactly as the same value written in the file would 
 A key is the TOML path of the value: table names and the key, joined by dots; a name
 that holds a dot or other punctuation is quoted as in TOML
 (``constraints.coupling.0.coefficients."attach-board"``), and an array of tables is
-indexed by a whole number (``constraints.coupling.0.value``).
+indexed by a whole number (``constraints.coupling.0.value``), and so is a list
+(``controller.damping.0``, level 0's damping). A bare name with ``*``, ``?`` or
+``[...]`` is a pattern (:mod:`fnmatch`) that sets the value in every table of the file
+it matches: ``tasks.*_toe.gain`` is the gain of the four toe tasks at once.
 
 What an override may address
 ----------------------------
@@ -22,6 +25,7 @@ as the numbers and lists they hold).
 from __future__ import annotations
 
 import copy
+import fnmatch
 import math
 import re
 import sys
@@ -40,7 +44,7 @@ from ...errors import ScenarioError, UnknownNameError
 __all__ = ["apply_overrides", "parse_assignment", "split_key", "toml_value"]
 
 # One segment of a dotted key: a bare TOML key or a double-quoted one.
-_SEGMENT = re.compile(r'\s*(?:"((?:[^"\\]|\\.)*)"|([A-Za-z0-9_-]+))\s*(?:\.|$)')
+_SEGMENT = re.compile(r'\s*(?:"((?:[^"\\]|\\.)*)"|([A-Za-z0-9_*?\[\]-]+))\s*(?:\.|$)')
 
 
 def split_key(key: object) -> list[str]:
@@ -124,15 +128,50 @@ def apply_overrides(
         )
     result = copy.deepcopy(dict(data))
     for key, value in overrides.items():
-        names = split_key(key)
-        node: Any = result
-        for depth, name in enumerate(names[:-1]):
-            node = _descend(node, name, names[: depth + 1], key, file, top_tables)
-        if isinstance(node, list):
-            node[_index(node, names[-1], names, key, file)] = toml_value(value, key)
-        else:
-            node[names[-1]] = toml_value(value, key)
+        names, patterns = _names(key)
+        value = toml_value(value, key)
+        for path in _expand(result, names, patterns, key, file):
+            node: Any = result
+            for depth, name in enumerate(path[:-1]):
+                node = _descend(node, name, path[: depth + 1], key, file, top_tables)
+            if isinstance(node, list):
+                node[_index(node, path[-1], path, key, file)] = copy.deepcopy(value)
+            else:
+                node[path[-1]] = copy.deepcopy(value)
     return result
+
+
+def _names(key: object) -> tuple[list[str], list[bool]]:
+    """The names of ``key`` and whether each is a pattern (bare, with ``*?[``)."""
+    names = split_key(key)
+    quoted = [m.group(1) is not None for m in _SEGMENT.finditer(str(key))]
+    patterns = [not q and any(c in n for c in "*?[") for n, q in zip(names, quoted)]
+    return names, patterns
+
+
+def _expand(
+    data: dict[str, Any], names: list[str], patterns: list[bool], key: str, file: str
+) -> list[list[str]]:
+    """The concrete paths of a key whose names may be patterns: each pattern replaced
+    by every name of the file's table there that it matches (at least one)."""
+    paths: list[tuple[list[str], Any]] = [([], data)]
+    for name, pattern in zip(names, patterns):
+        step = []
+        for path, node in paths:
+            if not pattern:
+                child = node.get(name) if isinstance(node, dict) else None
+                step.append(([*path, name], child))
+                continue
+            keys = list(node) if isinstance(node, dict) else []
+            found = [k for k in keys if fnmatch.fnmatchcase(k, name)]
+            if not found:
+                raise ScenarioError(
+                    f"{file}: override {key}: the pattern {name!r} matches nothing in "
+                    f"[{_place(path)}]"
+                )
+            step.extend(([*path, k], node[k]) for k in found)
+        paths = step
+    return [path for path, _ in paths]
 
 
 def _place(names: Sequence[str]) -> str:

@@ -1,0 +1,127 @@
+"""One rollout of a sweep: what it runs, its identity, and the row it gives.
+
+A :class:`Job` is small and picklable (a scenario file's path and text hash, the
+overrides, the duration, the seed), so that any engine can ship it to a worker
+process; :func:`run_job` runs it there and returns its row. A job's :attr:`Job.id` is
+a hash of everything that decides its result, which is what lets a sweep run again
+into the same folder run only the rows it does not have.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+import traceback
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+__all__ = ["Job", "flatten", "run_job"]
+
+#: The columns every row has besides its swept keys and its summary.
+ROW_COLUMNS = ("id", "seed", "status", "error", "wall_s")
+
+
+def flatten(summary: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A nested summary as one level, its keys joined with dots:
+    ``{"tracking": {"left": {"rms_mm": {"all": 3.1}}}}`` becomes
+    ``{"tracking.left.rms_mm.all": 3.1}``."""
+    flat: dict[str, Any] = {}
+    for key, value in summary.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat.update(flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+@dataclass(frozen=True)
+class Job:
+    """One rollout of a sweep.
+
+    Attributes
+    ----------
+    scenario
+        The scenario file's path.
+    scenario_sha256
+        The SHA-256 of its text when the sweep started (a changed file is another job).
+    overrides
+        ``{dotted key: value}`` of this rollout.
+    duration
+        Seconds to run, or None for the file's.
+    seed
+        The seed of the point (see :mod:`~chester_qp.app.sweep.space`).
+    """
+
+    scenario: str
+    scenario_sha256: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+    duration: float | None = None
+    seed: int = 0
+
+    @property
+    def id(self) -> str:
+        """A stable hash of everything that decides the rollout (16 hex digits)."""
+        text = json.dumps(
+            {
+                "scenario": self.scenario_sha256,
+                "overrides": self.overrides,
+                "duration": self.duration,
+                "seed": self.seed,
+            },
+            sort_keys=True,
+            allow_nan=False,
+        )
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _cell(value: Any) -> Any:
+    """A swept value as a table cell: numbers, strings and bools as they are, lists
+    and tables as their JSON text (one type per column for the Parquet file)."""
+    if isinstance(value, (list, dict)):
+        return json.dumps(value)
+    return value
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """Run ``job`` and return its row; a rollout that raises is a row with its error.
+
+    Returns
+    -------
+    dict
+        ``id``, ``seed``, ``status`` (``"ok"`` or ``"failed"``), ``error`` (the
+        exception's type and message, or ``""``), ``wall_s`` (load and run, seconds),
+        a column per override (named by its key) and the summary's figures flattened
+        with dots (:func:`flatten`).
+    """
+    from ..scenario import load_scenario  # in the worker: no import at unpickling
+
+    start = time.perf_counter()
+    row: dict[str, Any] = {"id": job.id, "seed": job.seed}
+    row.update({key: _cell(value) for key, value in job.overrides.items()})
+    try:
+        scenario = load_scenario(Path(job.scenario), overrides=job.overrides)
+        rollout = scenario.run(duration=job.duration)
+        figures = flatten(rollout.summary())
+    except Exception as error:  # a failing rollout is a row; the sweep goes on
+        row.update(status="failed", error=_describe(error))
+    else:
+        row.update(status="ok", error="")
+        row.update({k: v for k, v in figures.items() if k not in row})
+    row["wall_s"] = time.perf_counter() - start
+    return row
+
+
+def _describe(error: BaseException) -> str:
+    """``Type: message`` of an exception, with the innermost frame for unexpected ones."""
+    from ...errors import ChesterError
+
+    text = f"{type(error).__name__}: {error}"
+    if not isinstance(error, ChesterError):
+        frames = traceback.extract_tb(error.__traceback__)
+        if frames:
+            text += f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})"
+    return text
