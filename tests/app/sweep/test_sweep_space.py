@@ -1,0 +1,72 @@
+"""The points of a sweep: grids, distributions, seeds, and what is refused."""
+
+import numpy as np
+import pytest
+
+import chester_qp as cq
+from chester_qp.app.sweep import Choice, LogUniform, Space, Uniform
+from chester_qp.app.sweep.space import sample_seed
+
+
+def test_a_grid_is_the_product_of_its_lists_in_order():
+    space = Space({"a.x": [1, 2, 3], "b.y": ["p", "q"]})
+    points = [values for _, values in space.points()]
+    assert len(space) == 6 == len(points)
+    assert points[0] == {"a.x": 1, "b.y": "p"} and points[1] == {"a.x": 1, "b.y": "q"}
+    assert points[-1] == {"a.x": 3, "b.y": "q"}
+    assert {seed for seed, _ in space.points()} == {0}  # no draws: the sweep's seed
+
+
+def test_draws_stay_in_their_bounds_and_are_reproducible_from_each_points_seed():
+    spec = {
+        "g.x": [1.0, 2.0],
+        "u.x": Uniform(2.0, 3.0),
+        "l.x": LogUniform(1e-6, 1e-2),
+        "c.x": Choice(["hqp", "dls"]),
+    }
+    space = Space(spec, samples=50, seed=7)
+    points = space.points()
+    assert len(points) == 100
+    u = np.array([v["u.x"] for _, v in points])
+    lg = np.log10([v["l.x"] for _, v in points])
+    assert np.all((u >= 2.0) & (u <= 3.0)) and np.ptp(u) > 0.5
+    assert np.all((lg >= -6) & (lg <= -2)) and np.ptp(lg) > 2  # spread over the decades
+    assert {v["c.x"] for _, v in points} == {"hqp", "dls"}
+    assert len({seed for seed, _ in points}) == 100
+    assert points == Space(spec, samples=50, seed=7).points()
+    assert points != Space(spec, samples=50, seed=8).points()
+    # A point's seed alone gives its draws.
+    seed, values = points[37]
+    assert seed == sample_seed(7, 37)
+    rng = np.random.default_rng(seed)
+    assert values["u.x"] == Uniform(2.0, 3.0).draw(rng)
+
+
+def test_a_space_file_s_tables_stand_for_distributions():
+    space = Space({"u.x": {"uniform": [0, 1]}, "c.x": {"choice": [1, 2]}}, samples=3)
+    assert space.distributions == {"u.x": Uniform(0, 1), "c.x": Choice([1, 2])}
+
+
+@pytest.mark.parametrize(
+    ("spec", "samples", "names"),
+    [
+        ({"a.x": Uniform(3.0, 1.0)}, 2, ["a.x", "low < high"]),
+        ({"a.x": LogUniform(0.0, 1.0)}, 2, ["a.x", "0 < low"]),
+        ({"a.x": Uniform(0.0, float("inf"))}, 2, ["a.x", "finite"]),
+        ({"a.x": Uniform("a", 1.0)}, 2, ["a.x", "number"]),
+        ({"a.x": Choice([])}, 2, ["a.x", "at least one"]),
+        ({"a.x": []}, None, ["a.x", "at least one"]),
+        ({"a.x": 3.0}, None, ["a.x", "list of values"]),
+        ({"a.x": {"normal": [0, 1]}}, 2, ["a.x", "uniform"]),
+        ({"a.x": {"uniform": [0, 1, 2]}}, 2, ["a.x", "[low, high]"]),
+        ({"a.x": Uniform(0.0, 1.0)}, None, ["a.x", "samples"]),
+        ({"a.x": [1]}, 0, ["samples"]),
+        ({"a..x": [1]}, None, ["a..x"]),
+        ({}, None, ["space"]),
+    ],
+)
+def test_bad_spaces_are_scenario_errors_naming_the_key(spec, samples, names):
+    with pytest.raises(cq.ScenarioError) as error:
+        Space(spec, samples=samples)
+    for name in names:
+        assert name in str(error.value)
