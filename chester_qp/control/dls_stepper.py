@@ -37,7 +37,6 @@ from ..kernels import damped_pseudoinverse_step, integrate_and_couple, squares_f
 from ..model.robot import Robot
 from ..tasks import Task
 from .kinematics import KinematicsUpdate
-from .linalg import condition_numbers
 from .qp_stepper import TaskReport
 from .records import StepDetails, StepInfo
 from .reduction import Reduction
@@ -214,7 +213,7 @@ class DLSStepper:
     ) -> StepDetails:
         # How far each damped step falls short of its wanted change.
         residual = [dt * float(np.linalg.norm(misfit[rows])) for rows, _ in self._blocks]
-        condition = condition_numbers([J[rows, cols] for rows, cols in self._blocks])
+        blocks = [J[rows, cols] for rows, cols in self._blocks]
         tolerance = self.report.reach_tolerance
         levels = [dt * math.sqrt(misfit @ misfit)]
         if self._postures:  # the posture's wanted change against what the step gave
@@ -225,8 +224,8 @@ class DLSStepper:
             level_residuals=np.array(levels),
             task_residuals=dict(zip(self.names, residual)),
             out_of_reach={n: v for n, v in zip(self.names, residual) if v > tolerance},
-            condition=dict(zip(self.names, condition.tolist())),
             active=self.reduction.bounds.active(q_next) if limited else [],
+            condition_blocks=(list(self.names), blocks),
         )
 
 

@@ -61,15 +61,15 @@ class TaskReport:
     ) -> StepDetails:
         """Per-task figures of a step from its rows ``A`` and misfit ``A Δq − r``."""
         norms = stack.task_norms(misfit)
-        cond = stack.condition_numbers(A, self.condition_tasks, self.condition_columns)
+        blocks = stack.condition_blocks(A, self.condition_tasks, self.condition_columns)
         return StepDetails(
             level_residuals=level_residuals,
             task_residuals=dict(zip(self.names, norms.tolist())),
             out_of_reach={
                 self.names[i]: float(norms[i]) for i in np.flatnonzero(norms > self.reach_tolerance)
             },
-            condition={self.names[i]: c for i, c in zip(self.condition_tasks, cond.tolist())},
             active=active,
+            condition_blocks=([self.names[i] for i in self.condition_tasks], blocks),
         )
 
     def non_finite_error(self, stack: TaskStack, r: np.ndarray) -> InvalidInputError:

@@ -3,7 +3,10 @@
 Timings and the solver's account (freedom, fall-backs, unsolved levels) are set during
 the step; the residuals of the levels and of the tasks, reach, condition numbers and
 active limits are derived from copies of the step's matrices the first time they are
-read, so a loop that does not read them does not pay for them.
+read, so a loop that does not read them does not pay for them. The condition numbers
+are computed apart, when first read: a caller recording many steps takes their
+matrices (:attr:`StepInfo.condition_blocks`) and computes them all at once with
+:func:`~chester_qp.control.linalg.condition_numbers`, which gives each the same number.
 """
 
 from __future__ import annotations
@@ -13,6 +16,8 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+
+from .linalg import condition_numbers
 
 __all__ = ["StepDetails", "StepInfo"]
 
@@ -26,6 +31,9 @@ class StepDetails:
     out_of_reach: dict[str, float] = field(default_factory=dict)
     condition: dict[str, float] = field(default_factory=dict)
     active: list[str] = field(default_factory=list)
+    #: The matrices whose condition numbers ``condition`` holds, by task, while they
+    #: are still to be computed (``condition`` is then empty).
+    condition_blocks: tuple[list[str], list[np.ndarray]] | None = None
 
 
 @dataclass
@@ -90,10 +98,22 @@ class StepInfo:
         """The tasks out of reach this step, with their residual."""
         return self._details.out_of_reach
 
-    @property
+    @cached_property
     def condition(self) -> dict[str, float]:
         """Condition number of every point task's Jacobian."""
-        return self._details.condition
+        details = self._details
+        if details.condition_blocks is None:
+            return details.condition
+        names, blocks = details.condition_blocks
+        return dict(zip(names, condition_numbers(blocks).tolist()))
+
+    @property
+    def condition_blocks(self) -> tuple[list[str], list[np.ndarray]] | None:
+        """``(tasks, matrices)``: the Jacobians whose condition numbers
+        :attr:`condition` gives, for a caller that computes those of many steps at
+        once (:func:`~chester_qp.control.linalg.condition_numbers`); None when the
+        step has none to compute."""
+        return self._details.condition_blocks
 
     @property
     def active(self) -> list[str]:

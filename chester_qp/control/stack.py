@@ -88,17 +88,28 @@ class TaskStack:
         """Tasks whose wanted change is not finite, or so large that its square is not."""
         return [i for i, rows in enumerate(self.task_slices) if not squares_finite(r[rows])]
 
-    def condition_numbers(
+    def condition_blocks(
         self, A: np.ndarray, tasks: Sequence[int], columns: Sequence[np.ndarray]
-    ) -> np.ndarray:
-        """Condition number of the Jacobians of ``tasks`` over their ``columns``, from
-        the stack's cost-weighted rows ``A`` (rows of cost 0 are not controlled and are
-        left out; see :func:`~chester_qp.control.linalg.condition_numbers`)."""
+    ) -> list[np.ndarray]:
+        """The Jacobians of ``tasks`` over their ``columns``, from the stack's
+        cost-weighted rows ``A`` (rows of cost 0 are not controlled and are left out):
+        the matrices :meth:`condition_numbers` takes the condition numbers of."""
         blocks = []
         for i, cols in zip(tasks, columns):
             rows = A[self.task_slices[i]]
             cost = np.asarray(getattr(self.tasks[i], "cost", 1.0), dtype=float)
+            if cost.shape == rows.shape[:1] and bool(np.all(cost > 0)):
+                blocks.append(rows[:, cols] / cost[:, None])  # every row kept, sooner
+                continue
             cost = np.broadcast_to(cost, (rows.shape[0],))
             kept = cost > 0
             blocks.append(rows[kept][:, cols] / cost[kept, None])
-        return condition_numbers(blocks)
+        return blocks
+
+    def condition_numbers(
+        self, A: np.ndarray, tasks: Sequence[int], columns: Sequence[np.ndarray]
+    ) -> np.ndarray:
+        """Condition number of the Jacobians of ``tasks`` over their ``columns``
+        (:meth:`condition_blocks`; see
+        :func:`~chester_qp.control.linalg.condition_numbers`)."""
+        return condition_numbers(self.condition_blocks(A, tasks, columns))

@@ -1,20 +1,38 @@
-"""The record of a scenario's run, filled step by step into a :class:`~chester_qp.Rollout`."""
+"""The record of a scenario's run, filled step by step into a :class:`~chester_qp.Rollout`.
+
+A step's record takes what the step already computed (its :class:`~chester_qp.StepInfo`)
+and the world poses of the bodies the point tasks need (``mj_kinematics`` at the
+step's end); what can be computed for many steps at once is left to batches of
+:data:`BATCH` steps: the condition numbers of the toe Jacobians (one
+:func:`~chester_qp.control.linalg.condition_numbers` for all, which gives each matrix
+the number it gives alone), and the tasks' errors (the products of
+:meth:`~chester_qp.PointTask.position` stacked, element for element the same). After
+the run come the rates ``qdot`` and the joint-limit excess (element-wise, so the same
+numbers as step by step).
+"""
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
 import mink
+import mujoco
 import numpy as np
 
+from ...control.linalg import condition_numbers
+from ...model.frames import FramePoint
 from ..rollout import Rollout
+from .task_specs import PointSpec, PostureSpec
 
 if TYPE_CHECKING:
     from ...control.controller import Controller
     from ...control.records import StepInfo
     from .scenario import Scenario
 
-__all__ = ["Recorder"]
+__all__ = ["BATCH", "Recorder"]
+
+#: Steps whose condition numbers are computed together.
+BATCH = 512
 
 
 class Recorder:
@@ -48,7 +66,8 @@ class Recorder:
 
     def __init__(self, scenario: Scenario, controller: Controller, steps: int) -> None:
         self.scenario, self.controller, self.steps = scenario, controller, steps
-        n = scenario.robot.nq
+        robot = scenario.robot
+        n = robot.nq
         self.t = np.zeros(steps)
         self.q = np.zeros((steps, n))
         self.qdot = np.zeros((steps, n))
@@ -63,12 +82,37 @@ class Recorder:
         # Condition numbers are those of point tasks' Jacobians.
         self.points = [s.name for s in scenario.task_specs if s.kind == "point"]
         self.condition = {name: np.zeros(steps) for name in self.points}
-        self.configuration = mink.Configuration(scenario.robot.mj_model)
+        self.q_start = scenario.q_start.copy()
+        model = robot.mj_model
+        self.model, self.data = model, mujoco.MjData(model)
+        # Point tasks' errors in batches: the bodies their frames and references are
+        # on, whose world poses each step keeps, and the goal at each step's end.
+        self.point_specs = [s for s in scenario.task_specs if isinstance(s, PointSpec)]
+        self.posture_specs = [s for s in scenario.task_specs if isinstance(s, PostureSpec)]
+        frames = [spec.task.frame_points(model) for spec in self.point_specs]
+        self.bodies = sorted({f.body for pair in frames for f in pair})
+        self.frames = frames
+        self.body_row = {b: k for k, b in enumerate(self.bodies)}
+        size = min(BATCH, steps)
+        self.xpos = np.zeros((size, len(self.bodies), 3))
+        self.xmat = np.zeros((size, len(self.bodies), 9))
+        self.goals = np.zeros((size, len(self.point_specs), 3))
+        # Tasks of other kinds are measured step by step on a mink configuration.
+        self.other_specs = [
+            s for s in scenario.task_specs if not isinstance(s, (PointSpec, PostureSpec))
+        ]
+        self.configuration = mink.Configuration(model) if self.other_specs else None
+        self.batch_start = 0  # the first row whose errors are still to compute
+        # Condition numbers still to compute: (row, task) and its matrix.
+        self.pending: list[tuple[int, str]] = []
+        self.blocks: list[np.ndarray] = []
 
     def record(
         self, i: int, t: float, q: np.ndarray, q_next: np.ndarray, info: StepInfo, elapsed: float
     ) -> None:
         """Record step ``i``, which went from ``q`` to ``q_next`` and ended at ``t``.
+
+        Rows are recorded in order, from 0.
 
         Parameters
         ----------
@@ -81,25 +125,77 @@ class Recorder:
         elapsed
             Seconds the controller took.
         """
-        scenario, robot = self.scenario, self.scenario.robot
+        scenario = self.scenario
         self.t[i] = t
         self.q[i] = q_next
-        self.qdot[i] = (q_next - q) / scenario.dt
         self.step_time[i] = elapsed
         if scenario.couplings:
             self.coupling_error[i] = float(np.max(np.abs(self.controller.coupling_errors(q_next))))
-        self.limit_excess[i] = float(
-            max(np.max(robot.lower - q_next), np.max(q_next - robot.upper), 0.0)
-        )
         self.infeasible[i] = info.infeasible is not None
-        self.configuration.update(q_next)
-        for spec in scenario.task_specs:
-            name = spec.name
-            self.task_error[name][i] = float(np.linalg.norm(spec.error(self.configuration, t)))
-            self.task_residual[name][i] = info.task_residuals.get(name, 0.0)
-            self.out_of_reach[name][i] = name in info.out_of_reach
-        for name in self.points:
-            self.condition[name][i] = info.condition.get(name, np.nan)
+        # The world poses the point tasks' errors need (mj_kinematics alone: nothing
+        # else of the model's state is read), and their goals at t.
+        k = i - self.batch_start
+        data = self.data
+        data.qpos[:] = q_next
+        mujoco.mj_kinematics(self.model, data)
+        self.xpos[k] = data.xpos[self.bodies]
+        self.xmat[k] = data.xmat[self.bodies]
+        for j, spec in enumerate(self.point_specs):
+            self.goals[k, j] = spec.goal_at(t)[0]
+        if self.configuration is not None:
+            self.configuration.update(q_next)
+            for spec in self.other_specs:
+                error = spec.error(self.configuration, t)
+                self.task_error[spec.name][i] = float(np.linalg.norm(error))
+        residuals, out_of_reach = info.task_residuals, info.out_of_reach
+        for name in scenario.task_names:
+            self.task_residual[name][i] = residuals.get(name, 0.0)
+            self.out_of_reach[name][i] = name in out_of_reach
+        blocks = info.condition_blocks
+        if blocks is None:  # a held step's record has none to compute
+            condition = info.condition
+            for name in self.points:
+                self.condition[name][i] = condition.get(name, np.nan)
+        else:
+            for name in self.points:
+                self.condition[name][i] = np.nan
+            for name, block in zip(*blocks):
+                if name in self.condition:
+                    self.pending.append((i, name))
+                    self.blocks.append(block)
+        if k + 1 == len(self.xpos):
+            self.flush(i + 1)
+
+    def flush(self, end: int) -> None:
+        """Compute what is pending of the rows before ``end``: the condition numbers
+        and the tasks' errors."""
+        if self.pending:
+            for (i, name), value in zip(self.pending, condition_numbers(self.blocks)):
+                self.condition[name][i] = value
+            self.pending, self.blocks = [], []
+        start, count = self.batch_start, end - self.batch_start
+        if count <= 0:
+            return
+        rows = slice(start, end)
+        for j, (spec, (frame, ref)) in enumerate(zip(self.point_specs, self.frames)):
+            x, _ = self._world_pose(frame, count)
+            x_ref, R_ref = self._world_pose(ref, count)
+            # The same products, element for element, as PointTask.position's.
+            position = np.matvec(R_ref.transpose(0, 2, 1), x - x_ref)
+            error = (position - self.goals[:count, j])[:, spec.task.axis_indices]
+            self.task_error[spec.name][rows] = [float(np.linalg.norm(e)) for e in error]
+        for spec in self.posture_specs:
+            error = self.q[rows][:, spec.task.dofs(self.model)] - spec.task.target
+            self.task_error[spec.name][rows] = [float(np.linalg.norm(e)) for e in error]
+        self.batch_start = end
+
+    def _world_pose(self, frame: FramePoint, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`~chester_qp.model.frames.world_pose` of ``frame`` at the first
+        ``count`` poses of the batch: ``(count, 3)`` origins and ``(count, 3, 3)`` axes."""
+        k = self.body_row[frame.body]
+        R_body = self.xmat[:count, k].reshape(count, 3, 3)
+        x = self.xpos[:count, k] + np.matmul(R_body, np.asarray(frame.offset))
+        return x, np.matmul(R_body, np.reshape(frame.rotation, (3, 3)))
 
     def finish(self, clearance: bool) -> Rollout:
         """The :class:`~chester_qp.Rollout` of the steps recorded.
@@ -111,6 +207,11 @@ class Recorder:
             every ``clearance_every`` steps (when the scenario names the legs).
         """
         scenario, controller = self.scenario, self.controller
+        self.flush(self.steps)
+        robot, q = scenario.robot, self.q
+        self.qdot[:] = np.diff(q, axis=0, prepend=self.q_start[None, :]) / scenario.dt
+        excess = np.maximum(np.max(robot.lower - q, axis=1), np.max(q - robot.upper, axis=1))
+        self.limit_excess[:] = np.maximum(excess, 0.0)
         rollout = Rollout(
             scenario=scenario.name,
             mode=controller.mode,
