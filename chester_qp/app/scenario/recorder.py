@@ -144,9 +144,9 @@ class Recorder:
             self.goals[k, j] = spec.goal_at(t)[0]
         if self.configuration is not None:
             self.configuration.update(q_next)
-            for spec in self.other_specs:
-                error = spec.error(self.configuration, t)
-                self.task_error[spec.name][i] = float(np.linalg.norm(error))
+            for other in self.other_specs:
+                error = other.error(self.configuration, t)
+                self.task_error[other.name][i] = float(np.linalg.norm(error))
         residuals, out_of_reach = info.task_residuals, info.out_of_reach
         for name in scenario.task_names:
             self.task_residual[name][i] = residuals.get(name, 0.0)
@@ -184,9 +184,10 @@ class Recorder:
             position = np.matvec(R_ref.transpose(0, 2, 1), x - x_ref)
             error = (position - self.goals[:count, j])[:, spec.task.axis_indices]
             self.task_error[spec.name][rows] = [float(np.linalg.norm(e)) for e in error]
-        for spec in self.posture_specs:
-            error = self.q[rows][:, spec.task.dofs(self.model)] - spec.task.target
-            self.task_error[spec.name][rows] = [float(np.linalg.norm(e)) for e in error]
+        for posture in self.posture_specs:
+            dofs = posture.task.dofs(self.model)
+            offsets = self.q[rows][:, dofs] - posture.task.target
+            self.task_error[posture.name][rows] = [float(np.linalg.norm(e)) for e in offsets]
         self.batch_start = end
 
     def _world_pose(self, frame: FramePoint, count: int) -> tuple[np.ndarray, np.ndarray]:
