@@ -1,0 +1,192 @@
+"""Sweeps at scale: rollout cost against the controller's, worker scaling, a big grid.
+
+Three measurements, each in the same run so that they share the machine's load:
+
+1. **Rollout against step**: ``Scenario.run`` of the skate in every mode, its wall
+   time per step against the controller's own step time (the sum of the rollout's
+   ``step_time``) over ``--repeats`` runs: median and spread of the ratio.
+2. **Workers**: rollouts per second of a sweep of ``--scaling`` rollouts on 1 and on 2
+   worker processes (each sweep's wall time includes starting its workers), and the
+   speed-up.
+3. **The grid**: ``--grid`` rollouts of the skate (``--duration`` s each): in
+   ``hqp`` a grid over λ (the toe gains), λs (the elbow-down gain) and level 0's
+   damping, in ``dls`` over λ, λs and γ, on ``--workers`` processes; its wall time.
+   Its tables are kept in ``--out`` (``hqp/`` and ``dls/``: ``results.parquet``)
+   for the figures (:mod:`chester_qp.app.sweep.figures`).
+
+Usage::
+
+    python benchmarks/sweep.py                    # 1000 rollouts of the 20 s skate
+    python benchmarks/sweep.py --grid 8 --scaling 4 --duration 1 --repeats 1
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+import chester_qp as cq
+
+try:
+    from ._common import default_output, machine_line, write_table
+except ImportError:  # run as a script: python benchmarks/sweep.py
+    from _common import default_output, machine_line, write_table
+
+SCRIPT = "sweep"
+HEADERS = ["measure", "value", "spread", "goal", "met"]
+
+#: The grids of the big sweep, per mode: ``{key: values}``, 10 × 10 × 5 each.
+LAMBDA = [5.0, 10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0, 80.0]
+LAMBDA_S = [1.0, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0, 50.0]
+GRIDS = {
+    "hqp": {
+        "tasks.*_toe.gain": LAMBDA,
+        "tasks.elbow_down.gain": LAMBDA_S,
+        "controller.damping.0": [1e-6, 1e-5, 1e-4, 2e-4, 1e-3],
+    },
+    "dls": {
+        "tasks.*_toe.gain": LAMBDA,
+        "tasks.elbow_down.gain": LAMBDA_S,
+        "controller.dls_damping": [0.02, 0.05, 0.1, 0.2, 0.5],
+    },
+}
+
+
+def _grid(mode: str, count: int) -> dict[str, list[float]]:
+    """The first keys' values cut so that the grid has about ``count`` points."""
+    grid = {k: list(v) for k, v in GRIDS[mode].items()}
+    while math.prod(len(v) for v in grid.values()) > count:
+        longest = max(grid, key=lambda k: len(grid[k]))
+        grid[longest] = grid[longest][::2] if len(grid[longest]) > 1 else grid[longest]
+        if all(len(v) == 1 for v in grid.values()):
+            break
+    return grid
+
+
+def rollout_ratio(duration: float, repeats: int) -> list[list[object]]:
+    """Rows of ``Scenario.run`` wall time per step over the controller's step time."""
+    skate = cq.load_scenario("skate")
+    skate.run(duration=0.5)  # kernels loaded
+    rows: list[list[object]] = []
+    for mode in ("hqp", "weighted", "dls"):
+        ratios, per_step = [], []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            rollout = skate.run(duration=duration, mode=mode, solver="daqp")
+            wall = time.perf_counter() - start
+            ratios.append(wall / float(np.sum(rollout.step_time)))
+            per_step.append(wall / rollout.steps * 1e6)
+        median = float(np.median(ratios))
+        spread = 100 * (max(ratios) - min(ratios)) / median
+        rows.append([
+            f"Scenario.run / controller step, {mode} (run: {np.median(per_step):.0f} µs/step)",
+            f"{median:.2f}x", f"{spread:.0f} %", "<= 1.5x", "yes" if median <= 1.5 else "no",
+        ])  # fmt: skip
+    return rows
+
+
+def _timed_sweep(scenario: cq.Scenario, grid: dict, duration: float, workers: int,
+                 out: Path) -> tuple[float, int, int]:  # fmt: skip
+    """Wall time, rollouts and failed rollouts of one sweep into a fresh ``out``."""
+    shutil.rmtree(out, ignore_errors=True)
+    start = time.perf_counter()
+    frame = cq.sweep(scenario, grid, duration=duration, out=out, workers=workers)
+    wall = time.perf_counter() - start
+    return wall, len(frame), int((frame["status"] != "ok").sum())
+
+
+def scaling(count: int, duration: float, repeats: int, folder: Path) -> list[list[object]]:
+    """Rows of rollouts per second on 1 and 2 workers, and the speed-up."""
+    scenario = cq.load_scenario("skate", overrides={"controller.mode": "hqp"})
+    grid = {"tasks.*_toe.gain": list(np.linspace(10.0, 40.0, count))}
+    rates: dict[int, list[float]] = {1: [], 2: []}
+    for _ in range(repeats):
+        for workers in (1, 2):  # taking turns, so that both see the same load
+            wall, done, _ = _timed_sweep(scenario, grid, duration, workers, folder / "scaling")
+            rates[workers].append(done / wall)
+    rows: list[list[object]] = []
+    for workers, values in rates.items():
+        median = float(np.median(values))
+        spread = 100 * (max(values) - min(values)) / median
+        rows.append([f"rollouts/s, {workers} worker{'s' if workers > 1 else ''} "
+                     f"({count} rollouts of {duration:g} s)", f"{median:.3f}",
+                     f"{spread:.0f} %", "", ""])  # fmt: skip
+    speedup = float(np.median(rates[2])) / float(np.median(rates[1]))
+    rows.append(["speed-up 1 → 2 workers", f"{speedup:.2f}x", "", ">= 1.8x",
+                 "yes" if speedup >= 1.8 else "no"])  # fmt: skip
+    return rows
+
+
+def big_grid(count: int, duration: float, workers: int, out: Path) -> list[list[object]]:
+    """Rows of the big sweep's wall time, per mode and in all."""
+    rows: list[list[object]] = []
+    total_wall, total = 0.0, 0
+    for mode in ("hqp", "dls"):
+        grid = _grid(mode, count // 2)
+        scenario = cq.load_scenario("skate", overrides={"controller.mode": mode})
+        wall, done, failed = _timed_sweep(scenario, grid, duration, workers, out / mode)
+        total_wall, total = total_wall + wall, total + done
+        keys = " × ".join(f"{len(v)} {k}" for k, v in grid.items())
+        rows.append([f"{mode}: {done} rollouts ({keys}), {failed} failed", f"{wall:.0f} s",
+                     "", "", ""])  # fmt: skip
+    goal = 120.0 * total / 1000
+    rows.append([f"{total} rollouts of the {duration:g} s skate on {workers} workers",
+                 f"{total_wall:.0f} s ({total / total_wall:.2f}/s)", "",
+                 f"<= {goal:.0f} s", "yes" if total_wall <= goal else "no"])  # fmt: skip
+    return rows
+
+
+def main(argv: Sequence[str] | None = None) -> list[list[object]]:
+    """Run the measurements and print (and write) their table; returns its rows."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--grid", type=int, default=1000, help="rollouts of the big sweep")
+    parser.add_argument("--scaling", type=int, default=12, help="rollouts per scaling sweep")
+    parser.add_argument("--duration", type=float, default=20.0, help="seconds per rollout")
+    parser.add_argument("--repeats", type=int, default=3, help="repeats of each measurement")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--out", help="folder of the big sweep's tables (default: a temporary one)")
+    parser.add_argument("--skip", default="", help="comma-separated parts to leave out: "
+                        "ratio, scaling, grid")  # fmt: skip
+    parser.add_argument("--output", help=f"table file; default {default_output(SCRIPT)}")
+    args = parser.parse_args(argv)
+    skip = {s.strip() for s in args.skip.split(",") if s.strip()}
+    load_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    scratch = Path(tempfile.mkdtemp(prefix="chester-sweep-bench-"))
+    out = Path(args.out) if args.out else scratch / "grid"
+    rows: list[list[object]] = []
+    try:
+        if "grid" not in skip:
+            rows += big_grid(args.grid, args.duration, args.workers, out)
+        if "ratio" not in skip:
+            rows += rollout_ratio(args.duration, args.repeats)
+        if "scaling" not in skip:
+            rows += scaling(args.scaling, args.duration, args.repeats, scratch)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    notes = [
+        f"load average {load_start:.2f} at the start; the machine is shared, so the "
+        "ratios (peers in the same run) are what to read, not the absolute times",
+        machine_line(),
+    ]
+    write_table(
+        f"Sweeps of the skate ({args.duration:g} s rollouts)",
+        HEADERS,
+        rows,
+        Path(args.output) if args.output else default_output(SCRIPT),
+        notes,
+    )
+    return rows
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
+    sys.exit(0)
