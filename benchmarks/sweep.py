@@ -59,6 +59,20 @@ GRIDS = {
         "controller.dls_damping": [0.02, 0.05, 0.1, 0.2, 0.5],
     },
 }
+#: A smaller grid with the same keys, holding the report's gains (λ = 20, λs = 10,
+#: γ = 0.1) and the skate's level-0 damping (2e-4): 4 × 3 × 2 per mode.
+REDUCED = {
+    "hqp": {
+        "tasks.*_toe.gain": [10.0, 20.0, 30.0, 50.0],
+        "tasks.elbow_down.gain": [5.0, 10.0, 20.0],
+        "controller.damping.0": [2e-4, 1e-3],
+    },
+    "dls": {
+        "tasks.*_toe.gain": [10.0, 20.0, 30.0, 50.0],
+        "tasks.elbow_down.gain": [5.0, 10.0, 20.0],
+        "controller.dls_damping": [0.1, 0.3],
+    },
+}
 
 
 def _grid(mode: str, count: int) -> dict[str, list[float]]:
@@ -126,12 +140,15 @@ def scaling(count: int, duration: float, repeats: int, folder: Path) -> list[lis
     return rows
 
 
-def big_grid(count: int, duration: float, workers: int, out: Path) -> list[list[object]]:
-    """Rows of the big sweep's wall time, per mode and in all."""
+def big_grid(
+    count: int, duration: float, workers: int, out: Path, reduced: bool = False
+) -> list[list[object]]:
+    """Rows of the big sweep's wall time, per mode and in all (with ``reduced``, the
+    :data:`REDUCED` grids instead, and the time 1000 rollouts would take at their rate)."""
     rows: list[list[object]] = []
     total_wall, total = 0.0, 0
     for mode in ("hqp", "dls"):
-        grid = _grid(mode, count // 2)
+        grid = REDUCED[mode] if reduced else _grid(mode, count // 2)
         scenario = cq.load_scenario("skate", overrides={"controller.mode": mode})
         wall, done, failed = _timed_sweep(scenario, grid, duration, workers, out / mode)
         total_wall, total = total_wall + wall, total + done
@@ -140,8 +157,13 @@ def big_grid(count: int, duration: float, workers: int, out: Path) -> list[list[
                      "", "", ""])  # fmt: skip
     goal = 120.0 * total / 1000
     rows.append([f"{total} rollouts of the {duration:g} s skate on {workers} workers",
-                 f"{total_wall:.0f} s ({total / total_wall:.2f}/s)", "",
+                 f"{total_wall:.0f} s ({total / total_wall:.3f}/s)", "",
                  f"<= {goal:.0f} s", "yes" if total_wall <= goal else "no"])  # fmt: skip
+    if total != 1000:
+        projected = 1000 * total_wall / total
+        rows.append([f"1000 rollouts at that rate (projected from {total})",
+                     f"{projected:.0f} s", "", "<= 120 s",
+                     "yes" if projected <= 120 else "no"])  # fmt: skip
     return rows
 
 
@@ -153,6 +175,9 @@ def main(argv: Sequence[str] | None = None) -> list[list[object]]:
     parser.add_argument("--duration", type=float, default=20.0, help="seconds per rollout")
     parser.add_argument("--repeats", type=int, default=3, help="repeats of each measurement")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument(
+        "--reduced", action="store_true", help="the 4 × 3 × 2 grids per mode, not --grid"
+    )
     parser.add_argument("--out", help="folder of the big sweep's tables (default: a temporary one)")
     parser.add_argument("--skip", default="", help="comma-separated parts to leave out: "
                         "ratio, scaling, grid")  # fmt: skip
@@ -165,7 +190,7 @@ def main(argv: Sequence[str] | None = None) -> list[list[object]]:
     rows: list[list[object]] = []
     try:
         if "grid" not in skip:
-            rows += big_grid(args.grid, args.duration, args.workers, out)
+            rows += big_grid(args.grid, args.duration, args.workers, out, args.reduced)
         if "ratio" not in skip:
             rows += rollout_ratio(args.duration, args.repeats)
         if "scaling" not in skip:
