@@ -42,6 +42,7 @@ nav:
       - Controller: api/controller.md
       - Solvers: api/solvers.md
       - Scenarios and rollouts: api/scenarios.md
+      - Sweeps and tuning: api/sweep.md
       - Errors: api/errors.md
 
 validation:

@@ -167,6 +167,65 @@ def big_grid(
     return rows
 
 
+#: The report's gains, and the skate's level-0 damping.
+REPORT = {"tasks.*_toe.gain": 20.0, "tasks.elbow_down.gain": 10.0}
+THIRD = {"hqp": ("controller.damping.0", 2e-4), "dls": ("controller.dls_damping", 0.1)}
+TRACKING = "tracking.left.rms_mm.all + tracking.right.rms_mm.all"
+CONDITION = "max(tracking.left.condition_max, tracking.right.condition_max)"
+
+
+def figures(out: Path, folder: Path) -> list[str]:
+    """The big sweep's figures into ``folder`` (heat maps per mode, Pareto fronts of
+    both modes) and lines describing where the report's gains sit."""
+    import pandas as pd
+
+    from chester_qp.app.sweep.figures import best_settings, pareto_front, plot_heatmap, plot_pareto
+    from chester_qp.app.sweep.objective import Objective
+
+    frames = {}
+    for mode in ("hqp", "dls"):
+        frame = pd.read_parquet(out / mode / "results.parquet")
+        frame["tracking_mm"] = Objective(TRACKING)(frame)
+        frame["condition_max"] = Objective(CONDITION)(frame)
+        frame["clearance_mm"] = frame["clearance.board"] * 1e3
+        frames[mode] = frame
+    both = pd.concat(list(frames.values()), ignore_index=True)
+    lines = []
+    for mode in ("hqp", "dls"):
+        key, value = THIRD[mode]
+        frame = frames[mode]
+        plot_heatmap(frame, *REPORT, "tracking_mm", reduce="min",
+                     marks={"report": REPORT}, path=folder / f"heatmap_{mode}.png",
+                     title=f"{mode}: tracking RMS left + right (mm), best over {key}")  # fmt: skip
+        at = frame[(frame["tasks.*_toe.gain"] == 20.0) & (frame["tasks.elbow_down.gain"] == 10.0)
+                   & (frame[key] == value)]  # fmt: skip
+        ok = frame[frame["status"] == "ok"]
+        rank = int((ok["tracking_mm"] < at["tracking_mm"].iloc[0]).sum()) + 1 if len(at) else 0
+        if len(at):
+            point = at.iloc[0]
+            lines.append(
+                f"{mode} at λ = 20, λs = 10, {key} = {value:g}: tracking "
+                f"{point['tracking_mm']:.2f} mm, largest condition number "
+                f"{point['condition_max']:.3g}, board clearance {point['clearance_mm']:.1f} mm: "
+                f"rank {rank} of {len(ok)} by tracking"
+            )
+        else:
+            lines.append(f"{mode}: the report's point is not in the grid")
+        lines.append(best_settings(frame, TRACKING, count=3))
+        front = pareto_front(frame, "tracking_mm", "condition_max")
+        lines.append(f"{mode}: {len(front)} rows on the tracking / condition Pareto front")
+    marks = {"report (hqp)": {**REPORT, "controller.damping.0": 2e-4},
+             "report (dls)": {**REPORT, "controller.dls_damping": 0.1}}  # fmt: skip
+    plot_pareto(both, "tracking_mm", "condition_max", color_by="controller.mode", marks=marks,
+                path=folder / "pareto_condition.png", log="y",
+                title="tracking RMS (mm) against the largest condition number")  # fmt: skip
+    both["minus_clearance_mm"] = -both["clearance_mm"]
+    plot_pareto(both, "tracking_mm", "minus_clearance_mm", color_by="controller.mode",
+                marks=marks, path=folder / "pareto_clearance.png",
+                title="tracking RMS (mm) against minus the board clearance (mm)")  # fmt: skip
+    return lines
+
+
 def main(argv: Sequence[str] | None = None) -> list[list[object]]:
     """Run the measurements and print (and write) their table; returns its rows."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -182,8 +241,17 @@ def main(argv: Sequence[str] | None = None) -> list[list[object]]:
     parser.add_argument("--skip", default="", help="comma-separated parts to leave out: "
                         "ratio, scaling, grid")  # fmt: skip
     parser.add_argument("--output", help=f"table file; default {default_output(SCRIPT)}")
+    parser.add_argument(
+        "--figures", help="with --out of a finished grid: write its figures into this folder"
+    )
     args = parser.parse_args(argv)
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
+    if args.figures:
+        if not args.out:
+            parser.error("--figures needs --out, the folder of a finished grid")
+        for line in figures(Path(args.out), Path(args.figures)):
+            print(line)
+        return []
     load_start = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     scratch = Path(tempfile.mkdtemp(prefix="chester-sweep-bench-"))
     out = Path(args.out) if args.out else scratch / "grid"

@@ -187,9 +187,11 @@ def plot_pareto(
     ok = _ok(frame)
     groups = [(None, ok)] if color_by is None else list(ok.groupby(color_by))
     for key, group in groups:
-        ax.scatter(group[a], group[b], s=10, alpha=0.5, label=None if key is None else str(key))
+        label = None if key is None else str(key)
+        color = f"C{len(ax.lines)}"  # the points and their front in one colour
+        ax.scatter(group[a], group[b], s=10, alpha=0.5, color=color, label=label)
         front = pareto_front(group, a, b)
-        ax.step(front[a], front[b], where="post", linewidth=1.5)
+        ax.step(front[a], front[b], where="post", linewidth=1.5, color=color)
     for label, settings in (marks or {}).items():
         rows = ok[_matches(ok, settings)]
         ax.scatter(rows[a], rows[b], s=80, facecolors="none", edgecolors="red", linewidths=1.5)
