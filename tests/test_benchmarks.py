@@ -112,3 +112,23 @@ def test_long_run_checks_constraints_and_memory(tmp_path, capsys):
     assert result.failure is None
     assert result.checkpoints[-1].coupling_error < 1e-9
     assert math.isfinite(result.checkpoints[-1].traced)
+
+
+def test_sweep_benchmark_prints_its_measures_and_draws_the_grids_figures(tmp_path, capsys):
+    sweep = _module("sweep")
+    out = tmp_path / "grid"
+    rows = sweep.main(
+        ["--grid", "4", "--duration", "0.2", "--repeats", "1", "--skip", "scaling",
+         "--out", str(out), "--output", str(tmp_path / "sweep.md")]
+    )  # fmt: skip
+    header, *printed = _tables(capsys.readouterr().out)[0]
+    assert header == sweep.HEADERS
+    measures = [row[0] for row in printed]
+    assert any(m.startswith("hqp: ") and "rollouts" in m for m in measures)
+    assert any(m.startswith("Scenario.run / controller step, dls") for m in measures)
+    assert any(m.startswith("1000 rollouts at that rate") for m in measures)
+    assert len(rows) == len(printed)
+    lines = sweep.main(["--out", str(out), "--figures", str(tmp_path / "figures")])
+    assert lines == []
+    for name in ("heatmap_hqp.png", "heatmap_dls.png", "pareto_condition.png"):
+        assert (tmp_path / "figures" / name).stat().st_size > 1000
