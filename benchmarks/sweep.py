@@ -226,6 +226,37 @@ def figures(out: Path, folder: Path) -> list[str]:
     return lines
 
 
+def tuned(trials: int, duration: float, workers: int, out: Path) -> str:
+    """Tune hqp's λ, λs and level-0 damping for the tracking of both toe groups (with
+    a penalty on steps outside the limits), and the summary of the best settings
+    against the report's gains, side by side."""
+    from chester_qp.app.summary import format_summary
+    from chester_qp.app.sweep import LogUniform, Uniform
+
+    space = {
+        "tasks.*_toe.gain": Uniform(5.0, 80.0),
+        "tasks.elbow_down.gain": Uniform(1.0, 50.0),
+        "controller.damping.0": LogUniform(1e-6, 1e-2),
+    }
+    objective = f"{TRACKING} + 10 * joint_limits.steps_outside"
+    scenario = cq.load_scenario("skate", overrides={"controller.mode": "hqp"})
+    result = cq.tune(scenario, space, objective, trials, duration=duration, out=out,
+                     workers=workers)  # fmt: skip
+    if result.best is None:
+        return result.report()
+    best = {k: result.best[k] for k in space}
+    report = {**REPORT, "controller.damping.0": 2e-4}
+    runs = []
+    for settings in (report, best):
+        loaded = cq.load_scenario("skate", overrides={"controller.mode": "hqp", **settings})
+        runs.append(loaded.run(duration=duration).summary())
+    labels = "  ".join(f"{k} = {v:.4g}" for k, v in best.items())
+    return (
+        f"{result.report()}\n\nfirst column: the report's gains (λ = 20, λs = 10, "
+        f"ε₀ = 2e-4); second: the tuned ones ({labels})\n{format_summary(runs)}"
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> list[list[object]]:
     """Run the measurements and print (and write) their table; returns its rows."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -244,8 +275,16 @@ def main(argv: Sequence[str] | None = None) -> list[list[object]]:
     parser.add_argument(
         "--figures", help="with --out of a finished grid: write its figures into this folder"
     )
+    parser.add_argument(
+        "--tune", type=int, help="tune hqp with this many trials (into --out/tune) and stop"
+    )
     args = parser.parse_args(argv)
     skip = {s.strip() for s in args.skip.split(",") if s.strip()}
+    if args.tune:
+        if not args.out:
+            parser.error("--tune needs --out, the folder of its study")
+        print(tuned(args.tune, args.duration, args.workers, Path(args.out) / "tune"))
+        return []
     if args.figures:
         if not args.out:
             parser.error("--figures needs --out, the folder of a finished grid")
