@@ -2,6 +2,8 @@
 
 import json
 import math
+import os
+import sys
 
 import numpy as np
 import pandas as pd
@@ -160,3 +162,22 @@ def test_unknown_engines_and_bad_worker_counts_are_refused(tmp_path):
         cq.sweep("skate", {"tasks.elbow_down.gain": [1.0]}, out=tmp_path, workers=0)
     with pytest.raises(cq.InvalidInputError, match="engine='dask'"):
         cq.sweep("skate", {"tasks.elbow_down.gain": [1.0]}, out=tmp_path, scheduler="tcp://x:1")
+
+
+def test_a_sweep_on_a_running_scheduler_gives_the_same_rows(processes, tmp_path):
+    """What a cluster of other machines is to a sweep: a scheduler's address."""
+    distributed = pytest.importorskip("distributed", reason="needs dask[distributed]")
+    _, frame = processes
+    space = {"tasks.*_toe.gain": [10.0], "controller.mode": ["hqp", "dls"],
+             "controller.dls_damping": [0.1]}  # fmt: skip
+    env = {"PYTHONPATH": os.pathsep.join(sys.path)}  # its workers import this chester_qp
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, env=env) as cluster:  # fmt: skip
+        address = cluster.scheduler_address
+        rows = cq.sweep("skate", space, duration=DURATION, out=tmp_path / "remote",
+                        engine="dask", scheduler=address, progress=False)  # fmt: skip
+    assert len(rows) == 2
+    figures = [c for c in rows.columns if c not in TIMINGS]
+    expected = frame.set_index("id").loc[list(rows["id"])].reset_index()
+    pd.testing.assert_frame_equal(rows[figures], expected[figures], check_exact=True,
+                                  check_dtype=False)  # fmt: skip
