@@ -11,9 +11,10 @@ It resumes
 ----------
 The study lives in ``OUT/study.log`` (Optuna's journal file) and every rollout's row
 in ``OUT/rows/`` as for a sweep. Run again with the same arguments, :func:`tune` goes
-on until the study has ``trials`` finished trials; a trial left running by a killed
-run is finished from its row if the rollout had finished, and marked failed
-otherwise. A failing rollout is a failed trial (its row holds the error).
+on until the study has ``trials`` trials that ran; a trial left running by a killed
+run is finished from its row if the rollout had finished, and otherwise marked failed
+and not counted (another trial takes its place). A failing rollout is a failed trial
+(its row holds the error), and is counted.
 """
 
 from __future__ import annotations
@@ -231,7 +232,16 @@ def tune(
             rows[trial.number] = {**row, "trial": trial.number, "objective": value}
 
     def finished_count() -> int:
-        return sum(1 for t in study.get_trials(deepcopy=False) if t.state.is_finished())
+        # Trials that ran: complete, or failed with a row (a trial a killed run left
+        # behind without one was marked failed above, and is not counted).
+        ids = store.ids()
+        fail = optuna.trial.TrialState.FAIL
+        return sum(
+            1
+            for t in study.get_trials(deepcopy=False)
+            if t.state == optuna.trial.TrialState.COMPLETE
+            or (t.state == fail and job_of(t.params).id in ids)
+        )
 
     runner = make_engine(engine, workers, scheduler)
     bar = ProgressBar(f"tune {Path(out).name}", delay=0.5, enabled=progress, eta=True)

@@ -64,3 +64,28 @@ def test_bad_arguments_are_refused_before_any_trial(kwargs, error, match, tmp_pa
     with pytest.raises(error, match=match):
         cq.tune("skate", arguments.pop("space"), arguments.pop("objective"),
                 arguments.pop("trials"), out=tmp_path / "bad", **arguments)  # fmt: skip
+
+
+def test_trials_a_killed_run_left_running_are_finished_from_their_rows_or_replaced(tmp_path):
+    from chester_qp.app.files import file_sha256
+    from chester_qp.app.sweep.jobs import Job, run_job
+    from chester_qp.app.sweep.store import RowStore
+
+    out = tmp_path / "tune"
+    space = {"tasks.*_toe.gain": Uniform(5.0, 40.0)}
+    first = cq.tune("skate", space, OBJECTIVE, 2, duration=DURATION, out=out, workers=1,
+                    progress=False)  # fmt: skip
+    distributions = first.study.trials[0].distributions
+    # A killed run: two trials asked, one of whose rollouts had finished (its row is
+    # on disk), neither told.
+    finished, lost = first.study.ask(distributions), first.study.ask(distributions)
+    path = cq.load_scenario("skate").path
+    job = Job(str(path.resolve()), file_sha256(path), dict(finished.params), DURATION, 0)
+    RowStore(out).write(run_job(job))
+    again = cq.tune("skate", space, OBJECTIVE, 4, duration=DURATION, out=out, workers=1,
+                    progress=False)  # fmt: skip
+    states = {t.number: t.state.name for t in again.study.trials}
+    assert states[finished.number] == "COMPLETE"
+    assert states[lost.number] == "FAIL"
+    assert list(states.values()).count("COMPLETE") == 4  # the lost one was replaced
+    assert len(states) == 5
