@@ -9,7 +9,7 @@ futures as they finish. The sweep and the tuner drive both engines with the same
   a fresh interpreter that imports the parent's ``chester_qp`` (its ``sys.path``);
 - :class:`DaskEngine`: a :class:`distributed.Client` of the scheduler at
   ``scheduler`` (``"tcp://host:8786"``: workers on other machines, each with
-  chester_qp installed) or, without one, of a :class:`distributed.LocalCluster` of
+  chester_qp installed; a job carries its scenario file's text) or, without one, of a :class:`distributed.LocalCluster` of
   ``workers`` single-threaded processes that it starts and stops itself.
 
 Workers load the compiled kernels from numba's disk cache (:mod:`chester_qp.jit`)
@@ -117,7 +117,7 @@ class DaskEngine:
         (default: the cores this process may use); ignored with a scheduler.
     scheduler
         The address of a running scheduler (``"tcp://10.0.0.5:8786"``); its workers
-        must have chester_qp (and this scenario's files, by the same path) installed.
+        must have chester_qp installed (the same version, for the same numbers).
     """
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:

@@ -1,8 +1,10 @@
 """One rollout of a sweep: what it runs, its identity, and the row it gives.
 
-A :class:`Job` is small and picklable (a scenario file's path and text hash, the
+A :class:`Job` is small and picklable (a scenario file's path, text and its hash, the
 overrides, the duration, the seed), so that any engine can ship it to a worker
-process; :func:`run_job` runs it there and returns its row. A job's :attr:`Job.id` is
+process, on this machine or another; :func:`run_job` runs it there and returns its
+row. A worker that does not have the file at that path, or has another version of
+it, reads the text the job carries. A job's :attr:`Job.id` is
 a hash of everything that decides its result, which is what lets a sweep run again
 into the same folder run only the rows it does not have.
 """
@@ -11,12 +13,15 @@ from __future__ import annotations
 
 import hashlib
 import json
+import tempfile
 import time
 import traceback
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from ..files import atomic_path
 
 __all__ = ["Job", "flatten", "run_job"]
 
@@ -47,7 +52,11 @@ class Job:
     scenario
         The scenario file's path.
     scenario_sha256
-        The SHA-256 of its text when the sweep started (a changed file is another job).
+        The SHA-256 of its contents when the sweep started (a changed file is another
+        job).
+    scenario_text
+        Its contents then, for workers that do not have the file (empty: read the
+        file at ``scenario``).
     overrides
         ``{dotted key: value}`` of this rollout.
     duration
@@ -61,6 +70,7 @@ class Job:
     overrides: dict[str, Any] = field(default_factory=dict)
     duration: float | None = None
     seed: int = 0
+    scenario_text: str = field(default="", repr=False, compare=False)
 
     @property
     def id(self) -> str:
@@ -103,7 +113,7 @@ def run_job(job: Job) -> dict[str, Any]:
     row: dict[str, Any] = {"id": job.id, "seed": job.seed}
     row.update({key: _cell(value) for key, value in job.overrides.items()})
     try:
-        scenario = load_scenario(Path(job.scenario), overrides=job.overrides)
+        scenario = load_scenario(_scenario_path(job), overrides=job.overrides)
         rollout = scenario.run(duration=job.duration)
         figures = flatten(rollout.summary())
     except Exception as error:  # a failing rollout is a row; the sweep goes on
@@ -113,6 +123,25 @@ def run_job(job: Job) -> dict[str, Any]:
         row.update({k: v for k, v in figures.items() if k not in row})
     row["wall_s"] = time.perf_counter() - start
     return row
+
+
+def _scenario_path(job: Job) -> Path:
+    """The job's scenario file: its own path if that file is the one the job was made
+    of, else a copy of the text it carries (a worker on another machine)."""
+    path = Path(job.scenario)
+    if not job.scenario_text:
+        return path
+    try:
+        if hashlib.sha256(path.read_bytes()).hexdigest() == job.scenario_sha256:
+            return path
+    except OSError:
+        pass
+    folder = Path(tempfile.gettempdir()) / f"chester-qp-scenario-{job.scenario_sha256[:16]}"
+    copy = folder / path.name
+    if not copy.is_file():
+        with atomic_path(copy) as tmp:
+            tmp.write_text(job.scenario_text, "utf-8")
+    return copy
 
 
 def _describe(error: BaseException) -> str:

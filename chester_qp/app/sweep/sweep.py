@@ -71,11 +71,11 @@ def plan(
     path, base = scenario_file(scenario)
     check_space(path, base, space)
     load_scenario(path, overrides=base).steps(duration)  # a duration it cannot run
-    digest = file_sha256(path)
+    digest, text = file_sha256(path), path.read_text("utf-8")
     duration = None if duration is None else float(duration)
     jobs: dict[str, Job] = {}
     for seed, values in space.points():
-        job = Job(str(path.resolve()), digest, {**base, **values}, duration, seed)
+        job = Job(str(path.resolve()), digest, {**base, **values}, duration, seed, text)
         jobs.setdefault(job.id, job)
     return list(jobs.values())
 

@@ -167,7 +167,7 @@ def tune(
     check_space(path, base, checked)
     load_scenario(path, overrides=base).steps(duration)
     distributions, decode = _distributions(checked)
-    digest = file_sha256(path)
+    digest, text = file_sha256(path), path.read_text("utf-8")
     duration = None if duration is None else float(duration)
     store = RowStore(out)
     name = hashlib.sha256(
@@ -198,9 +198,8 @@ def tune(
     study.set_user_attr("objective", goal.text)
 
     def job_of(params: Mapping[str, Any]) -> Job:
-        return Job(
-            str(path.resolve()), digest, {**base, **_settings(params, decode)}, duration, seed
-        )
+        overrides = {**base, **_settings(params, decode)}
+        return Job(str(path.resolve()), digest, overrides, duration, seed, text)
 
     rows: dict[int, dict[str, Any]] = {}
     checked_names = False

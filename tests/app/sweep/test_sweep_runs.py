@@ -181,3 +181,21 @@ def test_a_sweep_on_a_running_scheduler_gives_the_same_rows(processes, tmp_path)
     expected = frame.set_index("id").loc[list(rows["id"])].reset_index()
     pd.testing.assert_frame_equal(rows[figures], expected[figures], check_exact=True,
                                   check_dtype=False)  # fmt: skip
+
+
+def test_a_worker_without_the_scenario_file_runs_the_text_the_job_carries(tmp_path):
+    """A worker on another machine: the file is not at the job's path."""
+    from chester_qp.app.files import file_sha256
+    from chester_qp.app.sweep.jobs import Job, run_job
+
+    path = tmp_path / "mine.toml"
+    path.write_text(cq.load_scenario("skate").path.read_text())
+    job = Job(str(path), file_sha256(path), {"controller.mode": "dls"}, 0.1, 0, path.read_text())
+    here = run_job(job)
+    path.write_text("not the file any more")  # another machine: another file, or none
+    elsewhere = run_job(job)
+    path.unlink()
+    missing = run_job(job)
+    assert here["status"] == elsewhere["status"] == missing["status"] == "ok"
+    for key in ("tracking.right.rms_mm.all", "toes.front_left_toe.max_mm"):
+        assert here[key] == elsewhere[key] == missing[key]
