@@ -31,6 +31,7 @@ from .app.rollout import Rollout
 from .app.scenario import Scenario, list_scenarios, load_scenario
 from .app.sweep import sweep, tune
 from .constraints import (
+    CollisionAvoidance,
     Constraint,
     Coupling,
     JointLimits,
@@ -64,6 +65,7 @@ __all__ = [
     "MODES",
     "Chester",
     "ChesterError",
+    "CollisionAvoidance",
     "ComTask",
     "ConcurrentUseError",
     "Constraint",

@@ -87,8 +87,10 @@ class Recorder:
         self.model, self.data = model, mujoco.MjData(model)
         # Point tasks' errors in batches: the bodies their frames and references are
         # on, whose world poses each step keeps, and the goal at each step's end.
-        self.point_specs = [s for s in scenario.task_specs if isinstance(s, PointSpec)]
-        self.posture_specs = [s for s in scenario.task_specs if isinstance(s, PostureSpec)]
+        # (Tasks that only bound their value are measured step by step, below.)
+        tracking = [s for s in scenario.task_specs if getattr(s.task, "tracks", True)]
+        self.point_specs = [s for s in tracking if isinstance(s, PointSpec)]
+        self.posture_specs = [s for s in tracking if isinstance(s, PostureSpec)]
         frames = [spec.task.frame_points(model) for spec in self.point_specs]
         self.bodies = sorted({f.body for pair in frames for f in pair})
         self.frames = frames
@@ -98,9 +100,8 @@ class Recorder:
         self.xmat = np.zeros((size, len(self.bodies), 9))
         self.goals = np.zeros((size, len(self.point_specs), 3))
         # Tasks of other kinds are measured step by step on a mink configuration.
-        self.other_specs = [
-            s for s in scenario.task_specs if not isinstance(s, (PointSpec, PostureSpec))
-        ]
+        batched = {id(s) for s in (*self.point_specs, *self.posture_specs)}
+        self.other_specs = [s for s in scenario.task_specs if id(s) not in batched]
         self.configuration = mink.Configuration(model) if self.other_specs else None
         self.batch_start = 0  # the first row whose errors are still to compute
         # Condition numbers still to compute: (row, task) and its matrix.
@@ -182,7 +183,8 @@ class Recorder:
             x_ref, R_ref = self._world_pose(ref, count)
             # The same products, element for element, as PointTask.position's.
             position = np.matvec(R_ref.transpose(0, 2, 1), x - x_ref)
-            error = (position - self.goals[:count, j])[:, spec.task.axis_indices]
+            axes = spec.task.axis_indices
+            error = position[:, axes] - self.goals[:count, j][:, axes]
             self.task_error[spec.name][rows] = [float(np.linalg.norm(e)) for e in error]
         for posture in self.posture_specs:
             dofs = posture.task.dofs(self.model)

@@ -21,6 +21,7 @@ A run's length is checked before it starts (:meth:`Scenario.steps`): at most
 
 from __future__ import annotations
 
+import copy
 import os
 import time
 from collections.abc import Callable
@@ -30,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ...constraints import Coupling, JointLimits, JointLock, Prescribed
+from ...constraints import CollisionAvoidance, Coupling, JointLimits, JointLock, Prescribed
 from ...control.controller import Controller
 from ...errors import ScenarioError, UnknownNameError
 from ...model.robot import Robot
@@ -103,6 +104,9 @@ class Scenario:
     overrides
         The ``{dotted key: value}`` the file's values were replaced by when it was
         loaded (:func:`~chester_qp.load_scenario`); empty for the file as written.
+    collision_avoidance
+        Collision avoidance kept as hard constraints
+        (``[[constraints.collision_avoidance]]``).
     """
 
     name: str
@@ -123,6 +127,7 @@ class Scenario:
     render: dict[str, Any] = field(default_factory=dict)
     clearance_checker: Clearance | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
+    collision_avoidance: list[CollisionAvoidance] = field(default_factory=list)
 
     # -- building --------------------------------------------------------------------
 
@@ -142,7 +147,7 @@ class Scenario:
         """Names of the scenario's tasks, in file order."""
         return [spec.name for spec in self.task_specs]
 
-    def task(self, name: str) -> PointTask | PostureTask:
+    def task(self, name: str) -> PointTask | PostureTask | CollisionAvoidance:
         """The task object called ``name``: the one :meth:`build_controller`'s
         controllers hold and :meth:`set_targets` moves (:meth:`run` works on copies
         of its own)."""
@@ -164,7 +169,12 @@ class Scenario:
         # The MuJoCo model is shared, not copied: the tasks' caches refer to it.
         model = self.robot.mj_model
         memo: dict[int, Any] = {id(self.robot): self.robot, id(model): model}
-        return replace(self, task_specs=[spec.copy(memo) for spec in self.task_specs])
+        return replace(
+            self,
+            task_specs=[spec.copy(memo) for spec in self.task_specs],
+            # Collision avoidance keeps scratch arrays of its own step.
+            collision_avoidance=copy.deepcopy(self.collision_avoidance, memo),
+        )
 
     def steps(self, duration: float | None = None) -> int:
         """The number of steps of a run of ``duration`` seconds (default: the file's).
@@ -237,6 +247,7 @@ class Scenario:
         if prescribed is not None:
             constraints.append(prescribed)
         constraints.extend(self.couplings)
+        constraints.extend(self.collision_avoidance)
         return Controller(self.robot, levels, constraints, **settings), prescribed
 
     # -- the motion ------------------------------------------------------------------

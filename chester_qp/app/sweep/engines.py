@@ -9,8 +9,9 @@ futures as they finish. The sweep and the tuner drive both engines with the same
   a fresh interpreter that imports the parent's ``chester_qp`` (its ``sys.path``);
 - :class:`DaskEngine`: a :class:`distributed.Client` of the scheduler at
   ``scheduler`` (``"tcp://host:8786"``: workers on other machines, each with
-  chester_qp installed; a job carries its scenario file's text) or, without one, of a :class:`distributed.LocalCluster` of
-  ``workers`` single-threaded processes that it starts and stops itself.
+  chester_qp installed; a job carries its scenario file's text) or, without one, of
+  a :class:`distributed.LocalCluster` of ``workers`` single-threaded processes that it
+  starts and stops itself.
 
 Workers load the compiled kernels from numba's disk cache (:mod:`chester_qp.jit`)
 rather than compiling them, once the cache has been filled by a first run.

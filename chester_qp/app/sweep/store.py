@@ -6,7 +6,8 @@ The folder of a sweep holds
   whole or not at all (:func:`~chester_qp.app.files.atomic_path`: a temporary name
   in the same folder, synced, then renamed). A sweep killed at any moment, even by
   SIGKILL, leaves every finished row and at worst a hidden temporary file, which
-  :class:`RowStore` ignores and removes;
+  :class:`RowStore` ignores and removes once its writer is gone
+  (:func:`~chester_qp.app.files.remove_leftovers`);
 - ``results.parquet``: the table of every row, rewritten whole (the same way) as rows
   finish and at the end; it is derived from ``rows/``, which is what counts.
 
@@ -21,7 +22,7 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from ..files import atomic_path, writable_folder
+from ..files import atomic_path, remove_leftovers, writable_folder
 from .deps import require
 
 __all__ = ["RowStore"]
@@ -41,8 +42,8 @@ class RowStore:
         self.folder = writable_folder(folder, "sweep folder")
         self.rows_dir = self.folder / "rows"
         self.rows_dir.mkdir(exist_ok=True)
-        for stale in self.rows_dir.glob(".*.tmp*"):  # a write cut short by a kill
-            stale.unlink(missing_ok=True)
+        remove_leftovers(self.rows_dir)  # writes cut short by a kill (never a live one)
+        remove_leftovers(self.folder)
 
     @property
     def results(self) -> Path:

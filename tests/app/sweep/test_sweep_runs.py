@@ -3,6 +3,7 @@
 import json
 import math
 import os
+import subprocess
 import sys
 
 import numpy as np
@@ -111,8 +112,11 @@ def test_running_again_runs_only_the_missing_rows(processes, tmp_path):
     for path in kept:
         (again / "rows" / path.name).write_bytes(path.read_bytes())
     before = {p.name: p.stat().st_mtime_ns for p in (again / "rows").iterdir()}
-    # A write cut short by a kill: a hidden temporary file, ignored and removed.
-    (again / "rows" / ".x-0123abcd.tmp.json").write_text('{"id": "x", "sta')
+    # A write cut short by a kill: a hidden temporary file of a writer that is gone,
+    # ignored and removed.
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+    (again / "rows" / f".x-{gone}-0123abcd.tmp.json").write_text('{"id": "x", "sta')
     redone = cq.sweep("skate", SPACE, duration=DURATION, out=again, workers=1, progress=False)
     after = {p.name: p.stat().st_mtime_ns for p in (again / "rows").iterdir()}
     assert {n: after[n] for n in before} == before  # the rows it had were not run again
