@@ -44,6 +44,7 @@ nav:
       - Solvers: api/solvers.md
       - Scenarios and rollouts: api/scenarios.md
       - Browser viewer: api/viewer.md
+      - Sweeps and tuning: api/sweep.md
       - Errors: api/errors.md
 
 validation:

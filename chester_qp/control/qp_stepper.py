@@ -83,7 +83,7 @@ class TaskReport:
         (tasks that only bound their value have no residual), and the state of every
         level's inequality rows from the ``result`` and its task ``bounds``."""
         norms = stack.task_norms(misfit)
-        cond = stack.condition_numbers(A, self.condition_tasks, self.condition_columns)
+        blocks = stack.condition_blocks(A, self.condition_tasks, self.condition_columns)
         tracking = [getattr(t, "tracks", True) for t in stack.tasks]
         far = norms > self.reach_tolerance
         details = StepDetails(
@@ -92,8 +92,8 @@ class TaskReport:
             out_of_reach={
                 self.names[i]: float(norms[i]) for i in np.flatnonzero(far) if tracking[i]
             },
-            condition={self.names[i]: c for i, c in zip(self.condition_tasks, cond.tolist())},
             active=active,
+            condition_blocks=([self.names[i] for i in self.condition_tasks], blocks),
         )
         if result is not None and bounds is not None:
             details.active_bounds, details.bound_violations = _bound_states(
