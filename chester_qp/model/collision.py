@@ -23,7 +23,11 @@ bounding capsules lie farther apart than a detection distance: every shape lies
 within a radius of a segment (a box within :math:`\sqrt{a^2 + b^2}` of its longest
 axis, a capsule or cylinder within its radius of its axis, a sphere within its
 radius of its centre, any other shape within ``geom_rbound`` of its centre), and two
-shapes are at least the distance between their segments less both radii apart.
+shapes are at least the distance between their segments less both radii apart
+(:func:`capsule_gap`). Two boxes or spheres are also at least the separation of
+their projections on a unit axis apart, taken on the axes of both frames and the line
+of their centres (:func:`box_gap`): parallel boxes side by side, whose capsules come
+near, are then known to be apart without ``mj_geomDistance``.
 
 On robots of hinges and slides, the Jacobians of all the pairs found are computed in
 one compiled pass from the joints' axes and anchors (:func:`distance_rows`,
@@ -44,7 +48,9 @@ from .frames import moving_dofs
 
 __all__ = [
     "ShapePairs",
+    "box_gap",
     "broad_phase",
+    "capsule_gap",
     "collision_geoms",
     "distance_jacobian",
     "distance_rows",
@@ -196,49 +202,93 @@ def distance_jacobian(
 
 
 @kernel
-def broad_phase(pairs, xpos, xmat, axis, half, radius, detection, out):
-    r"""The pairs whose bounding capsules come within ``detection``: their indices
-    into ``out``, and how many. Shape :math:`g` lies within ``radius[g]`` of the
-    segment through its centre ``xpos[g]`` along its frame's axis ``axis[g]``
-    (column of ``xmat[g]``, row-major 3×3) of half-length ``half[g]``; two segments'
-    distance is found by clamping each one's parameter in turn (exact for segments).
+def capsule_gap(a, b, xpos, xmat, axis, half, radius):
+    r"""A lower bound on the distance between shapes ``a`` and ``b`` from their
+    bounding capsules: shape :math:`g` lies within ``radius[g]`` of the segment
+    through its centre ``xpos[g]`` along its frame's axis ``axis[g]`` (column of
+    ``xmat[g]``, row-major 3×3) of half-length ``half[g]``; two segments' distance is
+    found by clamping each one's parameter in turn (exact for segments)."""
+    ka, kb = axis[a], axis[b]
+    hp, hq = half[a], half[b]
+    u0, u1, u2 = xmat[a, ka], xmat[a, 3 + ka], xmat[a, 6 + ka]
+    v0, v1, v2 = xmat[b, kb], xmat[b, 3 + kb], xmat[b, 6 + kb]
+    w0, w1, w2 = xpos[a, 0] - xpos[b, 0], xpos[a, 1] - xpos[b, 1], xpos[a, 2] - xpos[b, 2]
+    c = u0 * v0 + u1 * v1 + u2 * v2
+    d = u0 * w0 + u1 * w1 + u2 * w2
+    e = v0 * w0 + v1 * w1 + v2 * w2
+    denom = 1.0 - c * c
+    s = (c * e - d) / denom if denom > 1e-12 else 0.0
+    s = min(hp, max(-hp, s))
+    t = min(hq, max(-hq, c * s + e))
+    s = min(hp, max(-hp, c * t - d))
+    x = w0 + s * u0 - t * v0
+    y = w1 + s * u1 - t * v1
+    z = w2 + s * u2 - t * v2
+    return np.sqrt(x * x + y * y + z * z) - radius[a] - radius[b]
+
+
+@kernel
+def box_gap(a, b, xpos, xmat, box, ball):
+    r"""A lower bound on the distance between shapes ``a`` and ``b`` that are each a
+    box of half-sizes ``box[g]`` in its frame ``xmat[g]`` (row-major 3×3) grown by a
+    ball of radius ``ball[g]`` (a box: ``ball`` 0; a sphere: ``box`` 0): the largest
+    separation of their projections on a unit axis :math:`L`,
+    :math:`|w \cdot L| - \sum_k h_k |e_k \cdot L| - r` summed over both shapes, over
+    the axes of both frames and the line of the centres (a projection on a unit axis
+    never lengthens a distance)."""
+    w0, w1, w2 = xpos[a, 0] - xpos[b, 0], xpos[a, 1] - xpos[b, 1], xpos[a, 2] - xpos[b, 2]
+    norm = np.sqrt(w0 * w0 + w1 * w1 + w2 * w2)
+    best = norm - ball[a] - ball[b]  # the centres' line, boxes' extents subtracted below
+    if norm > 0.0:
+        l0, l1, l2 = w0 / norm, w1 / norm, w2 / norm
+        for g in (a, b):
+            for k in range(3):
+                best -= box[g, k] * abs(l0 * xmat[g, k] + l1 * xmat[g, 3 + k] + l2 * xmat[g, 6 + k])
+    for owner in (a, b):
+        for k in range(3):
+            l0, l1, l2 = xmat[owner, k], xmat[owner, 3 + k], xmat[owner, 6 + k]
+            gap = abs(l0 * w0 + l1 * w1 + l2 * w2) - ball[a] - ball[b]
+            for g in (a, b):
+                for m in range(3):
+                    gap -= box[g, m] * abs(
+                        l0 * xmat[g, m] + l1 * xmat[g, 3 + m] + l2 * xmat[g, 6 + m]
+                    )
+            best = max(best, gap)
+    return best
+
+
+@kernel
+def broad_phase(pairs, xpos, xmat, axis, half, radius, box, ball, boxlike, detection, out):
+    r"""The pairs whose shapes may come within ``detection``: their indices into
+    ``out``, and how many. A pair is dropped when its bounding capsules
+    (:func:`capsule_gap`) or, for two boxes or spheres (``boxlike``), the separation
+    of their projections (:func:`box_gap`) lie at least ``detection`` apart.
     """
     count = 0
     for i in range(pairs.shape[0]):
         a, b = pairs[i, 0], pairs[i, 1]
-        ka, kb = axis[a], axis[b]
-        hp, hq = half[a], half[b]
-        u0, u1, u2 = xmat[a, ka], xmat[a, 3 + ka], xmat[a, 6 + ka]
-        v0, v1, v2 = xmat[b, kb], xmat[b, 3 + kb], xmat[b, 6 + kb]
-        w0, w1, w2 = xpos[a, 0] - xpos[b, 0], xpos[a, 1] - xpos[b, 1], xpos[a, 2] - xpos[b, 2]
-        c = u0 * v0 + u1 * v1 + u2 * v2
-        d = u0 * w0 + u1 * w1 + u2 * w2
-        e = v0 * w0 + v1 * w1 + v2 * w2
-        denom = 1.0 - c * c
-        s = (c * e - d) / denom if denom > 1e-12 else 0.0
-        s = min(hp, max(-hp, s))
-        t = min(hq, max(-hq, c * s + e))
-        s = min(hp, max(-hp, c * t - d))
-        x = w0 + s * u0 - t * v0
-        y = w1 + s * u1 - t * v1
-        z = w2 + s * u2 - t * v2
-        if np.sqrt(x * x + y * y + z * z) - radius[a] - radius[b] < detection:
-            out[count] = i
-            count += 1
+        if capsule_gap(a, b, xpos, xmat, axis, half, radius) >= detection:
+            continue
+        if boxlike[a] and boxlike[b] and box_gap(a, b, xpos, xmat, box, ball) >= detection:
+            continue
+        out[count] = i
+        count += 1
     return count
 
 
 @kernel
-def distance_rows(bodies, fromto, distances, moves, dof_joint, joint_type, xaxis, xanchor, out):
+def distance_rows(
+    bodies, index, fromto, distances, moves, dof_joint, joint_type, xaxis, xanchor, out
+):
     r"""Rows :math:`\partial d/\partial q = n^T (J_b(p_b) - J_a(p_a))` of pairs of
     shapes on a robot of hinges and slides: row ``i`` from the bodies
-    ``bodies[i] = (a, b)``, the witness points ``fromto[i] = (p_a, p_b)`` and the
+    ``bodies[index[i]] = (a, b)``, the witness points ``fromto[i] = (p_a, p_b)`` and the
     distance ``distances[i]`` (normal :math:`n = (p_b - p_a)/d`; the caller gives
     ``fromto`` with :math:`p_b - p_a = n` when the shapes touch). ``moves[x, j]``: whether
     dof :math:`j` moves body :math:`x`; a hinge's column at :math:`p` is
     :math:`a_j \times (p - o_j)`, a slide's :math:`a_j`."""
-    for i in range(bodies.shape[0]):
-        ba, bb = bodies[i, 0], bodies[i, 1]
+    for i in range(out.shape[0]):
+        ba, bb = bodies[index[i], 0], bodies[index[i], 1]
         d = distances[i]
         n0 = (fromto[i, 3] - fromto[i, 0]) / d
         n1 = (fromto[i, 4] - fromto[i, 1]) / d
@@ -281,6 +331,20 @@ def _capsules(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return axis, half, radius
 
 
+def _boxes(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every geom as a box grown by a ball (see :func:`box_gap`): the half-sizes, the
+    ball's radius, and whether the geom is one (a box or a sphere)."""
+    n = model.ngeom
+    box, ball, boxlike = np.zeros((n, 3)), np.zeros(n), np.zeros(n, dtype=np.bool_)
+    for g in range(n):
+        kind = int(model.geom_type[g])
+        if kind == _BOX:
+            box[g], boxlike[g] = model.geom_size[g], True
+        elif kind == _SPHERE:
+            ball[g], boxlike[g] = model.geom_size[g, 0], True
+    return box, ball, boxlike
+
+
 def _dof_moves(model: mujoco.MjModel) -> np.ndarray:
     """``(nbody, nv)``: whether dof ``j`` is on body ``x``'s chain (moves it)."""
     moves = np.zeros((model.nbody, model.nv), dtype=np.bool_)
@@ -310,9 +374,18 @@ class ShapePairs:
         self.pairs = np.array(pairs, dtype=np.int64).reshape(-1, 2)
         self.bodies = model.geom_bodyid[self.pairs].astype(np.int64)
         self._pair_list = [(int(a), int(b)) for a, b in self.pairs]
-        self._axis, self._half, self._radius = _capsules(model)
+        #: Every geom's bounding capsule ``(axis, half, radius)`` (:func:`capsule_gap`)
+        #: and its box and ball ``(box, ball, boxlike)`` (:func:`box_gap`).
+        self.capsules = _capsules(model)
+        self.boxes = _boxes(model)
+        # Scratch of a step, reused: the broad phase's finds, then the rows' pairs,
+        # witness points, distances and normals' scales.
         self._found = np.empty(len(self), dtype=np.int64)
+        self._index = np.empty(len(self), dtype=np.int64)
         self._fromto = np.empty((len(self), 6))
+        self._values = np.empty(len(self))
+        self._scales = np.empty(len(self))
+        self._none = (np.empty(0, dtype=np.int64), np.empty(0), np.empty((0, model.nv)))
         #: Whether the compiled Jacobians serve (hinges and slides only); otherwise
         #: ``mj_jac``, which reads ``mj_comPos``'s quantities.
         self.compiled = bool(np.isin(model.jnt_type, (_HINGE, _SLIDE)).all())
@@ -320,29 +393,43 @@ class ShapePairs:
         self._dof_joint = model.dof_jntid.astype(np.int64)
         self._joint_type = model.jnt_type.astype(np.int64)
         self._jac = (np.empty((3, model.nv)), np.empty((3, model.nv)))
+        self._data: mujoco.MjData | None = None
+        self._views: tuple[np.ndarray, ...] = ()
 
     def __len__(self) -> int:
         return int(self.pairs.shape[0])
 
-    def near(self, data: mujoco.MjData, detection: float) -> np.ndarray:
-        """Indices of the pairs whose bounding capsules come within ``detection``
-        (the others are at least that far apart)."""
-        count = broad_phase(
-            self.pairs,
-            data.geom_xpos,
-            data.geom_xmat,
-            self._axis,
-            self._half,
-            self._radius,
-            float(detection),
-            self._found,
+    def _arrays(self, data: mujoco.MjData) -> tuple[np.ndarray, ...]:
+        # ``data``'s arrays are views of its buffers, fixed for its lifetime: taken
+        # once per data rather than made anew at every step.
+        if data is not self._data:
+            self._data = data
+            self._views = (data.geom_xpos, data.geom_xmat, data.xaxis, data.xanchor)
+        return self._views
+
+    def _near(self, data: mujoco.MjData, detection: float) -> int:
+        xpos, xmat = self._arrays(data)[:2]
+        return int(
+            broad_phase(
+                self.pairs,
+                xpos,
+                xmat,
+                *self.capsules,
+                *self.boxes,
+                float(detection),
+                self._found,
+            )
         )
-        return self._found[:count].copy()
+
+    def near(self, data: mujoco.MjData, detection: float) -> np.ndarray:
+        """Indices of the pairs that the broad phase finds within ``detection`` (the
+        others are at least that far apart)."""
+        return self._found[: self._near(data, detection)].copy()
 
     def distances(self, data: mujoco.MjData, cap: float) -> np.ndarray:
         """Every pair's distance, those of at least ``cap`` given as ``cap``."""
         out = np.full(len(self), float(cap))
-        for i in self.near(data, cap).tolist():
+        for i in self._found[: self._near(data, cap)].tolist():
             a, b = self._pair_list[i]
             out[i] = min(cap, mujoco.mj_geomDistance(self.model, data, a, b, cap, None))
         return out
@@ -354,39 +441,43 @@ class ShapePairs:
         ``(k, nv)``."""
         if not self.compiled:
             return self._rows_by_mj_jac(data, detection)
-        model, fromto, pairs = self.model, self._fromto, self._pair_list
-        found: list[int] = []
-        values: list[float] = []
-        scales: list[float] = []  # what p_b - p_a is divided by for the unit normal
-        for i in self.near(data, detection).tolist():
+        count = self._near(data, detection)
+        if count == 0:
+            return self._none
+        model, pairs, xpos = self.model, self._pair_list, self._views[0]
+        fromto, values, scales, index = self._fromto, self._values, self._scales, self._index
+        k = 0
+        for i in self._found[:count].tolist():
             a, b = pairs[i]
-            row = fromto[len(found)]
+            row = fromto[k]
             d = mujoco.mj_geomDistance(model, data, a, b, detection, row)
             if d >= detection:
                 continue
             if abs(d) <= _TOUCHING:  # no witness direction: the centres' (unit)
-                gap = data.geom_xpos[b] - data.geom_xpos[a]
+                gap = xpos[b] - xpos[a]
                 row[3:] = row[:3] + gap / max(float(np.linalg.norm(gap)), _TOUCHING)
-                scales.append(1.0)
+                scales[k] = 1.0
             else:
-                scales.append(d)
-            found.append(i)
-            values.append(d)
-        index = np.array(found, dtype=np.int64)
-        out = np.empty((index.size, model.nv))
-        if index.size:
-            distance_rows(
-                self.bodies[index],
-                fromto[: index.size],
-                np.array(scales),
-                self._moves,
-                self._dof_joint,
-                self._joint_type,
-                data.xaxis,
-                data.xanchor,
-                out,
-            )
-        return index, np.array(values, dtype=float), out
+                scales[k] = d  # what p_b - p_a is divided by for the unit normal
+            values[k] = d
+            index[k] = i
+            k += 1
+        if k == 0:
+            return self._none
+        out = np.empty((k, model.nv))
+        distance_rows(
+            self.bodies,
+            index[:k],
+            fromto[:k],
+            scales[:k],
+            self._moves,
+            self._dof_joint,
+            self._joint_type,
+            self._views[2],
+            self._views[3],
+            out,
+        )
+        return index[:k].copy(), values[:k].copy(), out
 
     def _rows_by_mj_jac(
         self, data: mujoco.MjData, detection: float
@@ -394,7 +485,7 @@ class ShapePairs:
         found: list[int] = []
         values: list[float] = []
         rows: list[np.ndarray] = []
-        for i in self.near(data, detection).tolist():
+        for i in self._found[: self._near(data, detection)].tolist():
             a, b = self._pair_list[i]
             d, jac = distance_jacobian(
                 self.model, data, a, b, detection, self._jac[0], self._jac[1]

@@ -10,6 +10,8 @@ import pytest
 
 import chester_qp as cq
 from chester_qp.model.collision import (
+    box_gap,
+    capsule_gap,
     distance_jacobian,
     geom_pairs,
     select_geoms,
@@ -121,6 +123,37 @@ def test_broad_phase_drops_only_far_pairs(chester):
                 dist = mujoco.mj_geomDistance(m, d, int(a), int(b), 10.0, None)
                 if dist < detection:
                     assert i in near, (i, dist, detection)
+
+
+def test_box_separation_bounds_the_distance_and_is_tighter_than_capsules(chester):
+    """The boxes' and spheres' projection bound never exceeds MuJoCo's distance
+    (round-off 1e-9 m); on the skate's parallel shoulder boxes at rest, whose capsules
+    overlap, it is the distance (within 1e-6 m), so the broad phase drops them."""
+    m = chester.mj_model
+    d = mujoco.MjData(m)
+    shapes = cq.CollisionAvoidance(PAIRS, min_distance=0.02).bind(m)
+    xpos, xmat = d.geom_xpos, d.geom_xmat
+    tighter = 0
+    for q in random_configurations(chester, 20, 7):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        for a, b in shapes.pairs:
+            dist = mujoco.mj_geomDistance(m, d, int(a), int(b), 10.0, None)
+            bound = box_gap(a, b, xpos, xmat, *shapes.boxes[:2])
+            assert bound <= dist + 1e-9, (a, b, bound, dist)
+            tighter += bound > capsule_gap(a, b, xpos, xmat, *shapes.capsules)
+    assert tighter > 0
+    d.qpos[:] = 0.0
+    mujoco.mj_kinematics(m, d)
+    shoulders = [g for g in select_geoms(m, "front_left_shoulder_link")] + [
+        g for g in select_geoms(m, "front_right_shoulder_link")
+    ]
+    a, b = sorted(shoulders)
+    i = [tuple(p) for p in shapes.pairs.tolist()].index((a, b))
+    dist = mujoco.mj_geomDistance(m, d, a, b, 10.0, None)
+    assert capsule_gap(a, b, xpos, xmat, *shapes.capsules) < dist
+    assert box_gap(a, b, xpos, xmat, *shapes.boxes[:2]) == pytest.approx(dist, abs=1e-6)
+    assert i not in shapes.near(d, 0.99 * dist).tolist()
 
 
 def test_selections_name_what_they_select_and_refuse_the_rest(chester):
