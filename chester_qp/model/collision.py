@@ -258,15 +258,30 @@ def box_gap(a, b, xpos, xmat, box, ball):
 
 
 @kernel
-def broad_phase(pairs, xpos, xmat, axis, half, radius, box, ball, boxlike, detection, out):
+def broad_phase(pairs, xpos, xmat, shape, kind, detection, out):
     r"""The pairs whose shapes may come within ``detection``: their indices into
-    ``out``, and how many. A pair is dropped when its bounding capsules
-    (:func:`capsule_gap`) or, for two boxes or spheres (``boxlike``), the separation
-    of their projections (:func:`box_gap`) lie at least ``detection`` apart.
+    ``out``, and how many. Per geom, ``shape`` holds its bounding sphere's radius, its
+    capsule's half-length and radius, its box's three half-sizes and its ball's radius,
+    and ``kind`` its capsule's axis and whether it is a box or a sphere. A pair is
+    dropped when its bounding spheres, its bounding capsules (:func:`capsule_gap`) or,
+    for two boxes or spheres, the separation of their projections (:func:`box_gap`)
+    lie at least ``detection`` apart.
     """
+    rbound, half, radius, box, ball = (
+        shape[:, 0],
+        shape[:, 1],
+        shape[:, 2],
+        shape[:, 3:6],
+        shape[:, 6],
+    )
+    axis, boxlike = kind[:, 0], kind[:, 1]
     count = 0
     for i in range(pairs.shape[0]):
         a, b = pairs[i, 0], pairs[i, 1]
+        reach = detection + rbound[a] + rbound[b]  # the spheres first: cheapest
+        w0, w1, w2 = xpos[a, 0] - xpos[b, 0], xpos[a, 1] - xpos[b, 1], xpos[a, 2] - xpos[b, 2]
+        if reach <= 0.0 or w0 * w0 + w1 * w1 + w2 * w2 >= reach * reach:
+            continue
         if capsule_gap(a, b, xpos, xmat, axis, half, radius) >= detection:
             continue
         if boxlike[a] and boxlike[b] and box_gap(a, b, xpos, xmat, box, ball) >= detection:
@@ -345,6 +360,12 @@ def _boxes(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return box, ball, boxlike
 
 
+def _spheres(model: mujoco.MjModel) -> np.ndarray:
+    """Every geom's bounding sphere's radius (``geom_rbound``; infinite for planes and
+    height fields, whose ``geom_rbound`` 0 stands for no bound)."""
+    return np.where(model.geom_rbound > 0, model.geom_rbound, np.inf)
+
+
 def _dof_moves(model: mujoco.MjModel) -> np.ndarray:
     """``(nbody, nv)``: whether dof ``j`` is on body ``x``'s chain (moves it)."""
     moves = np.zeros((model.nbody, model.nv), dtype=np.bool_)
@@ -378,6 +399,11 @@ class ShapePairs:
         #: and its box and ball ``(box, ball, boxlike)`` (:func:`box_gap`).
         self.capsules = _capsules(model)
         self.boxes = _boxes(model)
+        # The same, packed for the broad phase (fewer arguments to pass at every step).
+        self._shape = np.column_stack(
+            [_spheres(model), *self.capsules[1:], self.boxes[0], self.boxes[1]]
+        )
+        self._kind = np.column_stack([self.capsules[0], self.boxes[2]]).astype(np.int64)
         # Scratch of a step, reused: the broad phase's finds, then the rows' pairs,
         # witness points, distances and normals' scales.
         self._found = np.empty(len(self), dtype=np.int64)
@@ -414,8 +440,8 @@ class ShapePairs:
                 self.pairs,
                 xpos,
                 xmat,
-                *self.capsules,
-                *self.boxes,
+                self._shape,
+                self._kind,
                 float(detection),
                 self._found,
             )
