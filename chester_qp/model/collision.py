@@ -292,40 +292,40 @@ def broad_phase(pairs, xpos, xmat, shape, kind, detection, out):
 
 
 @kernel
-def distance_rows(
-    bodies, index, fromto, distances, moves, dof_joint, joint_type, xaxis, xanchor, out
-):
+def distance_rows(sides, index, fromto, distances, dofs, xaxis, xanchor, out):
     r"""Rows :math:`\partial d/\partial q = n^T (J_b(p_b) - J_a(p_a))` of pairs of
-    shapes on a robot of hinges and slides: row ``i`` from the bodies
-    ``bodies[index[i]] = (a, b)``, the witness points ``fromto[i] = (p_a, p_b)`` and the
-    distance ``distances[i]`` (normal :math:`n = (p_b - p_a)/d`; the caller gives
-    ``fromto`` with :math:`p_b - p_a = n` when the shapes touch). ``moves[x, j]``: whether
-    dof :math:`j` moves body :math:`x`; a hinge's column at :math:`p` is
-    :math:`a_j \times (p - o_j)`, a slide's :math:`a_j`."""
+    shapes on a robot of hinges and slides: row ``i`` of the pair ``index[i]``, from
+    the witness points ``fromto[i] = (p_a, p_b)`` and the distance ``distances[i]``
+    (normal :math:`n = (p_b - p_a)/d`; the caller gives ``fromto`` with
+    :math:`p_b - p_a = n` when the shapes touch). ``sides[p, j]``: 1 when dof :math:`j`
+    moves pair ``p``'s body :math:`b` and not :math:`a`, -1 for :math:`a` and not
+    :math:`b`, 0 otherwise; ``dofs[j]``: its joint and whether that is a hinge. A
+    hinge's column at :math:`p` is :math:`a_j \times (p - o_j)`, a slide's
+    :math:`a_j`."""
     for i in range(out.shape[0]):
-        ba, bb = bodies[index[i], 0], bodies[index[i], 1]
+        pair = index[i]
         d = distances[i]
         n0 = (fromto[i, 3] - fromto[i, 0]) / d
         n1 = (fromto[i, 4] - fromto[i, 1]) / d
         n2 = (fromto[i, 5] - fromto[i, 2]) / d
         for j in range(out.shape[1]):
-            ma, mb = moves[ba, j], moves[bb, j]
-            if ma == mb:
+            side = sides[pair, j]
+            if side == 0:
                 out[i, j] = 0.0
                 continue
-            jnt = dof_joint[j]
+            jnt = dofs[j, 0]
             x0, x1, x2 = xaxis[jnt, 0], xaxis[jnt, 1], xaxis[jnt, 2]
-            if joint_type[jnt] != _HINGE:  # a slide moves every point alike
+            if not dofs[j, 1]:  # a slide moves every point alike
                 value = n0 * x0 + n1 * x1 + n2 * x2
-                out[i, j] = value if mb else -value
+                out[i, j] = value if side > 0 else -value
                 continue
-            k = 3 if mb else 0  # the witness point on the moved body
+            k = 3 if side > 0 else 0  # the witness point on the moved body
             r0 = fromto[i, k] - xanchor[jnt, 0]
             r1 = fromto[i, k + 1] - xanchor[jnt, 1]
             r2 = fromto[i, k + 2] - xanchor[jnt, 2]
             # n · (axis × r)
             value = n0 * (x1 * r2 - x2 * r1) + n1 * (x2 * r0 - x0 * r2) + n2 * (x0 * r1 - x1 * r0)
-            out[i, j] = value if mb else -value
+            out[i, j] = value if side > 0 else -value
 
 
 def _capsules(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -415,9 +415,11 @@ class ShapePairs:
         #: Whether the compiled Jacobians serve (hinges and slides only); otherwise
         #: ``mj_jac``, which reads ``mj_comPos``'s quantities.
         self.compiled = bool(np.isin(model.jnt_type, (_HINGE, _SLIDE)).all())
-        self._moves = _dof_moves(model)
-        self._dof_joint = model.dof_jntid.astype(np.int64)
-        self._joint_type = model.jnt_type.astype(np.int64)
+        moves = _dof_moves(model).astype(np.int8)
+        self._sides = moves[self.bodies[:, 1]] - moves[self.bodies[:, 0]]
+        self._dofs = np.column_stack(
+            [model.dof_jntid, model.jnt_type[model.dof_jntid] == _HINGE]
+        ).astype(np.int64)
         self._jac = (np.empty((3, model.nv)), np.empty((3, model.nv)))
         self._data: mujoco.MjData | None = None
         self._views: tuple[np.ndarray, ...] = ()
@@ -492,13 +494,11 @@ class ShapePairs:
             return self._none
         out = np.empty((k, model.nv))
         distance_rows(
-            self.bodies,
+            self._sides,
             index[:k],
             fromto[:k],
             scales[:k],
-            self._moves,
-            self._dof_joint,
-            self._joint_type,
+            self._dofs,
             self._views[2],
             self._views[3],
             out,
