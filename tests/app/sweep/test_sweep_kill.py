@@ -25,6 +25,12 @@ def _command(out):
     return [sys.executable, "-c", code, *ARGS, "--out", str(out)], env
 
 
+def _finished(rows):
+    """``{name: contents}`` of the finished rows: a row being written when the sweep was
+    killed is a hidden temporary (``.ID-….tmp.json``), not a row."""
+    return {p.name: p.read_bytes() for p in rows.glob("*.json") if not p.name.startswith(".")}
+
+
 @pytest.mark.skipif(not hasattr(os, "killpg"), reason="SIGKILL of a process group is POSIX")
 def test_a_sweep_killed_with_sigkill_then_run_again_has_every_row_exactly_once(tmp_path):
     out = tmp_path / "killed"
@@ -37,14 +43,14 @@ def test_a_sweep_killed_with_sigkill_then_run_again_has_every_row_exactly_once(t
     deadline = time.monotonic() + 300
     try:
         while time.monotonic() < deadline and process.poll() is None:
-            if rows.is_dir() and len(list(rows.glob("*.json"))) >= 3:
+            if rows.is_dir() and len(_finished(rows)) >= 3:
                 break
             time.sleep(0.05)
         assert process.poll() is None, process.stderr.read().decode()
     finally:
         os.killpg(process.pid, signal.SIGKILL)  # the command and its workers, at once
         process.wait()
-    before = {p.name: p.read_bytes() for p in rows.glob("*.json")}
+    before = _finished(rows)
     assert 3 <= len(before) < POINTS, "killed after some rows and before the last"
     for text in before.values():
         assert json.loads(text)["status"] == "ok"  # every file on disk is whole
@@ -52,7 +58,7 @@ def test_a_sweep_killed_with_sigkill_then_run_again_has_every_row_exactly_once(t
     command, env = _command(out)
     finished = subprocess.run(command, env=env, capture_output=True, timeout=600)
     assert finished.returncode == 0, finished.stderr.decode()
-    after = {p.name: p.read_bytes() for p in rows.glob("*.json")}
+    after = _finished(rows)
     assert not [p for p in rows.iterdir() if p.name.startswith(".")]  # no temporary left
     assert len(after) == POINTS
     assert {n: after[n] for n in before} == before  # finished work was not done again

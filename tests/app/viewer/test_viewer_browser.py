@@ -119,6 +119,10 @@ def test_live_goal_typed_in_the_page_moves_the_target_then_the_robot(browser, ar
             page.wait_for(drawn, "the live scene")
             page.page.get_by_text("scenario motion").click()
             _until(lambda: not session.motion, 30, "stopping the scenario's motion from the page")
+            # From the start configuration, however long the page took to draw (on a
+            # loaded machine the skate may have run on to where the toe cannot lift).
+            session.reset()
+            _until(lambda: session.state.t == 0.0 and session.state.steps > 0, 30, "the reset")
             time.sleep(1.0)  # the toe settles on its standing goal
             task = session.scenario.task(name)
             target_before = task.target_position.copy()
@@ -143,8 +147,13 @@ def test_live_goal_typed_in_the_page_moves_the_target_then_the_robot(browser, ar
                 60,
                 "the typed goal reaching the controller",
             )
-            # The controller's target changed (on the task's axes, in its frame).
-            assert np.linalg.norm(task.target_position - target_before) > 0.02
+            # The controller's target changed (on the task's axes, in its frame), once the
+            # control thread has applied the held goal at its next step.
+            _until(
+                lambda: np.linalg.norm(task.target_position - target_before) > 0.02,
+                30,
+                "the controller's target moving to the typed goal",
+            )
             _until(
                 lambda: (
                     np.linalg.norm(session.goals.tracked_world(session.state.q, name) - goal) < 2e-3
