@@ -210,3 +210,43 @@ def test_weighted_penalises_violation_at_the_level_weight():
         )
         assert result.y[0] == pytest.approx(1.0 / (1.0 + w * w), abs=1e-9)
         assert result.violations()[1][0] == pytest.approx(result.y[0], abs=1e-12)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known fault: DAQP fails level 1 of this problem (it keeps u = 0, 11.88 "
+    "against the optimum 10.50); found by the randomized reference test above",
+)
+def test_cascade_matches_the_reference_on_a_problem_daqp_fails():
+    inf = np.inf
+    levels = [
+        Level(
+            M=np.zeros((0, 3)),
+            b=np.zeros(0),
+            G=np.array(
+                [[-1.19099706, -2.22272383, -0.63823926], [-0.01020284, 0.33525852, -1.21041907]]
+            ),
+            lo=np.array([-1.36407255, 0.68998258]),
+            hi=np.array([0.43627511, inf]),
+        ),
+        Level(
+            M=np.array(
+                [[0.02380965, -0.59810743, -0.26287181], [-2.22679538, -1.07093455, -0.05420584]]
+            ),
+            b=np.array([3.68384939, 3.1311849]),
+            G=np.array(
+                [[-0.05432881, 0.99464183, -0.42194421], [-1.6295212, 0.34982489, 0.24516677]]
+            ),
+            lo=np.array([-1.28285751, -1.3235141]),
+            hi=np.array([inf, inf]),
+        ),
+    ]
+    C = np.vstack(
+        [np.eye(3), [[0.57918539, -0.74471881, 2.53274775], [0.46238946, -0.23186693, 1.87271174]]]
+    )
+    lower = np.array([-1.0, -1.0, -1.0, -1.5, -1.5])
+    result = solve_cascade(levels, C, lower, -lower, [DaqpBackend()], np.full(2, DAMPING))
+    got = np.array([level_value(level, result.y) for level in levels])
+    np.testing.assert_allclose(
+        got, reference(levels, C, lower, -lower), atol=VALUE_TOL, rtol=VALUE_TOL
+    )
