@@ -25,11 +25,15 @@ the damping is chester_qp's level-0 damping, and the joint limits a
 Every contender runs its own closed loop from the same start over the same goals;
 the contenders take turns within every repeat. A step's time covers setting its
 targets and the whole step (mink: configuration update, targets, ``solve_ik`` and
-integration). The level-0 error is the largest distance of a level-0 frame from its
-goal after a step; a limit violation is a step that ends outside a joint limit by
-more than 1e-9 (the largest excess, in rad or m, is in the last column).
+integration); the goals' trajectories (the same numbers for every contender) are
+worked out before the clock runs. The level-0 error is the largest distance of a
+level-0 frame from its goal after a step; a limit violation is a step that ends
+outside a joint limit by more than 1e-9 (the largest excess, in rad or m, is in the
+last column).
 
     python benchmarks/robots.py                  # --steps 200 --repeats 5
+    python benchmarks/robots.py --clock cpu      # on a loaded machine: CPU time
+    python benchmarks/robots.py --only arm       # one robot
 """
 
 from __future__ import annotations
@@ -60,6 +64,10 @@ SCRIPT = "robots"
 SHARED = ROOT.parent / "shared" / "robots"
 DT = 0.01
 GOALS = {"hqp": 0.5, "weighted": 0.3}
+# The clock a step is timed with: wall time, or this process's CPU time (--clock cpu),
+# which a loaded machine's waiting for a core does not inflate.
+CLOCKS = {"wall": time.perf_counter_ns, "cpu": time.process_time_ns}
+CLOCK = [CLOCKS["wall"]]
 
 Goal = Callable[[float], tuple[np.ndarray, np.ndarray]]  # t -> position, velocity
 
@@ -180,14 +188,14 @@ class Chester:
             self.tasks.append(task)
         self.ctrl = cq.Controller(robot, levels, [cq.JointLimits()], mode=mode, solver="daqp")
 
-    def step(self, q: np.ndarray, t_prev: float, t: float) -> np.ndarray:
-        for s, task in zip(self.specs, self.tasks):
+    def step(self, q: np.ndarray, goals: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+        for s, task, (p, v) in zip(self.specs, self.tasks, goals):
             if s.kind == "point":
-                task.set_target(s.goal(t_prev)[0], s.goal(t)[1])
+                task.set_target(p, v)
             elif s.kind == "frame":
-                task.set_target(s.goal(t_prev)[0], s.rotation, velocity=s.goal(t)[1])
+                task.set_target(p, s.rotation, velocity=v)
             elif s.kind == "com":
-                task.set_target(s.goal(t_prev)[0][:2], s.goal(t)[1][:2])
+                task.set_target(p[:2], v[:2])
         return self.ctrl.step(q, DT)[0]
 
 
@@ -215,12 +223,12 @@ class Mink:
             self.tasks.append(task)
         self.limits = [mink.ConfigurationLimit(model, gain=1.0)]
 
-    def step(self, q: np.ndarray, t_prev: float, t: float) -> np.ndarray:
+    def step(self, q: np.ndarray, goals: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
         conf = self.configuration
         conf.update(q)
-        for s, task in zip(self.specs, self.tasks):
+        for s, task, (goal, velocity) in zip(self.specs, self.tasks, goals):
             if s.kind in ("point", "frame"):
-                p = s.goal(t_prev)[0] + s.goal(t)[1] / s.gain
+                p = goal + velocity / s.gain
                 if s.kind == "point":
                     rotation = conf.get_transform_frame_to_world(s.frame, task.frame_type)
                     wxyz = rotation.rotation().wxyz
@@ -228,7 +236,7 @@ class Mink:
                     wxyz = mink.SO3.from_matrix(s.rotation).wxyz
                 task.set_target(mink.SE3(np.concatenate([wxyz, p])))
             elif s.kind == "com":
-                task.set_target(s.goal(t_prev)[0] + s.goal(t)[1] / s.gain)
+                task.set_target(goal + velocity / s.gain)
         v = mink.solve_ik(conf, self.tasks, DT, "daqp", damping=self.damping, limits=self.limits)
         return conf.integrate(v, DT)
 
@@ -247,17 +255,32 @@ class Result:
     excess: float = 0.0
 
 
+def goal_plan(specs: list[Spec], steps: int) -> list[list[tuple[np.ndarray, np.ndarray]]]:
+    """Every step's goals, worked out before the clock runs (the same for every
+    contender): per spec, the goal's position at the step's start and its velocity at
+    its end (zeros for a posture, which keeps its target)."""
+    none = (np.zeros(3), np.zeros(3))
+    plan = []
+    for k in range(1, steps + 1):
+        t_prev, t = (k - 1) * DT, k * DT
+        plan.append([
+            none if s.goal is None else (s.goal(t_prev)[0], s.goal(t)[1]) for s in specs
+        ])  # fmt: skip
+    return plan
+
+
 def rollout(contender, robot: cq.Robot, q0: np.ndarray, specs: list[Spec], steps: int, res: Result):
     """One closed loop of ``steps`` steps; times each step, records errors and limits."""
     level0 = [s for s in specs if s.level == 0 and s.kind in ("point", "frame")]
+    plan = goal_plan(specs, steps)
     q = q0.copy()
-    contender.step(q, 0.0, DT)  # warm-up (compiled kernels, workspaces), not kept
+    contender.step(q, plan[0])  # warm-up (compiled kernels, workspaces), not kept
     out = np.empty(steps)
-    clock = time.perf_counter_ns
+    clock = CLOCK[0]
     for k in range(1, steps + 1):
-        t_prev, t = (k - 1) * DT, k * DT
+        t = k * DT
         start = clock()
-        q = contender.step(q, t_prev, t)
+        q = contender.step(q, plan[k - 1])
         out[k - 1] = clock() - start
         for s in level0:
             e = np.linalg.norm(robot.frame_position(q, s.frame) - s.goal(t)[0])
@@ -273,10 +296,17 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200, help="steps per repeat (200)")
     parser.add_argument("--repeats", type=int, default=5, help="repeats (5)")
     parser.add_argument("--output", type=Path, default=default_output(SCRIPT))
+    parser.add_argument(
+        "--clock", choices=list(CLOCKS), default="wall", help="what a step is timed by (wall)"
+    )
+    parser.add_argument("--only", nargs="*", default=None, help="robots to run (Go1 G1 arm)")
     args = parser.parse_args()
+    CLOCK[0] = CLOCKS[args.clock]
 
     models = []
     for name, urdf, mjcf, floating, build in CASES:
+        if args.only and name not in args.only:
+            continue
         root = _robots.registry_robots()
         if root is not None and (root / urdf).is_file():
             models.append((name, "URDF", root / urdf, floating, build))
@@ -321,7 +351,8 @@ def main() -> None:
     headers = ["robot", "model", "nv", "contender", "median µs", "p10–p90 µs", "spread %",
                "× mink", "level-0 error max (m)", "limit violations", "largest excess"]  # fmt: skip
     notes = [
-        f"{args.repeats} repeats × {args.steps} steps of {DT} s per contender, taking turns; "
+        f"{args.repeats} repeats × {args.steps} steps of {DT} s per contender, taking turns, "
+        f"timed by {'wall time' if args.clock == 'wall' else 'the process CPU time'}; "
         "spread: range of the per-repeat medians over the median",
         "goals: hqp + daqp ≤ 0.5 × mink, weighted + daqp ≤ 0.3 × mink, level-0 error no "
         "worse than mink's, 0 limit violations",

@@ -12,11 +12,22 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import mujoco
 import numpy as np
 
+from ..jit import kernel
 from .robot import Robot
 
 __all__ = ["Dofs"]
+
+
+@kernel
+def dof_values(q, qpos, out):
+    """``out[d] = q[qpos[d]]`` where ``qpos[d] >= 0``, 0 elsewhere (ball and free
+    joints' dofs): ``np.where(qpos >= 0, q[qpos], 0.0)`` in one pass."""
+    for d in range(qpos.size):
+        i = qpos[d]
+        out[d] = q[i] if i >= 0 else 0.0
 
 
 class Dofs:
@@ -46,7 +57,7 @@ class Dofs:
         model = robot.mj_model
         self.robot, self.model = robot, model
         self.nq, self.nv = robot.nq, robot.nv
-        self.qpos = np.asarray(robot.dof_qpos, dtype=int)
+        self.qpos = np.ascontiguousarray(robot.dof_qpos, dtype=np.int64)
         self.scalar = self.qpos >= 0
         self.identity = self.nq == self.nv and bool(np.all(self.qpos == np.arange(self.nv)))
         joint = model.dof_jntid
@@ -60,7 +71,9 @@ class Dofs:
         """The hinge and slide values of ``q``, one per dof (0 on ball and free dofs)."""
         if self.identity:
             return q
-        return np.where(self.scalar, q[self.qpos], 0.0)
+        out = np.empty(self.nv)
+        dof_values(q, self.qpos, out)
+        return out
 
     def coordinates(self, dofs: Sequence[int] | np.ndarray) -> np.ndarray:
         """Every coordinate of ``q`` of the joints these dofs belong to."""
@@ -71,5 +84,10 @@ class Dofs:
         return np.concatenate([self.robot.joint_qpos(names[j]) for j in joints]).astype(int)
 
     def integrate(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        r"""``q ⊕ Δq``: the robot's integration on the manifold (quaternions stay unit)."""
-        return self.robot.integrate(q, dq)
+        r"""``q ⊕ Δq``: the robot's integration on the manifold (quaternions stay unit),
+        as :meth:`Robot.integrate` without its checks: a step's ``q`` and ``Δq`` are
+        float arrays of the right sizes already (a controller checked ``q``, and ``Δq``
+        is its solution)."""
+        out = q.copy()
+        mujoco.mj_integratePos(self.model, out, dq, 1.0)
+        return out

@@ -20,7 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InvalidInputError, check_name
-from .frames import moving_dofs
+from .frame_lookup import FrameLookup
 from .joints import QUATERNION_TOLERANCE, JointTable, element_names
 from .kinematics import FrameKinematics
 from .loading import LoadedModel, Source, load_model
@@ -30,7 +30,7 @@ from .resources import models_dir
 __all__ = ["QUATERNION_TOLERANCE", "Chester", "Robot"]
 
 
-class Robot:
+class Robot(FrameLookup):
     """A robot model in MuJoCo (and in pinocchio where it can load it), with its
     joints, limits and frames.
 
@@ -105,7 +105,8 @@ class Robot:
         self.added = loaded.added
         self.mj_model = m = loaded.model
         self._joint_tables()
-        self._frame_tables()
+        self._frame_tables(m)
+        self._floor()
         self._pinocchio(loaded)
         self._kinematics = FrameKinematics(m, self._frames, self.body_names)
 
@@ -122,22 +123,8 @@ class Robot:
         self.keyframe_names = element_names("key", [m.key(i).name for i in range(m.nkey)])
         self._keyframe = {name: k for k, name in enumerate(self.keyframe_names)}
 
-    def _frame_tables(self) -> None:
+    def _floor(self) -> None:
         m = self.mj_model
-        self.body_names: list[str] = element_names("body", [m.body(i).name for i in range(m.nbody)])
-        site_names = element_names(
-            "site", [m.site(i).name for i in range(m.nsite)], self.body_names
-        )
-        self.frame_names: list[str] = self.body_names[1:] + site_names
-        # Every frame as its body and, for a site, its fixed offset in that body.
-        self._frames: dict[str, tuple[int, tuple[np.ndarray, np.ndarray] | None]] = {
-            name: (b, None) for b, name in enumerate(self.body_names)
-        }
-        for s, name in enumerate(site_names):
-            rotation = np.empty(9)
-            mujoco.mju_quat2Mat(rotation, m.site_quat[s])
-            offset = (m.site_pos[s].copy(), rotation.reshape(3, 3))
-            self._frames[name] = (int(m.site_bodyid[s]), offset)
         grounds = np.flatnonzero(
             np.isin(m.geom_type, [mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD])
         )
@@ -172,41 +159,6 @@ class Robot:
     def joint_dofs(self, name: str) -> np.ndarray:
         """Indices in the tangent space of a joint's dofs (6 free, 3 ball, 1 otherwise)."""
         return self.joints.joint_dofs(name)
-
-    # -- frames ----------------------------------------------------------------------
-
-    def _frame(self, frame: str) -> tuple[int, tuple[np.ndarray, np.ndarray] | None]:
-        check_name("frame", frame, self._frames)
-        return self._frames[frame]
-
-    def body_id(self, frame: str) -> int:
-        """MuJoCo body id of a frame (a site's body for a site);
-        :class:`UnknownNameError` for an unknown name."""
-        return self._frame(frame)[0]
-
-    def frame_body(self, frame: str) -> tuple[int, np.ndarray, np.ndarray]:
-        """The body a frame is fixed in and its offset there.
-
-        Returns
-        -------
-        body, position, rotation
-            The MuJoCo body id, and the frame's position ``(3,)`` and rotation
-            ``(3, 3)`` in the body's frame: zero and the identity for a body, the
-            site's ``pos`` and ``quat`` for a site. The frame's world pose is
-            ``x_b + R_b position`` and ``R_b rotation``.
-        """
-        body, offset = self._frame(frame)
-        if offset is None:
-            return body, np.zeros(3), np.eye(3)
-        return body, offset[0].copy(), offset[1].copy()
-
-    def moving_joints(self, frame: str, relative_to: str | None = None) -> list[int]:
-        """Dof indices (tangent space) of the joints that can move ``frame`` relative
-        to ``relative_to``: those on the chain of one of the two, not on both (see
-        :func:`~chester_qp.model.frames.moving_dofs`)."""
-        body = self.body_id(frame)
-        ref = self.body_id(relative_to) if relative_to is not None else 0
-        return moving_dofs(self.mj_model, body, ref)
 
     # -- configurations --------------------------------------------------------------
 
@@ -320,11 +272,6 @@ class Robot:
         """
         self._check_frames(frame, relative_to)
         return self._kinematics.jacobian(self.check_configuration(q), frame, relative_to)
-
-    def _check_frames(self, frame: str, relative_to: str | None) -> None:
-        self._frame(frame)
-        if relative_to is not None:
-            self._frame(relative_to)
 
     def describe(self) -> str:
         """A plain-text table of the joints (type, indices, limits) and frames."""

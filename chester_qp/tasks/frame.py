@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TypeGuard
 
 import mink
 import mujoco
@@ -51,7 +52,7 @@ from ..jit import kernel
 from ..model.frames import FramePoint, FrameRequests, moving_dofs, resolve_frame, world_pose
 from ..model.robot import Robot
 from .base import Task, TaskRows
-from .point import axes_of, axis_values
+from .point import _FLOAT, _STILL, _float_vector, axes_of, axis_values, target_on_axes
 
 __all__ = [
     "FrameRows",
@@ -65,6 +66,8 @@ __all__ = [
 UNIT = 1e-9  # how far from a rotation (orthonormal, det 1) or a unit quaternion a target may be
 _SMALL_SIN = 1e-6  # below it, θ/sin θ by its series (exact to round-off)
 _SMALL_ANGLE = 1e-2  # below it, the coefficient of [e]×² in Jr⁻¹ by its series
+_XYZ = np.arange(3, dtype=np.int64)
+_UNUSED = np.empty(3)  # the velocity slot of target_on_axes, for a vector without one
 
 
 @kernel
@@ -138,6 +141,73 @@ def right_jacobian_inverse(e, out):
 
 
 @kernel
+def orientation_maps(pose, layout, rotations, errors, maps):
+    r"""Every oriented frame task's orientation error and its map to the rows: for task
+    :math:`k` on frame :math:`f`, ``errors[k]`` :math:`= e_R = \log(R_d^T R_f)` and
+    ``maps[k]`` :math:`= M = J_r^{-1}(e_R)\,R_f^T`; tasks without orientation rows
+    (``layout[k, 1] == 0``) are left as they are.
+
+    Parameters
+    ----------
+    pose
+        The frames' ``[R | p]`` ``(n, 3, 4)``.
+    layout
+        ``(T, 2)`` ints: every task's frame index, and 1 if it has orientation rows.
+    rotations
+        Tuple of every task's :math:`R_d` ``(3, 3)``.
+    errors, maps
+        ``(T, 3)`` and ``(T, 3, 3)``, written.
+    """
+    relative = np.empty((3, 3))
+    inverse = np.empty((3, 3))
+    for k in range(layout.shape[0]):
+        if layout[k, 1] == 0:
+            continue
+        f = layout[k, 0]
+        target = rotations[k]
+        for a in range(3):  # R_dᵀ R
+            for b in range(3):
+                s = 0.0
+                for c in range(3):
+                    s += target[c, a] * pose[f, c, b]
+                relative[a, b] = s
+        so3_log(relative, errors[k])
+        right_jacobian_inverse(errors[k], inverse)
+        for a in range(3):  # Jr⁻¹(e) Rᵀ
+            for b in range(3):
+                s = 0.0
+                for c in range(3):
+                    s += inverse[a, c] * pose[f, b, c]
+                maps[k, a, b] = s
+
+
+@kernel
+def position_row(pose, jacobian, f, a, target, velocity, cost, gain, dt, A, r, E, row):
+    r"""One position row of a frame task on frame :math:`f`, axis :math:`a`:
+    :math:`e = p_{f,a} - p_{d,a}`, :math:`A = c\,J_{f,a}`,
+    :math:`r = c\,\Delta t\,(v_{d,a} - \lambda e)`."""
+    error = pose[f, a, 3] - target
+    E[row] = error
+    r[row] = cost * dt * (velocity - gain * error)
+    for col in range(A.shape[1]):
+        A[row, col] = cost * jacobian[f, a, col]
+
+
+@kernel
+def orientation_row(jacobian, f, error, map_row, w, cost, gain, dt, A, r, E, row):
+    r"""One orientation row of a frame task on frame :math:`f`, from its error
+    :math:`e = e_{R,a}` and its row :math:`m = M_a` of :func:`orientation_maps`:
+    :math:`A = c\,m J_{\omega,f}`, :math:`r = c\,\Delta t\,(m \omega_d - \lambda e)`."""
+    m0, m1, m2 = map_row[0], map_row[1], map_row[2]
+    E[row] = error
+    r[row] = cost * dt * (m0 * w[0] + m1 * w[1] + m2 * w[2] - gain * error)
+    for col in range(A.shape[1]):
+        A[row, col] = cost * (
+            m0 * jacobian[f, 3, col] + m1 * jacobian[f, 4, col] + m2 * jacobian[f, 5, col]
+        )
+
+
+@kernel
 def frame_rows(
     pose,
     jacobian,
@@ -154,17 +224,9 @@ def frame_rows(
     r,
     E,
 ):
-    r"""The stack's rows of frame tasks. For task :math:`k` on frame :math:`f`, a
-    position row on axis :math:`a` is
-
-    .. math:: e = p_{f,a} - p_{d,a},\quad A = c\,J_{f,a},\quad
-              r = c\,\Delta t\,(v_{d,a} - \lambda e),
-
-    and an orientation row on axis :math:`a`, with :math:`e_R = \log(R_d^T R_f)` and
-    :math:`M = J_r^{-1}(e_R)\,R_f^T`,
-
-    .. math:: e = e_{R,a},\quad A = c\,(M J_{\omega,f})_a,\quad
-              r = c\,\Delta t\,\big((M\omega_d)_a - \lambda e\big).
+    r"""The stack's rows of frame tasks: every task's orientation error and map
+    (:func:`orientation_maps`), then each row, a position row (:func:`position_row`)
+    or an orientation row (:func:`orientation_row`).
 
     Parameters
     ----------
@@ -188,31 +250,9 @@ def frame_rows(
         The stack's rows, wanted changes and errors, written on the rows named.
     """
     tasks = layout.shape[0]
-    nv = A.shape[1]
     errors = np.zeros((tasks, 3))
     maps = np.zeros((tasks, 3, 3))
-    relative = np.empty((3, 3))
-    inverse = np.empty((3, 3))
-    for k in range(tasks):
-        if layout[k, 1] == 0:
-            continue
-        f = layout[k, 0]
-        target = rotations[k]
-        # R_dᵀ R, its log, and M = Jr⁻¹(e) Rᵀ.
-        for a in range(3):
-            for b in range(3):
-                s = 0.0
-                for c in range(3):
-                    s += target[c, a] * pose[f, c, b]
-                relative[a, b] = s
-        so3_log(relative, errors[k])
-        right_jacobian_inverse(errors[k], inverse)
-        for a in range(3):
-            for b in range(3):
-                s = 0.0
-                for c in range(3):
-                    s += inverse[a, c] * pose[f, b, c]
-                maps[k, a, b] = s
+    orientation_maps(pose, layout, rotations, errors, maps)
     for m in range(rows.shape[0]):
         k, kind, a, local, slot, row = (
             rows[m, 0],
@@ -225,23 +265,33 @@ def frame_rows(
         f = layout[k, 0]
         c = costs[k][slot]
         if kind == 0:
-            error = pose[f, a, 3] - positions[k][local]
-            E[row] = error
-            r[row] = c * dt * (velocities[k][local] - gains[k] * error)
-            for col in range(nv):
-                A[row, col] = c * jacobian[f, a, col]
+            target, velocity = positions[k][local], velocities[k][local]
+            position_row(pose, jacobian, f, a, target, velocity, c, gains[k], dt, A, r, E, row)
         else:
-            error = errors[k, a]
             w = angular_velocities[k]
-            rate = maps[k, a, 0] * w[0] + maps[k, a, 1] * w[1] + maps[k, a, 2] * w[2]
-            E[row] = error
-            r[row] = c * dt * (rate - gains[k] * error)
-            for col in range(nv):
-                A[row, col] = c * (
-                    maps[k, a, 0] * jacobian[f, 3, col]
-                    + maps[k, a, 1] * jacobian[f, 4, col]
-                    + maps[k, a, 2] * jacobian[f, 5, col]
-                )
+            orientation_row(jacobian, f, errors[k, a], maps[k, a], w, c, gains[k], dt, A, r, E, row)
+
+
+@kernel
+def is_rotation(R, tolerance):
+    r"""Whether the 3×3 ``R`` is a rotation: finite, :math:`\max |R^T R - I| \le`
+    ``tolerance`` and :math:`|\det R - 1| \le` ``tolerance`` (a NaN fails)."""
+    for a in range(3):
+        for b in range(3):
+            s = R[0, a] * R[0, b] + R[1, a] * R[1, b] + R[2, a] * R[2, b]
+            if not abs(s - (1.0 if a == b else 0.0)) <= tolerance:
+                return False
+    det = (
+        R[0, 0] * (R[1, 1] * R[2, 2] - R[1, 2] * R[2, 1])
+        - R[0, 1] * (R[1, 0] * R[2, 2] - R[1, 2] * R[2, 0])
+        + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0])
+    )
+    return abs(det - 1.0) <= tolerance
+
+
+def _rotation_matrix(value: object) -> TypeGuard[np.ndarray]:
+    """Whether ``value`` is a 3×3 float64 NumPy array (what the compiled check takes)."""
+    return type(value) is np.ndarray and value.dtype == _FLOAT and value.shape == (3, 3)
 
 
 def rotation_target(value: object, what: str) -> np.ndarray:
@@ -422,6 +472,8 @@ class FrameTask(Task):
             raise InvalidInputError(
                 f"{self.name}: set_target needs a position, an orientation or both"
             )
+        if self._set_from_arrays(position, orientation, velocity, angular_velocity):
+            return
         if velocity is not None and position is None:
             raise InvalidInputError(
                 f"{self.name}: a velocity is given with the position it is the velocity of"
@@ -455,6 +507,34 @@ class FrameTask(Task):
             self._target_position, self._target_velocity = p, v
         if orientation is not None:
             self._target_rotation, self._target_angular_velocity = R, w
+
+    def _set_from_arrays(
+        self, position: object, orientation: object, velocity: object, angular_velocity: object
+    ) -> bool:
+        """The common call, a position and a rotation matrix with their velocities as
+        float arrays, checked and set in compiled passes; ``False`` (nothing set) for
+        anything else or any value :meth:`set_target`'s general path must name."""
+        if not (_float_vector(position) and _rotation_matrix(orientation)):
+            return False
+        if not (velocity is None or (_float_vector(velocity) and velocity.size > 0)):
+            return False
+        if not (angular_velocity is None or _float_vector(angular_velocity)):
+            return False
+        n = self.axis_indices.size
+        p, v = np.empty(n), np.empty(n)
+        still = _STILL if velocity is None else velocity
+        if not target_on_axes(position, still, self.axis_indices, p, v):
+            return False
+        w = np.zeros(3) if angular_velocity is None else np.empty(3)
+        if angular_velocity is not None and not target_on_axes(
+            angular_velocity, _STILL, _XYZ, w, _UNUSED
+        ):
+            return False
+        if not is_rotation(orientation, UNIT):
+            return False
+        self._target_position, self._target_velocity = p, v
+        self._target_rotation, self._target_angular_velocity = orientation.copy(), w
+        return True
 
     def set_target_from_configuration(self, configuration: mink.Configuration) -> None:
         """Set the target to the frame's pose at the configuration, still."""
