@@ -102,14 +102,16 @@ class Rollout:
         dict
             ``{group: [task, …]}`` for every group of :data:`TASK_GROUPS` the
             scenario's ``[summary]`` names tasks of this run for; or ``{"all": every
-            point task}`` when it names none.
+            point task}`` when it names none (``{}`` for a run without point tasks).
         """
         settings = self.summary_settings
         groups = {
             group: [n for n in settings.get(key, []) if n in self.condition]
             for group, key in TASK_GROUPS.items()
         }
-        return {g: names for g, names in groups.items() if names} or {"all": list(self.condition)}
+        named = {g: names for g, names in groups.items() if names}
+        # No group for a run without point tasks (a scenario of frame tasks).
+        return named or ({"all": list(self.condition)} if self.condition else {})
 
     def _point_figures(self) -> dict:
         """Per point task: RMS and largest error (mm), steps out of reach, worst residual."""

@@ -25,7 +25,15 @@ from ...errors import check_name
 from ...model.robot import Robot
 from ...tasks import PointTask
 from .tables import Table
-from .trajectories import Ellipse, Hold, JointMotion, PointGoal, Relative, Rotation
+from .trajectories import (
+    Ellipse,
+    FigureEight,
+    Hold,
+    JointMotion,
+    PointGoal,
+    Relative,
+    Rotation,
+)
 
 __all__ = ["POINT_GOALS", "GoalContext", "read_goals"]
 
@@ -105,6 +113,18 @@ def _ellipse(table: Table, task: PointTask, context: GoalContext) -> PointGoal:
     )
 
 
+def _figure_eight(table: Table, task: PointTask, context: GoalContext) -> PointGoal:
+    table.allow(*_COMMON, "omega", "width", "height")
+    rotation = _rotation(table, context.motions)
+    return FigureEight(
+        _position_at(table, task, context),
+        table.vector("width"),
+        table.vector("height"),
+        table.number("omega"),
+        rotation,
+    )
+
+
 def _relative(table: Table, task: PointTask, context: GoalContext) -> PointGoal:
     table.allow(*_COMMON, "to")
     rotation = _rotation(table, context.motions)
@@ -120,6 +140,7 @@ def _relative(table: Table, task: PointTask, context: GoalContext) -> PointGoal:
 POINT_GOALS: Mapping[str, Callable[[Table, PointTask, GoalContext], PointGoal]] = {
     "hold": _hold,
     "ellipse": _ellipse,
+    "figure_eight": _figure_eight,
     "relative": _relative,
 }
 

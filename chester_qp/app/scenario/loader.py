@@ -1,6 +1,7 @@
 """Reading a scenario file into a :class:`~chester_qp.Scenario`.
 
-A scenario file (``tasks/*.toml``) holds every number of a run: the model, the time
+A scenario file (``tasks/*.toml``) holds every number of a run: the model (Chester, or
+a URDF or MJCF file, see :func:`_read_model`), the time
 step, the start configuration, the controller's settings, the locks and couplings,
 the prescribed joint motions, the point and posture tasks with their goals and gains,
 and what the summary of a run groups and checks. :func:`load_scenario` reads it, one
@@ -23,6 +24,7 @@ anything else, a path in particular, is refused rather than changed. A task's na
 
 from __future__ import annotations
 
+import importlib.metadata
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -52,7 +54,7 @@ from .travel import read_travel
 
 __all__ = ["list_scenarios", "load_scenario", "resolve_scenario"]
 
-# The robots a scenario's [scenario] model may name.
+# The robots a scenario's [scenario] model may name (besides a model file).
 _MODELS = {"chester": Chester}
 
 # The [controller] keys that are Controller's own keyword arguments: passed on as
@@ -128,7 +130,7 @@ def _read(
         raise top.error(None, "the [report] table is now called [summary]: rename it")
     top.allow(*_TABLES)
     head = top.table("scenario")
-    head.allow("name", "description", "model", "dt", "duration")
+    head.allow("name", "description", "model", "floating_base", "dt", "duration")
     name = _read_name(head, path)
     dt = head.number("dt", positive=True)
     duration = head.number("duration", 10.0, positive=True)
@@ -138,10 +140,9 @@ def _read(
             f"duration / dt = {duration:g} / {dt:g} = {duration / dt:.3g} steps, more than "
             f"the {MAX_STEPS:,} a run may have",
         )
-    model = head.choice("model", list(_MODELS), "chester")
     render = top.table("render", {})
     if robot is None:
-        robot = _MODELS[model](floor_height=render.number("floor_height", 0.0))
+        robot = _read_model(head, path, render.number("floor_height", 0.0))
     settings, joint_limits, clip_start = _read_controller(top.table("controller", {}))
     q_start = _read_start(top.table("start", {}), robot, clip_start)
     constraints = top.table("constraints", {})
@@ -181,6 +182,45 @@ def _read(
             f"controller: {error}"
         ) from None
     return scenario
+
+
+def registry_robots() -> Path | None:
+    """The folder of ``example-robot-data``'s robots (``pip install
+    example-robot-data``), or ``None`` if it is not installed."""
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    folder = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
+    return folder if folder.is_dir() else None
+
+
+def _read_model(head: Table, path: Path, floor_height: float) -> Robot:
+    """``[scenario] model``: ``"chester"`` (the default), or a URDF or MJCF file,
+    relative to the scenario's folder or, failing that, to ``example-robot-data``'s
+    robots (``"panda_description/urdf/panda.urdf"``); ``floating_base = true`` gives a
+    URDF robot a free joint."""
+    model = head.get("model", str, "chester")
+    floating = head.get("floating_base", bool, False)
+    if model in _MODELS:
+        if head.has("floating_base"):
+            raise head.error("floating_base", f"goes with a model file, not {model!r}")
+        return _MODELS[model](floor_height=floor_height)
+    if Path(model).suffix.lower() not in (".urdf", ".xml"):
+        raise head.error(
+            "model",
+            f"{model!r} is neither a shipped robot ({', '.join(_MODELS)}) nor a .urdf or .xml file",
+        )
+    registry = registry_robots()
+    places = [path.parent] + ([registry] if registry is not None else [])
+    for folder in places:
+        candidate = folder / model
+        if candidate.is_file():
+            with head.checking("model"):
+                return Robot(candidate, floor_height=floor_height, floating_base=floating)
+    where = " or ".join(str(p) for p in places)
+    missing = "" if registry is not None else " (example-robot-data is not installed)"
+    raise head.error("model", f"no file {model!r} in {where}{missing}")
 
 
 def resolve_scenario(name_or_path: str | Path) -> Path:

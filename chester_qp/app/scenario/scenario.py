@@ -35,7 +35,7 @@ from ...constraints import CollisionAvoidance, Coupling, JointLimits, JointLock,
 from ...control.controller import Controller
 from ...errors import ScenarioError, UnknownNameError
 from ...model.robot import Robot
-from ...tasks import PointTask, PostureTask
+from ...tasks import Task
 from ..clearance import Clearance
 from ..rollout import Rollout
 from .recorder import Recorder
@@ -147,7 +147,7 @@ class Scenario:
         """Names of the scenario's tasks, in file order."""
         return [spec.name for spec in self.task_specs]
 
-    def task(self, name: str) -> PointTask | PostureTask | CollisionAvoidance:
+    def task(self, name: str) -> Task | CollisionAvoidance:
         """The task object called ``name``: the one :meth:`build_controller`'s
         controllers hold and :meth:`set_targets` moves (:meth:`run` works on copies
         of its own)."""

@@ -24,15 +24,17 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
 import mink
+import mujoco
 import numpy as np
 
 from ...constraints import CollisionAvoidance
 from ...errors import InvalidInputError, ScenarioError
 from ...model.robot import Robot
-from ...tasks import PointTask, PostureTask, Task
+from ...tasks import ComTask, DampingTask, FrameTask, PointTask, PostureTask, Task
+from ...tasks.frame import rotation_target, so3_log
 from .goals import read_goals
 from .tables import Table
 from .trajectories import JointMotion, PointGoal
@@ -40,6 +42,9 @@ from .trajectories import JointMotion, PointGoal
 __all__ = [
     "TASK_KINDS",
     "CollisionSpec",
+    "ComSpec",
+    "DampingSpec",
+    "FrameSpec",
     "PointSpec",
     "PostureSpec",
     "TaskSpec",
@@ -174,10 +179,134 @@ class CollisionSpec:
         return np.maximum(task.min_distance - distances, 0.0)
 
 
-TaskSpec = PointSpec | PostureSpec | CollisionSpec
+@dataclass
+class FrameSpec:
+    """A frame task of a scenario: its position follows a point goal (the kinds of a
+    point task's ``goal``), its orientation is held.
 
-# Point specs whose goal is still to be read, with their goal tables, by name.
-_Goals = dict[str, tuple[PointSpec, Table]]
+    Attributes
+    ----------
+    name, level, task
+        As for :class:`PointSpec`.
+    rotation
+        The held orientation :math:`R_d` (3×3), in the task's ``relative_to``.
+    goal
+        Where the frame's origin is wanted over time (``None`` for a task without
+        position axes).
+    """
+
+    kind: ClassVar[str] = "frame"
+    name: str
+    level: int
+    task: FrameTask
+    rotation: np.ndarray
+    goal: PointGoal | None = None
+
+    def copy(self, memo: dict[int, Any]) -> FrameSpec:
+        """The spec with a copy of its task (see :meth:`PointSpec.copy`)."""
+        return replace(self, task=copy.deepcopy(self.task, memo))
+
+    def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Full ``(3,)`` position and velocity of the frame's goal at ``t``."""
+        if self.goal is None:
+            raise InvalidInputError(f"frame task {self.name!r} has no position goal")
+        return self.goal(t)
+
+    def set_target(self, t_previous: float, t: float) -> None:
+        """The goal's position at ``t_previous`` with its velocity at ``t`` (as a point
+        task's), and the held orientation."""
+        if self.goal is None:
+            self.task.set_target(orientation=self.rotation)
+            return
+        position, _ = self.goal(t_previous)
+        _, velocity = self.goal(t)
+        self.task.set_target(position, self.rotation, velocity=velocity)
+
+    def error(self, configuration: mink.Configuration, t: float) -> np.ndarray:
+        r""":math:`p(q) - p_d(t)` on the task's position axes (m); for a task without
+        them, the rotation vector :math:`\log(R_d^T R)` on its orientation axes
+        (rad)."""
+        position, rotation = self.task.pose(configuration)
+        if self.goal is not None:
+            index = self.task.axis_indices
+            return position[index] - self.goal(t)[0][index]
+        relative = self.rotation.T @ rotation
+        angle = np.empty(3)
+        so3_log(np.ascontiguousarray(relative), angle)
+        return angle[self.task.orientation_indices]
+
+
+@dataclass
+class ComSpec:
+    """A centre of mass task of a scenario, held at its target.
+
+    Attributes
+    ----------
+    name, level, task
+        As for :class:`PointSpec`.
+    target
+        The held centre of mass ``(3,)``, in the world.
+    """
+
+    kind: ClassVar[str] = "com"
+    name: str
+    level: int
+    task: ComTask
+    target: np.ndarray
+
+    def copy(self, memo: dict[int, Any]) -> ComSpec:
+        """The spec with a copy of its task (see :meth:`PointSpec.copy`)."""
+        return replace(self, task=copy.deepcopy(self.task, memo))
+
+    def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The held target and a zero velocity."""
+        return self.target, np.zeros(3)
+
+    def set_target(self, t_previous: float, t: float) -> None:
+        """The held target."""
+        self.task.set_target(self.target)
+
+    def error(self, configuration: mink.Configuration, t: float) -> np.ndarray:
+        """:math:`c(q) - c_d` on the task's axes (m)."""
+        index = self.task.axis_indices
+        return self.task.position(configuration)[index] - self.target[index]
+
+
+@dataclass
+class DampingSpec:
+    """A damping task of a scenario (the smallest step, for the last level).
+
+    Attributes
+    ----------
+    name, level, task
+        As for :class:`PointSpec`.
+    """
+
+    kind: ClassVar[str] = "damping"
+    name: str
+    level: int
+    task: DampingTask
+
+    def copy(self, memo: dict[int, Any]) -> DampingSpec:
+        """The spec with a copy of its task (see :meth:`PointSpec.copy`)."""
+        return replace(self, task=copy.deepcopy(self.task, memo))
+
+    def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """No goal: an :class:`~chester_qp.InvalidInputError`."""
+        raise InvalidInputError(f"{self.name!r} is a damping task: it has no goal")
+
+    def set_target(self, t_previous: float, t: float) -> None:
+        """Nothing: the task has no target."""
+
+    def error(self, configuration: mink.Configuration, t: float) -> np.ndarray:
+        """Nothing to report: an empty error."""
+        return np.zeros(0)
+
+
+TaskSpec = PointSpec | PostureSpec | CollisionSpec | FrameSpec | ComSpec | DampingSpec
+
+# Point and frame specs whose goal is still to be read, with their goal tables, by name.
+_Goals = dict[str, tuple[PointSpec | FrameSpec, Table]]
 
 
 def _level(table: Table) -> int:
@@ -234,6 +363,87 @@ def _point(table: Table, name: str, robot: Robot, goals: _Goals) -> TaskSpec:
     if task.tracks or table.has("goal"):
         goals[name] = (spec, table.table("goal"))
     return spec
+
+
+def _orientation(table: Table, task: FrameTask, robot: Robot, q_start: np.ndarray) -> np.ndarray:
+    """``orientation``: ``"start"`` (the frame's at the start configuration, the
+    default), ``"zero"`` (at ``q = 0``'s hinges, MuJoCo's ``qpos0``) or a unit
+    quaternion ``[w, x, y, z]``, in the task's ``relative_to``."""
+    value = table.get("orientation", (str, list), "start")
+    if isinstance(value, list):
+        with table.checking("orientation"):
+            return rotation_target(table.vector("orientation", 4), "orientation")
+    if value not in ("start", "zero"):
+        raise table.error(
+            "orientation", f"unknown value {value!r}; valid: start, zero, or [w, x, y, z]"
+        )
+    q = q_start if value == "start" else robot.mj_model.qpos0.copy()
+    return robot.frame_pose(q, task.frame, task.relative_to)[1]
+
+
+def _frame(table: Table, name: str, robot: Robot, goals: _Goals, q_start: np.ndarray) -> TaskSpec:
+    table.allow(
+        "type", "level", "frame", "relative_to", "axes", "orientation_axes", "gain", "cost",
+        "orientation_cost", "goal", "orientation",
+    )  # fmt: skip
+    level = _level(table)
+    frame = table.value("frame")
+    table.resolve("frame", robot.body_id)
+    relative_to = table.value("relative_to", None)
+    if relative_to is not None:
+        table.resolve("relative_to", robot.body_id)
+    with table.checking():
+        task = FrameTask(
+            frame,
+            relative_to,
+            axes=table.value("axes", "xyz"),
+            orientation_axes=table.value("orientation_axes", "xyz"),
+            gain=table.value("gain"),
+            cost=table.value("cost", 1.0),
+            orientation_cost=table.value("orientation_cost", None),
+            name=name,
+        )
+    spec = FrameSpec(name, level, task, _orientation(table, task, robot, q_start))
+    if task.axis_indices.size:
+        goals[name] = (spec, table.table("goal"))
+    elif table.has("goal"):
+        raise table.error("goal", "a frame task without position axes has no position goal")
+    return spec
+
+
+def _com(table: Table, name: str, robot: Robot, goals: _Goals, q_start: np.ndarray) -> TaskSpec:
+    table.allow("type", "level", "axes", "gain", "cost", "target")
+    level = _level(table)
+    with table.checking():
+        task = ComTask(
+            axes=table.value("axes", "xyz"),
+            gain=table.value("gain"),
+            cost=table.value("cost", 1.0),
+            name=name,
+        )
+    target = table.get("target", (str, list), "start")
+    if isinstance(target, list):
+        return ComSpec(name, level, task, np.asarray(table.vector("target"), dtype=float))
+    if target != "start":
+        raise table.error("target", f"unknown value {target!r}; valid: start or [x, y, z]")
+    return ComSpec(name, level, task, _com_at(robot, q_start))
+
+
+def _com_at(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """The robot's centre of mass at ``q`` (the tree of body 1, as :class:`ComTask`)."""
+    data = mujoco.MjData(robot.mj_model)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(robot.mj_model, data)
+    mujoco.mj_comPos(robot.mj_model, data)
+    return data.subtree_com[1].copy()
+
+
+def _damping(table: Table, name: str, robot: Robot, goals: _Goals, q_start: np.ndarray) -> TaskSpec:
+    table.allow("type", "level", "cost")
+    level = _level(table)
+    with table.checking():
+        task = DampingTask(cost=table.value("cost", 1.0), name=name)
+    return DampingSpec(name, level, task)
 
 
 def _posture(table: Table, name: str, robot: Robot, goals: _Goals) -> TaskSpec:
@@ -305,6 +515,13 @@ TASK_KINDS: Mapping[str, Callable[[Table, str, Robot, _Goals], TaskSpec]] = {
     "posture": _posture,
     "collision_avoidance": _collision,
 }
+#: The types whose reader also takes the start configuration (an orientation or a
+#: centre of mass held where the start puts it).
+STARTED_KINDS: Mapping[str, Callable[[Table, str, Robot, _Goals, np.ndarray], TaskSpec]] = {
+    "frame": _frame,
+    "com": _com,
+    "damping": _damping,
+}
 
 
 def read_tasks(
@@ -331,13 +548,19 @@ def read_tasks(
                 repr(name), "a task's name must be non-empty, without spaces at either end"
             )
         task = table.table(name)
-        spec = TASK_KINDS[task.choice("type", list(TASK_KINDS))](task, name, robot, goals)
+        kind = task.choice("type", [*TASK_KINDS, *STARTED_KINDS])
+        if kind in STARTED_KINDS:
+            spec = STARTED_KINDS[kind](task, name, robot, goals, q_start)
+        else:
+            spec = TASK_KINDS[kind](task, name, robot, goals)
         if spec.task.name != name:  # the run records a task under its table's name
             raise task.error(None, f"the task took the name {spec.task.name!r} instead")
         specs.append(spec)
     read = read_goals(
         {name: goal for name, (_, goal) in goals.items()},
-        {name: spec.task for name, (spec, _) in goals.items()},
+        # A frame task's goal is its origin's, as a point task's (the frame and its
+        # relative_to are all a goal reads of its task).
+        {name: cast(PointTask, spec.task) for name, (spec, _) in goals.items()},
         robot,
         q_start,
         motions,

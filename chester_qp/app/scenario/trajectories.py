@@ -7,8 +7,8 @@ Two families:
   (:math:`a \sin^2(\omega t) + c`), :class:`Ramp` (:math:`v_0 + \rho t`, optionally
   clamped);
 - **point goals** (3-vectors in a task's reference frame): :class:`Hold`,
-  :class:`Ellipse` and :class:`Relative`, each optionally rotated by a prescribed
-  joint's value about an axis, :math:`p(t) = b(t) + R_a(\theta(t))\,e(t)`.
+  :class:`Ellipse`, :class:`FigureEight` and :class:`Relative`, each optionally
+  rotated by a prescribed joint's value about an axis, :math:`p(t) = b(t) + R_a(\theta(t))\,e(t)`.
 
 Every trajectory returns ``(value, velocity)`` at a time, the velocity being the exact
 derivative, so that a point task's feedforward is exact.
@@ -23,6 +23,7 @@ from ...errors import InvalidInputError
 __all__ = [
     "Constant",
     "Ellipse",
+    "FigureEight",
     "Hold",
     "JointMotion",
     "PointGoal",
@@ -222,6 +223,46 @@ class Ellipse(PointGoal):
             self.sin * s + self.cos * c + self.offset,
             self.omega * (self.sin * c - self.cos * s),
         )
+
+
+class FigureEight(PointGoal):
+    r"""A figure eight about a centre:
+    :math:`p(t) = c + R(t)\,\big(a \sin(\omega t) + b \sin(2 \omega t)\big)`
+    (a Lissajous curve of ratio 1:2; :math:`a` and :math:`b` its half-width and
+    half-height vectors).
+
+    Parameters
+    ----------
+    center
+        :math:`c`, the crossing point of the eight.
+    width, height
+        :math:`a` and :math:`b`.
+    omega
+        Angular rate :math:`\omega` in rad/s (one eight every :math:`2\pi/\omega` s).
+    rotation
+        :math:`R(t)`, or ``None`` for none.
+    """
+
+    def __init__(
+        self,
+        center: np.ndarray,
+        width: np.ndarray,
+        height: np.ndarray,
+        omega: float,
+        rotation: Rotation | None = None,
+    ) -> None:
+        super().__init__(rotation)
+        self.center = np.asarray(center, dtype=float)
+        self.width, self.height = np.asarray(width, dtype=float), np.asarray(height, dtype=float)
+        self.omega = float(omega)
+
+    def _base(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.center, np.zeros(3)
+
+    def _shape(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        w = self.omega
+        s, c, s2, c2 = np.sin(w * t), np.cos(w * t), np.sin(2 * w * t), np.cos(2 * w * t)
+        return self.width * s + self.height * s2, w * (self.width * c + 2 * self.height * c2)
 
 
 class Relative(PointGoal):
