@@ -17,6 +17,7 @@ from chester_qp.control.stack import TaskStack
 from chester_qp.tasks.frame import (
     FrameRows,
     frame_rows,
+    is_rotation,
     right_jacobian_inverse,
     rotation_target,
     so3_log,
@@ -604,3 +605,28 @@ def test_weighted_step_equals_mink_solve_ik_on_a_floating_base(rng):
         task.set_dt(DT)
     velocity = mink.solve_ik(configuration, tasks, DT, solver="daqp", damping=1e-6)
     np.testing.assert_allclose(configuration.integrate(velocity, DT), q_next, atol=MINK_TOL, rtol=0)
+
+
+def test_float_array_targets_set_what_lists_set_as_new_arrays():
+    # The compiled path (float arrays) and the general one (lists) agree exactly, and
+    # the task keeps its own copies: changing the caller's arrays changes no target.
+    R = Rotation.from_rotvec([0.1, -0.2, 0.3]).as_matrix()
+    p, v, w = np.array([0.1, 0.2, 0.3]), np.array([1.0, 0.0, -1.0]), np.array([0.0, 2.0, 0.0])
+    fast, slow = cq.FrameTask("toe", axes="xz"), cq.FrameTask("toe", axes="xz")
+    fast.set_target(p, R, velocity=v, angular_velocity=w)
+    slow.set_target(p.tolist(), R.tolist(), velocity=v.tolist(), angular_velocity=w.tolist())
+    for name in ("target_position", "target_rotation", "target_velocity"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name))
+    np.testing.assert_array_equal(fast.target_angular_velocity, slow.target_angular_velocity)
+    np.testing.assert_array_equal(fast.target_position, [0.1, 0.3])
+    R[0, 0], w[1] = 5.0, 7.0
+    assert fast.target_rotation[0, 0] != 5.0 and fast.target_angular_velocity[1] == 2.0
+
+
+def test_is_rotation_holds_orthonormality_and_determinant_to_the_tolerance():
+    R = Rotation.from_rotvec([0.4, 0.1, -0.7]).as_matrix()
+    assert is_rotation(R, 1e-9)
+    assert not is_rotation(R * (1 + 1e-6), 1e-9)
+    assert not is_rotation(np.diag([1.0, 1.0, -1.0]), 1e-9)  # orthonormal, a reflection
+    R[1, 2] = np.nan
+    assert not is_rotation(R, 1e-9)
