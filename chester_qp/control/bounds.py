@@ -21,7 +21,10 @@ from ..kernels import all_within, box_bounds
 from ..model.dofs import Dofs
 from ..model.robot import Robot
 
-__all__ = ["Bounds", "JointBounds"]
+__all__ = ["Bounds", "Inequalities", "JointBounds"]
+
+#: ``(C, l, h)`` of a step's ``l ≤ C y ≤ h``, or three ``None`` for none.
+Inequalities = tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]
 
 _START_SLACK = 1e-9  # how far outside its limits a free joint may start (round-off)
 
@@ -133,13 +136,12 @@ class Bounds:
         bounds)."""
         return self.joints.speed[self.free] * dt if self.speed_bounded else None
 
-    def within_limits(self, q: np.ndarray, clip: bool) -> np.ndarray:
-        """``q``, or a copy clipped into the limits when ``clip``; else raise if a free
-        joint starts outside them."""
+    def within_limits(self, q: np.ndarray, at: np.ndarray, clip: bool) -> np.ndarray:
+        """``q`` (whose values per dof are ``at``), or a copy clipped into the limits
+        when ``clip``; else raise if a free joint starts outside them."""
         if self.start_check is None:
             return q
         index, lower, upper = self.start_check
-        at = self.dofs.values(q)
         if all_within(at, index, lower, upper):
             return q
         values = at[index]
@@ -166,7 +168,7 @@ class Bounds:
         known: np.ndarray,
         dt: float,
         configuration: mink.Configuration,
-    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+    ) -> Inequalities:
         """``(C, l, h)`` of ``l ≤ C y ≤ h`` for this step (``None``s for none), with
         ``q`` given per dof."""
         b = self.bounded

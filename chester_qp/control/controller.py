@@ -30,9 +30,7 @@ from ..errors import (
     as_number,
     as_numbers,
     check_name,
-    holds_bool_or_text,
 )
-from ..kernels import squares_finite
 from ..model.robot import Robot
 from ..solvers import QPBackend, make_backend
 from ..tasks import Task
@@ -43,6 +41,7 @@ from .qp_stepper import QPSettings, QPStepper, TaskReport
 from .records import StepDetails, StepInfo
 from .reduction import Reduction
 from .stack import TaskStack
+from .step_input import StepInput
 
 __all__ = ["MODES", "ON_INFEASIBLE", "Controller"]
 
@@ -208,12 +207,19 @@ class Controller:
                 self.level_weights,
             )
             self._stepper = QPStepper(self.reduction, self._stack, kinematics, qp, report)
-        self._q_shape = (robot.nq,)
+        self._input = StepInput(robot, self.tasks)
         self._stepping = threading.Lock()
-        self._dt: float | None = None
-        # chester_qp's tasks say when they cannot be evaluated yet (no target).
+        # The policies, as the step reads them.
+        self._clip = self.outside_limits == "clip"
+        self._relax = self.on_infeasible == "relax"
+        self._hold = self.on_infeasible == "hold"
+        self._couplings_checked = self.mode != "dls"  # the report's controller has none
+        # chester_qp's tasks say when they cannot be evaluated yet (no target); those
+        # whose type never lacks one are not asked.
         self._targeted = [
-            (name, t) for name, t in zip(self.task_names, self.tasks) if isinstance(t, Task)
+            (name, t)
+            for name, t in zip(self.task_names, self.tasks)
+            if isinstance(t, Task) and type(t).missing_target is not Task.missing_target
         ]
 
     def _per_level(self, value: float | Sequence[float], what: str) -> np.ndarray:
@@ -300,16 +306,13 @@ class Controller:
 
     def _step(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         start = time.perf_counter()
-        q, dt = self._check_step_input(q, dt)
-        q = self.reduction.bounds.within_limits(q, clip=self.outside_limits == "clip")
-        dq_fixed, problem = self.reduction.fixed_change(q, dt)
-        if self.on_infeasible == "relax":
-            problem = None  # the prescription wins over the joint's limits
-        if problem is None and self.mode != "dls":
-            problem = self.reduction.coupling_problem(q, dq_fixed, dt)
+        q, dt = self._input(q, dt)
+        q, dq_fixed, problem = self.reduction.start(
+            q, dt, self._clip, self._relax, self._couplings_checked
+        )
         if problem is not None:
             message, involved = problem
-            if self.on_infeasible == "hold":
+            if self._hold:
                 return q.copy(), self._held_info(message, start)
             raise InfeasibleStep(message, involved)
         for name, task in self._targeted:
@@ -319,36 +322,6 @@ class Controller:
         q_next, info = self._stepper.step(q, dq_fixed, dt)
         info.timings["total"] = time.perf_counter() - start
         return q_next, info
-
-    def _check_step_input(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, float]:
-        if type(q) is not np.ndarray or q.dtype != np.float64:
-            if np.iscomplexobj(q):
-                raise InvalidInputError(f"q must be real numbers, got complex values {q!r}")
-            try:
-                q = np.asarray(q, dtype=float)
-            except (TypeError, ValueError):
-                raise InvalidInputError(
-                    f"q must be {self.robot.nq} numbers (one per joint), got {q!r}"
-                ) from None
-        # q·q is finite exactly when every value is (short of values beyond 1e154,
-        # which the detailed check then reports as the limits' business).
-        if q.shape != self._q_shape or not squares_finite(q):
-            self.robot.check_configuration(q)  # raises with the joints named
-        if holds_bool_or_text(dt):  # True would be a step of 1 s, "0.01" a number
-            raise InvalidInputError(f"dt must be a number of seconds > 0, got {dt!r}")
-        if not isinstance(dt, float):
-            try:
-                dt = float(dt)
-            except (TypeError, ValueError):
-                raise InvalidInputError(f"dt must be a number of seconds > 0, got {dt!r}") from None
-        if not dt > 0 or dt == float("inf"):
-            raise InvalidInputError(f"dt must be a finite number of seconds > 0, got {dt!r}")
-        if dt != self._dt:
-            for task in self.tasks:
-                if hasattr(task, "set_dt"):
-                    task.set_dt(dt)
-            self._dt = dt
-        return q, dt
 
     def _held_info(self, problem: str, start: float) -> StepInfo:
         held = StepDetails(level_residuals=np.full(len(self.levels), np.nan))

@@ -80,6 +80,10 @@ class Couplings:
         self.reach = self.reach_within(lower[free], upper[free])
         over_fixed = np.any(self.C_fixed != 0, axis=1)
         self._moving = np.flatnonzero(over_fixed)
+        #: Whether a step must check, within the position limits, the couplings that
+        #: relate fixed joints (whose values move the sum the free joints must reach).
+        self.fixed_reach_checked = bool(self._moving.size) and limited
+        self._count = self.value.size
         if limited:
             still = np.flatnonzero(~over_fixed)
             problem = self._reach_problem(still, self.value[still])
@@ -111,7 +115,7 @@ class Couplings:
     def known_change(self, q: np.ndarray, dq_fixed: np.ndarray) -> np.ndarray:
         r"""The known part of :math:`\Delta q`: :math:`\Delta q_X` on the fixed joints and
         :math:`x_0` on the free ones."""
-        if not self.count:
+        if not self._count:
             return dq_fixed
         known = np.empty(q.size)
         coupled_change(q, dq_fixed, self.C, self.value, self.C_pinv, self.free, known)

@@ -98,7 +98,7 @@ class DLSStepper:
         # No joint moves two tasks, so the level-0 rows over the union of the chains'
         # columns form a block-diagonal J whose damped pseudoinverse is, block by
         # block, each task's own: the whole batch is one small SPD solve.
-        self._rows = np.arange(stack.level_slices[0].stop)
+        self._rows = slice(0, stack.level_slices[0].stop)  # level 0's rows: the first
         self._cols = np.concatenate(self.columns)
         row_ends = np.cumsum([t.dim for t in self.tasks])
         col_ends = np.cumsum([c.size for c in self.columns])
@@ -110,8 +110,8 @@ class DLSStepper:
         self._refuse_what_the_report_has_not(robot)
         # Every posture row selects one joint: where its q̇_s goes among the columns.
         position = {int(j): i for i, j in enumerate(self._cols)}
-        level1 = stack.level_slices[1] if self._postures else slice(0, 0)
-        self._posture_rows = np.arange(level1.start, level1.stop)
+        self._posture_rows = stack.level_slices[1] if self._postures else slice(0, 0)
+        self._errors = np.zeros(stack.rows)  # the rows' errors, which the step does not read
         self._posture_at = np.array(
             [position[int(j)] for p in self._postures for j in p.moving_dofs(robot)], dtype=int
         )
@@ -182,11 +182,13 @@ class DLSStepper:
         q_eval = q + dq_fixed
         self.kinematics(q_eval)
         # Unit costs and a step of 1 s: J and v_d + λ (p_d − p), q̇_d + λ (q_d − q).
-        A, r = self.stack.evaluate(self.kinematics.configuration, 1.0, weighted=False)
+        A, r, _ = self.stack.evaluate_errors(
+            self.kinematics.configuration, 1.0, False, self._errors
+        )
         if not squares_finite(r):
             raise self.report.non_finite_error(self.stack, r)
         rhs = r[self._rows]
-        J = A[self._rows][:, self._cols]  # rows of the tasks × the chains' columns
+        J = A[self._rows, self._cols]  # rows of the tasks × the chains' columns
         qdot_s = np.zeros(self._cols.size)
         qdot_s[self._posture_at] = r[self._posture_rows]
         t1 = time.perf_counter()

@@ -157,19 +157,23 @@ class QPStepper:
             settings.level_weights, [s.stop - s.start for s in stack.level_slices]
         )
         self._weighted_damping = float(settings.damping[0])
+        # The rows' errors are read by the bounded tasks only: without them, one array
+        # serves every step.
+        self._errors = None if stack.has_bounds else np.zeros(stack.rows)
 
     def step(self, q: np.ndarray, dq_fixed: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         """One step from ``q`` with the fixed joints' change ``dq_fixed``."""
         t0 = time.perf_counter()
         self.kinematics(q)
-        A, r, E = self.stack.evaluate_errors(self.kinematics.configuration, dt)
+        A, r, E = self.stack.evaluate_errors(self.kinematics.configuration, dt, True, self._errors)
         if not squares_finite(r):
             raise self.report.non_finite_error(self.stack, r)
         t1 = time.perf_counter()
         # The known part of Δq: fixed joints, and the share of the free ones that the
         # couplings force (x₀); the free rest is Δq_F = x₀ + Z y.
-        known, M, b = self.reduction.reduce(A, r, q, dq_fixed)
-        C, lower, upper = self.reduction.inequalities(q, known, dt, self.kinematics.configuration)
+        known, M, b, (C, lower, upper) = self.reduction.reduce(
+            A, r, q, dq_fixed, dt, self.kinematics.configuration
+        )
         bounds = self._task_bounds(M, b, r, E, dt) if self.stack.has_bounds else None
         t2 = time.perf_counter()
         result = self._solve(M, b, C, lower, upper, bounds)

@@ -30,7 +30,7 @@ from ..errors import ConstraintConflictError, InvalidInputError
 from ..kernels import finish_step, reduce_rows, squares_finite
 from ..model.dofs import Dofs
 from ..model.robot import Robot
-from .bounds import Bounds, JointBounds
+from .bounds import Bounds, Inequalities, JointBounds
 from .couplings import Couplings
 from .fixed_joints import FixedJoints, Problem
 
@@ -114,6 +114,16 @@ class Reduction:
             self.couplings.coupled_free,
             check_start=enforce_limits,
         )
+        # What a step reads, fixed here: whether q and Δq index the same coordinates
+        # (then q is its own per-dof values), the size of y, and whether a coupling can
+        # fail at a step at all (with speed limits, or over fixed joints within
+        # position limits; see Couplings.problem).
+        self._identity = self.dofs.identity
+        self._unknowns = self.Z_full.shape[1]
+        self._speed_bounded = self.bounds.speed_bounded
+        self._couplings_checked = self.couplings.count > 0 and (
+            self._speed_bounded or self.couplings.fixed_reach_checked
+        )
 
     # -- what it is ------------------------------------------------------------------
 
@@ -125,7 +135,7 @@ class Reduction:
     @property
     def unknowns(self) -> int:
         """Dimension of ``y``."""
-        return self.Z_full.shape[1]
+        return self._unknowns
 
     def of_type(self, kind: type) -> list[Constraint]:
         """The constraints of one type (for a controller's attributes)."""
@@ -137,33 +147,57 @@ class Reduction:
 
     # -- a step ----------------------------------------------------------------------
 
-    def fixed_change(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, Problem | None]:
-        """``Δq`` of the fixed joints (zero elsewhere), and why a prescription cannot
-        hold this step, if so."""
-        return self.fixed.change(self.dofs.values(q), dt)
+    def start(
+        self, q: np.ndarray, dt: float, clip: bool, relax: bool, couplings: bool
+    ) -> tuple[np.ndarray, np.ndarray, Problem | None]:
+        """The start of a step from ``q``: ``(q, dq_fixed, problem)``.
 
-    def coupling_problem(self, q: np.ndarray, dq_fixed: np.ndarray, dt: float) -> Problem | None:
-        """A coupling that cannot hold at the end of this step within the bounds."""
-        return self.couplings.problem(self.dofs.values(q), dq_fixed, self.bounds.speed_step(dt))
+        ``q`` is checked against the position bounds (clipped into them when
+        ``clip``), ``dq_fixed`` is the fixed joints' change (zero elsewhere), and
+        ``problem`` says why the hard constraints cannot hold this step: a
+        prescription beyond a bound (not with ``relax``: the prescription wins), or,
+        with ``couplings``, a coupling that cannot hold within the bounds.
+
+        Raises
+        ------
+        InvalidInputError
+            ``q`` outside the position bounds (without ``clip``), a prescription
+            without values.
+        """
+        at = q if self._identity else self.dofs.values(q)
+        checked = self.bounds.within_limits(q, at, clip)
+        if checked is not q:  # clipped
+            q = checked
+            at = q if self._identity else self.dofs.values(q)
+        dq_fixed, problem = self.fixed.change(at, dt)
+        if relax:
+            problem = None
+        if problem is None and couplings and self._couplings_checked:
+            speed = self.bounds.speed_step(dt) if self._speed_bounded else None
+            problem = self.couplings.problem(at, dq_fixed, speed)
+        return q, dq_fixed, problem
 
     def coupling_errors(self, q: np.ndarray) -> np.ndarray:
         """``C q − v`` of every coupling at ``q``."""
         return self.couplings.errors(self.dofs.values(q))
 
-    def inequalities(
-        self, q: np.ndarray, known: np.ndarray, dt: float, configuration: mink.Configuration
-    ) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
-        """``(C, l, h)`` of ``l ≤ C y ≤ h`` for this step (see :class:`~.bounds.Bounds`)."""
-        return self.bounds.inequalities(self.dofs.values(q), known, dt, configuration)
-
     def reduce(
-        self, A: np.ndarray, r: np.ndarray, q: np.ndarray, dq_fixed: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        r"""``(known, M, b)``: :math:`x_k`, :math:`M = A Z` and :math:`b = r - A x_k`."""
-        known = self.couplings.known_change(self.dofs.values(q), dq_fixed)
-        M, b = np.empty((r.size, self.unknowns)), np.empty(r.size)
+        self,
+        A: np.ndarray,
+        r: np.ndarray,
+        q: np.ndarray,
+        dq_fixed: np.ndarray,
+        dt: float,
+        configuration: mink.Configuration,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Inequalities]:
+        r"""The step's problem in the free unknowns: ``(known, M, b, (C, l, h))``,
+        :math:`x_k`, :math:`M = A Z`, :math:`b = r - A x_k` and the inequalities
+        :math:`l \le C y \le h` (``None``s for none; see :class:`~.bounds.Bounds`)."""
+        at = q if self._identity else self.dofs.values(q)
+        known = self.couplings.known_change(at, dq_fixed)
+        M, b = np.empty((r.size, self._unknowns)), np.empty(r.size)
         reduce_rows(A, r, known, self.Z_full, M, b)
-        return known, M, b
+        return known, M, b, self.bounds.inequalities(at, known, dt, configuration)
 
     def finish(
         self, q: np.ndarray, known: np.ndarray, y: np.ndarray

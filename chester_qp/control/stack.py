@@ -141,10 +141,17 @@ class TaskStack:
         return A, r
 
     def evaluate_errors(
-        self, configuration: mink.Configuration, dt: float, weighted: bool = True
+        self,
+        configuration: mink.Configuration,
+        dt: float,
+        weighted: bool = True,
+        errors: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(A, r, E)``: :meth:`evaluate`'s rows with every row's error ``E``."""
-        A, r, E = np.zeros((self.rows, self.nv)), np.empty(self.rows), np.zeros(self.rows)
+        """``(A, r, E)``: :meth:`evaluate`'s rows with every row's error ``E``, written
+        into ``errors`` if given (``(rows,)``: a caller that does not keep ``E`` saves
+        a new array per step)."""
+        A, r = np.zeros((self.rows, self.nv)), np.empty(self.rows)
+        E = np.zeros(self.rows) if errors is None else errors
         self.frames.evaluate(configuration.data)
         for group in self.groups:
             group.evaluate(configuration, self.frames, dt, weighted, A, r, E)
