@@ -12,9 +12,14 @@ contender). Setup, imports and the kernels' compilation are not counted.
 Instructions are not time (a cache miss costs many), so read this next to
 ``revisions.py``, which measures time with mink and pink as the load's witnesses.
 
+A revision may also be a folder holding a checkout (a worktree with uncommitted
+changes, say): it is measured where it is, with the kernels its own cache already
+holds, which spares the compilation under valgrind (minutes per revision).
+
 Usage::
 
     python benchmarks/instructions.py --revisions 85786f2 HEAD --steps 300
+    python benchmarks/instructions.py --revisions ../main . --modes hqp
 """
 
 from __future__ import annotations
@@ -103,7 +108,9 @@ def count(tree: Path, steps: int, modes: list[str], folder: Path) -> dict[str, f
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--revisions", nargs="+", default=["HEAD"], help="git revisions")
+    parser.add_argument(
+        "--revisions", nargs="+", default=["HEAD"], help="git revisions, or folders of checkouts"
+    )
     parser.add_argument("--steps", type=int, default=300, help="counted steps per mode")
     parser.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
     args = parser.parse_args(argv)
@@ -112,9 +119,12 @@ def main(argv: list[str] | None = None) -> None:
     results: dict[str, dict[str, float]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for i, revision in enumerate(args.revisions):
-            tree = checkout(revision, Path(tmp) / f"tree{i}")
             dumps = Path(tmp) / f"dumps{i}"
             dumps.mkdir()
+            if Path(revision).is_dir():  # a checkout, measured in place
+                results[revision] = count(Path(revision).resolve(), args.steps, args.modes, dumps)
+                continue
+            tree = checkout(revision, Path(tmp) / f"tree{i}")
             try:
                 results[revision] = count(tree, args.steps, args.modes, dumps)
             finally:
