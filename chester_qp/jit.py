@@ -23,6 +23,16 @@ Without a filled cache a read-only install still imports and runs, but every new
 process compiles its kernels again, so its first step takes the whole compile time.
 Setting ``NUMBA_CACHE_DIR`` to a writable folder instead makes every process after the
 first load them from there.
+
+Why this module reads numba's private names (``caching._CacheLocator``, the
+locator list, a dispatcher's ``_cache``): numba's public knobs all need a folder
+numba can write. ``NUMBA_CACHE_DIR`` (or ``numba.config.CACHE_DIR``) moves the cache
+to another folder, and every locator, that one included, checks its folder by creating
+a temporary file in it (``_CacheLocator.ensure_cache_path``, numba 0.68). So no public
+setting loads a cache from a read-only folder: pointing ``NUMBA_CACHE_DIR`` at a
+writable temporary folder when the package is read-only would work, but would compile
+every kernel again in every new process (the first step about 35 s instead of 0.3 s),
+since the cache filled at install time is not there.
 """
 
 from __future__ import annotations
