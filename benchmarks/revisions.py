@@ -5,9 +5,13 @@ Each revision is checked out into a temporary git worktree and its own
 taking turns over several rounds so that a change of machine load touches both alike.
 mink and pink run in every round too: their times show the load each round saw.
 
+A revision may also be a folder holding a checkout (a worktree with its kernels
+already compiled, say): it is measured where it is.
+
 Usage::
 
     python benchmarks/revisions.py --before 85786f2 --after HEAD --rounds 3
+    python benchmarks/revisions.py --before ../old-checkout --after . --rounds 3
 """
 
 from __future__ import annotations
@@ -36,9 +40,11 @@ def checkout(revision: str, folder: Path) -> Path:
     return folder
 
 
-def run_step_time(tree: Path, steps: int, repeats: int) -> dict[str, tuple[float, float]]:
-    """``{contender: (median µs, ctrl.step µs)}`` of one run of ``tree``'s step_time.py."""
-    out = tree / "step_time_run.md"
+def run_step_time(
+    tree: Path, steps: int, repeats: int, out: Path
+) -> dict[str, tuple[float, float]]:
+    """``{contender: (median µs, ctrl.step µs)}`` of one run of ``tree``'s step_time.py,
+    its table written to ``out``."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     command = [
         sys.executable,
@@ -102,17 +108,28 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
     labels = [args.before, args.after]
+    load = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
-        trees = {label: checkout(label, Path(tmp) / f"tree{i}") for i, label in enumerate(labels)}
+        trees = {
+            label: Path(label).resolve()
+            if Path(label).is_dir()
+            else checkout(label, Path(tmp) / f"tree{i}")
+            for i, label in enumerate(labels)
+        }
         try:
-            for tree in trees.values():  # compile and cache each tree's kernels once
-                run_step_time(tree, 20, 1)
+            tables = {label: Path(tmp) / f"table{i}.md" for i, label in enumerate(labels)}
+            for label, tree in trees.items():  # compile and cache each tree's kernels once
+                run_step_time(tree, 20, 1, tables[label])
             results: dict[str, list] = {label: [] for label in labels}
             for _ in range(args.rounds):
                 for label, tree in trees.items():
-                    results[label].append(run_step_time(tree, args.steps, args.repeats))
+                    results[label].append(
+                        run_step_time(tree, args.steps, args.repeats, tables[label])
+                    )
         finally:
             for tree in trees.values():
+                if not tree.is_relative_to(tmp):
+                    continue  # a folder given: not ours to remove
                 subprocess.run(
                     ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
                     capture_output=True,
@@ -123,7 +140,7 @@ def main() -> None:
         f"\n- each round: `step_time.py --solvers daqp --steps {args.steps} --repeats "
         f"{args.repeats}` in each revision's own worktree, the revisions taking turns."
     )
-    print(f"- load average at the end: {os.getloadavg()[0]:.2f}")
+    print(f"- load average at the start: {load:.2f}, at the end: {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":
