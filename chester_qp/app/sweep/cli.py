@@ -58,31 +58,34 @@ def _space(args: argparse.Namespace) -> dict[str, Any]:
     return space
 
 
-def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+def _scenario_and_options(args: argparse.Namespace, suffix: str) -> tuple[Any, dict[str, Any]]:
+    """The scenario of the command line (with its ``--set`` overrides), and the
+    options that ``sweep`` and ``tune`` both take: the space, where to write (default
+    ``sweeps/SCENARIO{suffix}/``), the rollouts' duration, the engine and the seed."""
+    from ..scenario import load_scenario
     from ..scenario.overrides import parse_assignment
 
-    return dict(parse_assignment(text) for text in args.set or [])
+    overrides = dict(parse_assignment(text) for text in args.set or [])
+    scenario = load_scenario(args.scenario, overrides=overrides)
+    options = {
+        "space": _space(args),
+        "duration": args.duration,
+        "out": Path(args.out) if args.out else Path("sweeps") / f"{scenario.name}{suffix}",
+        "engine": args.engine,
+        "workers": args.workers,
+        "scheduler": args.scheduler,
+        "seed": args.seed,
+    }
+    return scenario, options
 
 
 def _sweep_command(args: argparse.Namespace) -> int:
-    from ..scenario import load_scenario
     from .figures import best_settings, save_sweep_figures
     from .sweep import sweep
 
-    scenario = load_scenario(args.scenario, overrides=_overrides(args))
-    out = Path(args.out) if args.out else Path("sweeps") / scenario.name
-    frame = sweep(
-        scenario,
-        _space(args),
-        duration=args.duration,
-        out=out,
-        engine=args.engine,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        samples=args.samples,
-        seed=args.seed,
-        retry_failed=args.retry_failed,
-    )
+    scenario, options = _scenario_and_options(args, "")
+    frame = sweep(scenario, **options, samples=args.samples, retry_failed=args.retry_failed)
+    out = options["out"]
     failed = int((frame["status"] != "ok").sum())
     print(f"{len(frame)} rollouts, {failed} failed: {out / 'results.parquet'}")
     if args.objective:
@@ -94,23 +97,11 @@ def _sweep_command(args: argparse.Namespace) -> int:
 
 
 def _tune_command(args: argparse.Namespace) -> int:
-    from ..scenario import load_scenario
     from .tune import tune
 
-    scenario = load_scenario(args.scenario, overrides=_overrides(args))
-    out = Path(args.out) if args.out else Path("sweeps") / f"{scenario.name}-tune"
+    scenario, options = _scenario_and_options(args, "-tune")
     result = tune(
-        scenario,
-        _space(args),
-        args.objective,
-        args.trials,
-        duration=args.duration,
-        out=out,
-        engine=args.engine,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        sampler=args.sampler,
-        seed=args.seed,
+        scenario, objective=args.objective, trials=args.trials, sampler=args.sampler, **options
     )
     print(result.report())
     return 0

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -177,10 +177,36 @@ def tune(
             sort_keys=True,
         ).encode()
     ).hexdigest()[:16]  # fmt: skip
+    study = _open_study(optuna, store, f"tune-{name}", sampler, seed)
+    study.set_user_attr("keys", list(distributions))
+    study.set_user_attr("objective", goal.text)
+
+    def job_of(params: Mapping[str, Any]) -> Job:
+        overrides = {**base, **_settings(params, decode)}
+        return Job(str(path.resolve()), digest, overrides, duration, seed, text)
+
+    run = _TrialRun(optuna, study, store, goal, job_of)
+    run.resume()
+    runner = make_engine(engine, workers, scheduler)
+    bar = ProgressBar(f"tune {Path(out).name}", delay=0.5, enabled=progress, eta=True)
+    try:
+        run.run(runner, distributions, trials, bar)
+    finally:
+        runner.close()
+        bar.close()
+    frame = table([run.rows[n] for n in sorted(run.rows)], ["trial", "objective", "id",
+                  *distributions, *ROW_COLUMNS[1:]])  # fmt: skip
+    succeeded = [r for r in run.rows.values() if np.isfinite(r["objective"])]
+    best = min(succeeded, key=lambda r: r["objective"]) if succeeded else None
+    return TuneResult(study, frame, best, goal.text)
+
+
+def _open_study(optuna: Any, store: RowStore, study_name: str, sampler: str, seed: int) -> Any:
+    """The study of ``OUT/study.log`` (Optuna's journal file): created, or resumed
+    with the trials it has."""
     journal = optuna.storages.journal
     storage = journal.JournalStorage(journal.JournalFileBackend(str(store.folder / "study.log")))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    study_name = f"tune-{name}"
     names = {summary.study_name for summary in optuna.get_all_study_summaries(storage)}
     before = (
         len(optuna.load_study(study_name=study_name, storage=storage).trials)
@@ -190,86 +216,93 @@ def tune(
     # A resumed study's sampler is seeded past the trials it has, so that it does not
     # draw again the settings the first run drew from the same seed.
     kind = optuna.samplers.TPESampler if sampler == "tpe" else optuna.samplers.RandomSampler
-    study = optuna.create_study(
+    return optuna.create_study(
         study_name=study_name, storage=storage, sampler=kind(seed=seed + before),
         load_if_exists=True,
     )  # fmt: skip
-    study.set_user_attr("keys", list(distributions))
-    study.set_user_attr("objective", goal.text)
 
-    def job_of(params: Mapping[str, Any]) -> Job:
-        overrides = {**base, **_settings(params, decode)}
-        return Job(str(path.resolve()), digest, overrides, duration, seed, text)
 
-    rows: dict[int, dict[str, Any]] = {}
-    checked_names = False
+class _TrialRun:
+    """A study's trials run through an engine: every finished rollout's row stored and
+    its objective told to the study (``rows``: by trial number)."""
 
-    def tell(number: int, row: dict[str, Any]) -> None:
-        nonlocal checked_names
-        if row.get("status") == "ok" and not checked_names:
-            goal.check_columns(row)
-            checked_names = True
-        value = goal(row) if row.get("status") == "ok" else float("nan")
-        rows[number] = {**row, "trial": number, "objective": value}
+    def __init__(
+        self,
+        optuna: Any,
+        study: Any,
+        store: RowStore,
+        goal: Objective,
+        job_of: Callable[[Mapping[str, Any]], Job],
+    ) -> None:
+        self.optuna, self.study, self.store, self.goal = optuna, study, store, goal
+        self.job_of = job_of
+        self.rows: dict[int, dict[str, Any]] = {}
+        self._checked_names = False
+
+    def tell(self, number: int, row: dict[str, Any]) -> None:
+        """Tell the study trial ``number``'s objective from its row (a failed trial
+        without one)."""
+        if row.get("status") == "ok" and not self._checked_names:
+            self.goal.check_columns(row)
+            self._checked_names = True
+        value = self.goal(row) if row.get("status") == "ok" else float("nan")
+        self.rows[number] = {**row, "trial": number, "objective": value}
         if np.isfinite(value):
-            study.tell(number, value)
+            self.study.tell(number, value)
         else:
-            study.tell(number, state=optuna.trial.TrialState.FAIL)
+            self.study.tell(number, state=self.optuna.trial.TrialState.FAIL)
 
-    running_state = optuna.trial.TrialState.RUNNING
-    done_ids = store.ids()
-    for trial in study.get_trials(deepcopy=False):
-        job = job_of(trial.params)
-        if trial.state == running_state:  # left running by a killed run
-            if job.id in done_ids:
-                tell(trial.number, store.read([job.id])[0])
-            else:
-                study.tell(trial.number, state=optuna.trial.TrialState.FAIL)
-        elif job.id in done_ids:
-            row = store.read([job.id])[0]
-            value = trial.value if trial.value is not None else float("nan")
-            rows[trial.number] = {**row, "trial": trial.number, "objective": value}
+    def resume(self) -> None:
+        """Take up the trials of an earlier run: their rows, and a trial that a killed
+        run left running finished from its row, or marked failed without one."""
+        states = self.optuna.trial.TrialState
+        done_ids = self.store.ids()
+        for trial in self.study.get_trials(deepcopy=False):
+            job = self.job_of(trial.params)
+            if trial.state == states.RUNNING:  # left running by a killed run
+                if job.id in done_ids:
+                    self.tell(trial.number, self.store.read([job.id])[0])
+                else:
+                    self.study.tell(trial.number, state=states.FAIL)
+            elif job.id in done_ids:
+                row = self.store.read([job.id])[0]
+                value = trial.value if trial.value is not None else float("nan")
+                self.rows[trial.number] = {**row, "trial": trial.number, "objective": value}
 
-    def finished_count() -> int:
-        # Trials that ran: complete, or failed with a row (a trial a killed run left
-        # behind without one was marked failed above, and is not counted).
-        ids = store.ids()
-        fail = optuna.trial.TrialState.FAIL
+    def finished_count(self) -> int:
+        """Trials that ran: complete, or failed with a row (a trial a killed run left
+        behind without one was marked failed by :meth:`resume`, and is not counted)."""
+        ids = self.store.ids()
+        states = self.optuna.trial.TrialState
         return sum(
             1
-            for t in study.get_trials(deepcopy=False)
-            if t.state == optuna.trial.TrialState.COMPLETE
-            or (t.state == fail and job_of(t.params).id in ids)
+            for t in self.study.get_trials(deepcopy=False)
+            if t.state == states.COMPLETE
+            or (t.state == states.FAIL and self.job_of(t.params).id in ids)
         )
 
-    runner = make_engine(engine, workers, scheduler)
-    bar = ProgressBar(f"tune {Path(out).name}", delay=0.5, enabled=progress, eta=True)
-    running: dict[Any, tuple[int, Job]] = {}
-    try:
-        while True:
-            count = finished_count()
-            bar(min(count, trials), trials)
-            while len(running) < runner.workers and count + len(running) < trials:
-                trial = study.ask(distributions)
-                job = job_of(trial.params)
-                if job.id in store.ids():  # these settings ran before: their row
-                    tell(trial.number, store.read([job.id])[0])
-                    count += 1
-                    continue
-                running[runner.submit(job)] = (trial.number, job)
-            if not running:
-                break
-            future = next(iter(runner.finished(list(running))))
-            number, job = running.pop(future)
-            row = runner.result(future)
-            store.write(row)
-            tell(number, row)
-    finally:
-        runner.cancel(list(running))
-        runner.close()
-        bar.close()
-    frame = table([rows[n] for n in sorted(rows)], ["trial", "objective", "id",
-                  *distributions, *ROW_COLUMNS[1:]])  # fmt: skip
-    succeeded = [r for r in rows.values() if np.isfinite(r["objective"])]
-    best = min(succeeded, key=lambda r: r["objective"]) if succeeded else None
-    return TuneResult(study, frame, best, goal.text)
+    def run(self, runner: Any, distributions: dict[str, Any], trials: int, bar: Any) -> None:
+        """Ask for and run trials, as many at once as ``runner`` has workers, until the
+        study has ``trials`` that ran; settings that ran before take their row."""
+        running: dict[Any, tuple[int, Job]] = {}
+        try:
+            while True:
+                count = self.finished_count()
+                bar(min(count, trials), trials)
+                while len(running) < runner.workers and count + len(running) < trials:
+                    trial = self.study.ask(distributions)
+                    job = self.job_of(trial.params)
+                    if job.id in self.store.ids():  # these settings ran before: their row
+                        self.tell(trial.number, self.store.read([job.id])[0])
+                        count += 1
+                        continue
+                    running[runner.submit(job)] = (trial.number, job)
+                if not running:
+                    break
+                future = next(iter(runner.finished(list(running))))
+                number, job = running.pop(future)
+                row = runner.result(future)
+                self.store.write(row)
+                self.tell(number, row)
+        finally:
+            runner.cancel(list(running))
