@@ -8,31 +8,18 @@ inequality task above the tool's task, in both QP modes.
 a flat wall, the distance has a kink that the witness points' Jacobian does not
 see, and a face may then settle a few millimetres inside the margin.)"""
 
-import importlib.metadata
 import warnings
-from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
+from conftest import EXAMPLE_ROBOTS, needs_example_robot_data
 
 import chester_qp as cq
 from chester_qp.model.loading import load_model
 
-
-def _robots() -> Path | None:
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        return None
-    folder = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
-    return folder if folder.is_dir() else None
-
-
-ROBOTS = _robots()
-pytestmark = pytest.mark.skipif(
-    ROBOTS is None, reason="example-robot-data is not installed (pip install example-robot-data)"
-)
+ROBOTS = EXAMPLE_ROBOTS
+pytestmark = needs_example_robot_data
 
 MIN_DISTANCE = 0.05  # m
 STEPS, DT = 400, 0.01

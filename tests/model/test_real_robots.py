@@ -3,13 +3,13 @@
 example-robot-data (Go1, Panda, UR5). Each is skipped, with the reason, where its
 models are not installed."""
 
-import importlib.metadata
 import warnings
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
+from conftest import EXAMPLE_ROBOTS, needs_example_robot_data
 
 import chester_qp as cq
 
@@ -20,20 +20,8 @@ needs_shared = pytest.mark.skipif(
 )
 
 
-def _example_robot_data() -> Path | None:
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        return None
-    folder = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
-    return folder if folder.is_dir() else None
-
-
-ROBOTS = _example_robot_data()
-needs_erd = pytest.mark.skipif(
-    ROBOTS is None,
-    reason="example-robot-data is not installed (pip install -e '.[test]' installs it)",
-)
+ROBOTS = EXAMPLE_ROBOTS
+needs_erd = needs_example_robot_data
 
 
 def _agreement(robot: cq.Robot, rng: np.random.Generator, samples: int = 10) -> float:
