@@ -13,8 +13,10 @@ Instructions are not time (a cache miss costs many), so read this next to
 ``revisions.py``, which measures time with mink and pink as the load's witnesses.
 
 A revision may also be a folder holding a checkout (a worktree with uncommitted
-changes, say): it is measured where it is, with the kernels its own cache already
-holds, which spares the compilation under valgrind (minutes per revision).
+changes, say): it is measured where it is, with its own kernel cache. numba takes
+valgrind's emulated CPU for another CPU and compiles every kernel for it once (tens of
+minutes on a loaded machine); a folder keeps what that first run compiled, so its
+later runs under valgrind load them instead.
 
 With ``--calls`` it counts, instead, the calls a step makes (cProfile's count of
 Python functions and the built-ins they call), without valgrind: seconds per revision,
