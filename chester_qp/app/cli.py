@@ -52,7 +52,14 @@ def _scenarios(args: argparse.Namespace) -> int:
     names = list_scenarios()
     width = max((len(n) for n in names), default=0)
     for name in names:
-        scenario = load_scenario(name)
+        # A scenario whose model needs an optional package (example-robot-data's arm)
+        # is listed with the reason it cannot load here; the others are still listed.
+        try:
+            scenario = load_scenario(name)
+        except ChesterError as error:
+            reason = str(error).splitlines()[0]
+            print(f"{name:<{width}}  cannot load here: {reason}")
+            continue
         print(f"{name:<{width}}  {scenario.duration:5.1f} s  {scenario.description}")
     return 0
 

@@ -49,6 +49,20 @@ def test_scenarios(capsys):
     assert any(line.startswith("skate") and "20.0 s" in line for line in lines)
 
 
+def test_scenarios_lists_one_that_cannot_load_here_with_its_reason(monkeypatch, capsys):
+    # The arm's model comes from example-robot-data, an optional package: without it,
+    # the listing still names every scenario and says why that one cannot load.
+    from chester_qp.app.scenario import loader
+
+    monkeypatch.setattr(loader, "registry_robots", lambda: None)
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in lines] == cq.list_scenarios()
+    (arm,) = [line for line in lines if line.startswith("arm_figure_eight")]
+    assert "cannot load here" in arm and "example-robot-data is not installed" in arm
+    assert any(line.startswith("skate") and "20.0 s" in line for line in lines)
+
+
 def test_run_writes_summary_log_and_figures(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["run", "skate", "--duration", "0.5", "--out", str(out)]) == 0
