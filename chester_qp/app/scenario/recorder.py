@@ -1,8 +1,13 @@
 """The record of a scenario's run, filled step by step into a :class:`~chester_qp.Rollout`.
 
 A step's record takes what the step already computed (its :class:`~chester_qp.StepInfo`)
-and the world poses of the bodies the point tasks need (``mj_kinematics`` at the
-step's end); what can be computed for many steps at once is left to batches of
+and the world poses of the bodies the point tasks need at the step's end. Those poses
+are the ones the controller's next step computes at the start of its own kinematics
+(same model, same ``qpos``: the same numbers), so a step's poses are taken from the
+controller's data once the next step has run; only where that data holds another
+configuration (``dls`` evaluates after moving the prescribed joints, the run's last
+step) does the recorder run ``mj_kinematics`` itself. What can be computed for many
+steps at once is left to batches of
 :data:`BATCH` steps: the condition numbers of the toe Jacobians (one
 :func:`~chester_qp.control.linalg.condition_numbers` for all, which gives each matrix
 the number it gives alone), and the tasks' errors (the products of
@@ -107,6 +112,15 @@ class Recorder:
         # Condition numbers still to compute: (row, task) and its matrix.
         self.pending: list[tuple[int, str]] = []
         self.blocks: list[np.ndarray] = []
+        # The row whose poses wait for the controller's next kinematics (-1: none).
+        self.waiting = -1
+        self.controller_data = controller.configuration.data
+        self.goals_of = [spec.goal_at for spec in self.point_specs]
+        # Per task: its name and the rows of its residual and reach.
+        self.task_rows = [
+            (name, self.task_residual[name], self.out_of_reach[name]) for name in names
+        ]
+        self.condition_rows = [self.condition[name] for name in self.points]
 
     def record(
         self, i: int, t: float, q: np.ndarray, q_next: np.ndarray, info: StepInfo, elapsed: float
@@ -126,44 +140,59 @@ class Recorder:
         elapsed
             Seconds the controller took.
         """
-        scenario = self.scenario
         self.t[i] = t
         self.q[i] = q_next
         self.step_time[i] = elapsed
-        if scenario.couplings:
+        if self.scenario.couplings:
             self.coupling_error[i] = float(np.max(np.abs(self.controller.coupling_errors(q_next))))
         self.infeasible[i] = info.infeasible is not None
-        # The world poses the point tasks' errors need (mj_kinematics alone: nothing
-        # else of the model's state is read), and their goals at t.
+        # The previous row's poses: the controller has just evaluated its kinematics
+        # at the configuration that row ended on, if it started this step there.
+        if self.waiting >= 0:
+            self.poses(self.waiting, self.controller_data)
+        # This row's goals at t now (the goals remember their last time), its poses
+        # once the next step has run.
         k = i - self.batch_start
-        data = self.data
-        data.qpos[:] = q_next
-        mujoco.mj_kinematics(self.model, data)
-        self.xpos[k] = data.xpos[self.bodies]
-        self.xmat[k] = data.xmat[self.bodies]
-        for j, spec in enumerate(self.point_specs):
-            self.goals[k, j] = spec.goal_at(t)[0]
+        for j, goal_at in enumerate(self.goals_of):
+            self.goals[k, j] = goal_at(t)[0]
+        self.waiting = i
         if self.configuration is not None:
             self.configuration.update(q_next)
             for other in self.other_specs:
                 error = other.error(self.configuration, t)
                 self.task_error[other.name][i] = float(np.linalg.norm(error))
         residuals, out_of_reach = info.task_residuals, info.out_of_reach
-        for name in scenario.task_names:
-            self.task_residual[name][i] = residuals.get(name, 0.0)
-            self.out_of_reach[name][i] = name in out_of_reach
+        for name, residual, reach in self.task_rows:
+            residual[i] = residuals.get(name, 0.0)
+            reach[i] = name in out_of_reach
         blocks = info.condition_blocks
         if blocks is None:  # a held step's record has none to compute
             condition = info.condition
-            for name in self.points:
-                self.condition[name][i] = condition.get(name, np.nan)
+            for name, rows in zip(self.points, self.condition_rows):
+                rows[i] = condition.get(name, np.nan)
         else:
-            for name in self.points:
-                self.condition[name][i] = np.nan
+            for rows in self.condition_rows:
+                rows[i] = np.nan
             for name, block in zip(*blocks):
                 if name in self.condition:
                     self.pending.append((i, name))
                     self.blocks.append(block)
+
+    def poses(self, i: int, data: mujoco.MjData) -> None:
+        """Keep the world poses of row ``i`` (the bodies the point tasks need) from
+        ``data`` when it holds the kinematics of the configuration row ``i`` ended on,
+        else from ``mj_kinematics`` of that configuration (nothing else of the
+        model's state is read); a full batch's errors are then computed."""
+        q = self.q[i]
+        if data is not self.data and not np.array_equal(data.qpos, q):
+            data = self.data
+        if data is self.data:
+            data.qpos[:] = q
+            mujoco.mj_kinematics(self.model, data)
+        k = i - self.batch_start
+        self.xpos[k] = data.xpos[self.bodies]
+        self.xmat[k] = data.xmat[self.bodies]
+        self.waiting = -1
         if k + 1 == len(self.xpos):
             self.flush(i + 1)
 
@@ -210,6 +239,8 @@ class Recorder:
             every ``clearance_every`` steps (when the scenario names the legs).
         """
         scenario, controller = self.scenario, self.controller
+        if self.waiting >= 0:  # the last row: no step came after it
+            self.poses(self.waiting, self.data)
         self.flush(self.steps)
         robot, q = scenario.robot, self.q
         self.qdot[:] = np.diff(q, axis=0, prepend=self.q_start[None, :]) / scenario.dt

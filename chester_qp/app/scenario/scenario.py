@@ -39,8 +39,8 @@ from ...tasks import PointTask, PostureTask
 from ..clearance import Clearance
 from ..rollout import Rollout
 from .recorder import Recorder
-from .task_specs import TaskSpec
-from .trajectories import JointMotion
+from .task_specs import PointSpec, PostureSpec, TaskSpec
+from .trajectories import JointMotion, PointGoal
 from .travel import Travel
 
 __all__ = ["MAX_STEPS", "Scenario", "physical_memory"]
@@ -322,17 +322,60 @@ class Scenario:
         scenario = self.copy()
         controller, prescribed = scenario.build_controller(mode=mode, solver=solver, **overrides)
         recorder = Recorder(scenario, controller, steps)
+        values = scenario._motion_values() if prescribed is not None else None
+        targets = scenario._target_setters()
+        record, step, clock, dt = recorder.record, controller.step, time.perf_counter, self.dt
         q = self.q_start.copy()
         for k in range(1, steps + 1):
-            t_prev, t = (k - 1) * self.dt, k * self.dt
-            if prescribed is not None:
-                prescribed.set_values(scenario.prescribed_values(t, q))
-            scenario.set_targets(t_prev, t)
-            start = time.perf_counter()
-            q_next, info = controller.step(q, self.dt)
-            elapsed = time.perf_counter() - start
-            recorder.record(k - 1, t, q, q_next, info, elapsed)
+            t_prev, t = (k - 1) * dt, k * dt
+            if prescribed is not None and values is not None:
+                prescribed.set_values(values(t, q))
+            for set_target in targets:
+                set_target(t_prev, t)
+            start = clock()
+            q_next, info = step(q, dt)
+            elapsed = clock() - start
+            record(k - 1, t, q, q_next, info, elapsed)
             q = q_next
             if progress is not None:
                 progress(k, steps)
         return recorder.finish(clearance)
+
+    def _motion_values(self) -> Callable[[float, np.ndarray], np.ndarray]:
+        """:meth:`prescribed_values` with what does not change over a run looked up
+        once: the joints' order, the motions, the robot's joint names."""
+        order = self.prescribed_joints
+        motions = list(self.motions.items())
+        travel, dt, names = self.travel, self.dt, self.robot.joint_names
+
+        def values(t: float, q_previous: np.ndarray) -> np.ndarray:
+            at = {name: motion(t)[0] for name, motion in motions}
+            if travel is not None:
+                travel.move(at, q_previous, dt, names)
+            return np.array([at[name] for name in order])
+
+        return values
+
+    def _target_setters(self) -> list[Callable[[float, float], None]]:
+        """What :meth:`set_targets` calls, one per task that moves: a point task with a
+        goal sets its goal's position at ``t_previous`` and velocity at ``t`` (as
+        :meth:`PointSpec.set_target`), every other task its own ``set_target``."""
+        setters: list[Callable[[float, float], None]] = []
+        for spec in self.task_specs:
+            if isinstance(spec, PointSpec) and spec.goal is not None:
+                setters.append(_point_setter(spec.goal, spec.task))
+            elif not isinstance(spec, PostureSpec):
+                setters.append(spec.set_target)
+        return setters
+
+
+def _point_setter(goal: PointGoal, task: PointTask) -> Callable[[float, float], None]:
+    """Sets ``task``'s target for a step from its ``goal``, as
+    :meth:`~.task_specs.PointSpec.set_target` does."""
+
+    def set_target(t_previous: float, t: float) -> None:
+        position, _ = goal(t_previous)
+        _, velocity = goal(t)
+        task.set_target(position, velocity)
+
+    return set_target
