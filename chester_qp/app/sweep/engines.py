@@ -5,8 +5,12 @@ An engine takes a picklable :class:`~chester_qp.app.sweep.jobs.Job`, runs
 futures as they finish. The sweep and the tuner drive both engines with the same code:
 
 - :class:`ProcessEngine`: a :class:`concurrent.futures.ProcessPoolExecutor` of
-  ``workers`` processes (default: every core), started with ``spawn``, so a worker is
-  a fresh interpreter that imports the parent's ``chester_qp`` (its ``sys.path``);
+  ``workers`` processes (default: every core). Where the system has it, the workers
+  are forked from a ``forkserver`` that has imported chester_qp and loaded its
+  compiled kernels once (:mod:`~chester_qp.app.sweep.warm`), with one BLAS thread
+  each (a worker is one core's share; the matrices of a step are small); elsewhere
+  they are started with ``spawn``, fresh interpreters that import the parent's
+  ``chester_qp`` (its ``sys.path``);
 - :class:`DaskEngine`: a :class:`distributed.Client` of the scheduler at
   ``scheduler`` (``"tcp://host:8786"``: workers on other machines, each with
   chester_qp installed; a job carries its scenario file's text) or, without one, of
@@ -15,6 +19,14 @@ futures as they finish. The sweep and the tuner drive both engines with the same
 
 Workers load the compiled kernels from numba's disk cache (:mod:`chester_qp.jit`)
 rather than compiling them, once the cache has been filled by a first run.
+
+Start-up and scaling
+--------------------
+Starting a worker costs about what a 20 s skate rollout does (importing chester_qp,
+loading the kernels): started with ``spawn``, every worker pays it before its first
+rollout, all of them at once, competing for the cores with each other and with the
+sweep's own process. The forkserver pays it once, and only for the first sweep of a
+Python process: later sweeps fork from the same server.
 """
 
 from __future__ import annotations
@@ -22,9 +34,11 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
+import threading
 from collections.abc import Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor
 from concurrent.futures import as_completed as futures_completed
+from multiprocessing import forkserver
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -72,6 +86,37 @@ def _package_root() -> str:
     return str(Path(__file__).resolve().parents[3])
 
 
+#: The environment the forkserver starts with, and so every worker forked from it: one
+#: thread for each of the BLAS and OpenMP runtimes.
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+_server_lock = threading.Lock()
+
+
+def _worker_context() -> multiprocessing.context.BaseContext:
+    """The ``forkserver`` context with its server running (started with
+    :data:`WORKER_ENV` and :mod:`~chester_qp.app.sweep.warm` loaded), or ``spawn``
+    where there is no forkserver."""
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    with _server_lock:
+        # The server is this process's one (a no-op once running); it takes the
+        # environment it starts with, which is this process's only meanwhile.
+        context.set_forkserver_preload([f"{__package__}.warm"])
+        saved = {key: os.environ.get(key) for key in WORKER_ENV}
+        os.environ.update(WORKER_ENV)
+        try:
+            forkserver.ensure_running()
+        finally:
+            for key, value in saved.items():
+                if value is None:
+                    os.environ.pop(key, None)
+                else:
+                    os.environ[key] = value
+    return context
+
+
 class ProcessEngine:
     """Rollouts in local worker processes.
 
@@ -83,7 +128,8 @@ class ProcessEngine:
 
     def __init__(self, workers: int | None = None) -> None:
         self.workers = _check_workers(workers)
-        context = multiprocessing.get_context("spawn")
+        context = _worker_context()
+        self.start_method = context.get_start_method()
         self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
 
     def submit(self, job: Job) -> Future:
