@@ -108,6 +108,40 @@ def rollout_ratio(duration: float, repeats: int) -> list[list[object]]:
     return rows
 
 
+def details_share(duration: float, repeats: int) -> list[list[object]]:
+    """Rows of what reading a step's :class:`~chester_qp.StepInfo` details costs (the
+    tasks' residuals, reach and condition matrices, which a rollout records and the
+    controller computes only when read) against the controller's step: the part of
+    ``Scenario.run``'s cost that the recorder cannot remove, so the ratio's floor is
+    1 + this."""
+    skate = cq.load_scenario("skate")
+    rows: list[list[object]] = []
+    for mode in ("hqp", "weighted", "dls"):
+        shares = []
+        for _ in range(repeats):
+            scenario = skate.copy()
+            controller, prescribed = scenario.build_controller(mode=mode, solver="daqp")
+            q, step, details = skate.q_start.copy(), 0.0, 0.0
+            for k in range(1, skate.steps(duration) + 1):
+                t_prev, t = (k - 1) * skate.dt, k * skate.dt
+                if prescribed is not None:
+                    prescribed.set_values(scenario.prescribed_values(t, q))
+                scenario.set_targets(t_prev, t)
+                start = time.perf_counter()
+                q, info = controller.step(q, skate.dt)
+                middle = time.perf_counter()
+                info.task_residuals  # noqa: B018 (read: the details are computed)
+                details += time.perf_counter() - middle
+                step += middle - start
+            shares.append(details / step)
+        median = float(np.median(shares))
+        spread = 100 * (max(shares) - min(shares)) / median
+        rows.append([f"StepInfo details read / controller step, {mode} (the floor of the "
+                     f"ratio above is 1 + this)", f"{median:.2f}x", f"{spread:.0f} %",
+                     "", ""])  # fmt: skip
+    return rows
+
+
 def _timed_sweep(scenario: cq.Scenario, grid: dict, duration: float, workers: int,
                  out: Path) -> tuple[float, int, int]:  # fmt: skip
     """Wall time, rollouts and failed rollouts of one sweep into a fresh ``out``."""
@@ -300,6 +334,7 @@ def main(argv: Sequence[str] | None = None) -> list[list[object]]:
             rows += big_grid(args.grid, args.duration, args.workers, out, args.reduced)
         if "ratio" not in skip:
             rows += rollout_ratio(args.duration, args.repeats)
+            rows += details_share(args.duration, args.repeats)
         if "scaling" not in skip:
             rows += scaling(args.scaling, args.duration, args.repeats, scratch)
     finally:
