@@ -25,8 +25,11 @@ def test_batches_of_any_size_record_the_same_run(skate, mode, monkeypatch):
         np.testing.assert_array_equal(getattr(batched, name), getattr(whole, name))
 
 
-def test_batched_errors_and_rates_are_those_of_each_step_measured_alone(skate):
-    rollout = skate.run(duration=0.6, mode="hqp", clearance=False)
+# hqp: a step's poses come from the controller's next kinematics; dls evaluates after
+# moving the prescribed joints, so the recorder runs the kinematics itself.
+@pytest.mark.parametrize("mode", ["hqp", "dls"])
+def test_batched_errors_and_rates_are_those_of_each_step_measured_alone(skate, mode):
+    rollout = skate.run(duration=0.6, mode=mode, clearance=False)
     configuration = mink.Configuration(skate.robot.mj_model)
     robot = skate.robot
     q_previous = skate.q_start
@@ -52,3 +55,33 @@ def test_condition_numbers_are_those_each_step_reports(skate):
         q, info = controller.step(q, skate.dt)
         for name, value in info.condition.items():
             assert rollout.condition[name][k] == value, (name, k)
+
+
+@pytest.mark.parametrize(("mode", "own"), [("hqp", 1), ("dls", 30)])
+def test_the_recorder_runs_the_kinematics_only_where_the_controller_has_not(
+    skate, mode, own, monkeypatch
+):
+    from chester_qp.app.scenario import scenario as scenario_module
+
+    made, calls = [], []
+
+    class Watched(recorder.Recorder):
+        def __init__(self, *args):
+            super().__init__(*args)
+            made.append(self)
+
+    kinematics = recorder.mujoco.mj_kinematics
+
+    def counted(model, data):
+        calls.append(data)
+        kinematics(model, data)
+
+    monkeypatch.setattr(scenario_module, "Recorder", Watched)
+    monkeypatch.setattr(recorder.mujoco, "mj_kinematics", counted)
+    rollout = skate.run(duration=0.3, mode=mode, clearance=False)
+    (made,) = made
+    # hqp: only the last step's (no step follows it); dls: every step's, as its
+    # controller evaluates after moving the prescribed joints.
+    assert rollout.steps == 30
+    assert sum(1 for data in calls if data is made.data) == own
+    assert made.waiting == -1  # every row's poses were taken
