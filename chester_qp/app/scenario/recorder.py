@@ -98,6 +98,7 @@ class Recorder:
         self.posture_specs = [s for s in tracking if isinstance(s, PostureSpec)]
         frames = [spec.task.frame_points(model) for spec in self.point_specs]
         self.bodies = sorted({f.body for pair in frames for f in pair})
+        self.body_index = np.array(self.bodies, dtype=np.intp)
         self.frames = frames
         self.body_row = {b: k for k, b in enumerate(self.bodies)}
         size = min(BATCH, steps)
@@ -184,14 +185,16 @@ class Recorder:
         else from ``mj_kinematics`` of that configuration (nothing else of the
         model's state is read); a full batch's errors are then computed."""
         q = self.q[i]
-        if data is not self.data and not np.array_equal(data.qpos, q):
+        # The same bytes: the same configuration (a -0.0 for a 0.0 only costs a
+        # kinematics of our own).
+        if data is not self.data and data.qpos.tobytes() != q.tobytes():
             data = self.data
         if data is self.data:
             data.qpos[:] = q
             mujoco.mj_kinematics(self.model, data)
         k = i - self.batch_start
-        self.xpos[k] = data.xpos[self.bodies]
-        self.xmat[k] = data.xmat[self.bodies]
+        np.take(data.xpos, self.body_index, axis=0, out=self.xpos[k])
+        np.take(data.xmat, self.body_index, axis=0, out=self.xmat[k])
         self.waiting = -1
         if k + 1 == len(self.xpos):
             self.flush(i + 1)
