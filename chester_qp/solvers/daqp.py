@@ -25,6 +25,8 @@ class DaqpBackend(QPBackend):
     name = "daqp"
     #: Settings used unless given: constraints hold to 1e-10.
     default_settings: ClassVar[dict[str, Any]] = {"primal_tol": 1e-10}
+    #: ρ of the proximal attempt on a problem DAQP failed.
+    PROXIMAL_WEIGHT: ClassVar[float] = 1e-6
 
     def __init__(self, **settings: Any) -> None:
         import daqp
@@ -35,6 +37,13 @@ class DaqpBackend(QPBackend):
         # infeasible at a very tight primal tolerance; it is then asked once more with
         # a looser one.
         self._retry = {**self.settings, "primal_tol": max(1e-7, self.settings["primal_tol"])}
+        # With an ill-conditioned H (curvature ε ~ 1e-9 along directions only a damping
+        # reaches, next to unit curvature elsewhere) its dual active set can call a
+        # feasible problem whose optimum is a vertex infeasible at any primal tolerance;
+        # its proximal mode (iterations on H + ρI, exact once the active set is found)
+        # solves it. Only a failed problem is asked this way, so solved ones are
+        # unchanged.
+        self._proximal = {**self.settings, "eps_prox": self.PROXIMAL_WEIGHT}
         self._sense_cache: dict[int, np.ndarray] = {}
 
     def solve(
@@ -48,7 +57,8 @@ class DaqpBackend(QPBackend):
         """DAQP's minimiser, or ``None`` (see :meth:`QPBackend.solve`).
 
         A problem DAQP calls infeasible is solved once more with ``primal_tol`` at
-        least 1e-7.
+        least 1e-7, and a problem still failed once more in DAQP's proximal mode
+        (``eps_prox``, :attr:`PROXIMAL_WEIGHT`), which an ill-conditioned ``H`` needs.
         """
         C_, lo, hi = finite_bounds(g.size, C, lower, upper)
         m = C_.shape[0]
@@ -59,4 +69,6 @@ class DaqpBackend(QPBackend):
         x, _, exitflag, _ = self._solve(H, g, C_, hi, lo, sense, **self.settings)
         if exitflag == -1:
             x, _, exitflag, _ = self._solve(H, g, C_, hi, lo, sense, **self._retry)
+        if exitflag <= 0:
+            x, _, exitflag, _ = self._solve(H, g, C_, hi, lo, sense, **self._proximal)
         return x if exitflag > 0 else None

@@ -15,7 +15,7 @@ from chester_qp.control.hierarchy import (
     solve_cascade,
     solve_weighted_rows,
 )
-from chester_qp.solvers import DaqpBackend
+from chester_qp.solvers import DaqpBackend, make_backend
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::qpsolvers.warnings.SparseConversionWarning"),
@@ -212,12 +212,16 @@ def test_weighted_penalises_violation_at_the_level_weight():
         assert result.violations()[1][0] == pytest.approx(result.y[0], abs=1e-12)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known fault: DAQP fails level 1 of this problem (it keeps u = 0, 11.88 "
-    "against the optimum 10.50); found by the randomized reference test above",
-)
-def test_cascade_matches_the_reference_on_a_problem_daqp_fails():
+BACKENDS = ["daqp", "osqp", "proxqp", "quadprog", "clarabel"]
+
+
+@pytest.mark.parametrize("solver", BACKENDS)
+def test_cascade_matches_the_reference_on_a_problem_daqp_failed(solver):
+    # Found by the randomized test above. Level 1's optimum is a vertex of the hard and
+    # kept rows, and its Hessian has curvature ε = 1e-9 along the direction level 1's
+    # rows miss: DAQP's dual active set called this feasible QP infeasible (at every
+    # primal tolerance) and the level kept u = 0 (11.88 against the optimum 10.50);
+    # its proximal mode, asked when it fails, solves it.
     inf = np.inf
     levels = [
         Level(
@@ -245,7 +249,11 @@ def test_cascade_matches_the_reference_on_a_problem_daqp_fails():
         [np.eye(3), [[0.57918539, -0.74471881, 2.53274775], [0.46238946, -0.23186693, 1.87271174]]]
     )
     lower = np.array([-1.0, -1.0, -1.0, -1.5, -1.5])
-    result = solve_cascade(levels, C, lower, -lower, [DaqpBackend()], np.full(2, DAMPING))
+    per_level = [[make_backend(solver)] for _ in levels]
+    result = solve_cascade(
+        levels, C, lower, -lower, per_level[0], np.full(2, DAMPING), level_backends=per_level
+    )
+    assert result.unsolved == []
     got = np.array([level_value(level, result.y) for level in levels])
     np.testing.assert_allclose(
         got, reference(levels, C, lower, -lower), atol=VALUE_TOL, rtol=VALUE_TOL
