@@ -113,6 +113,8 @@ class CollisionAvoidance(Task, Constraint):
             raise InvalidInputError(f"{name}: gain must be > 0 (1/s), the rate of approach")
         self.tracks = False
         self._bound: tuple[mujoco.MjModel, ShapePairs] | None = None
+        #: As a hard constraint: the pairs (indices) of the rows of the last step.
+        self.step_rows = np.zeros(0, dtype=np.int64)
 
     # -- a task whose rows are the pairs, bounded below ----------------------------------
 
@@ -227,9 +229,16 @@ class CollisionAvoidance(Task, Constraint):
         r"""As a hard constraint: :math:`-J_d\,\Delta q \le \Delta t\,\lambda\,(d - d_{min})`
         for the pairs within the detection distance (``None`` when there are none)."""
         near, d, jac = self.evaluate_rows(configuration.model, configuration.data)
+        # The pairs of the rows returned, for the step's record (a copy: the pairs'
+        # scratch arrays are reused at the next step).
+        self.step_rows = near.copy()
         if near.size == 0:
             return None
         return -jac, dt * self.gain * (d - self.min_distance)
+
+    def step_row_labels(self, rows: np.ndarray) -> list[str]:
+        """The names (``"a|b"``) of the pairs of a step's rows (:attr:`step_rows`)."""
+        return [self.row_label(int(i)) for i in rows]
 
     def __repr__(self) -> str:
         return (

@@ -106,6 +106,9 @@ class Bounds:
         check_start: bool,
     ) -> None:
         self.dofs, self.joints, self.per_step = dofs, joints, list(per_step)
+        #: The per-step constraints' rows of the last step's ``C``: ``(constraint,
+        #: rows)`` for each that had rows (for the step's record).
+        self.step_blocks: list[tuple[Constraint, slice]] = []
         lo, hi, speed = joints.lower, joints.upper, joints.speed
         self.free, self.Z_full = free, Z_full
         fixed = np.ones(dofs.nv, dtype=bool)
@@ -180,15 +183,19 @@ class Bounds:
         C = self.C_bounds
         if self.per_step:
             Cs, ls, us = [C], [lower], [upper]
+            blocks, start = [], C.shape[0]
             for constraint in self.per_step:
                 rows = constraint.inequalities(configuration, dt)
                 if rows is None:
                     continue
                 G, h = rows
+                blocks.append((constraint, slice(start, start + h.size)))
+                start += h.size
                 Cs.append(G @ self.Z_full)
                 us.append(h - G @ known)
                 ls.append(np.full(h.shape, -np.inf))
             C, lower, upper = np.vstack(Cs), np.concatenate(ls), np.concatenate(us)
+            self.step_blocks = blocks
         if C.shape[0] == 0:
             return None, None, None
         return C, lower, upper

@@ -11,9 +11,10 @@ solved level by level (:func:`~.hierarchy.solve_cascade`) or as one weighted QP
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import pairwise
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -31,7 +32,7 @@ from .records import StepDetails, StepInfo
 from .reduction import Reduction
 from .stack import TaskStack
 
-__all__ = ["QPSettings", "QPStepper", "TaskBounds", "TaskReport"]
+__all__ = ["HardBlock", "QPSettings", "QPStepper", "TaskBounds", "TaskReport"]
 
 
 class TaskBounds(NamedTuple):
@@ -78,10 +79,12 @@ class TaskReport:
         active: list[str],
         result: HierarchyResult | None = None,
         bounds: TaskBounds | None = None,
+        hard: tuple[list[HardBlock], np.ndarray | None, np.ndarray | None] | None = None,
     ) -> StepDetails:
         """Per-task figures of a step from its rows ``A`` and misfit ``A Δq − r``
         (tasks that only bound their value have no residual), and the state of every
-        level's inequality rows from the ``result`` and its task ``bounds``."""
+        level's inequality rows from the ``result`` and its task ``bounds``, and of the
+        hard constraints' labelled rows (``hard``: their blocks, ``C`` and ``h``)."""
         norms = stack.task_norms(misfit)
         blocks = stack.condition_blocks(A, self.condition_tasks, self.condition_columns)
         tracking = [getattr(t, "tracks", True) for t in stack.tasks]
@@ -98,6 +101,10 @@ class TaskReport:
         if result is not None and bounds is not None:
             details.active_bounds, details.bound_violations = _bound_states(
                 stack.row_labels(), result, bounds
+            )
+        if result is not None and hard is not None and hard[0]:
+            details.active_constraints, details.constraint_violations = _constraint_states(
+                *hard, result.y
             )
         return details
 
@@ -125,6 +132,47 @@ def _bound_states(
         at = (np.abs(value - lo) <= tol) | (np.abs(value - hi) <= tol)
         active.append([labels[i] for i, a, m in zip(index, at, miss) if a and m <= tol])
         violated.append({labels[i]: float(m) for i, m in zip(index, miss) if m > tol})
+    return active, violated
+
+
+class HardBlock(NamedTuple):
+    """A hard constraint's rows of a step's ``C`` whose rows have names: the
+    constraint's name, the rows, and a function of ``pairs`` giving the rows' names."""
+
+    name: str
+    rows: slice
+    labels: Callable[[np.ndarray], list[str]]
+    pairs: np.ndarray
+
+
+def _hard_blocks(blocks: list[tuple[Any, slice]]) -> list[HardBlock]:
+    """The blocks of a step's hard constraints that name their rows (collision
+    avoidance: by pair of shapes), with what names them this step."""
+    return [
+        HardBlock(c.name, rows, c.step_row_labels, c.step_rows)
+        for c, rows in blocks
+        if hasattr(c, "step_row_labels")
+    ]
+
+
+def _constraint_states(
+    blocks: list[HardBlock],
+    C: np.ndarray | None,
+    upper: np.ndarray | None,
+    y: np.ndarray,
+    tol: float = 1e-9,
+) -> tuple[dict[str, list[str]], dict[str, dict[str, float]]]:
+    """Per hard constraint, its rows ``C y ≤ h`` that end the step on their bound
+    (active) and those beyond it with by how much (violated), in the rows' units."""
+    active: dict[str, list[str]] = {}
+    violated: dict[str, dict[str, float]] = {}
+    if C is None or upper is None:
+        return active, violated
+    for block in blocks:
+        excess = C[block.rows] @ y - upper[block.rows]
+        labels = block.labels(block.pairs)
+        active[block.name] = [n for n, e in zip(labels, excess) if abs(e) <= tol]
+        violated[block.name] = {n: float(e) for n, e in zip(labels, excess) if e > tol}
     return active, violated
 
 
@@ -170,6 +218,7 @@ class QPStepper:
         # couplings force (x₀); the free rest is Δq_F = x₀ + Z y.
         known, M, b = self.reduction.reduce(A, r, q, dq_fixed)
         C, lower, upper = self.reduction.inequalities(q, known, dt, self.kinematics.configuration)
+        hard = _hard_blocks(self.reduction.bounds.step_blocks) if C is not None else []
         bounds = self._task_bounds(M, b, r, E, dt) if self.stack.has_bounds else None
         t2 = time.perf_counter()
         result = self._solve(M, b, C, lower, upper, bounds)
@@ -196,6 +245,7 @@ class QPStepper:
                 self.reduction.bounds.active(q_seen),
                 result,
                 bounds,
+                (hard, C, upper),
             ),
         )
         return q_next, info

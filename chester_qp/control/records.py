@@ -36,6 +36,8 @@ class StepDetails:
     condition_blocks: tuple[list[str], list[np.ndarray]] | None = None
     active_bounds: list[list[str]] = field(default_factory=list)
     bound_violations: list[dict[str, float]] = field(default_factory=list)
+    active_constraints: dict[str, list[str]] = field(default_factory=dict)
+    constraint_violations: dict[str, dict[str, float]] = field(default_factory=dict)
 
 
 @dataclass
@@ -77,6 +79,14 @@ class StepInfo:
         Per level, the bounded rows the step could not keep within their bounds, with
         by how much (in the rows' cost-weighted units per step, as the residuals): a
         violation the level accepted because the levels above left no way to avoid it.
+    active_constraints
+        Per hard constraint whose rows have names (a collision avoidance given as a
+        constraint: by pair of shapes, ``"a|b"``), its rows that end the step on their
+        bound. A hard constraint holds at every level, so it has no level of its own.
+    constraint_violations
+        Per such hard constraint, its rows beyond their bound, with by how much (m of
+        the distance's change over the step, for collision avoidance): only a step no
+        backend solved within the constraints leaves any.
     """
 
     mode: str
@@ -138,6 +148,17 @@ class StepInfo:
     def bound_violations(self) -> list[dict[str, float]]:
         """Per level, the bounded rows outside their bound, with by how much."""
         return self._details.bound_violations
+
+    @property
+    def active_constraints(self) -> dict[str, list[str]]:
+        """Per hard constraint with named rows, its rows on their bound."""
+        return self._details.active_constraints
+
+    @property
+    def constraint_violations(self) -> dict[str, dict[str, float]]:
+        """Per hard constraint with named rows, its rows beyond their bound, with by
+        how much."""
+        return self._details.constraint_violations
 
     @property
     def solve_time(self) -> float:

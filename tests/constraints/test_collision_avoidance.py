@@ -236,3 +236,36 @@ def test_jacobians_on_free_and_ball_joints_match_central_differences():
             d.qpos[:] = q
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
+
+
+def test_a_steps_hard_collision_rows_are_named_active_or_violated():
+    from chester_qp.control.qp_stepper import HardBlock, _constraint_states
+
+    # Rows 1..3 of C are the constraint's, for its pairs 5, 6, 7: on the bound,
+    # 0.5 beyond it, 1 inside it; row 0 is another constraint's and is not looked at.
+    block = HardBlock("apart", slice(1, 4), lambda pairs: [f"p{i}" for i in pairs], np.arange(5, 8))
+    C, upper = np.eye(4), np.array([-9.0, 1.0, 2.0, 3.0])
+    y = np.array([0.0, 1.0, 2.5, 2.0])
+    active, violated = _constraint_states([block], C, upper, y)
+    assert active == {"apart": ["p5"]}
+    assert violated == {"apart": {"p6": pytest.approx(0.5, abs=1e-15)}}
+
+
+def test_a_hard_avoidance_in_a_controller_reports_its_pairs(robot):
+    # Chester's front shoulders start 41 mm apart, inside a 50 mm minimum: the damper's
+    # rows ask them to open, and the record names the constraint's rows.
+    avoid = cq.CollisionAvoidance(
+        [("front_left_*", "front_right_*")], min_distance=0.05, name="front_apart"
+    )
+    posture = cq.PostureTask({"front_right_shoulder": 0.0}, gain=1.0)
+    ctrl = cq.Controller(robot, [[posture]], [cq.JointLimits(), avoid], mode="hqp")
+    q = np.zeros(robot.nq)
+    q[robot.joint_index("world_vert")] = 0.4
+    _, info = ctrl.step(q, 0.01)
+    # The shoulders' pair is the only one within the detection distance; the step
+    # opens the gap exactly as fast as the damper asks (the posture wants no move).
+    assert info.active_constraints == {
+        "front_apart": ["front_left_shoulder_link#0|front_right_shoulder_link#0"]
+    }
+    assert info.constraint_violations == {"front_apart": {}}
+    assert info.active_bounds == []  # the constraint has no level

@@ -126,6 +126,12 @@ def test_an_arm_driven_into_a_wall_stops_at_the_minimum_distance(arm_and_wall, m
         assert info.active_bounds[0]
         assert all("wall" in name for name in info.active_bounds[0])
         assert info.bound_violations[0] == {}
+    if not as_task:
+        # As a hard constraint: the record names its pairs on their bound, none beyond.
+        assert info.active_constraints["collision_avoidance"]
+        assert all("wall" in name for name in info.active_constraints["collision_avoidance"])
+        assert info.constraint_violations == {"collision_avoidance": {}}
+        assert info.active_bounds == []  # no level has bounded rows of its own
 
 
 def test_without_avoidance_the_arm_goes_into_the_wall(arm_and_wall):
