@@ -1,24 +1,35 @@
-"""Distances between the collision shapes of different legs, and to the board.
+"""Distances between the collision shapes of different legs, and to the board, and
+between the pairs a collision avoidance guards.
 
 This measures, after a run, how close the legs came to each other and the skating
 legs to the board (MuJoCo's distance queries on the model's collision shapes); a
 controller keeps them apart with :class:`~chester_qp.CollisionAvoidance`, which
-selects a leg's shapes the same way (``"{leg}_*"``).
+selects a leg's shapes the same way (``"{leg}_*"``). For a run with avoidance, the
+smallest distance of its guarded pairs is measured too, and :func:`guard_figures`
+counts the measured steps where a pair was closer than its ``min_distance``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from itertools import combinations
 
 import mujoco
 import numpy as np
 
+from ..constraints.collision_avoidance import CollisionAvoidance
 from ..errors import InvalidInputError
 from ..model.collision import collision_geoms, select_geoms
 from ..model.robot import Robot
 
-__all__ = ["Clearance"]
+__all__ = ["GUARD_PREFIX", "Clearance", "guard_figures"]
+
+#: Prefix of the clearance key of a collision avoidance's guarded pairs:
+#: ``"guarded:{name}"``.
+GUARD_PREFIX = "guarded:"
+# A step counts as under the minimum only beyond the solver's tolerance: the damper
+# lets a pair settle at min_distance, where round-off puts it a hair either side.
+_UNDER_TOL = 1e-6  # m
 
 
 class Clearance:
@@ -42,12 +53,17 @@ class Clearance:
         The legs (of ``legs``) whose distance to the board is measured.
     max_distance
         Distances beyond this are given as this (m): MuJoCo stops looking there.
+    guards
+        Collision avoidances of the run (constraints or tasks): the smallest distance
+        of each one's pairs is measured as ``"guarded:{name}"``, and
+        :attr:`min_distances` holds each one's ``min_distance``.
 
     Raises
     ------
     InvalidInputError
-        No legs, a leg without collision shapes, a board leg that is not a leg, board
-        legs without a board, or a board without collision shapes.
+        No legs (and no guards), a leg without collision shapes, a board leg that is
+        not a leg, board legs without a board, a board without collision shapes, or
+        two guards of one name.
     UnknownNameError
         A board that is no body of the robot.
     """
@@ -59,11 +75,12 @@ class Clearance:
         board: str | None = None,
         board_legs: Sequence[str] = (),
         max_distance: float = 1.0,
+        guards: Sequence[CollisionAvoidance] = (),
     ) -> None:
         self.robot = robot
         m = robot.mj_model
         self.max_distance = float(max_distance)
-        if isinstance(legs, str) or not legs:
+        if isinstance(legs, str) or not (legs or guards):
             raise InvalidInputError(f"clearance: give the legs as a list of names, got {legs!r}")
         # The legs are selected as collision avoidance selects them: bodies {leg}_*.
         groups = {}
@@ -94,8 +111,22 @@ class Clearance:
             self.board_pairs = [
                 (a, b) for leg in board_legs for a in groups[leg] for b in board_geoms
             ]
-        #: The distances measured: ``"legs"``, and ``"board"`` when there is a board.
-        self.keys = ("legs",) if board is None else ("legs", "board")
+        #: The distances measured: ``"legs"`` (when legs are given), ``"board"`` when
+        #: there is a board, and ``"guarded:{name}"`` for every guard.
+        keys = ([] if not legs else ["legs"]) + ([] if board is None else ["board"])
+        self.guards = {f"{GUARD_PREFIX}{guard.name}": guard for guard in guards}
+        if len(self.guards) < len(guards):
+            names = [guard.name for guard in guards]
+            raise InvalidInputError(f"clearance: collision avoidances share a name: {names}")
+        # The guards' pairs, measured as the legs' are (no broad phase: its scratch
+        # arrays are the controller's, and a checker may serve several threads).
+        self.guard_pairs = {
+            key: [(int(a), int(b)) for a, b in guard.bind(m).pairs]
+            for key, guard in self.guards.items()
+        }
+        self.keys = tuple(keys) + tuple(self.guards)
+        #: ``min_distance`` (m) of every guard, by its key.
+        self.min_distances = {key: guard.min_distance for key, guard in self.guards.items()}
 
     def at(self, q: np.ndarray, data: mujoco.MjData | None = None) -> dict[str, float]:
         """Smallest distances at one configuration: ``"legs"``, between shapes of
@@ -108,9 +139,10 @@ class Clearance:
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         result = {}
-        for key, pairs in zip(self.keys, (self.leg_pairs, self.board_pairs)):
+        groups = {"legs": self.leg_pairs, "board": self.board_pairs, **self.guard_pairs}
+        for key in self.keys:
             best = self.max_distance
-            for a, b in pairs:
+            for a, b in groups[key]:
                 distance = mujoco.mj_geomDistance(m, d, int(a), int(b), self.max_distance, None)
                 best = min(best, distance)
             result[key] = float(best)
@@ -121,3 +153,37 @@ class Clearance:
         data = mujoco.MjData(self.robot.mj_model)
         rows = [self.at(q, data) for q in qs]
         return {key: np.array([r[key] for r in rows]) for key in self.keys}
+
+
+def guard_figures(
+    clearance: Mapping[str, np.ndarray], min_distances: Mapping[str, float]
+) -> dict[str, dict[str, float | int]]:
+    """Per guard, how close its pairs came and how often closer than its minimum.
+
+    Parameters
+    ----------
+    clearance
+        The measured smallest distances (m) by key (:meth:`Clearance.over`).
+    min_distances
+        ``min_distance`` (m) by guard key (:attr:`Clearance.min_distances`).
+
+    Returns
+    -------
+    dict
+        ``{name: {"min_distance_m", "smallest_m", "steps_under", "steps_measured"}}``
+        for every guard measured (named without the ``"guarded:"`` prefix):
+        ``steps_under`` counts the measured steps where some pair was closer than
+        ``min_distance`` by more than 1 µm.
+    """
+    out: dict[str, dict[str, float | int]] = {}
+    for key, minimum in min_distances.items():
+        distances = np.asarray(clearance.get(key, np.zeros(0)), dtype=float)
+        if not distances.size:
+            continue
+        out[key.removeprefix(GUARD_PREFIX)] = {
+            "min_distance_m": float(minimum),
+            "smallest_m": float(distances.min()),
+            "steps_under": int(np.count_nonzero(distances < minimum - _UNDER_TOL)),
+            "steps_measured": int(distances.size),
+        }
+    return out

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.lib.npyio import NpzFile
 
 from ..errors import InvalidInputError
+from .clearance import GUARD_PREFIX, guard_figures
 from .files import atomic_path, is_plain_name
 
 __all__ = ["TASK_GROUPS", "Rollout"]
@@ -53,7 +54,8 @@ class Rollout:
         ``(N,)`` True where the controller held its configuration on an infeasible step.
     clearance
         ``{"legs": (M,), "board": (M,)}`` smallest distances (m) between legs and
-        from the board legs to the board, at ``clearance_steps`` (see
+        from the board legs to the board, and ``"guarded:{name}"`` of every collision
+        avoidance's pairs, at ``clearance_steps`` (see
         :class:`~chester_qp.app.clearance.Clearance`).
     summary_settings
         The scenario's ``[summary]`` table: what :meth:`summary` groups and checks.
@@ -161,7 +163,10 @@ class Rollout:
     def summary(self) -> dict:
         """The headline figures of the run, as plain numbers (JSON-ready).
 
-        Tracking errors are in mm, distances in m, times in µs.
+        Tracking errors are in mm, distances in m, times in µs. ``"guarded"`` gives,
+        per collision avoidance, its smallest measured distance and the measured steps
+        closer than its ``min_distance``
+        (:func:`~chester_qp.app.clearance.guard_figures`).
         """
         times = self.step_time * 1e6
         summary = {
@@ -178,7 +183,12 @@ class Rollout:
             },
             "elbow_down": self._elbow_down(),
             "board": {"max_coupling_error": float(np.max(self.coupling_error))},
-            "clearance": {k: float(np.min(v)) for k, v in self.clearance.items() if v.size},
+            "clearance": {
+                k: float(np.min(v))
+                for k, v in self.clearance.items()
+                if v.size and not k.startswith(GUARD_PREFIX)
+            },
+            "guarded": guard_figures(self.clearance, self.summary_settings.get("guards", {})),
             "timing": {
                 "median_us": float(np.median(times)),
                 "p99_us": float(np.percentile(times, 99)),

@@ -128,6 +128,19 @@ def _rows(summary: Mapping[str, Any]) -> list[tuple[str, str, str]]:
         rows.append(
             ("Clearance, smallest (mm)", names.get(key, key), format_number(_value(distance) * 1e3))
         )
+    for name, guard in summary.get("guarded", {}).items():
+        minimum = format_number(_value(guard["min_distance_m"]) * 1e3)
+        cell = (
+            f"{format_number(_value(guard['smallest_m']) * 1e3)}"
+            f"  [{guard['steps_under']} of {guard['steps_measured']}]"
+        )
+        rows.append(
+            (
+                "Collision avoidance, smallest mm  [measured steps under min_distance]",
+                f"{name} (min {minimum} mm)",
+                cell,
+            )
+        )
     timing = summary.get("timing")
     if timing:
         cell = f"{format_number(timing['median_us'])} / {format_number(timing['p99_us'])}"
@@ -158,7 +171,9 @@ def format_summary(summaries: Mapping[str, Any] | Sequence[Mapping[str, Any]]) -
         A plain-text table (no trailing newline): per toe the RMS and largest error
         and the steps it was out of reach; the tracking RMS of the left and right
         groups per time window; the condition numbers; joint-limit excess; the
-        elbow-down check; the board coupling error; clearances; controller time.
+        elbow-down check; the board coupling error; clearances; per collision
+        avoidance, its smallest distance and the measured steps under its
+        ``min_distance``; controller time.
     """
     runs = [summaries] if isinstance(summaries, Mapping) else list(summaries)
     if not runs:

@@ -1,11 +1,15 @@
 """Clearance: MuJoCo distance queries between legs and to the board, checked against
-distances worked out by hand from the model's tables at q = 0."""
+distances worked out by hand from the model's tables at q = 0; the pairs a collision
+avoidance guards, and the steps they spend under its minimum distance."""
 
+import json
+
+import mujoco
 import numpy as np
 import pytest
 
 import chester_qp as cq
-from chester_qp.app.clearance import Clearance
+from chester_qp.app.clearance import Clearance, guard_figures
 
 SKATING_LEGS = ("front_right", "rear_right")
 
@@ -67,3 +71,78 @@ def test_without_a_board_only_the_legs_are_measured(robot):
 def test_legs_and_boards_that_are_not_there_are_refused(robot, legs, board, board_legs, named):
     with pytest.raises(cq.ChesterError, match=named):
         Clearance(robot, legs, board, board_legs)
+
+
+# -- the pairs a collision avoidance guards -----------------------------------------------
+
+
+def test_a_guard_measures_the_smallest_distance_of_its_own_pairs(robot):
+    avoid = cq.CollisionAvoidance([("front_left_*", "front_right_*")], min_distance=0.02)
+    checker = Clearance(robot, (), guards=[avoid])
+    assert checker.keys == ("guarded:collision_avoidance",)
+    assert checker.min_distances == {"guarded:collision_avoidance": 0.02}
+    q = np.zeros(20)
+    q[robot.joint_index("front_right_shoulder")] = -0.3
+    data = mujoco.MjData(robot.mj_model)
+    data.qpos[:] = q
+    mujoco.mj_kinematics(robot.mj_model, data)
+    expected = avoid.distances(robot.mj_model, data, 1.0).min()
+    # The front shoulders are the closest front shapes: 41 mm apart at q = 0.
+    assert checker.at(q)["guarded:collision_avoidance"] == pytest.approx(expected, abs=1e-12)
+    assert checker.at(np.zeros(20))["guarded:collision_avoidance"] == pytest.approx(
+        2 * 0.0395 - 0.038, abs=1e-9
+    )
+
+
+def test_guards_of_one_name_are_refused(robot):
+    guards = [cq.CollisionAvoidance([("front_left_*", "front_right_*")]) for _ in range(2)]
+    with pytest.raises(cq.InvalidInputError, match="share a name"):
+        Clearance(robot, (), guards=guards)
+
+
+def test_guard_figures_count_the_steps_under_the_minimum():
+    distances = np.array([0.030, 0.0200, 0.0199995, 0.0195, 0.012, 0.025])
+    figures = guard_figures(
+        {"guarded:apart": distances, "legs": distances}, {"guarded:apart": 0.02}
+    )
+    # 19.5 and 12 mm are under; 20 mm, and 0.5 µm under it (round-off at the bound), are not.
+    assert figures == {
+        "apart": {
+            "min_distance_m": 0.02,
+            "smallest_m": 0.012,
+            "steps_under": 2,
+            "steps_measured": 6,
+        }
+    }
+    assert guard_figures({}, {"guarded:apart": 0.02}) == {}  # not measured: no figures
+
+
+def test_the_cli_prints_the_steps_a_guarded_pair_spent_under_its_minimum(tmp_path, capsys):
+    # The skate with avoidance, its minimum raised to 50 mm: the front shoulders start
+    # 41 mm apart, and the damper opens the gap only at gain · (50 mm − d) per second,
+    # so every measured step of a short run is under the minimum.
+    from chester_qp.app.cli import main
+    from chester_qp.model.resources import tasks_dir
+
+    text = (tasks_dir() / "skate_clearance.toml").read_text("utf-8")
+    text = text.replace("min_distance = 0.02 ", "min_distance = 0.05 ")
+    text = text.replace("detection_distance = 0.03 ", "detection_distance = 0.06 ")
+    assert "min_distance = 0.05" in text and "detection_distance = 0.06" in text
+    path = tmp_path / "wide.toml"
+    path.write_text(text, "utf-8")
+    out = tmp_path / "run"
+    assert main(["run", str(path), "--duration", "0.2", "--no-plots", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    log = cq.Rollout.load(out / "log.npz")
+    distances = log.clearance["guarded:legs_apart"]
+    under = int(np.count_nonzero(distances < 0.05 - 1e-6))
+    assert under == log.steps == 20  # every step measured, every one under
+    summary = json.loads((out / "summary.json").read_text())
+    guard = summary["guarded"]["legs_apart"]
+    assert guard["steps_under"] == under and guard["steps_measured"] == 20
+    assert guard["smallest_m"] == pytest.approx(distances.min(), abs=1e-12)
+    assert guard["smallest_m"] < 0.05
+    assert "legs_apart (min 50.0 mm)" in printed
+    assert f"[{under} of 20]" in printed
+    # The guard is not a clearance row of its own (the legs and board are).
+    assert set(summary["clearance"]) == {"legs", "board"}

@@ -35,7 +35,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-from ...constraints import Coupling
+from ...constraints import CollisionAvoidance, Coupling
 from ...errors import ChesterError, ScenarioError, check_name
 from ...model.resources import tasks_dir
 from ...model.robot import Chester, Robot
@@ -150,7 +150,8 @@ def _read(
     motions = read_prescribed(top.table("prescribed", {}), robot)
     travel = read_travel(top.table("travel"), robot, motions) if top.has("travel") else None
     specs = read_tasks(top.table("tasks"), robot, q_start, motions)
-    summary, clearance = _read_summary(top.table("summary", {}), robot, specs)
+    guards = collisions + [s.task for s in specs if isinstance(s.task, CollisionAvoidance)]
+    summary, clearance = _read_summary(top.table("summary", {}), robot, specs, guards)
     _read_render(render, robot)
     scenario = Scenario(
         name=name,
@@ -293,10 +294,12 @@ def _read_constraints(table: Table, robot: Robot) -> tuple[list[str], list[Coupl
 
 
 def _read_summary(
-    table: Table, robot: Robot, specs: list[TaskSpec]
+    table: Table, robot: Robot, specs: list[TaskSpec], guards: list[CollisionAvoidance]
 ) -> tuple[dict[str, Any], Clearance | None]:
     """``[summary]``: what the summary of a run groups and checks, and the clearance
-    measurement it asks for (None when it names no legs)."""
+    measurement it asks for (None when it names no legs and the run has no collision
+    avoidance ``guards``; with guards, their pairs are measured too, and the summary
+    settings get their ``min_distance`` as ``"guards"``)."""
     clearance_keys = (
         "clearance_every",
         "clearance_legs",
@@ -330,15 +333,19 @@ def _read_summary(
     clearance = None
     if table.has("clearance_board"):
         table.resolve("clearance_board", robot.body_id)
-    if any(table.has(key) for key in clearance_keys[1:]):
+    if guards or any(table.has(key) for key in clearance_keys[1:]):
         with table.checking():
             clearance = Clearance(
                 robot,
                 table.get("clearance_legs", list, []),
                 table.get("clearance_board", str, None),
                 table.get("clearance_board_legs", list, []),
+                guards=guards,
             )
-    return dict(table.data), clearance
+    settings = dict(table.data)
+    if clearance is not None and clearance.min_distances:
+        settings["guards"] = dict(clearance.min_distances)
+    return settings, clearance
 
 
 def _read_render(table: Table, robot: Robot) -> None:
