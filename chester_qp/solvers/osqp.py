@@ -37,6 +37,9 @@ class OsqpBackend(QPBackend):
         "max_iter": 50000,
     }
 
+    #: ``eps_abs`` of the second attempt at a problem OSQP failed.
+    RETRY_EPS_ABS: ClassVar[float] = 1e-8
+
     def __init__(self, **settings: Any) -> None:
         import osqp
         import scipy.sparse as sparse
@@ -72,7 +75,8 @@ class OsqpBackend(QPBackend):
         upper: np.ndarray | None,
     ) -> np.ndarray | None:
         """OSQP's minimiser from the kept workspace, or ``None`` (see
-        :meth:`QPBackend.solve`)."""
+        :meth:`QPBackend.solve`); a problem it fails is asked once more at
+        ``eps_abs`` :attr:`RETRY_EPS_ABS`."""
         C, lo, hi = finite_bounds(g.size, C, lower, upper)
         workspace = self._workspace
         if workspace is None or workspace[1] != g.size or workspace[2] != C.shape[0]:
@@ -82,6 +86,18 @@ class OsqpBackend(QPBackend):
             solver.update(q=g, l=lo, u=hi, Px=H[rows, cols], Ax=C.T.ravel())
         solver = workspace[0]
         result = solver.solve(raise_error=False)
-        if result.info.status_val != self._osqp.SolverStatus.OSQP_SOLVED:
+        solved = self._osqp.SolverStatus.OSQP_SOLVED
+        if result.info.status_val != solved:
+            # An ill-conditioned level (curvature ε ~ 1e-9 along damped directions) may
+            # not reach 1e-10 within the iterations: asked once more, from where it
+            # stopped, at 1e-8 (its optimal value then still within 1e-6 of an exact
+            # solve's).
+            eps = self.settings["eps_abs"]
+            solver.update_settings(eps_abs=max(self.RETRY_EPS_ABS, eps))
+            try:
+                result = solver.solve(raise_error=False)
+            finally:
+                solver.update_settings(eps_abs=eps)
+        if result.info.status_val != solved:
             return None
         return np.array(result.x)

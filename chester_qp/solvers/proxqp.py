@@ -58,7 +58,7 @@ class ProxqpBackend(QPBackend):
     ----------
     iterations : int
         ProxQP's iterations (inner, summed over its outer ones) in the last call: at
-        most ``max_iter * max_iter_in``, twice that where ProxQP was asked again.
+        most ``max_iter * max_iter_in``, that again for each time ProxQP was asked again.
     polished : bool
         Whether the last call's answer was the polished one.
     """
@@ -81,6 +81,9 @@ class ProxqpBackend(QPBackend):
         "max_iter": 200,
         "max_iter_in": 50,
     }
+
+    #: ``eps_abs`` of the last attempt at a problem ProxQP failed.
+    RETRY_EPS_ABS: ClassVar[float] = 1e-8
 
     def __init__(self, **settings: Any) -> None:
         import proxsuite
@@ -127,6 +130,18 @@ class ProxqpBackend(QPBackend):
                 qp.solve()
             finally:
                 qp.settings.primal_infeasibility_solving = False
+            self.iterations += qp.results.info.iter
+            u = self._answer(qp, H, g, C, lo, hi)
+        if u is None:
+            # An ill-conditioned level (curvature ε ~ 1e-9 along damped directions) may
+            # not reach 1e-10: asked once more at 1e-8 (polishing then restores the
+            # exact minimiser where it verifies).
+            eps = qp.settings.eps_abs
+            qp.settings.eps_abs = max(self.RETRY_EPS_ABS, eps)
+            try:
+                qp.solve()
+            finally:
+                qp.settings.eps_abs = eps
             self.iterations += qp.results.info.iter
             u = self._answer(qp, H, g, C, lo, hi)
         return u

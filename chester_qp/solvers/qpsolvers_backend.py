@@ -11,7 +11,7 @@ from .backend import QPBackend
 from .osqp import OsqpBackend
 from .proxqp import ProxqpBackend
 
-__all__ = ["DEFAULT_SETTINGS", "QpsolversBackend"]
+__all__ = ["DEFAULT_SETTINGS", "RETRY_SETTINGS", "QpsolversBackend"]
 
 #: Settings per backend name, used unless given: an iterative solver then agrees
 #: with DAQP's exact active-set answer to about 1e-8 and constraints hold to about
@@ -29,6 +29,18 @@ DEFAULT_SETTINGS: dict[str, dict[str, Any]] = {
     "highs": {},
     "quadprog": {},
     "cvxopt": {},
+}
+
+
+#: Settings of a second attempt at a problem the backend failed: an ill-conditioned
+#: level (curvature ε ~ 1e-9 along the directions only a damping reaches, next to
+#: unit curvature elsewhere) may not reach the first attempt's tolerances (Clarabel:
+#: "almost solved"); 100 times looser, the levels' optimal values still agree with an
+#: exact solve to 1e-6.
+RETRY_SETTINGS: dict[str, dict[str, Any]] = {
+    "osqp": {"eps_abs": 1e-8},
+    "proxqp": {"eps_abs": 1e-8},
+    "clarabel": {"tol_feas": 1e-8, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8},
 }
 
 
@@ -65,7 +77,8 @@ class QpsolversBackend(QPBackend):
         upper: np.ndarray | None,
     ) -> np.ndarray | None:
         """The backend's minimiser through qpsolvers, or ``None`` (see
-        :meth:`QPBackend.solve`)."""
+        :meth:`QPBackend.solve`); a problem it fails is asked once more with
+        :data:`RETRY_SETTINGS`, where the backend has them."""
         G = h = None
         if C is not None and C.shape[0]:
             assert lower is not None and upper is not None  # constraint rows come with bounds
@@ -78,6 +91,10 @@ class QpsolversBackend(QPBackend):
             G = None if G is None else self._sparse.csc_matrix(G)
         problem = qpsolvers.Problem(H, g, G, h)
         solution = qpsolvers.solve_problem(problem, solver=self.name, **self.settings)
+        retry = RETRY_SETTINGS.get(self.name)
+        if (not solution.found or solution.x is None) and retry is not None:
+            settings = {**self.settings, **retry}
+            solution = qpsolvers.solve_problem(problem, solver=self.name, **settings)
         if not solution.found or solution.x is None:
             return None
         return np.asarray(solution.x, dtype=float)

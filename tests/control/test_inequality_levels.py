@@ -20,6 +20,9 @@ from chester_qp.solvers import DaqpBackend, make_backend
 pytestmark = [
     pytest.mark.filterwarnings("ignore::qpsolvers.warnings.SparseConversionWarning"),
     pytest.mark.filterwarnings("ignore:QP is unconstrained:UserWarning"),
+    # Clarabel's first attempt at an ill-conditioned level may end "almost solved"; the
+    # backend then asks it once more (see test_every_backend_...).
+    pytest.mark.filterwarnings("ignore:Clarabel.rs terminated with status:UserWarning"),
 ]
 
 VALUE_TOL = 1e-6  # the levels' optimal values, cascade against reference
@@ -125,7 +128,17 @@ def problems(draw):
     return levels, C, lower, upper
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# The profile's budget when it is larger than CI's (HYPOTHESIS_PROFILE=thorough: 3000
+# examples for each backend, a few minutes each), else these.
+_PROFILE_EXAMPLES = settings.default.max_examples
+DAQP_EXAMPLES = max(60, _PROFILE_EXAMPLES) if _PROFILE_EXAMPLES > 100 else 60
+OTHER_EXAMPLES = _PROFILE_EXAMPLES if _PROFILE_EXAMPLES > 100 else 15
+# The iterative backends hold the hard rows to their tolerance (1e-10 on scaled
+# residuals): measured up to 1.5e-9 on these problems.
+ITERATIVE_KEEP_TOL = 1e-8
+
+
+@settings(max_examples=DAQP_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problems())
 def test_cascade_matches_plain_lexicographic_reference(problem):
     levels, C, lower, upper = problem
@@ -137,6 +150,24 @@ def test_cascade_matches_plain_lexicographic_reference(problem):
     want = reference(levels, C, lower, upper)
     np.testing.assert_allclose(got, want, atol=VALUE_TOL, rtol=VALUE_TOL)
     assert np.all(C @ result.y >= lower - KEEP_TOL) and np.all(C @ result.y <= upper + KEEP_TOL)
+
+
+@pytest.mark.parametrize("solver", ["osqp", "proxqp", "quadprog", "clarabel"])
+@settings(max_examples=OTHER_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(problem=problems())
+def test_every_backend_matches_plain_lexicographic_reference(solver, problem):
+    # Their levels' QPs are as ill-conditioned as DAQP's (curvature ε = 1e-9 along the
+    # directions a level's rows miss): a backend that fails one asks it once more,
+    # 100 times looser, and the values still agree to VALUE_TOL.
+    levels, C, lower, upper = problem
+    per_level = [[make_backend(solver)] for _ in levels]
+    eps = np.full(len(levels), DAMPING)
+    result = solve_cascade(levels, C, lower, upper, per_level[0], eps, level_backends=per_level)
+    got = np.array([level_value(level, result.y) for level in levels])
+    want = reference(levels, C, lower, upper)
+    np.testing.assert_allclose(got, want, atol=VALUE_TOL, rtol=VALUE_TOL)
+    tol = KEEP_TOL if solver == "quadprog" else ITERATIVE_KEEP_TOL
+    assert np.all(C @ result.y >= lower - tol) and np.all(C @ result.y <= upper + tol)
 
 
 def _two_levels(lo0, weight_low=10.0):
