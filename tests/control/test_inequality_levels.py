@@ -134,7 +134,7 @@ _PROFILE_EXAMPLES = settings.default.max_examples
 DAQP_EXAMPLES = max(60, _PROFILE_EXAMPLES) if _PROFILE_EXAMPLES > 100 else 60
 OTHER_EXAMPLES = _PROFILE_EXAMPLES if _PROFILE_EXAMPLES > 100 else 15
 # The iterative backends hold the hard rows to their tolerance (1e-10 on scaled
-# residuals): measured up to 1.5e-9 on these problems.
+# residuals): measured up to 7.2e-9 (OSQP) over 1000 of these problems.
 ITERATIVE_KEEP_TOL = 1e-8
 
 
