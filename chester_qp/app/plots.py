@@ -32,6 +32,7 @@ from matplotlib.lines import Line2D
 
 from ..errors import InvalidInputError
 from .chester_defaults import JOINT_LABELS, JOINT_PANELS
+from .clearance import GUARD_PREFIX
 from .files import atomic_path
 from .rollout import TASK_GROUPS, Rollout
 from .summary import format_number, run_labels
@@ -339,6 +340,12 @@ def plot_tracking(rollouts: Rollouts, path: str | Path | None = None) -> Figure:
 _CLEARANCE_TITLES = {"legs": "between different legs", "board": "board legs to the board"}
 
 
+def _plotted_clearance(run: Rollout) -> list[str]:
+    """The clearance keys a figure shows: the legs' and the board's (the guarded
+    pairs' distances are the summary's, with the steps under ``min_distance``)."""
+    return [k for k in run.clearance if not k.startswith(GUARD_PREFIX)]
+
+
 def plot_clearance(rollouts: Rollouts, path: str | Path | None = None) -> Figure:
     """The smallest distances between the legs' collision shapes, and from the board
     legs to the board, over time, in mm (see :class:`~chester_qp.app.clearance.Clearance`).
@@ -362,11 +369,11 @@ def plot_clearance(rollouts: Rollouts, path: str | Path | None = None) -> Figure
     InvalidInputError
         When no run measured clearances.
     """
-    runs = [r for r in _as_list(rollouts) if r.clearance]
+    runs = [r for r in _as_list(rollouts) if _plotted_clearance(r)]
     if not runs:
         raise InvalidInputError("no clearance to plot: the runs measured none")
     labels = _labels(runs)
-    keys = list(dict.fromkeys(k for r in runs for k in r.clearance))
+    keys = list(dict.fromkeys(k for r in runs for k in _plotted_clearance(r)))
     fig = _figure(12.0, 2.8 * len(keys) + 0.6)
     axes = fig.subplots(len(keys), 1, sharex=True, squeeze=False).ravel()
     for ax, key in zip(axes, keys):
@@ -424,7 +431,7 @@ def save_figures(rollouts: Rollouts, folder: str | Path, prefix: str = "") -> li
         plot_condition(runs, side, paths[-1])
     paths.append(folder / f"{prefix}tracking.png")
     plot_tracking(runs, paths[-1])
-    if any(r.clearance for r in runs):
+    if any(_plotted_clearance(r) for r in runs):
         paths.append(folder / f"{prefix}clearance.png")
         plot_clearance(runs, paths[-1])
     return paths
