@@ -30,6 +30,7 @@ from .kinematics import KinematicsUpdate
 from .records import StepDetails, StepInfo
 from .reduction import Reduction
 from .stack import TaskStack
+from .wanted_change import WantedChange
 
 __all__ = ["QPSettings", "QPStepper", "TaskBounds", "TaskReport"]
 
@@ -157,6 +158,7 @@ class QPStepper:
             settings.level_weights, [s.stop - s.start for s in stack.level_slices]
         )
         self._weighted_damping = float(settings.damping[0])
+        self._wanted = WantedChange(stack)
 
     def step(self, q: np.ndarray, dq_fixed: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         """One step from ``q`` with the fixed joints' change ``dq_fixed``."""
@@ -167,8 +169,9 @@ class QPStepper:
             raise self.report.non_finite_error(self.stack, r)
         t1 = time.perf_counter()
         # The known part of Δq: fixed joints, and the share of the free ones that the
-        # couplings force (x₀); the free rest is Δq_F = x₀ + Z y.
-        known, M, b = self.reduction.reduce(A, r, q, dq_fixed)
+        # couplings force (x₀); the free rest is Δq_F = x₀ + Z y. The QP sees the
+        # capped wanted change; the record measures the step against the full one.
+        known, M, b = self.reduction.reduce(A, self._wanted.capped(A, r), q, dq_fixed)
         C, lower, upper = self.reduction.inequalities(q, known, dt, self.kinematics.configuration)
         bounds = self._task_bounds(M, b, r, E, dt) if self.stack.has_bounds else None
         t2 = time.perf_counter()
@@ -231,17 +234,8 @@ class QPStepper:
         if bounds is not None:
             return self._solve_bounded(M, b, C, lower, upper, bounds)
         if s.mode == "hqp":
-            return solve_cascade(
-                [Level(M[rows], b[rows]) for rows in self.stack.level_slices],
-                C,
-                lower,
-                upper,
-                s.backends,
-                s.damping,
-                s.sv_tolerance,
-                s.singular_threshold,
-                s.level_backends,
-            )
+            slices = self.stack.level_slices
+            return self._cascade(M, b, slices, [Level(M[r], b[r]) for r in slices], C, lower, upper)
         return solve_weighted_rows(
             M,
             b,
@@ -252,6 +246,34 @@ class QPStepper:
             upper,
             s.backends,
             self._weighted_damping,
+            curvature=self._wanted.weighted_curvature(M, b, self._row_weights),
+        )
+
+    def _cascade(
+        self,
+        M: np.ndarray,
+        b: np.ndarray,
+        rows: list,
+        levels: list[Level],
+        C: np.ndarray | None,
+        lower: np.ndarray | None,
+        upper: np.ndarray | None,
+    ) -> HierarchyResult:
+        """The strict cascade over ``levels`` (whose equality rows are ``rows`` of
+        ``M`` and ``b``), each level damped for its residual (see
+        :mod:`~.wanted_change`)."""
+        s = self.settings
+        return solve_cascade(
+            levels,
+            C,
+            lower,
+            upper,
+            s.backends,
+            s.damping,
+            s.sv_tolerance,
+            s.singular_threshold,
+            s.level_backends,
+            self._wanted.level_curvature(M, b, rows),
         )
 
     def _solve_bounded(
@@ -273,17 +295,7 @@ class QPStepper:
                 Level(M[rows], b[rows], G[ix], lo[ix], hi[ix])
                 for rows, ix in zip(equalities, index)
             ]
-            return solve_cascade(
-                levels,
-                C,
-                lower,
-                upper,
-                s.backends,
-                s.damping,
-                s.sv_tolerance,
-                s.singular_threshold,
-                s.level_backends,
-            )
+            return self._cascade(M, b, equalities, levels, C, lower, upper)
         every = np.concatenate([np.arange(M.shape[0])[rows] for rows in equalities])
         sizes = np.cumsum([0] + [np.arange(M.shape[0])[rows].size for rows in equalities])
         slices = [slice(int(a), int(z)) for a, z in pairwise(sizes)]
@@ -307,4 +319,5 @@ class QPStepper:
                 weights,
                 [slice(int(a), int(z)) for a, z in pairwise(counts)],
             ),
+            self._wanted.weighted_curvature(M[every], b[every], self._row_weights[every], every),
         )

@@ -188,6 +188,11 @@ class Task(mink.Task):
     r"""Base of chester_qp's tasks: a rate task with a gain in 1/s and a cost per row.
 
     Over a step :math:`\Delta t` a task wants :math:`r = \Delta t\,(v_d - \lambda e)`.
+    A QP step caps that wanted change at what the task's rows give for a turn of 0.2 rad
+    of every joint that moves it (10 rad for a ``linear`` task), direction kept, so
+    that a goal however far (targets are accepted within ±1e150) is answered with a
+    finite step toward it by every backend; the step's record measures it against the
+    full :math:`r` (see :mod:`chester_qp.control.wanted_change`).
     ``gain`` and ``cost`` are checked whenever they are set, also live between steps:
     a gain is one number ≥ 0 (a rate in 1/s, not mink's fraction in [0, 1]), a cost
     one number or ``dim`` numbers ≥ 0 (kept as ``dim`` floats).
@@ -209,6 +214,11 @@ class Task(mink.Task):
         locked or prescribed joint then cannot be served).
     reports_condition
         Whether a step's record gives the condition number of its Jacobian.
+    linear
+        Whether the task's rows :math:`J` are the same at every configuration (its
+        error affine in :math:`q`). A QP step damps the levels' other rows more as
+        their wanted change grows (see :mod:`chester_qp.control.wanted_change`);
+        linear rows have no curvature for that damping to stand in for.
     tracks
         Whether the task's rows ask for its target (its equality rows). A task with
         bounds and no target only bounds its value.
@@ -218,6 +228,7 @@ class Task(mink.Task):
     dls_role: ClassVar[str | None] = None
     selects_joints: ClassVar[bool] = False
     reports_condition: ClassVar[bool] = False
+    linear: ClassVar[bool] = False
     name: str
     dt: float | None = None
 

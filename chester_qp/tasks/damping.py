@@ -50,6 +50,8 @@ class DampingTask(Task):
         Name used in records.
     """
 
+    linear = True
+
     def __init__(
         self, cost: float | Sequence[float] | np.ndarray = 1.0, name: str = "damping"
     ) -> None:

@@ -59,6 +59,7 @@ class JointCouplingTask(Task):
     """
 
     selects_joints = False
+    linear = True
 
     def __init__(
         self,

@@ -79,6 +79,7 @@ class PostureTask(Task):
 
     dls_role = "posture"
     selects_joints = True
+    linear = True
 
     def __init__(
         self,

@@ -1,0 +1,99 @@
+"""The wanted change's cap and the damping of weak directions that grows with the
+residual (``chester_qp.control.wanted_change``): their maths on small matrices, and a
+leg at its straight-leg singularity whose toe is asked 8 cm past its reach, which the
+steps must approach without taking turns."""
+
+import numpy as np
+import pytest
+from conftest import BOARD_COUPLING, LOCKED_SHOULDERS, WORLD_BASE, bent_configuration, set_joints
+
+import chester_qp as cq
+from chester_qp.control.wanted_change import floor_weak_directions
+
+DT = 0.01
+TOE = "front_right_toe_link"
+
+
+def test_weak_directions_are_floored_at_the_curvature_and_strong_ones_kept():
+    rng = np.random.default_rng(7)
+    U, _ = np.linalg.qr(rng.normal(size=(4, 3)))
+    V, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    sigma = np.array([1.0, 0.1, 0.001])
+    rows = U @ np.diag(sigma) @ V.T
+    H = rows.T @ rows + 1e-6 * np.eye(3)
+    floored = floor_weak_directions(rows, H, 0.02)  # σ² = 1e-2 and 1e-6 lie below 0.02
+    curvature = V.T @ floored @ V
+    expected = np.diag([1.0, 0.02, 0.02]) + 1e-6 * np.eye(3)
+    np.testing.assert_allclose(curvature, expected, atol=1e-12)
+    # No direction that weak: H itself, untouched (the same object).
+    assert floor_weak_directions(rows, H, 1e-7) is H
+    assert floor_weak_directions(rows, H, 0.0) is H
+
+
+def test_a_direction_the_rows_do_not_move_is_not_floored():
+    rows = np.array([[1.0, 0.0], [0.0, 0.0]])
+    H = rows.T @ rows
+    assert floor_weak_directions(rows, H, 0.5) is H
+
+
+def straight_leg_goal(robot, beyond):
+    """The front right toe's goal ``beyond`` metres below where the straight leg puts it."""
+    q = set_joints(
+        robot, bent_configuration(robot), {"front_right_leg": 0.0, "front_right_foot": 0.0}
+    )
+    return robot.frame_position(q, TOE, "world_yaw_d") + [0.0, 0.0, -beyond]
+
+
+def leg_controller(robot, goal, mode):
+    toe = cq.PointTask(TOE, relative_to="world_yaw_d", gain=20.0)
+    toe.set_target(goal)
+    elbow = cq.PostureTask({"front_right_foot": -np.pi / 2}, gain=10.0)
+    still = WORLD_BASE + LOCKED_SHOULDERS + ["front_right_shoulder", "rear_right_shoulder"]
+    constraints = [cq.JointLimits(), cq.JointLock(still), cq.Coupling(BOARD_COUPLING, 0.0)]
+    return cq.Controller(
+        robot, [[toe], [elbow]], constraints, mode=mode, solver="daqp", damping=[2e-4, 1e-6]
+    )
+
+
+@pytest.mark.parametrize("mode", ["hqp", "weighted"])
+def test_a_toe_asked_past_its_straight_leg_settles_without_taking_turns(robot, mode):
+    goal = straight_leg_goal(robot, 0.08)
+    ctrl = leg_controller(robot, goal, mode)
+    q = bent_configuration(robot)
+    path = [q]
+    for _ in range(300):
+        q, _ = ctrl.step(q, DT)
+        path.append(q)
+    rates = np.diff(np.array(path), axis=0) / DT
+    last = rates[-100:]  # the last second: the leg is at its least-squares best
+    # A joint slower than 1e-6 rad/s is at rest: the sign of its rate is round-off.
+    moving = np.abs(last) > 1e-6
+    turns = (last[1:] * last[:-1] < 0) & moving[1:] & moving[:-1]
+    assert turns.sum(axis=0).max() <= 2, robot.joint_names[int(turns.sum(axis=0).argmax())]
+    assert np.abs(last).max() <= 0.1  # rad/s: at rest, not swinging
+    # The least-squares best: the leg straight toward the goal, the toe 8 cm short of
+    # it (to 1 mm: the posture below may bend the knee only where level 0 is weak).
+    miss = np.linalg.norm(robot.frame_position(q, TOE, "world_yaw_d") - goal)
+    assert miss == pytest.approx(0.08, abs=1e-3)
+
+
+def test_a_wanted_change_within_its_cap_reaches_the_qp_as_it_is(robot):
+    from chester_qp.control.stack import TaskStack
+    from chester_qp.control.wanted_change import WantedChange
+
+    q = bent_configuration(robot)
+    toe = cq.PointTask(TOE, relative_to="world_yaw_d", gain=20.0)
+    toe.set_target(robot.frame_position(q, TOE, "world_yaw_d") + [0.01, 0.0, 0.0])
+    elbow = cq.PostureTask({"front_right_foot": -np.pi / 2}, gain=10.0)
+    stack = TaskStack([[toe], [elbow]], robot.mj_model)
+    wanted = WantedChange(stack)
+    A = np.zeros((stack.rows, robot.nv))
+    A[:3, :3] = np.eye(3) * 0.1  # ‖A_toe‖_F = 0.1·√3
+    A[3, 13] = 1.0
+    r = np.array([0.01, 0.0, 0.0, 0.1])
+    assert wanted.capped(A, r) is r
+    far = np.array([3.0, 0.0, 4.0, 0.1])  # the toe's 5 m is over its cap, the posture's not
+    capped = wanted.capped(A, far)
+    np.testing.assert_allclose(np.linalg.norm(capped[:3]), 0.2 * 0.1 * np.sqrt(3), rtol=1e-12)
+    np.testing.assert_allclose(capped[:3] / np.linalg.norm(capped[:3]), [0.6, 0.0, 0.8])
+    assert capped[3] == 0.1
