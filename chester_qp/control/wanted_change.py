@@ -10,33 +10,37 @@ where it is longer than what its rows give for a turn of :math:`c` radians of ev
 that moves it: :math:`\|r_t\| \le c\,\|A_t\|_F`, with :math:`c` = :data:`WANTED_CAP`
 (0.2 rad, over which a hinge's linearisation holds) for curved rows and
 :data:`LINEAR_WANTED_CAP` (10 rad) for linear ones. A step could not follow more: the
-step for the capped change is the least-squares best toward the goal, and every backend
-sees numbers of a robot's scale, so a goal 1 m or 1e150 m away is answered alike
-(for a toe of Chester at gain 20/s and 10 ms steps, the cap binds beyond about 1 m). A
-task whose wanted change is within its cap (every step of the shipped scenarios) is
-left exactly as it is.
+step for the capped change points toward the goal, and every backend sees numbers of a
+robot's scale, so a goal 1 m or 1e150 m away is answered alike (for a toe of Chester at
+gain 20/s and 10 ms steps, the cap binds beyond about 1 m). A task whose wanted change
+is within its cap is left exactly as it is.
 
-**Damping that grows with the residual** (Levenberg–Marquardt with the damping
-proportional to the residual, :math:`\mu = \|r\|^\delta` with :math:`\delta = 1`:
-Fan & Yuan 2005; Sugihara 2011 for inverse kinematics). A level's least squares is a
-Gauss–Newton step: its Hessian :math:`M^T M` leaves out
+**Damping of weak directions that grows with the residual.** A level's least squares
+is a Gauss–Newton step: its Hessian :math:`M^T M` leaves out
 :math:`\sum_i r_i \nabla^2 e_i`, the rows' curvature times what is still wanted of
 them. Where a goal is out of reach at a singularity (a straight leg whose toe is asked
 to go further), :math:`M^T M` vanishes along the weak direction while that term does
-not: the Gauss–Newton step along it, :math:`\sigma r / (\sigma^2 + \varepsilon)`,
-overshoots the straight leg and comes back, step after step, whenever
-:math:`\|r\|` times the curvature outweighs :math:`\varepsilon`. So a level's damping
-is at least the size of the term it leaves out,
+not: the step along it, :math:`\sigma r / (\sigma^2 + \varepsilon)`, overshoots the
+straight leg and comes back, step after step, once :math:`\|r\|` times the curvature
+outweighs :math:`\varepsilon`. So along every direction :math:`v_i` its rows move weakly,
+a level's Hessian is floored at the size of the term it leaves out,
 
-.. math:: \varepsilon_k' = \max\big(\varepsilon_k,\ \kappa\,\|M_k^c\|_F\,\|b_k^c\|\big)
+.. math:: H' = H + \sum_{\sigma_i^2 < c_k} (c_k - \sigma_i^2)\, v_i v_i^T,\qquad
+          c_k = \kappa\,\|M_k^c\|_F\,\|b_k^c\|
 
-over its curved rows :math:`c` (tasks whose rows depend on :math:`q`; see
-:attr:`~chester_qp.tasks.Task.linear`), with :math:`\|M_k^c\|_F` standing for their
-curvature (for a point moved by hinges, its second derivatives are lever arms, as its
-first ones are) and :math:`\kappa` = :data:`RESIDUAL_DAMPING`. The weighted mode's one
-damping is the same over its weighted rows. Near a goal the residual is small and
-:math:`\varepsilon_k` is used unchanged; the fixed point of the steps (the least-squares
-best, where :math:`M^T r = 0`) does not depend on the damping, only how it is approached.
+(:func:`floor_weak_directions`) over its curved rows :math:`c` (tasks whose rows depend
+on :math:`q`; see :attr:`~chester_qp.tasks.Task.linear`), with :math:`\|M_k^c\|_F`
+standing for their curvature (for a point moved by hinges, its second derivatives are
+lever arms, as its first ones are) and :math:`\kappa` = :data:`RESIDUAL_DAMPING`: damping
+that grows as the rows lose rank and as the residual grows, Levenberg–Marquardt's
+with the damping proportional to the residual (Fan & Yuan 2005; Sugihara 2011 for
+inverse kinematics), on the weak directions only. The weighted mode's one QP is floored
+the same way over its weighted rows. A step with no direction that weak is solved
+exactly as before. For one level, the steps' fixed point (the least-squares best,
+:math:`M^T r = 0`) does not depend on the floor, only how it is approached; in the
+strict mode a lower level that uses a weak direction handed down to it
+(:func:`~.hierarchy.solve_cascade`) meets less resistance, and may end a little further
+from level 0's best (on ``reach``, 1 mm of a 57 mm RMS miss).
 """
 
 from __future__ import annotations
