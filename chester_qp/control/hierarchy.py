@@ -188,7 +188,7 @@ def solve_cascade(
     sv_tolerance: float = 1e-9,
     singular_threshold: Sequence[float] | np.ndarray | None = None,
     level_backends: Sequence[Sequence[QPBackend]] | None = None,
-    curvature: Sequence[float] | np.ndarray | None = None,
+    curvature: Sequence[Sequence[tuple[np.ndarray, float]]] | None = None,
 ) -> HierarchyResult:
     """Lexicographic least squares: level 0 first, each next level in what is left.
 
@@ -214,8 +214,9 @@ def solve_cascade(
         Backends (and fall-backs) of every level, replacing ``backends``: a backend that
         keeps a workspace then keeps one per level.
     curvature
-        ``c_k`` of every level (``None``: none): its QP's Hessian is at least ``c_k``
-        along the directions its rows move weakly (see
+        Every level's curved tasks, ``(their rows in the level, c_t)`` (``None``:
+        none): the level's Hessian is at least ``c_t`` along the directions the task's
+        rows move weakly (see
         :func:`~.wanted_change.floor_weak_directions`), which keeps a far or
         unreachable goal at a singularity from making the steps overshoot it by turns.
 
@@ -248,8 +249,8 @@ def solve_cascade(
             continue
         MN, r, CN, lo, hi = _restrict(level, N, y, C, lower, upper)
         G, H, g = _level_cost(MN, r, damping[k], penalty)
-        if curvature is not None:
-            H = floor_weak_directions(MN, H, curvature[k])
+        for rows, c in curvature[k] if curvature is not None else ():
+            H = floor_weak_directions(MN[rows], H, c)
         start = time.perf_counter()
         chosen = backends if level_backends is None else level_backends[k]
         if level.has_bounds:
@@ -468,7 +469,7 @@ def solve_weighted_rows(
     backends: Sequence[QPBackend],
     damping: float,
     bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Sequence[slice]] | None = None,
-    curvature: float = 0.0,
+    curvature: Sequence[tuple[np.ndarray, float]] = (),
 ) -> HierarchyResult:
     r"""Weighted priorities: one QP over all levels, stacked in ``M`` and ``b``.
 
@@ -500,8 +501,9 @@ def solve_weighted_rows(
         ``lo − s ≤ G y ≤ hi + s`` with the cost :math:`\tfrac12 \sum w^2 s^2`, the
         weight of each row's level, and each level's rows in ``G`` (``None`` for none).
     curvature
-        ``c``: the Hessian is at least ``c`` along the directions the weighted rows
-        move weakly (see :func:`~.wanted_change.floor_weak_directions`).
+        The curved tasks, ``(their rows in M, c_t)``: the Hessian is at least ``c_t``
+        along the directions the task's weighted rows move weakly (see
+        :func:`~.wanted_change.floor_weak_directions`).
 
     Returns
     -------
@@ -516,8 +518,8 @@ def solve_weighted_rows(
     ny = M.shape[1]
     H, g = np.empty((ny, ny)), np.empty(ny)
     normal_equations(M, b, row_weights, damping + _REGULARISATION, H, g)
-    if curvature > 0.0:
-        H = floor_weak_directions(M * row_weights[:, None], H, curvature)
+    for rows, c in curvature:
+        H = floor_weak_directions(M[rows] * row_weights[rows, None], H, c)
     per_level: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = []
     if bounds is not None and bounds[0].shape[0]:
         G, lo, hi, weights, slices = bounds

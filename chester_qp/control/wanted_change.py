@@ -25,22 +25,24 @@ straight leg and comes back, step after step, once :math:`\|r\|` times the curva
 outweighs :math:`\varepsilon`. So along every direction :math:`v_i` its rows move weakly,
 a level's Hessian is floored at the size of the term it leaves out,
 
-.. math:: H' = H + \sum_{\sigma_i^2 < c_k} (c_k - \sigma_i^2)\, v_i v_i^T,\qquad
-          c_k = \kappa\,\|M_k^c\|_F\,\|b_k^c\|
+.. math:: H' = H + \sum_t \sum_{\sigma_{t,i}^2 < c_t} (c_t - \sigma_{t,i}^2)\,
+          v_{t,i} v_{t,i}^T,\qquad c_t = \kappa\,\|M_t\|_F\,\|b_t\|
 
-(:func:`floor_weak_directions`) over its curved rows :math:`c` (tasks whose rows depend
-on :math:`q`; see :attr:`~chester_qp.tasks.Task.linear`), with :math:`\|M_k^c\|_F`
-standing for their curvature (for a point moved by hinges, its second derivatives are
-lever arms, as its first ones are) and :math:`\kappa` = :data:`RESIDUAL_DAMPING`: damping
-that grows as the rows lose rank and as the residual grows, Levenberg–Marquardt's
-with the damping proportional to the residual (Fan & Yuan 2005; Sugihara 2011 for
-inverse kinematics), on the weak directions only. The weighted mode's one QP is floored
-the same way over its weighted rows. A step with no direction that weak is solved
-exactly as before. For one level, the steps' fixed point (the least-squares best,
-:math:`M^T r = 0`) does not depend on the floor, only how it is approached; in the
-strict mode a lower level that uses a weak direction handed down to it
-(:func:`~.hierarchy.solve_cascade`) meets less resistance, and may end a little further
-from level 0's best (on ``reach``, 1 mm of a 57 mm RMS miss).
+(:func:`floor_weak_directions`), task by task over the level's curved tasks :math:`t`
+(tasks whose rows depend on :math:`q`; see :attr:`~chester_qp.tasks.Task.linear`), with
+:math:`\sigma_{t,i}, v_{t,i}` the singular values and directions of the task's rows
+:math:`M_t` (so that one task's far goal does not damp another's reachable one), and
+:math:`\|M_t\|_F` standing for their curvature (for a point moved by hinges, its
+second derivatives are lever arms, as its first ones are) and :math:`\kappa` =
+:data:`RESIDUAL_DAMPING`: damping that grows as the rows lose rank and as the residual
+grows, Levenberg–Marquardt's with the damping proportional to the residual (Fan & Yuan
+2005; Sugihara 2011 for inverse kinematics), on the weak directions only. The weighted
+mode's one QP is floored the same way over its weighted rows. A step with no direction
+that weak is solved exactly as before. For one level, the steps' fixed point (the least-
+squares best, :math:`M^T r = 0`) does not depend on the floor, only how it is
+approached; in the strict mode a lower level that uses a weak direction handed down to
+it (:func:`~.hierarchy.solve_cascade`) meets less resistance, and may end a little
+further from level 0's best (on ``reach``, 1 mm of a 57 mm RMS miss).
 """
 
 from __future__ import annotations
@@ -70,11 +72,11 @@ WANTED_CAP = 0.2
 #: than the range of any hinge, so a goal within the joint limits is never capped.
 LINEAR_WANTED_CAP = 10.0
 
-#: :math:`\kappa`, the residual's share in a level's damping. Measured on one of
-#: Chester's legs at its straight-leg singularity, its toe asked 5 to 20 cm past its
-#: reach: the steps take turns at 0.1 (from 8 cm on) and settle from 0.25 on; twice
-#: that is kept as a margin.
-RESIDUAL_DAMPING = 0.5
+#: :math:`\kappa`, the residual's share in a task's floor. Measured on one of Chester's
+#: legs at its straight-leg singularity, its toe asked 5 to 20 cm past its reach: the
+#: steps take turns at 0.1 (from 8 cm on) and settle at 0.25 and 0.5; 0.25 is kept, the
+#: least that settles, since the floor also slows a reachable goal's weak directions.
+RESIDUAL_DAMPING = 0.25
 
 
 def _frobenius(M: np.ndarray) -> float:
@@ -95,8 +97,9 @@ class WantedChange:
     def __init__(self, stack: TaskStack) -> None:
         self.stack = stack
         linear = np.array([getattr(task, "linear", False) for task in stack.tasks], dtype=bool)
-        self.curved = np.repeat(~linear, stack.sizes)
+        self._curved_task = ~linear
         self._cap = np.where(linear, LINEAR_WANTED_CAP, WANTED_CAP)
+        self._positions: dict[object, list[np.ndarray]] = {}
 
     def capped(self, A: np.ndarray, r: np.ndarray) -> np.ndarray:
         r"""``r`` with every task's share scaled down to at most :data:`WANTED_CAP`
@@ -116,27 +119,64 @@ class WantedChange:
 
     def level_curvature(
         self, M: np.ndarray, b: np.ndarray, rows: Sequence[slice | np.ndarray]
-    ) -> np.ndarray:
-        r""":math:`c_k = \kappa\,\|M_k^c\|_F\,\|b_k^c\|` of every level, whose rows of
-        ``M`` and ``b`` are ``rows[k]``."""
-        return np.array([self._curvature(M[s], b[s], self.curved[s]) for s in rows])
+    ) -> list[list[tuple[np.ndarray, float]]]:
+        r"""Every level's curved tasks as ``(their rows in the level, c_t)``, with
+        :math:`c_t = \kappa\,\|M_t\|_F\,\|b_t\|`; level :math:`k`'s rows are
+        ``rows[k]`` of ``M`` and ``b``."""
+        return [self._curvatures(M, b, selection, None) for selection in rows]
 
     def weighted_curvature(
         self, M: np.ndarray, b: np.ndarray, weights: np.ndarray, rows: np.ndarray | None = None
-    ) -> float:
-        r"""The weighted mode's :math:`c` over the rows of ``M`` and ``b``, each weighted
-        by its level's weight; ``rows`` are those of the stack they are (``None``: all,
-        in order)."""
-        curved = self.curved if rows is None else self.curved[rows]
-        return self._curvature(M * weights[:, None], b * weights, curved)
+    ) -> list[tuple[np.ndarray, float]]:
+        r"""The weighted mode's curved tasks as ``(their rows in M, c_t)``, each row
+        weighted by its level's weight; ``rows`` are the stack's rows ``M`` holds
+        (``None``: all, in order)."""
+        return self._curvatures(M, b, slice(None) if rows is None else rows, weights)
 
-    @staticmethod
-    def _curvature(M: np.ndarray, b: np.ndarray, curved: np.ndarray) -> float:
-        if not curved.any():
-            return 0.0
-        if not curved.all():
-            M, b = M[curved], b[curved]
-        return RESIDUAL_DAMPING * _frobenius(M) * float(np.sqrt(b @ b))
+    def _curvatures(
+        self,
+        M: np.ndarray,
+        b: np.ndarray,
+        selection: slice | np.ndarray,
+        weights: np.ndarray | None,
+    ) -> list[tuple[np.ndarray, float]]:
+        """Each curved task's rows within ``selection`` (positions in the rows it picks
+        of ``M`` and ``b``; ``weights`` are those picked rows' weights, ``None`` when
+        ``M`` and ``b`` are the level's full rows) and its ``c_t``."""
+        out = []
+        for positions in self._task_positions(selection):
+            if weights is None:
+                picked = np.arange(self.stack.rows)[selection][positions]
+                Mt, bt = M[picked], b[picked]
+            else:
+                w = weights[positions]
+                Mt, bt = M[positions] * w[:, None], b[positions] * w
+            c = RESIDUAL_DAMPING * _frobenius(Mt) * float(np.sqrt(bt @ bt))
+            if c > 0.0:
+                out.append((positions, c))
+        return out
+
+    def _task_positions(self, selection: slice | np.ndarray) -> list[np.ndarray]:
+        """Where each curved task's rows lie among the stack rows ``selection`` picks
+        (computed once per selection)."""
+        key = (
+            (selection.start, selection.stop)
+            if isinstance(selection, slice)
+            else np.asarray(selection).tobytes()
+        )
+        cached = self._positions.get(key)
+        if cached is not None:
+            return cached
+        picked = np.arange(self.stack.rows)[selection]
+        found = []
+        for t, rows in enumerate(self.stack.task_slices):
+            if not self._curved_task[t]:
+                continue
+            where = np.flatnonzero((picked >= rows.start) & (picked < rows.stop))
+            if where.size:
+                found.append(where)
+        self._positions[key] = found
+        return found
 
 
 def floor_weak_directions(rows: np.ndarray, H: np.ndarray, curvature: float) -> np.ndarray:
