@@ -42,7 +42,7 @@ that weak is solved exactly as before. For one level, the steps' fixed point (th
 squares best, :math:`M^T r = 0`) does not depend on the floor, only how it is
 approached; in the strict mode a lower level that uses a weak direction handed down to
 it (:func:`~.hierarchy.solve_cascade`) meets less resistance, and may end a little
-further from level 0's best (on ``reach``, 1 mm of a 57 mm RMS miss).
+further from level 0's best (on ``reach``, 0.6 mm of a 57 mm RMS miss).
 """
 
 from __future__ import annotations
