@@ -55,6 +55,7 @@ import numpy as np
 from ..errors import SolverError
 from ..kernels import hand_down, level_cost, normal_equations, restrict_level
 from ..solvers import QPBackend
+from .wanted_change import floor_weak_directions
 
 __all__ = [
     "HierarchyResult",
@@ -187,6 +188,7 @@ def solve_cascade(
     sv_tolerance: float = 1e-9,
     singular_threshold: Sequence[float] | np.ndarray | None = None,
     level_backends: Sequence[Sequence[QPBackend]] | None = None,
+    curvature: Sequence[Sequence[tuple[np.ndarray, float]]] | None = None,
 ) -> HierarchyResult:
     """Lexicographic least squares: level 0 first, each next level in what is left.
 
@@ -211,6 +213,12 @@ def solve_cascade(
     level_backends
         Backends (and fall-backs) of every level, replacing ``backends``: a backend that
         keeps a workspace then keeps one per level.
+    curvature
+        Every level's curved tasks, ``(their rows in the level, c_t)`` (``None``:
+        none): the level's Hessian is at least ``c_t`` along the directions the task's
+        rows move weakly (see
+        :func:`~.wanted_change.floor_weak_directions`), which keeps a far or
+        unreachable goal at a singularity from making the steps overshoot it by turns.
 
     Returns
     -------
@@ -241,6 +249,8 @@ def solve_cascade(
             continue
         MN, r, CN, lo, hi = _restrict(level, N, y, C, lower, upper)
         G, H, g = _level_cost(MN, r, damping[k], penalty)
+        for rows, c in curvature[k] if curvature is not None else ():
+            H = floor_weak_directions(MN[rows], H, c)
         start = time.perf_counter()
         chosen = backends if level_backends is None else level_backends[k]
         if level.has_bounds:
@@ -459,6 +469,7 @@ def solve_weighted_rows(
     backends: Sequence[QPBackend],
     damping: float,
     bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Sequence[slice]] | None = None,
+    curvature: Sequence[tuple[np.ndarray, float]] = (),
 ) -> HierarchyResult:
     r"""Weighted priorities: one QP over all levels, stacked in ``M`` and ``b``.
 
@@ -489,6 +500,10 @@ def solve_weighted_rows(
         Every level's inequality rows stacked, ``(G, lo, hi, weights, slices)``:
         ``lo − s ≤ G y ≤ hi + s`` with the cost :math:`\tfrac12 \sum w^2 s^2`, the
         weight of each row's level, and each level's rows in ``G`` (``None`` for none).
+    curvature
+        The curved tasks, ``(their rows in M, c_t)``: the Hessian is at least ``c_t``
+        along the directions the task's weighted rows move weakly (see
+        :func:`~.wanted_change.floor_weak_directions`).
 
     Returns
     -------
@@ -503,6 +518,8 @@ def solve_weighted_rows(
     ny = M.shape[1]
     H, g = np.empty((ny, ny)), np.empty(ny)
     normal_equations(M, b, row_weights, damping + _REGULARISATION, H, g)
+    for rows, c in curvature:
+        H = floor_weak_directions(M[rows] * row_weights[rows, None], H, c)
     per_level: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = []
     if bounds is not None and bounds[0].shape[0]:
         G, lo, hi, weights, slices = bounds

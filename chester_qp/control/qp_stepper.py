@@ -31,6 +31,7 @@ from .kinematics import KinematicsUpdate
 from .records import StepDetails, StepInfo
 from .reduction import Reduction
 from .stack import TaskStack
+from .wanted_change import WantedChange
 
 __all__ = ["HardBlock", "QPSettings", "QPStepper", "TaskBounds", "TaskReport"]
 
@@ -208,6 +209,7 @@ class QPStepper:
         # The rows' errors are read by the bounded tasks only: without them, one array
         # serves every step.
         self._errors = None if stack.has_bounds else np.zeros(stack.rows)
+        self._wanted = WantedChange(stack)
 
     def step(self, q: np.ndarray, dq_fixed: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         """One step from ``q`` with the fixed joints' change ``dq_fixed``."""
@@ -218,9 +220,10 @@ class QPStepper:
             raise self.report.non_finite_error(self.stack, r)
         t1 = time.perf_counter()
         # The known part of Δq: fixed joints, and the share of the free ones that the
-        # couplings force (x₀); the free rest is Δq_F = x₀ + Z y.
+        # couplings force (x₀); the free rest is Δq_F = x₀ + Z y. The QP sees the
+        # capped wanted change; the record measures the step against the full one.
         known, M, b, (C, lower, upper) = self.reduction.reduce(
-            A, r, q, dq_fixed, dt, self.kinematics.configuration
+            A, self._wanted.capped(A, r), q, dq_fixed, dt, self.kinematics.configuration
         )
         hard = _hard_blocks(self.reduction.bounds.step_blocks) if C is not None else []
         bounds = self._task_bounds(M, b, r, E, dt) if self.stack.has_bounds else None
@@ -285,17 +288,8 @@ class QPStepper:
         if bounds is not None:
             return self._solve_bounded(M, b, C, lower, upper, bounds)
         if s.mode == "hqp":
-            return solve_cascade(
-                [Level(M[rows], b[rows]) for rows in self.stack.level_slices],
-                C,
-                lower,
-                upper,
-                s.backends,
-                s.damping,
-                s.sv_tolerance,
-                s.singular_threshold,
-                s.level_backends,
-            )
+            slices = self.stack.level_slices
+            return self._cascade(M, b, slices, [Level(M[r], b[r]) for r in slices], C, lower, upper)
         return solve_weighted_rows(
             M,
             b,
@@ -306,6 +300,34 @@ class QPStepper:
             upper,
             s.backends,
             self._weighted_damping,
+            curvature=self._wanted.weighted_curvature(M, b, self._row_weights),
+        )
+
+    def _cascade(
+        self,
+        M: np.ndarray,
+        b: np.ndarray,
+        rows: list,
+        levels: list[Level],
+        C: np.ndarray | None,
+        lower: np.ndarray | None,
+        upper: np.ndarray | None,
+    ) -> HierarchyResult:
+        """The strict cascade over ``levels`` (whose equality rows are ``rows`` of
+        ``M`` and ``b``), each level damped for its residual (see
+        :mod:`~.wanted_change`)."""
+        s = self.settings
+        return solve_cascade(
+            levels,
+            C,
+            lower,
+            upper,
+            s.backends,
+            s.damping,
+            s.sv_tolerance,
+            s.singular_threshold,
+            s.level_backends,
+            self._wanted.level_curvature(M, b, rows),
         )
 
     def _solve_bounded(
@@ -327,17 +349,7 @@ class QPStepper:
                 Level(M[rows], b[rows], G[ix], lo[ix], hi[ix])
                 for rows, ix in zip(equalities, index)
             ]
-            return solve_cascade(
-                levels,
-                C,
-                lower,
-                upper,
-                s.backends,
-                s.damping,
-                s.sv_tolerance,
-                s.singular_threshold,
-                s.level_backends,
-            )
+            return self._cascade(M, b, equalities, levels, C, lower, upper)
         every = np.concatenate([np.arange(M.shape[0])[rows] for rows in equalities])
         sizes = np.cumsum([0] + [np.arange(M.shape[0])[rows].size for rows in equalities])
         slices = [slice(int(a), int(z)) for a, z in pairwise(sizes)]
@@ -361,4 +373,5 @@ class QPStepper:
                 weights,
                 [slice(int(a), int(z)) for a, z in pairwise(counts)],
             ),
+            self._wanted.weighted_curvature(M[every], b[every], self._row_weights[every], every),
         )
