@@ -35,7 +35,7 @@ from ...constraints import CollisionAvoidance, Coupling, JointLimits, JointLock,
 from ...control.controller import Controller
 from ...errors import ScenarioError, UnknownNameError
 from ...model.robot import Robot
-from ...tasks import Task
+from ...tasks import PointTask, Task
 from ..clearance import Clearance
 from ..rollout import Rollout
 from .recorder import Recorder
