@@ -34,7 +34,7 @@ SEED = 20261216
 ITERATION_BOUND = 10_000  # max_iter * max_iter_in, per ProxQP solve
 CALL_BOUND = 2 * ITERATION_BOUND  # per backend call: a level called infeasible is asked again
 STEP_TIME_BOUND = 5.0  # s: 8 times the slowest step measured (0.6 s)
-COST_TOL = 1e-11  # × max(1, |g|)
+COST_TOL = 1e-10  # × max(1, |g|): ProxQP stops at residuals of eps_abs = 1e-10
 CONSTRAINT_TOL = 1e-9
 POINT_TOL = 1e-5
 
