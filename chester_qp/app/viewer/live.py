@@ -10,9 +10,11 @@ with the body, as the scenario's goals do), until :meth:`LiveSession.release_goa
 
 Everything that changes the controller (goals, mode, gains, damping, reset) is queued
 and applied by the control thread between two steps: a controller steps one call at a
-time, and a step never sees a half-made change. The same methods serve a script or a
-notebook, which may also drive the loop itself with :meth:`LiveSession.step` instead
-of :meth:`LiveSession.start`.
+time, and a step never sees a half-made change. A change wakes the control thread at
+once, and the frame showing the step that used it is sent right after that step
+(:mod:`.live_loop`): the page sees the robot respond within a step and a frame. The
+same methods serve a script or a notebook, which may also drive the loop itself with
+:meth:`LiveSession.step` instead of :meth:`LiveSession.start`.
 
 Without ``scenario motion`` the scenario's clock stops: the prescribed joints keep
 their values and the goals stand still (zero feed-forward velocity).
@@ -32,11 +34,9 @@ import numpy as np
 from ...control.controller import MODES, Controller
 from ...control.records import StepInfo
 from ...errors import ChesterError, InvalidInputError, as_number, as_numbers, check_name
-from ..camera import CameraSettings
-from .follow import ROOT, Follower
 from .goals import PointGoals
-from .markers import GoalMarkers
-from .scene import Floor, RobotScene
+from .held_goals import HeldGoals
+from .live_loop import RealTimeLoop
 from .server import DEFAULT_HOST, DEFAULT_PORT, page_address, start_server
 
 __all__ = ["LiveSession", "LiveState"]
@@ -102,7 +102,14 @@ class LiveSession:
         The :class:`LiveState`.
     goals
         The point tasks between their frames and the world
-        (:class:`~chester_qp.app.viewer.goals.PointGoals`).
+        (:class:`~chester_qp.app.viewer.goals.PointGoals`), for the caller's thread.
+    held
+        The goals the user holds (:class:`~chester_qp.app.viewer.held_goals.HeldGoals`).
+    view, panel
+        The page's scene and panel (:class:`~chester_qp.app.viewer.live_view.LiveView`).
+    loop
+        The threads that step and send in real time
+        (:class:`~chester_qp.app.viewer.live_loop.RealTimeLoop`).
     """
 
     def __init__(
@@ -115,7 +122,7 @@ class LiveSession:
         fps: float = 50.0,
         start: bool = True,
     ) -> None:
-        from .live_panel import LivePanel
+        from .live_view import LiveView
 
         self.scenario = scenario.copy()
         self.robot = self.scenario.robot
@@ -128,35 +135,21 @@ class LiveSession:
         self.damping = np.atleast_1d(np.asarray(settings.get("damping", 1e-6), dtype=float))
         self.dls_damping = float(settings.get("dls_damping", 0.1))
         self.motion = True
-        # Two views of the point goals, one per thread (each has its own kinematics).
+        # Views of the point goals, one per thread (each has its own kinematics): the
+        # caller's, the control thread's, and the page's (in :class:`LiveView`).
         self.goals = PointGoals(self.scenario)
         self._control_goals = PointGoals(self.scenario)
-        self._held_lock = threading.Lock()
-        self._held: dict[str, np.ndarray] = {}
+        self.held = HeldGoals(self.scenario)
         self._commands: queue.SimpleQueue[Callable[[], None]] = queue.SimpleQueue()
-        self._lock = threading.Lock()
-        self._stop = threading.Event()
         self._paused = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._publisher: threading.Thread | None = None
-        # Set by the control thread after a step that applied a change (a goal): the
-        # frame showing it goes out at once rather than at the next tick.
-        self._changed = threading.Event()
+        self.loop = RealTimeLoop(self.dt, self.fps, self._tick, self.publish)
         self.on_frame: list[Callable[[LiveState], None]] = []
         self.controller, self.prescribed = self._build()
         self.state = LiveState(self.scenario.q_start)
-        self._camera = CameraSettings.from_mapping(self.scenario.render.get("camera"))
-        self.server = server = start_server(
-            host, port, label=f"chester_qp live · {self.scenario.name}"
-        )
-        self.url = page_address(server)
-        origin = self.robot.frame_pose(self.state.q, self._camera.body)[0]
-        self.follower = Follower(server, self._camera, origin)  # first: the root of the rest
-        self.scene = RobotScene(server, self.robot, f"{ROOT}/robot")
-        floor = self.scenario.render.get("floor", "fixed")
-        self.floor = Floor(server, self.scene.shapes.floor_height, floor, name=f"{ROOT}/floor")
-        self.markers = GoalMarkers(server, self.goals.names, f"{ROOT}/goals")
-        self.panel = LivePanel(server, self)
+        self.server = start_server(host, port, label=f"chester_qp live · {self.scenario.name}")
+        self.url = page_address(self.server)
+        self.view = LiveView(self.server, self)
+        self.panel = self.view.panel
         self.publish()
         if start:
             self.start()
@@ -176,7 +169,9 @@ class LiveSession:
 
     def _queue(self, command: Callable[[], None]) -> None:
         self._commands.put(command)
-        if self._thread is None:  # stepped by hand: apply now
+        if self.loop.running:
+            self.loop.wake()  # applied now, not at the next tick
+        else:  # stepped by hand: apply now
             self._apply_commands()
 
     def _apply_commands(self) -> bool:
@@ -199,25 +194,19 @@ class LiveSession:
         check_name("point task", name, self.goals.names, show_all=True)
         position = as_numbers(world, 3, f"goal of {name!r}")
 
-        def hold() -> None:
-            value = self._control_goals.from_world(self.state.q, name, position)
-            with self._held_lock:
-                self._held[name] = value
-
-        self._queue(hold)
+        self._queue(
+            lambda: self.held.hold(
+                name, self._control_goals.from_world(self.state.q, name, position)
+            )
+        )
 
     def release_goals(self) -> None:
         """Let every point task follow its scenario goal again."""
-        self._queue(self._release)
-
-    def _release(self) -> None:
-        with self._held_lock:
-            self._held.clear()
+        self._queue(self.held.release)
 
     def held_goals(self) -> dict[str, np.ndarray]:
         """The goals the user holds, in their tasks' frames."""
-        with self._held_lock:
-            return {name: value.copy() for name, value in self._held.items()}
+        return self.held.copy()
 
     def set_mode(self, mode: str) -> None:
         """Switch the controller to ``mode`` (``"hqp"``, ``"weighted"`` or ``"dls"``)."""
@@ -276,7 +265,7 @@ class LiveSession:
         """Back to the start configuration and time, every goal released."""
 
         def apply() -> None:
-            self._release()
+            self.held.release()
             self.state = LiveState(self.scenario.q_start)
             self.controller, self.prescribed = self._build()
 
@@ -297,16 +286,6 @@ class LiveSession:
         return self._paused.is_set()
 
     # -- one step --------------------------------------------------------------------
-
-    def _set_targets(self, t_previous: float, t: float) -> None:
-        scenario = self.scenario
-        if self.motion:
-            scenario.set_targets(t_previous, t)
-        else:
-            for name in self.goals.names:
-                scenario.task(name).set_target(scenario.goal(name, t_previous)[0], np.zeros(3))
-        for name, position in self.held_goals().items():
-            scenario.task(name).set_target(position, np.zeros(3))
 
     def step(self, show: bool = True) -> StepInfo:
         """Apply the queued changes and take one control step.
@@ -335,13 +314,13 @@ class LiveSession:
                     [q[self.robot.joint_index(j)] for j in self.scenario.prescribed_joints]
                 )
             self.prescribed.set_values(values)
-        self._set_targets(t_previous, t)
+        self.held.set_targets(self.goals.names, self.motion, t_previous, t)
         start = time.perf_counter()
         q_next, info = self.controller.step(q, self.dt)
         state.step_times.append(time.perf_counter() - start)
         state.q, state.t, state.info = q_next, t, info
         state.steps += 1
-        if show and self._thread is None:
+        if show and not self.loop.running:
             self.publish()
         return info
 
@@ -349,30 +328,13 @@ class LiveSession:
 
     def goal_positions(self) -> dict[str, np.ndarray]:
         """Every point task's goal in the world, at the last configuration."""
-        q, t = self.state.q, self.state.t
-        held_goals = self.held_goals()
-        out = {}
-        for name in self.goals.names:
-            held = held_goals.get(name)
-            if held is None:
-                out[name] = self.goals.goal_world(q, name, t)
-            else:
-                out[name] = self.goals.to_world(q, name, self.goals.fill_free_axes(q, name, held))
-        return out
+        return self.held.world(self.goals, self.state.q, self.state.t)
 
     def publish(self) -> None:
-        """Send the robot, its goals and the readouts to the page."""
+        """Send the robot, its goals and the readouts to the page (one frame)."""
         state = self.state
-        with self._lock:
-            self.scene.show(state.q)
-            self.floor.place(self.scene, self._camera.body)
-            goals = self.goal_positions()
-            points = {n: self.goals.tracked_world(state.q, n) for n in self.goals.names}
-            self.markers.show(goals, points)
-            self.panel.show(goals)
-            self.follower.move(self.scene.body_position(self._camera.body))
-            state.frames += 1
-        self.server.flush()  # now, not at the end of viser's sending window
+        self.view.show(state.q, state.t, self.held)
+        state.frames += 1
         for callback in self.on_frame:
             callback(state)
 
@@ -380,54 +342,24 @@ class LiveSession:
 
     def start(self) -> None:
         """Run the controller in real time, and send frames at ``fps``, in two
-        background threads (sending a frame never delays a step)."""
-        if self._thread is not None:
-            return
-        self._thread = threading.Thread(target=self._control, name="chester_qp-live", daemon=True)
-        self._publisher = threading.Thread(
-            target=self._frames, name="chester_qp-live-frames", daemon=True
-        )
-        self._thread.start()
-        self._publisher.start()
+        background threads (:class:`~chester_qp.app.viewer.live_loop.RealTimeLoop`)."""
+        self.loop.start()
 
-    def _control(self) -> None:
-        tick = time.perf_counter()
-        while not self._stop.is_set():
-            changed = self._apply_commands()
-            if not self._paused.is_set():
-                try:
-                    self.step()
-                except ChesterError as error:
-                    self.state.error = f"{type(error).__name__}: {error}"
-                    self._paused.set()
-            if changed:
-                self._changed.set()
-            tick += self.dt
-            wait = tick - time.perf_counter()
-            if wait > 0:
-                self._stop.wait(wait)
-            elif wait < -0.1:  # far behind (a slow machine): drop the backlog
-                tick = time.perf_counter()
-
-    def _frames(self) -> None:
-        period = 1.0 / self.fps
-        tick = time.perf_counter()
-        while not self._stop.is_set():
-            self._changed.clear()
-            self.publish()
-            tick += period
-            wait = tick - time.perf_counter()
-            if wait > 0:
-                self._changed.wait(wait)  # a change cuts the wait short
-            else:
-                tick = time.perf_counter()
+    def _tick(self) -> bool:
+        """One tick of the control thread: the queued changes, then a step unless
+        paused; whether there were changes (the page is then sent the result)."""
+        changed = self._apply_commands()
+        if not self._paused.is_set():
+            try:
+                self.step()
+            except ChesterError as error:
+                self.state.error = f"{type(error).__name__}: {error}"
+                self._paused.set()
+        return changed
 
     def close(self) -> None:
         """Stop the loop and the server."""
-        self._stop.set()
-        for thread in (self._thread, self._publisher):
-            if thread is not None:
-                thread.join(timeout=5.0)
+        self.loop.stop()
         self.server.stop()
 
     def __enter__(self) -> LiveSession:

@@ -3,19 +3,27 @@ goal as three numbers, and readouts of the last steps.
 
 The goal fields and the gizmos are two ways to place a goal: typing a position moves
 the gizmo there (through the session, which holds the goal and draws it), dragging a
-gizmo writes its position into the field. Readouts (step time, real-time factor, the
-levels' residuals, the tasks out of reach) are rewritten a few times a second.
+gizmo writes its position into the field. While a goal is the scenario's (not held),
+its gizmo and its field follow it as the scenario's motion moves it; a held goal's
+field keeps what the user typed or dragged, and a gizmo being dragged is not moved.
+Readouts (step time, real-time factor, the levels' residuals, the tasks out of
+reach) and the followed fields are rewritten a few times a second.
+
+A typed or dragged goal is handed to the session on viser's event loop, as it arrives (the
+session only queues it and wakes its control thread), rather than through viser's
+thread pool: one hand-over fewer between the page and the step that uses it.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Collection, Mapping
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ...control.controller import MODES
+from ...errors import ChesterError
 from .follow import ROOT
 
 if TYPE_CHECKING:
@@ -27,6 +35,9 @@ __all__ = ["READOUT_PERIOD", "LivePanel"]
 READOUT_PERIOD = 0.25
 #: Gizmo size (m).
 _GIZMO = 0.09
+#: A followed field is rewritten when its goal moved by more than this (m): half the
+#: fields' step, so that the field shows the goal to the digits it displays.
+_FIELD_TOLERANCE = 5e-4
 
 
 class LivePanel:
@@ -117,14 +128,19 @@ class LivePanel:
         self.pause.visible, self.resume.visible = not paused, paused
 
     def _typed(self, name: str) -> Any:
-        def callback(event: Any) -> None:
-            if event.client is not None:
+        async def callback(event: Any) -> None:
+            # A coroutine: viser awaits it on its event loop, at once (see the module).
+            if event.client is None:  # the server's own write (a followed goal)
+                return
+            try:
                 self.session.set_goal(name, np.asarray(self.fields[name].value, dtype=float))
+            except ChesterError as error:  # a value the session refuses: shown, not raised
+                self.session.state.error = str(error)
 
         return callback
 
     def _dragged(self, name: str) -> Any:
-        def callback(event: Any) -> None:
+        async def callback(event: Any) -> None:  # on the event loop, as :meth:`_typed`
             phase = getattr(event, "phase", "update")
             if phase == "start":
                 self.dragging.add(name)
@@ -136,19 +152,31 @@ class LivePanel:
 
         return callback
 
-    def show(self, goals: Mapping[str, np.ndarray]) -> None:
+    def show(self, goals: Mapping[str, np.ndarray], held: Collection[str] = ()) -> None:
         """Move the gizmos to the goals (but not one being dragged) and, every
-        :data:`READOUT_PERIOD`, rewrite the readouts."""
+        :data:`READOUT_PERIOD`, rewrite the readouts and the fields of the goals not
+        ``held`` (the scenario's, which its motion moves)."""
         for name, position in goals.items():
             if name not in self.dragging:
                 self.gizmos[name].position = position
         now = time.perf_counter()
         if now - self._last_readout >= READOUT_PERIOD:
             self._last_readout = now
+            self.follow_fields(goals, held)
             self.readout.content = self.readouts()
             paused = self.session.paused
             if self.pause.visible == paused:
                 self.pause.visible, self.resume.visible = not paused, paused
+
+    def follow_fields(self, goals: Mapping[str, np.ndarray], held: Collection[str]) -> None:
+        """Write into each field the goal it shows, unless the user holds that goal
+        (typed or dragged: the field is the user's) or drags its gizmo."""
+        for name, position in goals.items():
+            if name in held or name in self.dragging:
+                continue
+            field = self.fields[name]
+            if np.max(np.abs(np.asarray(field.value, dtype=float) - position)) > _FIELD_TOLERANCE:
+                field.value = tuple(round(float(v), 4) for v in position)
 
     def readouts(self) -> str:
         """The readouts as Markdown."""
