@@ -33,8 +33,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from ..errors import ChesterError, InvalidInputError, check_name
+from ..errors import ChesterError, InvalidInputError
 from .camera import FPS_RANGE
+from .choices import check_run_choices
 
 _DEFAULT_SCENARIO = "skate"
 
@@ -55,17 +56,6 @@ def _scenarios(args: argparse.Namespace) -> int:
         scenario = load_scenario(name)
         print(f"{name:<{width}}  {scenario.duration:5.1f} s  {scenario.description}")
     return 0
-
-
-def _check_run_choices(modes: Sequence[str], solver: str | None) -> None:
-    """Refuse an unknown mode or solver before any run starts."""
-    from ..control.controller import MODES
-    from ..solvers import installed_solvers
-
-    for mode in modes:
-        check_name("mode", mode, MODES, show_all=True)
-    if solver is not None:
-        check_name("QP solver", solver, installed_solvers(), show_all=True)
 
 
 def _run(scenario, mode: str, solver: str | None, duration: float | None):
@@ -96,7 +86,7 @@ def _run_command(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
     from .summary import format_summary
 
-    _check_run_choices([args.mode] if args.mode else [], args.solver)
+    check_run_choices([args.mode] if args.mode else [], args.solver)
     scenario = load_scenario(args.scenario, overrides=_overrides(args))
     scenario.steps(args.duration)  # a duration too long for the machine, before anything
     out = Path(args.out) if args.out else Path("runs") / scenario.name
@@ -125,7 +115,7 @@ def _compare_command(args: argparse.Namespace) -> int:
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     if not modes:
         raise InvalidInputError(f"--modes needs at least one mode, got {args.modes!r}")
-    _check_run_choices(modes, args.solver)
+    check_run_choices(modes, args.solver)
     scenario = load_scenario(args.scenario, overrides=_overrides(args))
     scenarios = [scenario] + [load_scenario(name) for name in args.with_ or []]
     for each in scenarios:

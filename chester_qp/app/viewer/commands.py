@@ -23,7 +23,7 @@ from typing import Any
 
 from .server import DEFAULT_HOST, DEFAULT_PORT
 
-__all__ = ["add_commands", "serve_until_interrupted"]
+__all__ = ["add_commands", "open_live", "serve_until_interrupted"]
 
 
 def serve_until_interrupted(url: str, what: str, close: Callable[[], None]) -> int:
@@ -63,12 +63,21 @@ def _live_scenario(args: argparse.Namespace) -> Any:
     return frame_scenario(Robot(args.robot), frames)
 
 
-def _live(args: argparse.Namespace) -> int:
+def open_live(args: argparse.Namespace) -> Any:
+    """The :class:`~chester_qp.app.viewer.live.LiveSession` that ``chester-qp live``
+    serves for its parsed ``args`` (started, serving its page)."""
+    from ..choices import check_run_choices
     from .live import LiveSession
 
+    # The run choices as ``chester-qp run`` checks them, before a scenario loads.
+    check_run_choices([args.mode] if args.mode else [], args.solver)
     scenario = _live_scenario(args)
-    session = LiveSession(scenario, args.host, args.port, args.mode, args.solver, args.fps)
-    return serve_until_interrupted(session.url, f"live {scenario.name}", session.close)
+    return LiveSession(scenario, args.host, args.port, args.mode, args.solver, args.fps)
+
+
+def _live(args: argparse.Namespace) -> int:
+    session = open_live(args)
+    return serve_until_interrupted(session.url, f"live {session.scenario.name}", session.close)
 
 
 def _add_server_options(parser: argparse.ArgumentParser) -> None:

@@ -31,9 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from ...control.controller import MODES, Controller
+from ...control.controller import Controller
 from ...control.records import StepInfo
 from ...errors import ChesterError, InvalidInputError, as_number, as_numbers, check_name
+from ..choices import check_run_choices
 from .goals import PointGoals
 from .held_goals import HeldGoals
 from .live_loop import RealTimeLoop
@@ -129,7 +130,8 @@ class LiveSession:
         self.dt = float(self.scenario.dt)
         self.fps = as_number(fps, "fps", minimum=1.0)
         settings = self.scenario.controller_settings
-        self.mode = check_name("mode", mode or settings.get("mode", "hqp"), MODES, show_all=True)
+        self.mode = mode or settings.get("mode", "hqp")
+        check_run_choices([self.mode], solver)
         self.solver = solver
         # ε per level as the file gives it (one number for every level, or one each).
         self.damping = np.atleast_1d(np.asarray(settings.get("damping", 1e-6), dtype=float))
@@ -210,7 +212,7 @@ class LiveSession:
 
     def set_mode(self, mode: str) -> None:
         """Switch the controller to ``mode`` (``"hqp"``, ``"weighted"`` or ``"dls"``)."""
-        check_name("mode", mode, MODES, show_all=True)
+        check_run_choices([mode])
 
         def switch() -> None:
             self.mode = mode
