@@ -152,16 +152,22 @@ def _inputs(page, name: str):
     return row.locator("input")
 
 
-def _delays(session, page, recorder, trials: int) -> list[tuple[float, float]]:
+def _delays(session, page, recorder, trials: int) -> list[tuple[float, ...]]:
     received_at: list[float] = []
+    steps_at: list[int] = []
+    sent: list[tuple[float, int]] = []  # (time a frame went out, steps it shows)
     set_goal = session.set_goal
 
     def timed_set_goal(name, world):
         received_at.append(time.time())
+        steps_at.append(session.state.steps)
         set_goal(name, world)
 
     session.set_goal = timed_set_goal  # type: ignore[method-assign]
-    page.get_by_text("scenario motion").click(timeout=120_000)
+    session.on_frame.append(lambda state: sent.append((time.time(), state.steps)))
+    # The motion is stopped from Python: a click waits for the page's next input
+    # frame, which a CPU-drawn canvas on a loaded machine may hold back for a minute.
+    session.set_motion(False)
     while session.motion:
         page.wait_for_timeout(20)
     page.wait_for_timeout(1500)
@@ -169,9 +175,8 @@ def _delays(session, page, recorder, trials: int) -> list[tuple[float, float]]:
     # The field keeps what was typed last: start from where the toe stands.
     point = session.goals.tracked_world(session.state.q, TOE)
     for i, value in enumerate(point):
-        field = _inputs(page, TOE).nth(i)
-        field.fill(f"{value:.4f}")
-        field.press("Tab")
+        _inputs(page, TOE).nth(i).evaluate(_TYPE, f"{value:.4f}")
+        page.wait_for_timeout(100)  # the page sends one change per 50 ms
     page.wait_for_timeout(1500)
     index = session.goals.names.index(TOE)
     out = []
@@ -199,9 +204,15 @@ def _delays(session, page, recorder, trials: int) -> list[tuple[float, float]]:
                     response = t
                     break
         if response is None or not received_at:  # counted, not timed
-            out.append((np.nan, np.nan, float(still)))
+            out.append((np.nan, np.nan, np.nan, float(still)))
         else:
-            out.append((received_at[0] - start, response - start, float(still)))
+            # The first frame sent after the session had the goal that shows a step
+            # taken after it: the response leaving the server.
+            shown = next(
+                (t for t, steps in list(sent) if t >= received_at[0] and steps > steps_at[0]),
+                np.nan,
+            )
+            out.append((received_at[0] - start, shown - start, response - start, float(still)))
         page.wait_for_timeout(1500)  # the toe settles before the next goal
     return out
 
@@ -237,6 +248,7 @@ def main(argv: list[str] | None = None) -> int:
         page.wait_for_timeout(5000)  # the scene is built and drawing
         rates = np.array(_rates(session, page, recorder, args.seconds, args.repeats))
         trials = np.array(_delays(session, page, recorder, args.trials))
+        error = session.state.error
         browser.close()
 
     def spread(column: np.ndarray) -> str:
@@ -252,14 +264,15 @@ def main(argv: list[str] | None = None) -> int:
             ]
         )
     ]
-    still = int(trials[:, 2].sum())
-    missed = int(np.count_nonzero(np.isnan(trials[:, 1])))
-    delays = trials[~np.isnan(trials[:, 1]), :2] * 1e3
+    still = int(trials[:, 3].sum())
+    missed = int(np.count_nonzero(np.isnan(trials[:, 2])))
+    delays = trials[~np.isnan(trials[:, 2]), :3] * 1e3
     delay_rows = [
-        [what, f"{np.median(delays[:, i]):.1f}", f"{np.percentile(delays[:, i], 90):.1f}",
-         f"{delays[:, i].max():.1f}", goal]
+        [what, f"{np.nanmedian(delays[:, i]):.1f}", f"{np.nanpercentile(delays[:, i], 90):.1f}",
+         f"{np.nanmax(delays[:, i]):.1f}", goal]
         for i, (what, goal) in enumerate(
             [("typed goal → session receives it (ms)", ""),
+             ("typed goal → the server sends the robot's response (ms)", ""),
              ("typed goal → robot's response arrives in the page (ms)", "≤ 50")]
         )
     ]  # fmt: skip
@@ -270,6 +283,9 @@ def main(argv: list[str] | None = None) -> int:
         "Headless Chromium with WebGL on SwiftShader (the CPU), on the same machine as the "
         "server; arrival = when Playwright relays the message to this script (an upper "
         "bound of when the page got it).",
+        "The session stopped on an error: " + error
+        if error
+        else "The session ran without an error.",
         machine_line(),
     ]
     write_table(

@@ -68,6 +68,9 @@ def test_view_prints_the_address_and_serves_the_page_until_interrupted(log):
 def test_mistakes_exit_with_2_and_say_what_is_wrong(log, capsys):
     assert main(["live", "skate", "--mode", "fast", "--port", str(free_port())]) == 2
     assert "unknown mode 'fast'; valid choices: dls, hqp, weighted" in capsys.readouterr().err
+    # The solver is checked as 'chester-qp run' checks it, before any server starts.
+    assert main(["live", "skate", "--solver", "nosuch", "--port", str(free_port())]) == 2
+    assert "unknown QP solver 'nosuch'; valid choices: " in capsys.readouterr().err
     assert main(["live", "--frames", "tip"]) == 2
     assert "--frames goes with --robot" in capsys.readouterr().err
     with socket.socket() as taken:

@@ -26,6 +26,9 @@ class Page:
 
     def __init__(self, browser: Any, url: str) -> None:
         self.page = browser.new_page(viewport=VIEWPORT)
+        # A click waits for the page's next input frame, which a CPU-drawn canvas on a
+        # busy machine may hold back for long: every action gets the page's timeout.
+        self.page.set_default_timeout(PAGE_TIMEOUT * 1e3)
         self.page.goto(url, timeout=PAGE_TIMEOUT * 1e3)
         self.page.wait_for_selector("canvas", timeout=PAGE_TIMEOUT * 1e3)
         # The notice that WebGL runs in software covers a corner of the view.
