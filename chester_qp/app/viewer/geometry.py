@@ -162,14 +162,21 @@ def visual_shapes(model: mujoco.MjModel) -> VisualShapes:
     -------
     VisualShapes
         One :class:`Shape` per visible robot geom, placed in its body's frame
-        (``geom_pos``/``geom_quat`` applied to the geom's mesh).
+        (``geom_pos``/``geom_quat`` applied to the geom's mesh). A robot without a
+        geom in :data:`~chester_qp.app.render.VISIBLE_GROUPS` (a URDF whose visual
+        meshes could not be loaded, only its collision shapes) is drawn from all
+        its geoms: a robot shown by its collision shapes rather than not at all.
     """
     shapes: list[Shape] = []
     skipped: list[str] = []
     floor, floor_height = -1, 0.0
     ground = (int(_GEOM.mjGEOM_PLANE), int(_GEOM.mjGEOM_HFIELD))
+    robot = model.geom_bodyid != 0
+    drawn = np.isin(model.geom_group, VISIBLE_GROUPS)
+    if not np.any(drawn & robot):
+        drawn = np.ones(model.ngeom, dtype=bool)
     for g in range(model.ngeom):
-        if int(model.geom_group[g]) not in VISIBLE_GROUPS:
+        if not drawn[g]:
             continue
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
         body = int(model.geom_bodyid[g])

@@ -35,6 +35,9 @@ __all__ = ["READOUT_PERIOD", "LivePanel"]
 READOUT_PERIOD = 0.25
 #: Gizmo size (m).
 _GIZMO = 0.09
+#: Seconds after the user's last edit of a field during which it is not followed: the
+#: edit reaches the session's held goals only at the control thread's next step.
+_EDIT_GRACE = 1.0
 #: A followed field is rewritten when its goal moved by more than this (m): half the
 #: fields' step, so that the field shows the goal to the digits it displays.
 _FIELD_TOLERANCE = 5e-4
@@ -80,6 +83,7 @@ class LivePanel:
         self.fields: dict[str, Any] = {}
         self.gizmos: dict[str, Any] = {}
         self.dragging: set[str] = set()
+        self._edited: dict[str, float] = {}  # field: when the user last changed it
         start = session.goal_positions()
         with gui.add_folder("Goals (world, m)"):
             for name in session.goals.names:
@@ -132,6 +136,7 @@ class LivePanel:
             # A coroutine: viser awaits it on its event loop, at once (see the module).
             if event.client is None:  # the server's own write (a followed goal)
                 return
+            self._edited[name] = time.perf_counter()
             try:
                 self.session.set_goal(name, np.asarray(self.fields[name].value, dtype=float))
             except ChesterError as error:  # a value the session refuses: shown, not raised
@@ -144,6 +149,7 @@ class LivePanel:
             phase = getattr(event, "phase", "update")
             if phase == "start":
                 self.dragging.add(name)
+            self._edited[name] = time.perf_counter()
             position = np.asarray(event.target.position, dtype=float)
             self.session.set_goal(name, position)
             self.fields[name].value = tuple(float(v) for v in position)
@@ -170,9 +176,13 @@ class LivePanel:
 
     def follow_fields(self, goals: Mapping[str, np.ndarray], held: Collection[str]) -> None:
         """Write into each field the goal it shows, unless the user holds that goal
-        (typed or dragged: the field is the user's) or drags its gizmo."""
+        (typed or dragged: the field is the user's), drags its gizmo, or has just
+        changed it (:data:`_EDIT_GRACE`: the change may not be held yet)."""
+        now = time.perf_counter()
         for name, position in goals.items():
             if name in held or name in self.dragging:
+                continue
+            if now - self._edited.get(name, -np.inf) < _EDIT_GRACE:
                 continue
             field = self.fields[name]
             if np.max(np.abs(np.asarray(field.value, dtype=float) - position)) > _FIELD_TOLERANCE:

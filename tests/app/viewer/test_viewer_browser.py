@@ -19,6 +19,7 @@ which is what draws the 3D canvas on a machine without a GPU.
 from __future__ import annotations
 
 import importlib.metadata
+import re
 import time
 import warnings
 from collections.abc import Iterator
@@ -127,7 +128,8 @@ def test_replay_draws_the_robot_and_follows_the_timeline(browser, artefacts, ska
 
 def _labelled(page: Page, label: str):
     """The control whose label is ``label`` (its first input: viser ties the label to it)."""
-    tag = page.page.locator("label", has_text=label).first
+    exact = re.compile(f"^{re.escape(label)}$")  # not "Dark mode" for "mode"
+    tag = page.page.locator("label").filter(has_text=exact).first
     return page.page.locator(f'[id="{tag.get_attribute("for")}"]')
 
 
