@@ -238,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     ):
         browser = launch_chromium(playwright)
         page = browser.new_page(viewport={"width": 1000, "height": 650})
+        # A loaded machine's CPU-drawn page answers Playwright slowly: no action times out.
+        page.set_default_timeout(300_000)
         recorder = Recorder(page)
         page.goto(session.url, timeout=120_000)
         page.wait_for_selector("canvas", timeout=120_000)
