@@ -313,7 +313,8 @@ def test_live_of_another_robot_follows_a_goal_typed_in_the_page(browser, artefac
             robot = session.robot
             here = robot.frame_position(session.state.q, frame)
             np.testing.assert_allclose(_field(page, frame), here, atol=FIELD_ATOL)
-            goal = here + np.array([0.10, 0.0, -0.10])
+            # Forward, which the arm reaches from its start (down it meets its limits).
+            goal = here + np.array([0.05, 0.0, 0.0])
             _type(_goal_inputs(page, frame), goal)
             _until(
                 lambda: np.linalg.norm(robot.frame_position(session.state.q, frame) - goal) < 2e-3,
