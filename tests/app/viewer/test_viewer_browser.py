@@ -289,6 +289,9 @@ def test_live_mode_gain_and_damping_set_from_the_page(live, artefacts):
     page.shot(artefacts / "live_controls.png")
 
 
+#: Least share of the 3D view that changes when the Panda's hand moves 5 cm.
+ARM_MOVED = 0.001
+
 PANDA = ROBOTS / "panda_description" / "urdf" / "panda.urdf" if ROBOTS is not None else None
 
 
@@ -322,9 +325,10 @@ def test_live_of_another_robot_follows_a_goal_typed_in_the_page(browser, artefac
                 "the hand reaching the typed goal",
             )
             assert session.state.error is None and np.all(np.isfinite(session.state.q))
-            # The arm is drawn where it went.
+            # The arm is drawn where it went: a slim arm 5 cm on, at 2 m, changes less
+            # of the view than a whole robot does.
             page.wait_for(
-                lambda im: changed_fraction(Page.view(im), Page.view(start)) > ROBOT_SHARE,
+                lambda im: changed_fraction(Page.view(im), Page.view(start)) > ARM_MOVED,
                 "the arm moved",
             )
             page.shot(artefacts / "live_panda_after.png")
