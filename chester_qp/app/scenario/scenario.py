@@ -322,8 +322,8 @@ class Scenario:
         scenario = self.copy()
         controller, prescribed = scenario.build_controller(mode=mode, solver=solver, **overrides)
         recorder = Recorder(scenario, controller, steps)
-        values = scenario._motion_values() if prescribed is not None else None
-        targets = scenario._target_setters()
+        values = _motion_values(scenario) if prescribed is not None else None
+        targets = _target_setters(scenario)
         record, step, clock, dt = recorder.record, controller.step, time.perf_counter, self.dt
         q = self.q_start.copy()
         for k in range(1, steps + 1):
@@ -341,32 +341,34 @@ class Scenario:
                 progress(k, steps)
         return recorder.finish(clearance)
 
-    def _motion_values(self) -> Callable[[float, np.ndarray], np.ndarray]:
-        """:meth:`prescribed_values` with what does not change over a run looked up
-        once: the joints' order, the motions, the robot's joint names."""
-        order = self.prescribed_joints
-        motions = list(self.motions.items())
-        travel, dt, names = self.travel, self.dt, self.robot.joint_names
 
-        def values(t: float, q_previous: np.ndarray) -> np.ndarray:
-            at = {name: motion(t)[0] for name, motion in motions}
-            if travel is not None:
-                travel.move(at, q_previous, dt, names)
-            return np.array([at[name] for name in order])
+def _motion_values(scenario: Scenario) -> Callable[[float, np.ndarray], np.ndarray]:
+    """:meth:`Scenario.prescribed_values` with what does not change over a run looked up
+    once: the joints' order, the motions, the robot's joint names."""
+    order = scenario.prescribed_joints
+    motions = list(scenario.motions.items())
+    travel, dt, names = scenario.travel, scenario.dt, scenario.robot.joint_names
 
-        return values
+    def values(t: float, q_previous: np.ndarray) -> np.ndarray:
+        at = {name: motion(t)[0] for name, motion in motions}
+        if travel is not None:
+            travel.move(at, q_previous, dt, names)
+        return np.array([at[name] for name in order])
 
-    def _target_setters(self) -> list[Callable[[float, float], None]]:
-        """What :meth:`set_targets` calls, one per task that moves: a point task with a
-        goal sets its goal's position at ``t_previous`` and velocity at ``t`` (as
-        :meth:`PointSpec.set_target`), every other task its own ``set_target``."""
-        setters: list[Callable[[float, float], None]] = []
-        for spec in self.task_specs:
-            if isinstance(spec, PointSpec) and spec.goal is not None:
-                setters.append(_point_setter(spec.goal, spec.task))
-            elif not isinstance(spec, PostureSpec):
-                setters.append(spec.set_target)
-        return setters
+    return values
+
+
+def _target_setters(scenario: Scenario) -> list[Callable[[float, float], None]]:
+    """What :meth:`Scenario.set_targets` calls, one per task that moves: a point task with a
+    goal sets its goal's position at ``t_previous`` and velocity at ``t`` (as
+    :meth:`PointSpec.set_target`), every other task its own ``set_target``."""
+    setters: list[Callable[[float, float], None]] = []
+    for spec in scenario.task_specs:
+        if isinstance(spec, PointSpec) and spec.goal is not None:
+            setters.append(_point_setter(spec.goal, spec.task))
+        elif not isinstance(spec, PostureSpec):
+            setters.append(spec.set_target)
+    return setters
 
 
 def _point_setter(goal: PointGoal, task: PointTask) -> Callable[[float, float], None]:
