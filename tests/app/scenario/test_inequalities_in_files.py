@@ -22,7 +22,7 @@ def test_skate_clearance_is_shipped_with_hard_collision_avoidance():
     assert "skate_clearance" in cq.list_scenarios()
     sc = cq.load_scenario("skate_clearance")
     (avoid,) = sc.collision_avoidance
-    assert avoid.min_distance == 0.02
+    assert avoid.min_distance == 0.0201  # 20 mm kept, with 0.1 mm for the rows' linearisation
     ctrl, _ = sc.build_controller()
     assert avoid in ctrl.constraints
     assert sc.summary_settings["clearance_every"] == 1
@@ -76,7 +76,7 @@ def test_bounds_and_collision_tasks_in_a_file(tmp_path):
 @pytest.mark.parametrize(
     ("old", "new", "expected"),
     [
-        ("min_distance = 0.02 ", "min_distance = -0.02 ", ["min_distance", ">= 0"]),
+        ("min_distance = 0.0201 ", "min_distance = -0.02 ", ["min_distance", ">= 0"]),
         ('["front_right_*", "board"]', '["front_right_*", "bord"]', ["pairs", "bord", "board"]),
         ('["front_right_*", "board"]', '["front_right_*"]', ["pairs", "[first, second]"]),
         ('["front_right_*", "board"]', '["frnt_right_*", "board"]', ["selects no collision shape"]),
