@@ -42,6 +42,7 @@ from .records import StepDetails, StepInfo
 from .reduction import Reduction
 from .stack import TaskStack
 from .step_input import StepInput
+from .wanted_change import RESIDUAL_DAMPING
 
 __all__ = ["MODES", "ON_INFEASIBLE", "Controller"]
 
@@ -110,6 +111,12 @@ class Controller:
         above what the damping alone leaves undone on a reachable goal.
     sv_tolerance
         Relative floor of the singular threshold (at least 1e-8 is used).
+    residual_damping
+        ``κ`` of the QP modes' damping that grows with a task's residual along the
+        directions its rows move weakly (default 0.25; see
+        :mod:`~chester_qp.control.wanted_change`): it keeps a goal out of reach at a
+        singularity from making the joints chatter. 0 turns it off, and ``weighted``
+        then solves exactly mink's problem.
     solver_settings
         Extra keyword arguments for the backend.
     outside_limits
@@ -142,6 +149,7 @@ class Controller:
         reach_tolerance: float = 5e-4,
         sv_tolerance: float = 1e-9,
         singular_threshold: float | Sequence[float] | None = None,
+        residual_damping: float = RESIDUAL_DAMPING,
         solver_settings: Mapping[str, object] | None = None,
         outside_limits: str = "raise",
     ) -> None:
@@ -180,6 +188,7 @@ class Controller:
         )
         self.reach_tolerance = as_number(reach_tolerance, "reach_tolerance", minimum=0.0)
         self.sv_tolerance = as_number(sv_tolerance, "sv_tolerance", minimum=0.0)
+        self.residual_damping = as_number(residual_damping, "residual_damping", minimum=0.0)
         gamma = as_number(dls_damping, "dls_damping", minimum=0.0)
         self.reduction = Reduction(robot, constraints, enforce_limits=self.mode != "dls")
         check_tasks_can_move(self.tasks, self.task_names, robot, self.reduction)
@@ -205,6 +214,7 @@ class Controller:
                 self.singular_threshold,
                 self.sv_tolerance,
                 self.level_weights,
+                self.residual_damping,
             )
             self._stepper = QPStepper(self.reduction, self._stack, kinematics, qp, report)
         self._input = StepInput(robot, self.tasks)

@@ -31,7 +31,7 @@ from .kinematics import KinematicsUpdate
 from .records import StepDetails, StepInfo
 from .reduction import Reduction
 from .stack import TaskStack
-from .wanted_change import WantedChange
+from .wanted_change import RESIDUAL_DAMPING, WantedChange
 
 __all__ = ["HardBlock", "QPSettings", "QPStepper", "TaskBounds", "TaskReport"]
 
@@ -58,6 +58,7 @@ class QPSettings:
     singular_threshold: np.ndarray
     sv_tolerance: float
     level_weights: np.ndarray
+    residual_damping: float = RESIDUAL_DAMPING
 
 
 @dataclass
@@ -209,7 +210,7 @@ class QPStepper:
         # The rows' errors are read by the bounded tasks only: without them, one array
         # serves every step.
         self._errors = None if stack.has_bounds else np.zeros(stack.rows)
-        self._wanted = WantedChange(stack)
+        self._wanted = WantedChange(stack, settings.residual_damping)
 
     def step(self, q: np.ndarray, dq_fixed: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         """One step from ``q`` with the fixed joints' change ``dq_fixed``."""

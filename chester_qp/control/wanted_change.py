@@ -84,7 +84,7 @@ def _frobenius(M: np.ndarray) -> float:
 
 
 class WantedChange:
-    """The cap and the residual damping of one stack's steps.
+    r"""The cap and the residual damping of one stack's steps.
 
     Parameters
     ----------
@@ -92,10 +92,13 @@ class WantedChange:
         The controller's task stack: which rows belong to which task, and which tasks
         have rows that depend on the configuration (``linear`` false, or any task that
         does not say).
+    residual_damping
+        :math:`\kappa` (default :data:`RESIDUAL_DAMPING`); 0 floors nothing.
     """
 
-    def __init__(self, stack: TaskStack) -> None:
+    def __init__(self, stack: TaskStack, residual_damping: float = RESIDUAL_DAMPING) -> None:
         self.stack = stack
+        self.residual_damping = float(residual_damping)
         linear = np.array([getattr(task, "linear", False) for task in stack.tasks], dtype=bool)
         self._curved_task = ~linear
         self._cap = np.where(linear, LINEAR_WANTED_CAP, WANTED_CAP)
@@ -151,7 +154,7 @@ class WantedChange:
             else:
                 w = weights[positions]
                 Mt, bt = M[positions] * w[:, None], b[positions] * w
-            c = RESIDUAL_DAMPING * _frobenius(Mt) * float(np.sqrt(bt @ bt))
+            c = self.residual_damping * _frobenius(Mt) * float(np.sqrt(bt @ bt))
             if c > 0.0:
                 out.append((positions, c))
         return out

@@ -44,37 +44,62 @@ def straight_leg_goal(robot, beyond):
     return robot.frame_position(q, TOE, "world_yaw_d") + [0.0, 0.0, -beyond]
 
 
-def leg_controller(robot, goal, mode):
+def leg_controller(robot, goal, mode, **settings):
     toe = cq.PointTask(TOE, relative_to="world_yaw_d", gain=20.0)
     toe.set_target(goal)
     elbow = cq.PostureTask({"front_right_foot": -np.pi / 2}, gain=10.0)
     still = WORLD_BASE + LOCKED_SHOULDERS + ["front_right_shoulder", "rear_right_shoulder"]
     constraints = [cq.JointLimits(), cq.JointLock(still), cq.Coupling(BOARD_COUPLING, 0.0)]
     return cq.Controller(
-        robot, [[toe], [elbow]], constraints, mode=mode, solver="daqp", damping=[2e-4, 1e-6]
+        robot,
+        [[toe], [elbow]],
+        constraints,
+        mode=mode,
+        solver="daqp",
+        damping=[2e-4, 1e-6],
+        **settings,
     )
 
 
-@pytest.mark.parametrize("mode", ["hqp", "weighted"])
-def test_a_toe_asked_past_its_straight_leg_settles_without_taking_turns(robot, mode):
-    goal = straight_leg_goal(robot, 0.08)
-    ctrl = leg_controller(robot, goal, mode)
+def last_second(ctrl, robot):
+    """300 steps from bent legs: the last 100 joint rates and the turns among them."""
     q = bent_configuration(robot)
     path = [q]
     for _ in range(300):
         q, _ = ctrl.step(q, DT)
         path.append(q)
-    rates = np.diff(np.array(path), axis=0) / DT
-    last = rates[-100:]  # the last second: the leg is at its least-squares best
+    last = (np.diff(np.array(path), axis=0) / DT)[-100:]
     # A joint slower than 1e-6 rad/s is at rest: the sign of its rate is round-off.
     moving = np.abs(last) > 1e-6
     turns = (last[1:] * last[:-1] < 0) & moving[1:] & moving[:-1]
+    return q, last, turns
+
+
+@pytest.mark.parametrize("mode", ["hqp", "weighted"])
+def test_a_toe_asked_past_its_straight_leg_settles_without_taking_turns(robot, mode):
+    goal = straight_leg_goal(robot, 0.08)
+    q, last, turns = last_second(leg_controller(robot, goal, mode), robot)
     assert turns.sum(axis=0).max() <= 2, robot.joint_names[int(turns.sum(axis=0).argmax())]
     assert np.abs(last).max() <= 0.1  # rad/s: at rest, not swinging
     # The least-squares best: the leg straight toward the goal, the toe 8 cm short of
     # it (to 1 mm: the posture below may bend the knee only where level 0 is weak).
     miss = np.linalg.norm(robot.frame_position(q, TOE, "world_yaw_d") - goal)
     assert miss == pytest.approx(0.08, abs=1e-3)
+
+
+@pytest.mark.parametrize("mode", ["hqp", "weighted"])
+def test_without_residual_damping_the_leg_takes_turns(robot, mode):
+    # The damping that grows with the residual is what settles the leg: turned off, the
+    # steps overshoot the straight leg and come back (on most of the last second's steps).
+    goal = straight_leg_goal(robot, 0.08)
+    _, _, turns = last_second(leg_controller(robot, goal, mode, residual_damping=0.0), robot)
+    assert turns.sum(axis=0).max() >= 50
+
+
+@pytest.mark.parametrize("value", [-0.1, float("nan"), "0.25"])
+def test_a_bad_residual_damping_is_refused_by_name(robot, value):
+    with pytest.raises(cq.InvalidInputError, match="residual_damping"):
+        leg_controller(robot, straight_leg_goal(robot, 0.0), "hqp", residual_damping=value)
 
 
 def test_a_wanted_change_within_its_cap_reaches_the_qp_as_it_is(robot):

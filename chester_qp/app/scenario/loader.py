@@ -61,7 +61,7 @@ _MODELS = {"chester": Chester}
 # written, for the controller to check.
 _CONTROLLER_KEYS = (
     "mode", "solver", "damping", "level_weights", "dls_damping", "reach_tolerance",
-    "singular_threshold", "on_infeasible", "fallback_solvers",
+    "singular_threshold", "on_infeasible", "fallback_solvers", "residual_damping",
 )  # fmt: skip
 
 _TABLES = (
