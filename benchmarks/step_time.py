@@ -347,8 +347,7 @@ def equivalence(replay: SkateReplay, samples: int = 50) -> tuple[str, dict[str, 
     """
     spec = ProblemSpec(replay)
     sc = replay.scenario
-    # mink's problem exactly: without the damping that grows with a residual.
-    ctrl, prescribed = sc.build_controller(mode="weighted", residual_damping=0.0)
+    ctrl, prescribed = sc.build_controller(mode="weighted")
     peers = [MinkPeer(spec), PinkPeer(spec), MinkPointTaskPeer(spec)]
     n = len(replay)
     steps = sorted(set(np.linspace(0, n - 1, min(samples, n)).round().astype(int).tolist()))
@@ -415,8 +414,7 @@ def equivalence(replay: SkateReplay, samples: int = 50) -> tuple[str, dict[str, 
         "Δt (v_d + λ (p_d − p))), toe cost = level weight × task cost, posture cost "
         "w₁ = 0.01 on the four foot joints only and α = λsΔt, damping ε of level 0, joint "
         "limits with gain 1, locked + prescribed joints frozen by equalities, the board "
-        "coupling as one more equality; peers step from q with the prescribed joints set; "
-        "chester_qp's weighted mode with residual_damping = 0 (mink has no such damping).",
+        "coupling as one more equality; peers step from q with the prescribed joints set.",
         "mink + cq.PointTask: mink.solve_ik on chester_qp's own PointTask objects (they "
         "are mink tasks): the weighted problem term for term, so weights, damping and "
         "constraints agree.",

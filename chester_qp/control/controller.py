@@ -42,7 +42,6 @@ from .records import StepDetails, StepInfo
 from .reduction import Reduction
 from .stack import TaskStack
 from .step_input import StepInput
-from .wanted_change import RESIDUAL_DAMPING
 
 __all__ = ["MODES", "ON_INFEASIBLE", "Controller"]
 
@@ -113,10 +112,14 @@ class Controller:
         Relative floor of the singular threshold (at least 1e-8 is used).
     residual_damping
         ``κ`` of the QP modes' damping that grows with a task's residual along the
-        directions its rows move weakly (default 0.25; see
-        :mod:`~chester_qp.control.wanted_change`): it keeps a goal out of reach at a
-        singularity from making the joints chatter. 0 turns it off, and ``weighted``
-        then solves exactly mink's problem.
+        directions its rows move weakly (see :mod:`~chester_qp.control.wanted_change`):
+        it keeps a goal out of reach at a singularity (a straight leg whose toe is
+        asked further) from making the joints chatter. 0, the default, leaves it off
+        (and ``weighted`` is then exactly mink's problem); 0.25
+        (:data:`~chester_qp.control.wanted_change.RESIDUAL_DAMPING`) is the least that
+        settles such a leg. It costs a small SVD per curved task and level at every
+        step (on the skate, about 1.5–2 × the hqp step), so turn it on where goals go
+        out of reach at a singularity, as the ``reach`` scenario does.
     solver_settings
         Extra keyword arguments for the backend.
     outside_limits
@@ -149,7 +152,7 @@ class Controller:
         reach_tolerance: float = 5e-4,
         sv_tolerance: float = 1e-9,
         singular_threshold: float | Sequence[float] | None = None,
-        residual_damping: float = RESIDUAL_DAMPING,
+        residual_damping: float = 0.0,
         solver_settings: Mapping[str, object] | None = None,
         outside_limits: str = "raise",
     ) -> None:

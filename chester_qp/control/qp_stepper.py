@@ -31,7 +31,7 @@ from .kinematics import KinematicsUpdate
 from .records import StepDetails, StepInfo
 from .reduction import Reduction
 from .stack import TaskStack
-from .wanted_change import RESIDUAL_DAMPING, WantedChange
+from .wanted_change import WantedChange
 
 __all__ = ["HardBlock", "QPSettings", "QPStepper", "TaskBounds", "TaskReport"]
 
@@ -58,7 +58,7 @@ class QPSettings:
     singular_threshold: np.ndarray
     sv_tolerance: float
     level_weights: np.ndarray
-    residual_damping: float = RESIDUAL_DAMPING
+    residual_damping: float = 0.0
 
 
 @dataclass

@@ -72,10 +72,12 @@ WANTED_CAP = 0.2
 #: than the range of any hinge, so a goal within the joint limits is never capped.
 LINEAR_WANTED_CAP = 10.0
 
-#: :math:`\kappa`, the residual's share in a task's floor. Measured on one of Chester's
-#: legs at its straight-leg singularity, its toe asked 5 to 20 cm past its reach: the
-#: steps take turns at 0.1 (from 8 cm on) and settle at 0.25 and 0.5; 0.25 is kept, the
-#: least that settles, since the floor also slows a reachable goal's weak directions.
+#: :math:`\kappa` to use where goals go out of reach at a singularity (the floor is off
+#: unless a controller is given ``residual_damping``), the residual's share in a task's
+#: floor. Measured on one of Chester's legs at its straight-leg singularity, its toe
+#: asked 5 to 20 cm past its reach: the steps take turns at 0.1 (from 8 cm on) and settle
+#: at 0.25 and 0.5; 0.25 is the least that settles, since the floor also slows a
+#: reachable goal's weak directions.
 RESIDUAL_DAMPING = 0.25
 
 
@@ -93,10 +95,10 @@ class WantedChange:
         have rows that depend on the configuration (``linear`` false, or any task that
         does not say).
     residual_damping
-        :math:`\kappa` (default :data:`RESIDUAL_DAMPING`); 0 floors nothing.
+        :math:`\kappa`; 0 (the default) floors nothing and costs nothing.
     """
 
-    def __init__(self, stack: TaskStack, residual_damping: float = RESIDUAL_DAMPING) -> None:
+    def __init__(self, stack: TaskStack, residual_damping: float = 0.0) -> None:
         self.stack = stack
         self.residual_damping = float(residual_damping)
         linear = np.array([getattr(task, "linear", False) for task in stack.tasks], dtype=bool)
@@ -122,10 +124,12 @@ class WantedChange:
 
     def level_curvature(
         self, M: np.ndarray, b: np.ndarray, rows: Sequence[slice | np.ndarray]
-    ) -> list[list[tuple[np.ndarray, float]]]:
+    ) -> list[list[tuple[np.ndarray, float]]] | None:
         r"""Every level's curved tasks as ``(their rows in the level, c_t)``, with
         :math:`c_t = \kappa\,\|M_t\|_F\,\|b_t\|`; level :math:`k`'s rows are
         ``rows[k]`` of ``M`` and ``b``."""
+        if not self.residual_damping:
+            return None  # the floor is off: no per-task work at all
         return [self._curvatures(M, b, selection, None) for selection in rows]
 
     def weighted_curvature(
@@ -134,6 +138,8 @@ class WantedChange:
         r"""The weighted mode's curved tasks as ``(their rows in M, c_t)``, each row
         weighted by its level's weight; ``rows`` are the stack's rows ``M`` holds
         (``None``: all, in order)."""
+        if not self.residual_damping:
+            return []
         return self._curvatures(M, b, slice(None) if rows is None else rows, weights)
 
     def _curvatures(

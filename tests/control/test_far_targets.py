@@ -8,6 +8,7 @@ import pytest
 from conftest import WORLD_BASE, bent_configuration
 
 import chester_qp as cq
+from chester_qp.control.wanted_change import RESIDUAL_DAMPING
 
 DT = 0.01
 FRAME = "front_right_toe_link"
@@ -23,7 +24,12 @@ def far_step(robot, q, mode, solver, distance):
     task.set_target(robot.frame_position(q, FRAME, "world_yaw_d") + distance * DIRECTION)
     # The body held: the leg alone reaches for the goal, on its joint limits.
     constraints = [cq.JointLimits(), cq.JointLock(WORLD_BASE)]
-    ctrl = cq.Controller(robot, [[task]], constraints, mode=mode, solver=solver)
+    # A goal out of reach: the damping that grows with the residual keeps the step's
+    # trust in the leg's linearisation (without it the capped step still answers, but
+    # may overshoot the leg's reach and move the toe away).
+    ctrl = cq.Controller(
+        robot, [[task]], constraints, mode=mode, solver=solver, residual_damping=RESIDUAL_DAMPING
+    )
     q_next, info = ctrl.step(q, DT)
     return q_next, info, task.name
 

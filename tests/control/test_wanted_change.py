@@ -8,7 +8,7 @@ import pytest
 from conftest import BOARD_COUPLING, LOCKED_SHOULDERS, WORLD_BASE, bent_configuration, set_joints
 
 import chester_qp as cq
-from chester_qp.control.wanted_change import floor_weak_directions
+from chester_qp.control.wanted_change import RESIDUAL_DAMPING, floor_weak_directions
 
 DT = 0.01
 TOE = "front_right_toe_link"
@@ -78,7 +78,8 @@ def last_second(ctrl, robot):
 @pytest.mark.parametrize("mode", ["hqp", "weighted"])
 def test_a_toe_asked_past_its_straight_leg_settles_without_taking_turns(robot, mode):
     goal = straight_leg_goal(robot, 0.08)
-    q, last, turns = last_second(leg_controller(robot, goal, mode), robot)
+    ctrl = leg_controller(robot, goal, mode, residual_damping=RESIDUAL_DAMPING)
+    q, last, turns = last_second(ctrl, robot)
     assert turns.sum(axis=0).max() <= 2, robot.joint_names[int(turns.sum(axis=0).argmax())]
     assert np.abs(last).max() <= 0.1  # rad/s: at rest, not swinging
     # The least-squares best: the leg straight toward the goal, the toe 8 cm short of
@@ -89,10 +90,11 @@ def test_a_toe_asked_past_its_straight_leg_settles_without_taking_turns(robot, m
 
 @pytest.mark.parametrize("mode", ["hqp", "weighted"])
 def test_without_residual_damping_the_leg_takes_turns(robot, mode):
-    # The damping that grows with the residual is what settles the leg: turned off, the
-    # steps overshoot the straight leg and come back (on most of the last second's steps).
+    # The damping that grows with the residual is what settles the leg: off (the
+    # default), the steps overshoot the straight leg and come back (on most of the last
+    # second's steps).
     goal = straight_leg_goal(robot, 0.08)
-    _, _, turns = last_second(leg_controller(robot, goal, mode, residual_damping=0.0), robot)
+    _, _, turns = last_second(leg_controller(robot, goal, mode), robot)
     assert turns.sum(axis=0).max() >= 50
 
 
