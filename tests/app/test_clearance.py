@@ -125,7 +125,7 @@ def test_the_cli_prints_the_steps_a_guarded_pair_spent_under_its_minimum(tmp_pat
     from chester_qp.model.resources import tasks_dir
 
     text = (tasks_dir() / "skate_clearance.toml").read_text("utf-8")
-    text = text.replace("min_distance = 0.02 ", "min_distance = 0.05 ")
+    text = text.replace("min_distance = 0.0201 ", "min_distance = 0.05 ")
     text = text.replace("detection_distance = 0.03 ", "detection_distance = 0.06 ")
     assert "min_distance = 0.05" in text and "detection_distance = 0.06" in text
     path = tmp_path / "wide.toml"
