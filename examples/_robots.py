@@ -10,7 +10,6 @@ Menagerie copy. Frames are looked up by the names either source uses.
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
 import json
 import sys
 import time
@@ -21,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 import chester_qp as cq
+from chester_qp.model.resources import registry_robots
 
 __all__ = [
     "Run",
@@ -31,16 +31,6 @@ __all__ = [
     "registry_robots",
     "start_configuration",
 ]
-
-
-def registry_robots() -> Path | None:
-    """Folder of example-robot-data's robots, or ``None`` if the package is missing."""
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        return None
-    folder = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
-    return folder if folder.is_dir() else None
 
 
 def registry_model(relative: str) -> Path:

@@ -1,13 +1,11 @@
 """Shared fixtures: one Chester per test session (loading it takes a few ms, but tests
 that step controllers reuse it so that MuJoCo scratch data is warmed)."""
 
-import importlib.metadata
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 import chester_qp as cq
+from chester_qp.model.resources import registry_robots
 
 
 @pytest.fixture(scope="session")
@@ -30,19 +28,9 @@ def random_configuration(robot: cq.Robot, rng: np.random.Generator) -> np.ndarra
 # -- robots users bring ------------------------------------------------------------------
 
 
-def _example_robot_data() -> Path | None:
-    """The robots folder of the installed example-robot-data, or None."""
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        return None
-    folder = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
-    return folder if folder.is_dir() else None
-
-
 #: example-robot-data's robots (URDFs of Go1, Panda, UR5, …), or None where it is not
 #: installed; tests that load them are marked :data:`needs_example_robot_data`.
-EXAMPLE_ROBOTS = _example_robot_data()
+EXAMPLE_ROBOTS = registry_robots()
 needs_example_robot_data = pytest.mark.skipif(
     EXAMPLE_ROBOTS is None,
     reason="example-robot-data is not installed (pip install -e '.[test]' installs it)",

@@ -7,6 +7,7 @@ checkout (or an editable install) keeps them at the repository's root. Both are 
 
 from __future__ import annotations
 
+import importlib.metadata
 from pathlib import Path
 
 from ..errors import ChesterError
@@ -33,3 +34,14 @@ def models_dir() -> Path:
 def tasks_dir() -> Path:
     """Folder of the shipped scenarios (``skate.toml``, ``crouch.toml``, ...)."""
     return _shipped("tasks", "scenarios")
+
+
+def registry_robots() -> Path | None:
+    """Folder of example-robot-data's robots (``pip install example-robot-data``), or
+    ``None`` if that package is not installed."""
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        return None
+    folder = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
+    return folder if folder.is_dir() else None

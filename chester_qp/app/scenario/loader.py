@@ -24,7 +24,6 @@ anything else, a path in particular, is refused rather than changed. A task's na
 
 from __future__ import annotations
 
-import importlib.metadata
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -39,7 +38,7 @@ else:  # pragma: no cover - Python 3.10
 
 from ...constraints import CollisionAvoidance, Coupling
 from ...errors import ChesterError, ScenarioError, check_name
-from ...model.resources import tasks_dir
+from ...model.resources import registry_robots, tasks_dir
 from ...model.robot import Chester, Robot
 from ..camera import FLOORS, CameraSettings, check_fps
 from ..clearance import Clearance
@@ -183,17 +182,6 @@ def _read(
             f"controller: {error}"
         ) from None
     return scenario
-
-
-def registry_robots() -> Path | None:
-    """The folder of ``example-robot-data``'s robots (``pip install
-    example-robot-data``), or ``None`` if it is not installed."""
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        return None
-    folder = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
-    return folder if folder.is_dir() else None
 
 
 def _read_model(head: Table, path: Path, floor_height: float) -> Robot:

@@ -18,7 +18,6 @@ which is what draws the 3D canvas on a machine without a GPU.
 
 from __future__ import annotations
 
-import importlib.metadata
 import re
 import time
 import warnings
@@ -36,20 +35,12 @@ from chester_qp.app.viewer.browser import chromium_path, launch_chromium
 from chester_qp.app.viewer.commands import open_live
 from chester_qp.app.viewer.live import LiveSession
 from chester_qp.app.viewer.replay import ReplayViewer
+from chester_qp.model.resources import registry_robots
 
 ARTEFACTS = Path(__file__).resolve().parents[3] / "test-artefacts" / "viewer"
 
 
-def _example_robot_data() -> Path | None:
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError:
-        return None
-    folder = Path(str(dist.locate_file("cmeel.prefix/share/example-robot-data/robots")))
-    return folder if folder.is_dir() else None
-
-
-ROBOTS = _example_robot_data()
+ROBOTS = registry_robots()
 
 
 @pytest.fixture(scope="session")
