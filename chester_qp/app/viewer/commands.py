@@ -3,9 +3,10 @@
 ::
 
     chester-qp view LOG.npz [LOG.npz …] [--scenario NAME] [--floor fixed|follow]
-                    [--host H] [--port P]
+                    [--host H] [--port P] [--lighting full|plain]
     chester-qp live [SCENARIO] [--mode hqp|weighted|dls] [--solver NAME] [--fps N]
                     [--robot FILE --frames A,B] [--host H] [--port P]
+                    [--lighting full|plain]
 
 Both print the address to open and serve the page until Ctrl-C. ``view`` replays
 saved runs, the first drawn solid, the others ghosted; ``live`` runs a scenario's
@@ -21,7 +22,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from .server import DEFAULT_HOST, DEFAULT_PORT
+from .server import DEFAULT_HOST, DEFAULT_PORT, LIGHTING
 
 __all__ = ["add_commands", "open_live", "serve_until_interrupted"]
 
@@ -42,7 +43,12 @@ def _view(args: argparse.Namespace) -> int:
     from .replay import ReplayViewer
 
     viewer = ReplayViewer(
-        [Path(p) for p in args.logs], args.scenario, args.host, args.port, args.floor
+        [Path(p) for p in args.logs],
+        args.scenario,
+        args.host,
+        args.port,
+        args.floor,
+        lighting=args.lighting,
     )
     return serve_until_interrupted(viewer.url, f"replay of {viewer.scenario.name}", viewer.close)
 
@@ -72,7 +78,9 @@ def open_live(args: argparse.Namespace) -> Any:
     # The run choices as ``chester-qp run`` checks them, before a scenario loads.
     check_run_choices([args.mode] if args.mode else [], args.solver)
     scenario = _live_scenario(args)
-    return LiveSession(scenario, args.host, args.port, args.mode, args.solver, args.fps)
+    return LiveSession(
+        scenario, args.host, args.port, args.mode, args.solver, args.fps, lighting=args.lighting
+    )
 
 
 def _live(args: argparse.Namespace) -> int:
@@ -88,6 +96,13 @@ def _add_server_options(parser: argparse.ArgumentParser) -> None:
         "0.0.0.0 for every interface",
     )
     parser.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"default {DEFAULT_PORT}")
+    parser.add_argument(
+        "--lighting",
+        choices=LIGHTING,
+        default="full",
+        help="plain: no environment light or shadows, for a browser without a GPU "
+        "(drawing on the CPU), where it answers many times faster; default full",
+    )
 
 
 def add_commands(commands: Any, default_scenario: str) -> None:

@@ -94,6 +94,9 @@ class LiveSession:
     start
         Start the real-time loop at once (else call :meth:`start`, or :meth:`step`
         by hand).
+    lighting
+        ``"full"`` or ``"plain"`` (for a browser without a GPU; see
+        :func:`~chester_qp.app.viewer.server.start_server`).
 
     Attributes
     ----------
@@ -122,6 +125,7 @@ class LiveSession:
         solver: str | None = None,
         fps: float = 50.0,
         start: bool = True,
+        lighting: str = "full",
     ) -> None:
         from .live_view import LiveView
 
@@ -148,7 +152,9 @@ class LiveSession:
         self.on_frame: list[Callable[[LiveState], None]] = []
         self.controller, self.prescribed = self._build()
         self.state = LiveState(self.scenario.q_start)
-        self.server = start_server(host, port, label=f"chester_qp live · {self.scenario.name}")
+        self.server = start_server(
+            host, port, label=f"chester_qp live · {self.scenario.name}", lighting=lighting
+        )
         self.url = page_address(self.server)
         self.view = LiveView(self.server, self)
         self.panel = self.view.panel

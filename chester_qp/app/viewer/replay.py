@@ -71,6 +71,9 @@ class ReplayViewer:
         ``"fixed"`` or ``"follow"``; default the scenario's ``[render] floor``.
     labels
         Legend names; default the runs' modes (and solvers where they differ).
+    lighting
+        ``"full"`` or ``"plain"`` (for a browser without a GPU; see
+        :func:`~chester_qp.app.viewer.server.start_server`).
 
     Attributes
     ----------
@@ -90,6 +93,7 @@ class ReplayViewer:
         port: int = DEFAULT_PORT,
         floor: str | None = None,
         labels: Sequence[str] | None = None,
+        lighting: str = "full",
     ) -> None:
         from ..scenario import Scenario, load_scenario
 
@@ -117,7 +121,9 @@ class ReplayViewer:
             )
         first = self.rollouts[0]
         self.tracks: GoalTracks = goal_tracks(scenario, first.q, first.t)
-        self.server = server = start_server(host, port, label=f"chester_qp · {scenario.name}")
+        self.server = server = start_server(
+            host, port, label=f"chester_qp · {scenario.name}", lighting=lighting
+        )
         self.url = page_address(server)
         settings = CameraSettings.from_mapping(scenario.render.get("camera"))
         self._body = settings.body
@@ -192,6 +198,7 @@ def view_rollouts(
     port: int = DEFAULT_PORT,
     floor: str | None = None,
     labels: Sequence[str] | None = None,
+    lighting: str = "full",
 ) -> ReplayViewer:
     """Open a replay of runs in the browser and return at once (the page is served
     in the background until :meth:`ReplayViewer.close`); see :class:`ReplayViewer`.
@@ -202,4 +209,4 @@ def view_rollouts(
     >>> viewer = view_rollouts(run)  # doctest: +SKIP
     >>> print(viewer.url)  # doctest: +SKIP
     """
-    return ReplayViewer(rollouts, scenario, host, port, floor, labels)
+    return ReplayViewer(rollouts, scenario, host, port, floor, labels, lighting)

@@ -10,11 +10,12 @@ from __future__ import annotations
 import socket
 from typing import Any
 
-from ...errors import ChesterError, InvalidInputError
+from ...errors import ChesterError, InvalidInputError, check_name
 
 __all__ = [
     "DEFAULT_HOST",
     "DEFAULT_PORT",
+    "LIGHTING",
     "ViewerError",
     "ViewerUnavailableError",
     "import_viser",
@@ -26,6 +27,8 @@ __all__ = [
 DEFAULT_HOST = "127.0.0.1"
 #: viser's usual port.
 DEFAULT_PORT = 8080
+#: The page's lighting choices (see :func:`start_server`).
+LIGHTING = ("full", "plain")
 
 
 class ViewerError(ChesterError):
@@ -75,7 +78,9 @@ def _check_host(host: object, port: int) -> str:
     return host
 
 
-def start_server(host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, label: str = "") -> Any:
+def start_server(
+    host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, label: str = "", lighting: str = "full"
+) -> Any:
     """A running ``viser.ViserServer`` on ``host:port``.
 
     Parameters
@@ -88,6 +93,11 @@ def start_server(host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, label: str 
         the next free one, and the printed address would be wrong).
     label
         Shown in the page's title bar.
+    lighting
+        ``"full"`` (viser's image-based environment light and shadows) or
+        ``"plain"`` (lights without shadows, no environment map): for a browser that
+        draws WebGL on the CPU (no GPU, as with SwiftShader), where those two take most
+        of every frame's time and the page answers many times faster without them.
 
     Raises
     ------
@@ -97,12 +107,18 @@ def start_server(host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, label: str 
         The host cannot be listened on, or the port is taken.
     InvalidInputError
         A port that is not a whole number from 1 to 65535.
+    UnknownNameError
+        A ``lighting`` not among :data:`LIGHTING`.
     """
+    lighting = check_name("lighting", lighting, LIGHTING, show_all=True)
     viser = import_viser()
     port = _check_port(port)
     host = _check_host(host, port)
     server = viser.ViserServer(host=host, port=port, label=label or None, verbose=False)
     server.scene.set_up_direction("+z")
+    if lighting == "plain":
+        server.scene.configure_environment_map(None)
+        server.scene.configure_default_lights(True, cast_shadow=False)
     return server
 
 

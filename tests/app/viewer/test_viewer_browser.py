@@ -8,7 +8,9 @@ target, the robot then moves its toe to it, and the field keeps what was typed; 
 mode, gain and damping controls change the controller. Another robot (example-robot-
 data's Panda, as ``chester-qp live --robot panda.urdf --frames panda_hand`` opens
 it): its hand follows a goal typed in the page. Screenshots:
-``test-artefacts/viewer/``.
+``test-artefacts/viewer/``. Every page is drawn with ``lighting="plain"``, which a
+CPU-drawn canvas answers many times faster (the full lighting is viser's own, which
+``start_server`` leaves as it is).
 
 Debian's ``chromium`` (``.ci/run`` installs it) is launched directly
 (:func:`chester_qp.app.viewer.browser.launch_chromium`): Playwright's own browser
@@ -83,7 +85,7 @@ def _until(condition, timeout: float, what: str) -> None:
 
 def test_replay_draws_the_robot_and_follows_the_timeline(browser, artefacts, skate):
     runs = [skate.run(duration=3.0, mode=m, clearance=False) for m in ("hqp", "dls")]
-    with ReplayViewer(runs, skate, port=free_port()) as viewer:
+    with ReplayViewer(runs, skate, port=free_port(), lighting="plain") as viewer:
         page = Page(browser, viewer.url)
         try:
             start = page.wait_for(drawn, "the 3D scene")
@@ -147,7 +149,7 @@ def _type(inputs, values) -> None:
 def live(browser, skate):
     """One live skate and its page for the module's live tests (each page load costs
     tens of seconds on a CPU-drawn canvas)."""
-    with LiveSession(skate, port=free_port(), fps=30) as session:
+    with LiveSession(skate, port=free_port(), fps=30, lighting="plain") as session:
         page = Page(browser, session.url)
         try:
             page.wait_for(drawn, "the live scene")
@@ -293,7 +295,11 @@ PANDA = ROBOTS / "panda_description" / "urdf" / "panda.urdf" if ROBOTS is not No
 def test_live_of_another_robot_follows_a_goal_typed_in_the_page(browser, artefacts):
     frame = "panda_hand"
     args = build_parser().parse_args(
-        ["live", "--robot", str(PANDA), "--frames", frame, "--port", str(free_port())]
+        [
+            "live",
+            *("--robot", str(PANDA), "--frames", frame),
+            *("--port", str(free_port()), "--lighting", "plain"),
+        ]
     )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the URDF's .dae visuals are left out, with a warning

@@ -60,3 +60,33 @@ def test_the_address_printed_is_where_the_page_is():
         assert page_address(server) == f"http://127.0.0.1:{port}"
     finally:
         server.stop()
+
+
+def test_an_unknown_lighting_is_refused_with_the_choices():
+    with pytest.raises(ChesterError, match="unknown lighting 'dim'; valid choices: full, plain"):
+        start_server("127.0.0.1", free_port(), lighting="dim")
+
+
+@pytest.mark.parametrize(
+    ("lighting", "expected"),
+    [("full", []), ("plain", [("environment", None), ("lights", True, False)])],
+)
+def test_plain_lighting_drops_the_environment_map_and_the_shadows(monkeypatch, lighting, expected):
+    import viser
+
+    calls: list[tuple] = []
+    monkeypatch.setattr(
+        viser.SceneApi,
+        "configure_environment_map",
+        lambda self, hdri="warehouse", **kw: calls.append(("environment", hdri)),
+    )
+    monkeypatch.setattr(
+        viser.SceneApi,
+        "configure_default_lights",
+        lambda self, enabled=True, cast_shadow=True: calls.append(("lights", enabled, cast_shadow)),
+    )
+    server = start_server("127.0.0.1", free_port(), lighting=lighting)
+    try:
+        assert calls == expected
+    finally:
+        server.stop()

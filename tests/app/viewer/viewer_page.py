@@ -10,7 +10,11 @@ from typing import Any
 
 import numpy as np
 
-VIEWPORT = {"width": 1000, "height": 650}
+#: The page's size: small, since SwiftShader draws every frame on the CPU and the
+#: tests share the machine's cores with the rest of the suite.
+VIEWPORT = {"width": 720, "height": 450}
+#: Width of the panel viser draws at the page's right edge, margin included (px).
+PANEL_WIDTH = 345
 #: How long a page may take to load and draw on a busy CPU-only machine (s).
 PAGE_TIMEOUT = 120.0
 
@@ -50,8 +54,7 @@ class Page:
     @staticmethod
     def view(image: np.ndarray) -> np.ndarray:
         """The part of the picture the 3D view has to itself (left of the panel)."""
-        height, width = image.shape[:2]
-        return image[:height, : int(0.64 * width)]
+        return image[:, : image.shape[1] - PANEL_WIDTH]
 
     def wait_for(self, test: Any, what: str, timeout: float = PAGE_TIMEOUT) -> np.ndarray:
         """Screenshots until ``test(image)`` holds; the last image."""
