@@ -33,6 +33,7 @@ import mink
 import numpy as np
 
 from ..errors import InvalidInputError, TaskDefinitionError
+from ..jit import kernel
 from ..kernels import damped_pseudoinverse_step, integrate_and_couple, squares_finite
 from ..model.robot import Robot
 from ..tasks import Task
@@ -42,7 +43,67 @@ from .records import StepDetails, StepInfo
 from .reduction import Reduction
 from .stack import TaskStack
 
-__all__ = ["DLSStepper"]
+__all__ = ["DLSStepper", "report_step"]
+
+# What report_step did, besides the step itself.
+STEPPED, NOT_FINITE, SINGULAR, DIVERGED = 0, 1, 2, 3
+
+
+@kernel
+def report_step(
+    A, r, rows, columns, posture_rows, posture_at, gamma2, q, dt, C, value, dependent, C_pinv
+):
+    r"""The report's step from the stack's unweighted rows ``(A, r)`` (a step of 1 s),
+    in one compiled call. In NumPy::
+
+        J = A[rows][:, columns]
+        rhs = r[rows]
+        qdot_s = np.zeros(columns.size)
+        qdot_s[posture_at] = r[posture_rows]
+        G = J @ J.T + gamma2 * np.eye(rows.size)
+        qdot = qdot_s + J.T @ np.linalg.solve(G, rhs - J @ qdot_s)
+        q[columns] += dt * qdot
+        if C.shape[0]:
+            q[dependent] -= C_pinv @ (C @ q - value)
+        A[:] = 0.0
+
+    (by :func:`~chester_qp.kernels.damped_pseudoinverse_step` and
+    :func:`~chester_qp.kernels.integrate_and_couple`, so that the step is theirs to
+    the last bit). ``A`` is left all zeros, as the next evaluation of the stack's rows
+    wants it.
+
+    Returns
+    -------
+    status
+        ``STEPPED`` (0); ``NOT_FINITE`` (1): :math:`\sum r_i^2` is not finite, nothing
+        but ``J``, ``rhs`` and ``qdot_s`` computed; ``SINGULAR`` (2): :math:`G` is not
+        positive definite (only at :math:`\gamma = 0` with a singular :math:`J`),
+        ``q`` untouched; ``DIVERGED`` (3): the new ``q`` is not finite.
+    J
+        A new ``(rows.size, columns.size)`` array.
+    vectors
+        A new array of ``rhs``, ``qdot_s``, ``qdot`` and a copy of the new ``q``, one
+        after the other (one array: each array a kernel hands back costs a call).
+    """
+    m, n = rows.size, columns.size
+    J = np.empty((m, n))
+    vectors = np.zeros(m + 2 * n + q.size)
+    rhs, qdot_s, qdot = vectors[:m], vectors[m : m + n], vectors[m + n : m + 2 * n]
+    for i in range(m):
+        rhs[i] = r[rows[i]]
+        for c in range(n):
+            J[i, c] = A[rows[i], columns[c]]
+    for i in range(posture_at.size):
+        qdot_s[posture_at[i]] = r[posture_rows[i]]
+    A[:] = 0.0
+    if not squares_finite(r):
+        return NOT_FINITE, J, vectors
+    if not damped_pseudoinverse_step(J, rhs, qdot_s, gamma2, qdot):
+        return SINGULAR, J, vectors
+    if not integrate_and_couple(q, columns, qdot, dt, C, value, dependent, C_pinv):
+        return DIVERGED, J, vectors
+    vectors[m + 2 * n :] = q
+    return STEPPED, J, vectors
 
 
 class DLSStepper:
@@ -98,7 +159,7 @@ class DLSStepper:
         # No joint moves two tasks, so the level-0 rows over the union of the chains'
         # columns form a block-diagonal J whose damped pseudoinverse is, block by
         # block, each task's own: the whole batch is one small SPD solve.
-        self._rows = slice(0, stack.level_slices[0].stop)  # level 0's rows: the first
+        self._rows = np.arange(stack.level_slices[0].stop)  # level 0's rows: the first
         self._cols = np.concatenate(self.columns)
         row_ends = np.cumsum([t.dim for t in self.tasks])
         col_ends = np.cumsum([c.size for c in self.columns])
@@ -110,8 +171,21 @@ class DLSStepper:
         self._refuse_what_the_report_has_not(robot)
         # Every posture row selects one joint: where its q̇_s goes among the columns.
         position = {int(j): i for i, j in enumerate(self._cols)}
-        self._posture_rows = stack.level_slices[1] if self._postures else slice(0, 0)
-        self._errors = np.zeros(stack.rows)  # the rows' errors, which the step does not read
+        posture_rows = stack.level_slices[1] if self._postures else slice(0, 0)
+        self._posture_rows = np.arange(stack.rows)[posture_rows]
+        # The stack's rows are written here at every step (report_step leaves A zeroed
+        # for the next one); the errors are not read.
+        self._A = np.zeros((stack.rows, stack.nv))
+        self._r = np.empty(stack.rows)
+        self._errors = np.empty(stack.rows)
+        # Where report_step's vectors are: rhs, q̇_s, q̇ and the new q.
+        m, n = self._rows.size, self._cols.size
+        self._parts = (
+            slice(0, m),
+            slice(m, m + n),
+            slice(m + n, m + 2 * n),
+            slice(m + 2 * n, None),
+        )
         self._posture_at = np.array(
             [position[int(j)] for p in self._postures for j in p.moving_dofs(robot)], dtype=int
         )
@@ -179,29 +253,31 @@ class DLSStepper:
         t0 = time.perf_counter()
         # Step 1: the prescribed joints take their new values before anything is
         # evaluated (the report's order).
-        q_eval = q + dq_fixed
-        self.kinematics(q_eval)
+        q_next = q + dq_fixed
+        self.kinematics(q_next)
         # Unit costs and a step of 1 s: J and v_d + λ (p_d − p), q̇_d + λ (q_d − q).
-        A, r, _ = self.stack.evaluate_errors(
-            self.kinematics.configuration, 1.0, False, self._errors
-        )
-        if not squares_finite(r):
-            raise self.report.non_finite_error(self.stack, r)
-        rhs = r[self._rows]
-        J = A[self._rows, self._cols]  # rows of the tasks × the chains' columns
-        qdot_s = np.zeros(self._cols.size)
-        qdot_s[self._posture_at] = r[self._posture_rows]
+        A, r = self._A, self._r
+        self.stack.evaluate_into(self.kinematics.configuration, 1.0, False, A, r, self._errors)
         t1 = time.perf_counter()
-        # q̇ = J⁺ rhs + (I − J⁺J) q̇_s = q̇_s + Jᵀ (JJᵀ + γ²I)⁻¹ (rhs − J q̇_s)
-        qdot = np.empty(self._cols.size)
-        if not damped_pseudoinverse_step(J, rhs, qdot_s, self.gamma2, qdot):
-            # γ = 0 at a singular J: the pseudoinverse's limit
-            qdot = qdot_s + np.linalg.pinv(J) @ (rhs - J @ qdot_s)
+        # q̇ = J⁺ rhs + (I − J⁺J) q̇_s = q̇_s + Jᵀ (JJᵀ + γ²I)⁻¹ (rhs − J q̇_s), and q
+        # integrated in place, in one call.
+        status, J, vectors = report_step(
+            A,
+            r,
+            self._rows,
+            self._cols,
+            self._posture_rows,
+            self._posture_at,
+            self.gamma2,
+            q_next,
+            dt,
+            *self._coupling,
+        )
+        at = self._parts  # views, not copies: the step's record keeps them
+        rhs, qdot_s, qdot, q_seen = vectors[at[0]], vectors[at[1]], vectors[at[2]], vectors[at[3]]
+        if status != STEPPED:
+            qdot, q_seen = self._unusual(status, q_next, J, rhs, qdot_s, dt)
         t2 = time.perf_counter()
-        q_next = q_eval
-        if not integrate_and_couple(q_next, self._cols, qdot, dt, *self._coupling):
-            raise InvalidInputError("the dls step produced a non-finite configuration")
-        q_seen = q_next.copy()  # q_next is the caller's; the details keep their own
         info = StepInfo(
             mode="dls",
             solver="dls",
@@ -209,6 +285,25 @@ class DLSStepper:
             details=lambda: self._details(J, J @ qdot - rhs, qdot - qdot_s, dt, q_seen),
         )
         return q_next, info
+
+    def _unusual(
+        self,
+        status: int,
+        q_next: np.ndarray,
+        J: np.ndarray,
+        rhs: np.ndarray,
+        qdot_s: np.ndarray,
+        dt: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(qdot, q_seen)`` of a step :func:`report_step` did not finish: the
+        pseudoinverse's limit at γ = 0 and a singular J, or the error to raise."""
+        if status == NOT_FINITE:
+            raise self.report.non_finite_error(self.stack, self._r)
+        if status == SINGULAR:
+            qdot = qdot_s + np.linalg.pinv(J) @ (rhs - J @ qdot_s)
+            if integrate_and_couple(q_next, self._cols, qdot, dt, *self._coupling):
+                return qdot, q_next.copy()  # q_next is the caller's; the details keep their own
+        raise InvalidInputError("the dls step produced a non-finite configuration")
 
     def _details(
         self,

@@ -190,3 +190,31 @@ class TaskStack:
         (:meth:`condition_blocks`; see
         :func:`~chester_qp.control.linalg.condition_numbers`)."""
         return condition_numbers(self.condition_blocks(A, tasks, columns))
+
+    def evaluate_into(
+        self,
+        configuration: mink.Configuration,
+        dt: float,
+        weighted: bool,
+        A: np.ndarray,
+        r: np.ndarray,
+        E: np.ndarray,
+    ) -> None:
+        """:meth:`evaluate_errors` into the caller's own arrays, for a stepper that
+        keeps them from step to step instead of taking new ones.
+
+        Parameters
+        ----------
+        configuration
+            The configuration, its kinematics up to date.
+        dt, weighted
+            As for :meth:`evaluate`.
+        A
+            ``(rows, nv)``, all zeros when called (every task type writes only the
+            entries of its own rows that it uses): gets every task's rows.
+        r, E
+            ``(rows,)``: get every row's wanted change and error.
+        """
+        self.frames.evaluate(configuration.data)
+        for group in self.groups:
+            group.evaluate(configuration, self.frames, dt, weighted, A, r, E)
