@@ -43,7 +43,7 @@ from .records import StepDetails, StepInfo
 from .reduction import Reduction
 from .stack import TaskStack
 
-__all__ = ["DLSStepper", "report_step"]
+__all__ = ["DLSStepper", "report_step", "step_parts"]
 
 # What report_step did, besides the step itself.
 STEPPED, NOT_FINITE, SINGULAR, DIVERGED = 0, 1, 2, 3
@@ -79,16 +79,14 @@ def report_step(
         but ``J``, ``rhs`` and ``qdot_s`` computed; ``SINGULAR`` (2): :math:`G` is not
         positive definite (only at :math:`\gamma = 0` with a singular :math:`J`),
         ``q`` untouched; ``DIVERGED`` (3): the new ``q`` is not finite.
-    J
-        A new ``(rows.size, columns.size)`` array.
-    vectors
-        A new array of ``rhs``, ``qdot_s``, ``qdot`` and a copy of the new ``q``, one
-        after the other (one array: each array a kernel hands back costs a call).
+    out
+        A new array of ``J`` (row by row), ``rhs``, ``qdot_s``, ``qdot`` and a copy of
+        the new ``q``, one after the other (see :func:`step_parts`): one array,
+        since every array a kernel hands back costs a Python call.
     """
     m, n = rows.size, columns.size
-    J = np.empty((m, n))
-    vectors = np.zeros(m + 2 * n + q.size)
-    rhs, qdot_s, qdot = vectors[:m], vectors[m : m + n], vectors[m + n : m + 2 * n]
+    out = np.zeros(m * n + m + 2 * n + q.size)
+    J, rhs, qdot_s, qdot, q_seen = step_parts(out, m, n)
     for i in range(m):
         rhs[i] = r[rows[i]]
         for c in range(n):
@@ -97,13 +95,24 @@ def report_step(
         qdot_s[posture_at[i]] = r[posture_rows[i]]
     A[:] = 0.0
     if not squares_finite(r):
-        return NOT_FINITE, J, vectors
+        return NOT_FINITE, out
     if not damped_pseudoinverse_step(J, rhs, qdot_s, gamma2, qdot):
-        return SINGULAR, J, vectors
+        return SINGULAR, out
     if not integrate_and_couple(q, columns, qdot, dt, C, value, dependent, C_pinv):
-        return DIVERGED, J, vectors
-    vectors[m + 2 * n :] = q
-    return STEPPED, J, vectors
+        return DIVERGED, out
+    q_seen[:] = q
+    return STEPPED, out
+
+
+@kernel
+def step_parts(out, m, n):
+    """``(J, rhs, qdot_s, qdot, q)``: views of :func:`report_step`'s ``out`` for ``m``
+    rows and ``n`` columns (``J`` is ``(m, n)``)."""
+    J = out[: m * n].reshape((m, n))
+    rhs = out[m * n : m * n + m]
+    qdot_s = out[m * n + m : m * n + m + n]
+    qdot = out[m * n + m + n : m * n + m + 2 * n]
+    return J, rhs, qdot_s, qdot, out[m * n + m + 2 * n :]
 
 
 class DLSStepper:
@@ -178,14 +187,6 @@ class DLSStepper:
         self._A = np.zeros((stack.rows, stack.nv))
         self._r = np.empty(stack.rows)
         self._errors = np.empty(stack.rows)
-        # Where report_step's vectors are: rhs, q̇_s, q̇ and the new q.
-        m, n = self._rows.size, self._cols.size
-        self._parts = (
-            slice(0, m),
-            slice(m, m + n),
-            slice(m + n, m + 2 * n),
-            slice(m + 2 * n, None),
-        )
         self._posture_at = np.array(
             [position[int(j)] for p in self._postures for j in p.moving_dofs(robot)], dtype=int
         )
@@ -261,7 +262,7 @@ class DLSStepper:
         t1 = time.perf_counter()
         # q̇ = J⁺ rhs + (I − J⁺J) q̇_s = q̇_s + Jᵀ (JJᵀ + γ²I)⁻¹ (rhs − J q̇_s), and q
         # integrated in place, in one call.
-        status, J, vectors = report_step(
+        status, out = report_step(
             A,
             r,
             self._rows,
@@ -273,46 +274,33 @@ class DLSStepper:
             dt,
             *self._coupling,
         )
-        at = self._parts  # views, not copies: the step's record keeps them
-        rhs, qdot_s, qdot, q_seen = vectors[at[0]], vectors[at[1]], vectors[at[2]], vectors[at[3]]
         if status != STEPPED:
-            qdot, q_seen = self._unusual(status, q_next, J, rhs, qdot_s, dt)
+            self._unusual(status, q_next, out, dt)
         t2 = time.perf_counter()
         info = StepInfo(
             mode="dls",
             solver="dls",
             timings={"kinematics": t1 - t0, "assembly": 0.0, "solve": t2 - t1},
-            details=lambda: self._details(J, J @ qdot - rhs, qdot - qdot_s, dt, q_seen),
+            details=lambda: self._details(out, dt),
         )
         return q_next, info
 
-    def _unusual(
-        self,
-        status: int,
-        q_next: np.ndarray,
-        J: np.ndarray,
-        rhs: np.ndarray,
-        qdot_s: np.ndarray,
-        dt: float,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """``(qdot, q_seen)`` of a step :func:`report_step` did not finish: the
-        pseudoinverse's limit at γ = 0 and a singular J, or the error to raise."""
+    def _unusual(self, status: int, q_next: np.ndarray, out: np.ndarray, dt: float) -> None:
+        """Finish a step :func:`report_step` did not: the pseudoinverse's limit at
+        γ = 0 and a singular J (written into ``out``), or the error to raise."""
         if status == NOT_FINITE:
             raise self.report.non_finite_error(self.stack, self._r)
+        J, rhs, qdot_s, qdot, q_seen = step_parts(out, self._rows.size, self._cols.size)
         if status == SINGULAR:
-            qdot = qdot_s + np.linalg.pinv(J) @ (rhs - J @ qdot_s)
+            qdot[:] = qdot_s + np.linalg.pinv(J) @ (rhs - J @ qdot_s)
             if integrate_and_couple(q_next, self._cols, qdot, dt, *self._coupling):
-                return qdot, q_next.copy()  # q_next is the caller's; the details keep their own
+                q_seen[:] = q_next  # q_next is the caller's; the details keep their own
+                return
         raise InvalidInputError("the dls step produced a non-finite configuration")
 
-    def _details(
-        self,
-        J: np.ndarray,
-        misfit: np.ndarray,
-        posture_misfit: np.ndarray,
-        dt: float,
-        q_next: np.ndarray,
-    ) -> StepDetails:
+    def _details(self, out: np.ndarray, dt: float) -> StepDetails:
+        J, rhs, qdot_s, qdot, q_next = step_parts(out, self._rows.size, self._cols.size)
+        misfit, posture_misfit = J @ qdot - rhs, qdot - qdot_s
         # How far each damped step falls short of its wanted change.
         residual = [dt * float(np.linalg.norm(misfit[rows])) for rows, _ in self._blocks]
         blocks = [J[rows, cols] for rows, cols in self._blocks]
