@@ -308,3 +308,23 @@ def test_dls_refuses_stacks_it_cannot_run(robot):
     # Without the base prescribed, base_vert moves both toes.
     with pytest.raises(cq.TaskDefinitionError, match=r"'base_vert'.*both"):
         Controller(robot, [[toe, other]], mode="dls")
+
+
+def test_no_damping_at_a_singular_jacobian_steps_by_the_pseudoinverse(robot):
+    """γ = 0 and a toe row that no free joint moves (the left shoulder locked at 0: the
+    leg and the foot turn about y, and the toe's y does not change): JJᵀ is singular,
+    and the step is the pseudoinverse's limit, J⁺ (v + λ e), finite."""
+    q = bent_configuration(robot)
+    toe = PointTask("front_left_toe_link", REFERENCE, "xyz", LAMBDA)
+    toe.set_target(robot.frame_position(q, toe.frame, REFERENCE) + [0.01, 0.0, 0.02])
+    lock = JointLock([j for j in robot.joint_names if not j.startswith("front_left")])
+    shoulder = JointLock(["front_left_shoulder"])
+    controller = Controller(robot, [[toe]], [lock, shoulder], mode="dls", dls_damping=0.0)
+    columns = [robot.joint_index(f"front_left_{p}") for p in ("leg", "foot")]
+    configuration = mink.Configuration(robot.mj_model, q)
+    jac = toe.compute_jacobian(configuration)[:, columns]
+    assert np.all(jac[1] == 0.0)  # the case this test is about
+    q_next, info = controller.step(q, DT)
+    expected = DT * np.linalg.pinv(jac) @ (-toe.gain * toe.compute_error(configuration))
+    np.testing.assert_allclose(q_next[columns] - q[columns], expected, atol=1e-12, rtol=0)
+    assert np.all(np.isfinite(info.level_residuals))
