@@ -20,6 +20,12 @@ ignored, as the report did. No joint moves two tasks, so the tasks' Jacobians ov
 the union of their chains form one block-diagonal matrix whose damped pseudoinverse
 is each task's own, block by block: the whole step is one small Cholesky solve,
 :math:`\dot q = \dot q_s + J^T (J J^T + \gamma^2 I)^{-1} (v - J \dot q_s)`.
+
+A step evaluates the stack's rows (through the tasks' own
+:class:`~chester_qp.tasks.TaskRows`) into arrays the stepper keeps, then makes one
+compiled call, :func:`report_step`: it takes :math:`J` over the chains' columns, the
+wanted changes and :math:`\dot q_s`, solves, integrates and couples, and hands back
+what the step's record reads, in one array.
 """
 
 from __future__ import annotations
