@@ -20,6 +20,12 @@ ignored, as the report did. No joint moves two tasks, so the tasks' Jacobians ov
 the union of their chains form one block-diagonal matrix whose damped pseudoinverse
 is each task's own, block by block: the whole step is one small Cholesky solve,
 :math:`\dot q = \dot q_s + J^T (J J^T + \gamma^2 I)^{-1} (v - J \dot q_s)`.
+
+A step evaluates the stack's rows (through the tasks' own
+:class:`~chester_qp.tasks.TaskRows`) into arrays the stepper keeps, then makes one
+compiled call, :func:`report_step`: it takes :math:`J` over the chains' columns, the
+wanted changes and :math:`\dot q_s`, solves, integrates and couples, and hands back
+what the step's record reads, in one array.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ import mink
 import numpy as np
 
 from ..errors import InvalidInputError, TaskDefinitionError
+from ..jit import kernel
 from ..kernels import damped_pseudoinverse_step, integrate_and_couple, squares_finite
 from ..model.robot import Robot
 from ..tasks import Task
@@ -42,7 +49,76 @@ from .records import StepDetails, StepInfo
 from .reduction import Reduction
 from .stack import TaskStack
 
-__all__ = ["DLSStepper"]
+__all__ = ["DLSStepper", "report_step", "step_parts"]
+
+# What report_step did, besides the step itself.
+STEPPED, NOT_FINITE, SINGULAR, DIVERGED = 0, 1, 2, 3
+
+
+@kernel
+def report_step(
+    A, r, rows, columns, posture_rows, posture_at, gamma2, q, dt, C, value, dependent, C_pinv
+):
+    r"""The report's step from the stack's unweighted rows ``(A, r)`` (a step of 1 s),
+    in one compiled call. In NumPy::
+
+        J = A[rows][:, columns]
+        rhs = r[rows]
+        qdot_s = np.zeros(columns.size)
+        qdot_s[posture_at] = r[posture_rows]
+        G = J @ J.T + gamma2 * np.eye(rows.size)
+        qdot = qdot_s + J.T @ np.linalg.solve(G, rhs - J @ qdot_s)
+        q[columns] += dt * qdot
+        if C.shape[0]:
+            q[dependent] -= C_pinv @ (C @ q - value)
+        A[:] = 0.0
+
+    (by :func:`~chester_qp.kernels.damped_pseudoinverse_step` and
+    :func:`~chester_qp.kernels.integrate_and_couple`, so that the step is theirs to
+    the last bit). ``A`` is left all zeros, as the next evaluation of the stack's rows
+    wants it.
+
+    Returns
+    -------
+    status
+        ``STEPPED`` (0); ``NOT_FINITE`` (1): :math:`\sum r_i^2` is not finite, nothing
+        but ``J``, ``rhs`` and ``qdot_s`` computed; ``SINGULAR`` (2): :math:`G` is not
+        positive definite (only at :math:`\gamma = 0` with a singular :math:`J`),
+        ``q`` untouched; ``DIVERGED`` (3): the new ``q`` is not finite.
+    out
+        A new array of ``J`` (row by row), ``rhs``, ``qdot_s``, ``qdot`` and a copy of
+        the new ``q``, one after the other (see :func:`step_parts`): one array,
+        since every array a kernel hands back costs a Python call.
+    """
+    m, n = rows.size, columns.size
+    out = np.zeros(m * n + m + 2 * n + q.size)
+    J, rhs, qdot_s, qdot, q_seen = step_parts(out, m, n)
+    for i in range(m):
+        rhs[i] = r[rows[i]]
+        for c in range(n):
+            J[i, c] = A[rows[i], columns[c]]
+    for i in range(posture_at.size):
+        qdot_s[posture_at[i]] = r[posture_rows[i]]
+    A[:] = 0.0
+    if not squares_finite(r):
+        return NOT_FINITE, out
+    if not damped_pseudoinverse_step(J, rhs, qdot_s, gamma2, qdot):
+        return SINGULAR, out
+    if not integrate_and_couple(q, columns, qdot, dt, C, value, dependent, C_pinv):
+        return DIVERGED, out
+    q_seen[:] = q
+    return STEPPED, out
+
+
+@kernel
+def step_parts(out, m, n):
+    """``(J, rhs, qdot_s, qdot, q)``: views of :func:`report_step`'s ``out`` for ``m``
+    rows and ``n`` columns (``J`` is ``(m, n)``)."""
+    J = out[: m * n].reshape((m, n))
+    rhs = out[m * n : m * n + m]
+    qdot_s = out[m * n + m : m * n + m + n]
+    qdot = out[m * n + m + n : m * n + m + 2 * n]
+    return J, rhs, qdot_s, qdot, out[m * n + m + 2 * n :]
 
 
 class DLSStepper:
@@ -98,7 +174,7 @@ class DLSStepper:
         # No joint moves two tasks, so the level-0 rows over the union of the chains'
         # columns form a block-diagonal J whose damped pseudoinverse is, block by
         # block, each task's own: the whole batch is one small SPD solve.
-        self._rows = slice(0, stack.level_slices[0].stop)  # level 0's rows: the first
+        self._rows = np.arange(stack.level_slices[0].stop)  # level 0's rows: the first
         self._cols = np.concatenate(self.columns)
         row_ends = np.cumsum([t.dim for t in self.tasks])
         col_ends = np.cumsum([c.size for c in self.columns])
@@ -110,8 +186,13 @@ class DLSStepper:
         self._refuse_what_the_report_has_not(robot)
         # Every posture row selects one joint: where its q̇_s goes among the columns.
         position = {int(j): i for i, j in enumerate(self._cols)}
-        self._posture_rows = stack.level_slices[1] if self._postures else slice(0, 0)
-        self._errors = np.zeros(stack.rows)  # the rows' errors, which the step does not read
+        posture_rows = stack.level_slices[1] if self._postures else slice(0, 0)
+        self._posture_rows = np.arange(stack.rows)[posture_rows]
+        # The stack's rows are written here at every step (report_step leaves A zeroed
+        # for the next one); the errors are not read.
+        self._A = np.zeros((stack.rows, stack.nv))
+        self._r = np.empty(stack.rows)
+        self._errors = np.empty(stack.rows)
         self._posture_at = np.array(
             [position[int(j)] for p in self._postures for j in p.moving_dofs(robot)], dtype=int
         )
@@ -179,45 +260,53 @@ class DLSStepper:
         t0 = time.perf_counter()
         # Step 1: the prescribed joints take their new values before anything is
         # evaluated (the report's order).
-        q_eval = q + dq_fixed
-        self.kinematics(q_eval)
+        q_next = q + dq_fixed
+        self.kinematics(q_next)
         # Unit costs and a step of 1 s: J and v_d + λ (p_d − p), q̇_d + λ (q_d − q).
-        A, r, _ = self.stack.evaluate_errors(
-            self.kinematics.configuration, 1.0, False, self._errors
-        )
-        if not squares_finite(r):
-            raise self.report.non_finite_error(self.stack, r)
-        rhs = r[self._rows]
-        J = A[self._rows, self._cols]  # rows of the tasks × the chains' columns
-        qdot_s = np.zeros(self._cols.size)
-        qdot_s[self._posture_at] = r[self._posture_rows]
+        A, r = self._A, self._r
+        self.stack.evaluate_into(self.kinematics.configuration, 1.0, False, A, r, self._errors)
         t1 = time.perf_counter()
-        # q̇ = J⁺ rhs + (I − J⁺J) q̇_s = q̇_s + Jᵀ (JJᵀ + γ²I)⁻¹ (rhs − J q̇_s)
-        qdot = np.empty(self._cols.size)
-        if not damped_pseudoinverse_step(J, rhs, qdot_s, self.gamma2, qdot):
-            # γ = 0 at a singular J: the pseudoinverse's limit
-            qdot = qdot_s + np.linalg.pinv(J) @ (rhs - J @ qdot_s)
+        # q̇ = J⁺ rhs + (I − J⁺J) q̇_s = q̇_s + Jᵀ (JJᵀ + γ²I)⁻¹ (rhs − J q̇_s), and q
+        # integrated in place, in one call.
+        status, out = report_step(
+            A,
+            r,
+            self._rows,
+            self._cols,
+            self._posture_rows,
+            self._posture_at,
+            self.gamma2,
+            q_next,
+            dt,
+            *self._coupling,
+        )
+        if status != STEPPED:
+            self._unusual(status, q_next, out, dt)
         t2 = time.perf_counter()
-        q_next = q_eval
-        if not integrate_and_couple(q_next, self._cols, qdot, dt, *self._coupling):
-            raise InvalidInputError("the dls step produced a non-finite configuration")
-        q_seen = q_next.copy()  # q_next is the caller's; the details keep their own
         info = StepInfo(
             mode="dls",
             solver="dls",
             timings={"kinematics": t1 - t0, "assembly": 0.0, "solve": t2 - t1},
-            details=lambda: self._details(J, J @ qdot - rhs, qdot - qdot_s, dt, q_seen),
+            details=lambda: self._details(out, dt),
         )
         return q_next, info
 
-    def _details(
-        self,
-        J: np.ndarray,
-        misfit: np.ndarray,
-        posture_misfit: np.ndarray,
-        dt: float,
-        q_next: np.ndarray,
-    ) -> StepDetails:
+    def _unusual(self, status: int, q_next: np.ndarray, out: np.ndarray, dt: float) -> None:
+        """Finish a step :func:`report_step` did not: the pseudoinverse's limit at
+        γ = 0 and a singular J (written into ``out``), or the error to raise."""
+        if status == NOT_FINITE:
+            raise self.report.non_finite_error(self.stack, self._r)
+        J, rhs, qdot_s, qdot, q_seen = step_parts(out, self._rows.size, self._cols.size)
+        if status == SINGULAR:
+            qdot[:] = qdot_s + np.linalg.pinv(J) @ (rhs - J @ qdot_s)
+            if integrate_and_couple(q_next, self._cols, qdot, dt, *self._coupling):
+                q_seen[:] = q_next  # q_next is the caller's; the details keep their own
+                return
+        raise InvalidInputError("the dls step produced a non-finite configuration")
+
+    def _details(self, out: np.ndarray, dt: float) -> StepDetails:
+        J, rhs, qdot_s, qdot, q_next = step_parts(out, self._rows.size, self._cols.size)
+        misfit, posture_misfit = J @ qdot - rhs, qdot - qdot_s
         # How far each damped step falls short of its wanted change.
         residual = [dt * float(np.linalg.norm(misfit[rows])) for rows, _ in self._blocks]
         blocks = [J[rows, cols] for rows, cols in self._blocks]
