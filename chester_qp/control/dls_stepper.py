@@ -38,7 +38,7 @@ from ..model.robot import Robot
 from ..tasks import Task
 from .kinematics import KinematicsUpdate
 from .qp_stepper import TaskReport
-from .records import StepDetails, StepInfo
+from .records import DeferredDetails, StepDetails, StepInfo, StepRows
 from .reduction import Reduction
 from .stack import TaskStack
 
@@ -206,7 +206,10 @@ class DLSStepper:
             mode="dls",
             solver="dls",
             timings={"kinematics": t1 - t0, "assembly": 0.0, "solve": t2 - t1},
-            details=lambda: self._details(J, J @ qdot - rhs, qdot - qdot_s, dt, q_seen),
+            details=DeferredDetails(
+                lambda: self._details(J, J @ qdot - rhs, qdot - qdot_s, dt, q_seen),
+                StepRows(J, qdot, rhs, self.report.block_layout(self.names, self._blocks), dt),
+            ),
         )
         return q_next, info
 

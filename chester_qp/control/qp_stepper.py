@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import pairwise
 from typing import Any, NamedTuple
 
@@ -28,7 +28,7 @@ from .hierarchy import (
     solve_weighted_rows,
 )
 from .kinematics import KinematicsUpdate
-from .records import StepDetails, StepInfo
+from .records import DeferredDetails, FigureLayout, StepDetails, StepInfo, StepRows
 from .reduction import Reduction
 from .stack import TaskStack
 from .wanted_change import WantedChange
@@ -71,6 +71,60 @@ class TaskReport:
     reach_tolerance: float
     condition_tasks: list[int]
     condition_columns: list[np.ndarray]
+    _layouts: dict[int, tuple[FigureLayout, list[np.ndarray]]] = field(
+        default_factory=dict, init=False, repr=False, compare=False
+    )
+
+    def rows(self, stack: TaskStack, A: np.ndarray, dq: np.ndarray, r: np.ndarray) -> StepRows:
+        """A step's :class:`~.records.StepRows`: its rows ``A``, change ``dq`` and wanted
+        change ``r``, with the stack's :meth:`layout`."""
+        return StepRows(A, dq, r, self.layout(stack))
+
+    def layout(self, stack: TaskStack) -> FigureLayout:
+        """Where the figures :meth:`details` gives lie in ``stack``'s rows (built once,
+        and again whenever a task reporting a condition number has a new cost)."""
+        tasks = [stack.tasks[i] for i in self.condition_tasks]
+        costs = [np.asarray(getattr(t, "cost", 1.0), dtype=float) for t in tasks]
+        kept = self._layouts.get(id(stack))
+        if kept is not None and all(np.array_equal(a, b) for a, b in zip(kept[1], costs)):
+            return kept[0]
+        rows: list[np.ndarray | slice] = []
+        divisors: list[np.ndarray | None] = []
+        for i, cost in zip(self.condition_tasks, costs):
+            # The rows and divisors of TaskStack.condition_blocks: rows of cost 0 are
+            # not controlled and are left out.
+            task_rows = stack.task_slices[i]
+            size = task_rows.stop - task_rows.start
+            if cost.shape == (size,) and bool(np.all(cost > 0)):
+                rows.append(task_rows)
+                divisors.append(cost[:, None].copy())
+                continue
+            cost = np.broadcast_to(cost, (size,))
+            chosen = cost > 0
+            rows.append(task_rows.start + np.flatnonzero(chosen))
+            divisors.append(cost[chosen, None].copy())
+        layout = FigureLayout(
+            names=tuple(self.names),
+            tracking=np.array([getattr(t, "tracks", True) for t in stack.tasks], dtype=bool),
+            starts=np.asarray(stack.starts, dtype=int),
+            reach_tolerance=float(self.reach_tolerance),
+            condition_names=tuple(self.names[i] for i in self.condition_tasks),
+            condition_rows=tuple(rows),
+            condition_columns=tuple(self.condition_columns),
+            condition_divisors=tuple(divisors),
+        )
+        self._layouts[id(stack)] = (layout, [c.copy() for c in costs])
+        return layout
+
+    def block_layout(self, names: list[str], blocks: list[tuple[slice, slice]]) -> FigureLayout:
+        """:meth:`FigureLayout.of_blocks` of a block-diagonal ``J`` (the ``dls``
+        mode's), built once."""
+        key = -1  # no stack's id: the one layout of a dls controller's blocks
+        kept = self._layouts.get(key)
+        if kept is None:
+            kept = (FigureLayout.of_blocks(names, blocks, self.reach_tolerance), [])
+            self._layouts[key] = kept
+        return kept[0]
 
     def details(
         self,
@@ -245,15 +299,18 @@ class QPStepper:
             freedom=result.freedom,
             fallback_solver=result.fallback_used,
             unsolved_levels=result.unsolved,
-            details=lambda: self.report.details(
-                self.stack,
-                A,
-                A @ dq - r,
-                result.residuals,
-                self.reduction.bounds.active(q_seen),
-                result,
-                bounds,
-                (hard, C, upper),
+            details=DeferredDetails(
+                lambda: self.report.details(
+                    self.stack,
+                    A,
+                    A @ dq - r,
+                    result.residuals,
+                    self.reduction.bounds.active(q_seen),
+                    result,
+                    bounds,
+                    (hard, C, upper),
+                ),
+                self.report.rows(self.stack, A, dq, r),
             ),
         )
         return q_next, info

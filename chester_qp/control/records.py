@@ -7,19 +7,162 @@ read, so a loop that does not read them does not pay for them. The condition num
 are computed apart, when first read: a caller recording many steps takes their
 matrices (:attr:`StepInfo.condition_blocks`) and computes them all at once with
 :func:`~chester_qp.control.linalg.condition_numbers`, which gives each the same number.
+
+A caller that records every step of a run needs less still: the step's rows, its
+change and its wanted change (:attr:`StepInfo.rows`, a :class:`StepRows`) are all
+the tasks' residuals, reach and condition numbers are made of. It copies them as they
+come and derives the figures of many steps at once (:meth:`FigureLayout.residuals`,
+:meth:`FigureLayout.condition`), the same numbers as :attr:`StepInfo.task_residuals`
+and :attr:`StepInfo.condition` give step by step, bit for bit.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
 from .linalg import condition_numbers
 
-__all__ = ["StepDetails", "StepInfo"]
+__all__ = ["DeferredDetails", "FigureLayout", "StepDetails", "StepInfo", "StepRows"]
+
+
+@dataclass(frozen=True)
+class FigureLayout:
+    """Where a controller's task figures lie in its steps' rows: the same for every
+    step of one controller.
+
+    A step's misfit is ``J x − r`` (:class:`StepRows`); task ``i``'s residual is
+    ``scale · ‖misfit[starts[i] : starts[i] + sizes[i]]‖``, its condition number that
+    of ``J[condition_rows[k]][:, condition_columns[k]] / condition_divisors[k]``.
+
+    Attributes
+    ----------
+    names
+        Every task's name, in the rows' order.
+    tracking
+        Per task, whether it reports a residual (a task that only bounds its value
+        has none).
+    starts
+        Per task, its first row of the misfit.
+    reach_tolerance
+        The residual above which a task is out of reach.
+    condition_names
+        The tasks that report a condition number.
+    condition_rows, condition_columns
+        Per such task, its rows of ``J`` and the columns of the joints it may move.
+    condition_divisors
+        Per such task, what its rows are divided by (the costs they are weighted by,
+        ``(rows, 1)``), or None.
+    dot_norms
+        The residuals' norms as ``sqrt(v · v)`` of each task's slice (BLAS's dot, as
+        :func:`numpy.linalg.norm` of one vector), else as the square root of the
+        slice's sum of squares (as :meth:`~chester_qp.control.stack.TaskStack.task_norms`):
+        each is the order of operations of the step-by-step figure it stands for.
+    """
+
+    names: tuple[str, ...]
+    tracking: np.ndarray
+    starts: np.ndarray
+    reach_tolerance: float
+    condition_names: tuple[str, ...] = ()
+    condition_rows: tuple[np.ndarray | slice, ...] = ()
+    condition_columns: tuple[np.ndarray | slice, ...] = ()
+    condition_divisors: tuple[np.ndarray | None, ...] = ()
+    dot_norms: bool = False
+
+    def residuals(self, misfit: np.ndarray, scale: np.ndarray | float = 1.0) -> np.ndarray:
+        """``(steps, tasks)`` residuals of a stack of misfits ``(steps, rows)`` (0 for
+        the tasks that report none), times ``scale`` (one per step, or one for all)."""
+        if self.dot_norms:
+            ends = [*self.starts[1:].tolist(), misfit.shape[1]]
+            norms = np.empty((misfit.shape[0], len(self.names)))
+            for i, (a, z) in enumerate(zip(self.starts.tolist(), ends)):
+                # One product per step, which numpy hands to BLAS's dot: the order
+                # of sums of numpy.linalg.norm of the step's own slice.
+                block = np.ascontiguousarray(misfit[:, a:z])
+                norms[:, i] = np.sqrt(np.matmul(block[:, None, :], block[:, :, None])[:, 0, 0])
+        else:
+            norms = np.sqrt(np.add.reduceat(misfit * misfit, self.starts, axis=1))
+        norms *= np.reshape(scale, (-1, 1))
+        norms[:, ~self.tracking] = 0.0
+        return norms
+
+    def out_of_reach(self, residuals: np.ndarray) -> np.ndarray:
+        """``(steps, tasks)``: whether each task's residual exceeds the tolerance."""
+        return residuals > self.reach_tolerance
+
+    def condition(self, J: np.ndarray) -> np.ndarray:
+        """``(steps, tasks with a condition number)`` condition numbers from a stack of
+        rows ``(steps, rows, columns)``, each as
+        :func:`~chester_qp.control.linalg.condition_numbers` gives it alone."""
+        out = np.empty((J.shape[0], len(self.condition_names)))
+        for k, (rows, cols, divisor) in enumerate(
+            zip(self.condition_rows, self.condition_columns, self.condition_divisors)
+        ):
+            block = J[:, rows][:, :, cols]
+            if divisor is not None:
+                block = block / divisor
+            out[:, k] = condition_numbers(list(block))
+        return out
+
+    @classmethod
+    def of_blocks(
+        cls,
+        names: Sequence[str],
+        blocks: Sequence[tuple[slice, slice]],
+        reach_tolerance: float,
+    ) -> FigureLayout:
+        """The layout of a block-diagonal ``J``: task ``i`` owns rows and columns
+        ``blocks[i]``, reports a residual and a condition number (norms by BLAS's dot)."""
+        return cls(
+            names=tuple(names),
+            tracking=np.ones(len(names), dtype=bool),
+            starts=np.array([rows.start for rows, _ in blocks], dtype=int),
+            reach_tolerance=float(reach_tolerance),
+            condition_names=tuple(names),
+            condition_rows=tuple(rows for rows, _ in blocks),
+            condition_columns=tuple(cols for _, cols in blocks),
+            condition_divisors=(None,) * len(names),
+            dot_norms=True,
+        )
+
+
+class StepRows(NamedTuple):
+    """What a step's task figures are made of: its rows ``J``, its change ``x`` and
+    its wanted change ``r`` (the misfit ``J x − r``), with the ``layout`` that says
+    where each task lies and the ``scale`` of its residuals. The arrays are the
+    step's own: a caller keeping them copies them."""
+
+    J: np.ndarray
+    x: np.ndarray
+    r: np.ndarray
+    layout: FigureLayout
+    scale: float = 1.0
+
+
+class DeferredDetails:
+    """A step's :class:`StepDetails`, computed when called, and its :class:`StepRows`
+    (what a recorder derives the task figures of many steps from at once).
+
+    Parameters
+    ----------
+    compute
+        Computes the details.
+    rows
+        The step's rows.
+    """
+
+    __slots__ = ("compute", "rows")
+
+    def __init__(self, compute: Callable[[], StepDetails], rows: StepRows) -> None:
+        self.compute, self.rows = compute, rows
+
+    def __call__(self) -> StepDetails:
+        return self.compute()
 
 
 @dataclass
@@ -159,6 +302,13 @@ class StepInfo:
         """Per hard constraint with named rows, its rows beyond their bound, with by
         how much."""
         return self._details.constraint_violations
+
+    @property
+    def rows(self) -> StepRows | None:
+        """The step's rows, change and wanted change (:class:`StepRows`), from which
+        its task residuals, reach and condition numbers follow; None for a step that
+        has none (a held step, a custom stepper)."""
+        return getattr(self.details, "rows", None)
 
     @property
     def solve_time(self) -> float:

@@ -14,6 +14,15 @@ the number it gives alone), and the tasks' errors (the products of
 :meth:`~chester_qp.PointTask.position` stacked, element for element the same). After
 the run come the rates ``qdot`` and the joint-limit excess (element-wise, so the same
 numbers as step by step).
+
+The tasks' residuals, reach and condition numbers come from each step's rows, change
+and wanted change (:attr:`~chester_qp.StepInfo.rows`), copied as the step ends and
+turned into figures :data:`BATCH` steps at a time
+(:class:`~chester_qp.control.records.FigureLayout`): the same numbers as a step's
+:attr:`~chester_qp.StepInfo.task_residuals` and :attr:`~chester_qp.StepInfo.condition`,
+which a step without rows (a held step) still gives. The goals' positions may be given
+for the whole run at once (``goals``: what :meth:`Scenario.run` computed for the
+targets), else they are asked for step by step.
 """
 
 from __future__ import annotations
@@ -25,6 +34,7 @@ import mujoco
 import numpy as np
 
 from ...control.linalg import condition_numbers
+from ...control.records import FigureLayout, StepRows
 from ...model.frames import FramePoint
 from ..rollout import Rollout
 from .task_specs import PointSpec, PostureSpec
@@ -51,6 +61,10 @@ class Recorder:
         The controller running it.
     steps
         How many steps the run has.
+    goals
+        ``{point task: (steps + 1, 3) positions}`` of goals at the times ``k·dt``
+        (k = 0 … steps), for the tasks whose goal the run has computed ahead; the
+        others' goals are asked for at each step's end.
     """
 
     @staticmethod
@@ -69,7 +83,13 @@ class Recorder:
             width += 8 * (1 + len(scenario.clearance_checker.keys) + n) / max(1, every)
         return width
 
-    def __init__(self, scenario: Scenario, controller: Controller, steps: int) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        controller: Controller,
+        steps: int,
+        goals: dict[str, np.ndarray] | None = None,
+    ) -> None:
         self.scenario, self.controller, self.steps = scenario, controller, steps
         robot = scenario.robot
         n = robot.nq
@@ -116,7 +136,22 @@ class Recorder:
         # The row whose poses wait for the controller's next kinematics (-1: none).
         self.waiting = -1
         self.controller_data = controller.configuration.data
-        self.goals_of = [spec.goal_at for spec in self.point_specs]
+        ahead = goals or {}
+        # Goals computed ahead (whole-run arrays) and those asked for step by step.
+        self.goals_ahead = [ahead.get(spec.name) for spec in self.point_specs]
+        self.goals_of = [
+            (j, spec.goal_at)
+            for j, (spec, given) in enumerate(zip(self.point_specs, self.goals_ahead))
+            if given is None
+        ]
+        # Steps' rows waiting for their figures: copies, the rows of the record they
+        # belong to, and the layout they share (allocated at the first step that has
+        # rows).
+        self.layout: FigureLayout | None = None
+        self.raw_J = self.raw_x = self.raw_r = self.raw_scale = np.zeros(0)
+        self.raw_rows: list[int] = []
+        self.raw_size = size
+        self.task_column = {name: k for k, name in enumerate(names)}
         # Per task: its name and the rows of its residual and reach.
         self.task_rows = [
             (name, self.task_residual[name], self.out_of_reach[name]) for name in names
@@ -154,7 +189,7 @@ class Recorder:
         # This row's goals at t now (the goals remember their last time), its poses
         # once the next step has run.
         k = i - self.batch_start
-        for j, goal_at in enumerate(self.goals_of):
+        for j, goal_at in self.goals_of:
             self.goals[k, j] = goal_at(t)[0]
         self.waiting = i
         if self.configuration is not None:
@@ -162,6 +197,10 @@ class Recorder:
             for other in self.other_specs:
                 error = other.error(self.configuration, t)
                 self.task_error[other.name][i] = float(np.linalg.norm(error))
+        step_rows = info.rows
+        if step_rows is not None:
+            self._keep_rows(i, step_rows)
+            return
         residuals, out_of_reach = info.task_residuals, info.out_of_reach
         for name, residual, reach in self.task_rows:
             residual[i] = residuals.get(name, 0.0)
@@ -178,6 +217,54 @@ class Recorder:
                 if name in self.condition:
                     self.pending.append((i, name))
                     self.blocks.append(block)
+
+    def _keep_rows(self, i: int, rows: StepRows) -> None:
+        """Copy row ``i``'s step rows for its figures, computed with others later."""
+        J = rows.J
+        if rows.layout is not self.layout or J.shape != self.raw_J.shape[1:]:
+            self._raw_figures()  # the rows kept so far have the old layout
+            size = self.raw_size
+            self.layout = rows.layout
+            # Each matrix in the memory order of the step's own (a product's order
+            # of sums follows it): row-major, or column-major for a transposed view.
+            if J.ndim == 2 and not J.flags.c_contiguous and J.flags.f_contiguous:
+                self.raw_J = np.empty((size, J.shape[1], J.shape[0])).transpose(0, 2, 1)
+            else:
+                self.raw_J = np.empty((size, *J.shape))
+            self.raw_x = np.empty((size, *rows.x.shape))
+            self.raw_r = np.empty((size, *rows.r.shape))
+            self.raw_scale = np.empty(size)
+        k = len(self.raw_rows)
+        self.raw_J[k] = J
+        self.raw_x[k] = rows.x
+        self.raw_r[k] = rows.r
+        self.raw_scale[k] = rows.scale
+        self.raw_rows.append(i)
+        if k + 1 == self.raw_size:
+            self._raw_figures()
+
+    def _raw_figures(self) -> None:
+        """The residuals, reach and condition numbers of the rows kept."""
+        count, layout = len(self.raw_rows), self.layout
+        if count == 0 or layout is None:
+            return
+        index = np.array(self.raw_rows)
+        J, x = self.raw_J[:count], self.raw_x[:count]
+        # The same products as the step's own A @ dq - r (one matmul per matrix).
+        misfit = np.matmul(J, x[..., None])[..., 0] - self.raw_r[:count]
+        residuals = layout.residuals(misfit, self.raw_scale[:count])
+        far = layout.out_of_reach(residuals)
+        for j, name in enumerate(layout.names):
+            if name in self.task_residual:
+                self.task_residual[name][index] = residuals[:, j]
+                self.out_of_reach[name][index] = far[:, j]
+        condition = layout.condition(J)
+        for rows in self.condition_rows:
+            rows[index] = np.nan
+        for j, name in enumerate(layout.condition_names):
+            if name in self.condition:
+                self.condition[name][index] = condition[:, j]
+        self.raw_rows = []
 
     def poses(self, i: int, data: mujoco.MjData) -> None:
         """Keep the world poses of row ``i`` (the bodies the point tasks need) from
@@ -216,12 +303,15 @@ class Recorder:
             # The same products, element for element, as PointTask.position's.
             position = np.matvec(R_ref.transpose(0, 2, 1), x - x_ref)
             axes = spec.task.axis_indices
-            error = position[:, axes] - self.goals[:count, j][:, axes]
-            self.task_error[spec.name][rows] = [float(np.linalg.norm(e)) for e in error]
+            ahead = self.goals_ahead[j]
+            # Row i ends at t = (i + 1)·dt: the goal's position at that time.
+            goal = self.goals[:count, j] if ahead is None else ahead[start + 1 : end + 1]
+            error = position[:, axes] - goal[:, axes]
+            self.task_error[spec.name][rows] = _norms(error)
         for posture in self.posture_specs:
             dofs = posture.task.dofs(self.model)
             offsets = self.q[rows][:, dofs] - posture.task.target
-            self.task_error[posture.name][rows] = [float(np.linalg.norm(e)) for e in offsets]
+            self.task_error[posture.name][rows] = _norms(offsets)
         self.batch_start = end
 
     def _world_pose(self, frame: FramePoint, count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -245,6 +335,7 @@ class Recorder:
         if self.waiting >= 0:  # the last row: no step came after it
             self.poses(self.waiting, self.data)
         self.flush(self.steps)
+        self._raw_figures()
         robot, q = scenario.robot, self.q
         self.qdot[:] = np.diff(q, axis=0, prepend=self.q_start[None, :]) / scenario.dt
         excess = np.maximum(np.max(robot.lower - q, axis=1), np.max(q - robot.upper, axis=1))
@@ -274,3 +365,11 @@ class Recorder:
             rollout.clearance_steps = steps
             rollout.clearance = scenario.clearance_checker.over(self.q[steps])
         return rollout
+
+
+def _norms(rows: np.ndarray) -> np.ndarray:
+    """The norm of every row, as :func:`numpy.linalg.norm` gives each alone: the
+    square root of its dot with itself (one matrix product per row, which numpy
+    hands to BLAS's dot, as it does one vector's)."""
+    rows = np.ascontiguousarray(rows)
+    return np.sqrt(np.matmul(rows[:, None, :], rows[:, :, None])[:, 0, 0])

@@ -85,3 +85,60 @@ def test_the_recorder_runs_the_kinematics_only_where_the_controller_has_not(
     assert rollout.steps == 30
     assert sum(1 for data in calls if data is made.data) == own
     assert made.waiting == -1  # every row's poses were taken
+
+
+def _stepped(scenario, mode, steps):
+    """Every step of ``scenario`` stepped by hand, as a run steps it: ``(q_next, info)``."""
+    own = scenario.copy()
+    controller, prescribed = own.build_controller(mode=mode)
+    q = scenario.q_start.copy()
+    for k in range(steps):
+        if prescribed is not None:
+            prescribed.set_values(own.prescribed_values((k + 1) * scenario.dt, q))
+        own.set_targets(k * scenario.dt, (k + 1) * scenario.dt)
+        q, info = controller.step(q, scenario.dt)
+        yield q, info
+
+
+# The rollout derives the tasks' residuals, reach and condition numbers from every
+# step's rows after the run; each step's StepInfo gives them one by one: the same
+# numbers, bit for bit. The reach scenario's goals are out of reach part of the time.
+@pytest.mark.parametrize(
+    ("name", "mode"),
+    [("skate", "hqp"), ("skate", "weighted"), ("skate", "dls"), ("reach", "hqp")],
+)
+def test_residuals_reach_and_condition_are_those_each_step_reports(name, mode):
+    scenario = cq.load_scenario(name)
+    rollout = scenario.run(duration=0.5, mode=mode, clearance=False)
+    reached = 0
+    for k, (q, info) in enumerate(_stepped(scenario, mode, rollout.steps)):
+        assert info.rows is not None  # the run took the fast path
+        np.testing.assert_array_equal(rollout.q[k], q)
+        for task in scenario.task_names:
+            assert rollout.task_residual[task][k] == info.task_residuals.get(task, 0.0), (task, k)
+            assert rollout.out_of_reach[task][k] == (task in info.out_of_reach), (task, k)
+            reached += task in info.out_of_reach
+        for task in rollout.condition:
+            assert rollout.condition[task][k] == info.condition.get(task, np.nan), (task, k)
+    if name == "reach":
+        assert reached > 0, "the reach scenario's goals go out of reach"
+
+
+def test_a_step_without_rows_is_recorded_from_its_details(skate, monkeypatch):
+    """A step whose StepInfo has no rows (a held step, another stepper) is recorded from
+    the figures it reports, and the steps around it from their rows."""
+    from chester_qp.control.records import StepInfo
+
+    rows = StepInfo.rows
+    every_third = iter(range(10**6))
+    monkeypatch.setattr(
+        StepInfo,
+        "rows",
+        property(lambda info: None if next(every_third) % 3 == 0 else rows.fget(info)),
+    )
+    mixed = skate.run(duration=0.3, mode="hqp", clearance=False)
+    monkeypatch.setattr(StepInfo, "rows", rows)
+    fast = skate.run(duration=0.3, mode="hqp", clearance=False)
+    for table in ("task_residual", "out_of_reach", "condition"):
+        for task, values in getattr(fast, table).items():
+            np.testing.assert_array_equal(getattr(mixed, table)[task], values, err_msg=task)
