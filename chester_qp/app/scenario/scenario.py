@@ -40,7 +40,7 @@ from ..clearance import Clearance
 from ..rollout import Rollout
 from .recorder import Recorder
 from .task_specs import PointSpec, PostureSpec, TaskSpec
-from .trajectories import JointMotion, PointGoal
+from .trajectories import JointMotion
 from .travel import Travel
 
 __all__ = ["MAX_STEPS", "Scenario", "physical_memory"]
@@ -321,17 +321,20 @@ class Scenario:
         steps = self.steps(duration)
         scenario = self.copy()
         controller, prescribed = scenario.build_controller(mode=mode, solver=solver, **overrides)
-        recorder = Recorder(scenario, controller, steps)
-        values = _motion_values(scenario) if prescribed is not None else None
-        targets = _target_setters(scenario)
+        # Every step's time, k·dt (k = 0 … steps): the goals and motions are computed
+        # over it at once, before the loop (the same numbers as at each step).
+        times = np.arange(steps + 1) * self.dt
+        targets, goals = _target_setters(scenario, times)
+        recorder = Recorder(scenario, controller, steps, goals)
+        values = _motion_values(scenario, times) if prescribed is not None else None
         record, step, clock, dt = recorder.record, controller.step, time.perf_counter, self.dt
         q = self.q_start.copy()
         for k in range(1, steps + 1):
-            t_prev, t = (k - 1) * dt, k * dt
+            t = k * dt
             if prescribed is not None and values is not None:
-                prescribed.set_values(values(t, q))
+                prescribed.set_values(values(k, q))
             for set_target in targets:
-                set_target(t_prev, t)
+                set_target(k)
             start = clock()
             q_next, info = step(q, dt)
             elapsed = clock() - start
@@ -342,42 +345,75 @@ class Scenario:
         return recorder.finish(clearance)
 
 
-def _motion_values(scenario: Scenario) -> Callable[[float, np.ndarray], np.ndarray]:
-    """:meth:`Scenario.prescribed_values` with what does not change over a run looked up
-    once: the joints' order, the motions, the robot's joint names."""
+def _motion_values(
+    scenario: Scenario, times: np.ndarray
+) -> Callable[[int, np.ndarray], np.ndarray]:
+    """:meth:`Scenario.prescribed_values` at step ``k`` (the time ``times[k]``): the
+    motions' values over ``times`` computed at once, the travel's step by step (it
+    moves on from the configuration)."""
     order = scenario.prescribed_joints
-    motions = list(scenario.motions.items())
-    travel, dt, names = scenario.travel, scenario.dt, scenario.robot.joint_names
+    count = len(scenario.motions)
+    table = np.empty((len(times), count))
+    for j, motion in enumerate(scenario.motions.values()):
+        table[:, j] = motion.over(times)[0]
+    travel, dt = scenario.travel, scenario.dt
+    if travel is None:
+        return lambda k, q_previous: table[k].copy()
+    # Where the travel's heading joints are among the motions (else in q).
+    position = {name: j for j, name in enumerate(scenario.motions)}
+    names = scenario.robot.joint_names
+    yaw_at = position.get(names[travel.yaw], -1)
+    pitch_at = position.get(names[travel.pitch], -1)
 
-    def values(t: float, q_previous: np.ndarray) -> np.ndarray:
-        at = {name: motion(t)[0] for name, motion in motions}
-        if travel is not None:
-            travel.move(at, q_previous, dt, names)
-        return np.array([at[name] for name in order])
+    def values(k: int, q_previous: np.ndarray) -> np.ndarray:
+        out = np.empty(len(order))
+        row = table[k]
+        out[:count] = row
+        yaw = row[yaw_at] if yaw_at >= 0 else q_previous[travel.yaw]
+        pitch = row[pitch_at] if pitch_at >= 0 else q_previous[travel.pitch]
+        out[count:] = travel.translation(yaw, pitch, q_previous, dt)
+        return out
 
     return values
 
 
-def _target_setters(scenario: Scenario) -> list[Callable[[float, float], None]]:
-    """What :meth:`Scenario.set_targets` calls, one per task that moves: a point task with a
-    goal sets its goal's position at ``t_previous`` and velocity at ``t`` (as
-    :meth:`PointSpec.set_target`), every other task its own ``set_target``."""
-    setters: list[Callable[[float, float], None]] = []
+def _target_setters(
+    scenario: Scenario, times: np.ndarray
+) -> tuple[list[Callable[[int], None]], dict[str, np.ndarray]]:
+    """What :meth:`Scenario.set_targets` calls at step ``k`` (from ``times[k - 1]`` to
+    ``times[k]``), one per task that moves, and the goals' positions over ``times`` by
+    point task. A point task with a goal takes its goal's position at ``times[k - 1]``
+    and velocity at ``times[k]`` (as :meth:`PointSpec.set_target`), from its goal
+    computed over ``times`` at once; every other task calls its own ``set_target``."""
+    setters: list[Callable[[int], None]] = []
+    goals: dict[str, np.ndarray] = {}
     for spec in scenario.task_specs:
         if isinstance(spec, PointSpec) and spec.goal is not None:
-            setters.append(_point_setter(spec.goal, spec.task))
+            positions, velocities = spec.goal.over(times)
+            goals[spec.name] = positions
+            setters.append(_point_setter(positions, velocities, spec.task))
         elif not isinstance(spec, PostureSpec):
-            setters.append(spec.set_target)
-    return setters
+            setters.append(_spec_setter(spec, times))
+    return setters, goals
 
 
-def _point_setter(goal: PointGoal, task: PointTask) -> Callable[[float, float], None]:
-    """Sets ``task``'s target for a step from its ``goal``, as
-    :meth:`~.task_specs.PointSpec.set_target` does."""
+def _spec_setter(spec: TaskSpec, times: np.ndarray) -> Callable[[int], None]:
+    """``spec.set_target`` for step ``k``, from ``times[k - 1]`` to ``times[k]``."""
 
-    def set_target(t_previous: float, t: float) -> None:
-        position, _ = goal(t_previous)
-        _, velocity = goal(t)
-        task.set_target(position, velocity)
+    def set_target(k: int) -> None:
+        spec.set_target(float(times[k - 1]), float(times[k]))
+
+    return set_target
+
+
+def _point_setter(
+    positions: np.ndarray, velocities: np.ndarray, task: PointTask
+) -> Callable[[int], None]:
+    """Sets ``task``'s target for step ``k`` from its goal's ``positions`` and
+    ``velocities`` over the run's times, as :meth:`~.task_specs.PointSpec.set_target`
+    does."""
+
+    def set_target(k: int) -> None:
+        task.set_target(positions[k - 1], velocities[k])
 
     return set_target

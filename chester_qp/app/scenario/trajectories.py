@@ -11,7 +11,11 @@ Two families:
   rotated by a prescribed joint's value about an axis, :math:`p(t) = b(t) + R_a(\theta(t))\,e(t)`.
 
 Every trajectory returns ``(value, velocity)`` at a time, the velocity being the exact
-derivative, so that a point task's feedforward is exact.
+derivative, so that a point task's feedforward is exact; ``over(times)`` gives them at
+many times at once (a run's whole time grid before it starts), each element the number
+the call at that time gives, bit for bit: the same operations in the same order, on
+arrays. A subclass that defines only ``__call__`` (or ``_base`` and ``_shape``) gets an
+``over`` that calls it at every time.
 """
 
 from __future__ import annotations
@@ -35,12 +39,25 @@ __all__ = [
 ]
 
 
+def _matvec(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``R[k] @ v[k]`` for every k: one matrix product per time, as the call's."""
+    return np.matmul(R, v[..., None])[..., 0]
+
+
 class JointMotion:
     """A scalar function of time with its derivative."""
 
     def __call__(self, t: float) -> tuple[float, float]:
         """``(value, rate)`` at time ``t``."""
         raise NotImplementedError
+
+    def over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(values, rates)``, each ``(len(times),)``, at every time."""
+        pairs = [self(float(t)) for t in times]
+        return (
+            np.array([v for v, _ in pairs], dtype=float).reshape(len(pairs)),
+            np.array([r for _, r in pairs], dtype=float).reshape(len(pairs)),
+        )
 
 
 class Constant(JointMotion):
@@ -51,6 +68,10 @@ class Constant(JointMotion):
 
     def __call__(self, t: float) -> tuple[float, float]:
         return self.value, 0.0
+
+    def over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """See :meth:`JointMotion.over`."""
+        return np.full(len(times), self.value), np.zeros(len(times))
 
 
 class Sine(JointMotion):
@@ -69,6 +90,14 @@ class Sine(JointMotion):
             self.amplitude * self.omega * np.cos(angle),
         )
 
+    def over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """See :meth:`JointMotion.over`."""
+        angle = self.omega * np.asarray(times, dtype=float) + self.phase
+        return (
+            self.amplitude * np.sin(angle) + self.offset,
+            self.amplitude * self.omega * np.cos(angle),
+        )
+
 
 class SineSquared(JointMotion):
     r""":math:`q(t) = a \sin^2(\omega t) + c`, rate :math:`a\,\omega \sin(2\omega t)`."""
@@ -77,6 +106,15 @@ class SineSquared(JointMotion):
         self.amplitude, self.omega, self.offset = float(amplitude), float(omega), float(offset)
 
     def __call__(self, t: float) -> tuple[float, float]:
+        s = np.sin(self.omega * t)
+        return (
+            self.amplitude * s * s + self.offset,
+            self.amplitude * self.omega * np.sin(2.0 * self.omega * t),
+        )
+
+    def over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """See :meth:`JointMotion.over`."""
+        t = np.asarray(times, dtype=float)
         s = np.sin(self.omega * t)
         return (
             self.amplitude * s * s + self.offset,
@@ -100,6 +138,13 @@ class Ramp(JointMotion):
         if value > self.maximum:
             return self.maximum, 0.0
         return value, self.rate
+
+    def over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """See :meth:`JointMotion.over`."""
+        value = self.start + self.rate * np.asarray(times, dtype=float)
+        low, high = value < self.minimum, value > self.maximum
+        rate = np.where(low | high, 0.0, self.rate)
+        return np.where(low, self.minimum, np.where(high, self.maximum, value)), rate
 
 
 def _axis_rotation(axis: str, angle: float) -> tuple[np.ndarray, np.ndarray]:
@@ -131,6 +176,25 @@ class Rotation:
         angle, rate = self.motion(t)
         R, dR = _axis_rotation(self.axis, angle)
         return R, dR * rate
+
+    def over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(R, dR/dt)``, each ``(len(times), 3, 3)``, at every time."""
+        angle, rate = self.motion.over(times)
+        c, s = np.cos(angle), np.sin(angle)
+        one, zero = np.ones_like(c), np.zeros_like(c)
+        # The entries of _axis_rotation, time by time.
+        if self.axis == "x":
+            R = [[one, zero, zero], [zero, c, -s], [zero, s, c]]
+            dR = [[zero, zero, zero], [zero, -s, -c], [zero, c, -s]]
+        elif self.axis == "y":
+            R = [[c, zero, s], [zero, one, zero], [-s, zero, c]]
+            dR = [[-s, zero, c], [zero, zero, zero], [-c, zero, -s]]
+        else:
+            R = [[c, -s, zero], [s, c, zero], [zero, zero, one]]
+            dR = [[-s, -c, zero], [c, -s, zero], [zero, zero, zero]]
+        R_t = np.moveaxis(np.array(R, dtype=float), 2, 0)
+        dR_t = np.moveaxis(np.array(dR, dtype=float), 2, 0)
+        return np.ascontiguousarray(R_t), np.ascontiguousarray(dR_t * rate[:, None, None])
 
 
 class PointGoal:
@@ -169,6 +233,38 @@ class PointGoal:
         self._memo = (t, (position, velocity))
         return position, velocity
 
+    def over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(positions, velocities)``, each ``(len(times), 3)``, at every time: what
+        the call gives at each, bit for bit."""
+        times = np.asarray(times, dtype=float)
+        if type(self).__call__ is not PointGoal.__call__:  # a goal of its own call
+            return _stacked([self(float(t)) for t in times], len(times))
+        b, db = self._base_over(times)
+        e, de = self._shape_over(times)
+        if self.rotation is None:
+            return b + e, db + de
+        R, dR = self.rotation.over(times)
+        return b + _matvec(R, e), db + _matvec(dR, e) + _matvec(R, de)
+
+    def _base_over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_base` at every time, ``(len(times), 3)`` each."""
+        return _stacked([self._base(float(t)) for t in times], len(times))
+
+    def _shape_over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_shape` at every time, ``(len(times), 3)`` each."""
+        if type(self)._shape is PointGoal._shape:
+            return np.zeros((len(times), 3)), np.zeros((len(times), 3))
+        return _stacked([self._shape(float(t)) for t in times], len(times))
+
+
+def _stacked(
+    pairs: list[tuple[np.ndarray, np.ndarray]], count: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The positions and the velocities of ``pairs``, each as one ``(count, 3)`` array."""
+    positions = np.array([p for p, _ in pairs], dtype=float).reshape(count, 3)
+    velocities = np.array([v for _, v in pairs], dtype=float).reshape(count, 3)
+    return positions, velocities
+
 
 class Hold(PointGoal):
     """A fixed point: :math:`p(t) = p_0`."""
@@ -179,6 +275,9 @@ class Hold(PointGoal):
 
     def _base(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         return self.position, np.zeros(3)
+
+    def _base_over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.broadcast_to(self.position, (len(times), 3)), np.zeros((len(times), 3))
 
 
 class Ellipse(PointGoal):
@@ -217,8 +316,18 @@ class Ellipse(PointGoal):
     def _base(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         return self.center, np.zeros(3)
 
+    def _base_over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.broadcast_to(self.center, (len(times), 3)), np.zeros((len(times), 3))
+
     def _shape(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         s, c = np.sin(self.omega * t), np.cos(self.omega * t)
+        return (
+            self.sin * s + self.cos * c + self.offset,
+            self.omega * (self.sin * c - self.cos * s),
+        )
+
+    def _shape_over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        s, c = np.sin(self.omega * times)[:, None], np.cos(self.omega * times)[:, None]
         return (
             self.sin * s + self.cos * c + self.offset,
             self.omega * (self.sin * c - self.cos * s),
@@ -259,9 +368,18 @@ class FigureEight(PointGoal):
     def _base(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         return self.center, np.zeros(3)
 
+    def _base_over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.broadcast_to(self.center, (len(times), 3)), np.zeros((len(times), 3))
+
     def _shape(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         w = self.omega
         s, c, s2, c2 = np.sin(w * t), np.cos(w * t), np.sin(2 * w * t), np.cos(2 * w * t)
+        return self.width * s + self.height * s2, w * (self.width * c + 2 * self.height * c2)
+
+    def _shape_over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w = self.omega
+        s, c = np.sin(w * times)[:, None], np.cos(w * times)[:, None]
+        s2, c2 = np.sin(2 * w * times)[:, None], np.cos(2 * w * times)[:, None]
         return self.width * s + self.height * s2, w * (self.width * c + 2 * self.height * c2)
 
 
@@ -277,5 +395,11 @@ class Relative(PointGoal):
     def _base(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         return self.other(t)
 
+    def _base_over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.other.over(times)
+
     def _shape(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         return self.vector, np.zeros(3)
+
+    def _shape_over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.broadcast_to(self.vector, (len(times), 3)), np.zeros((len(times), 3))

@@ -74,18 +74,28 @@ class Travel:
         """
         yaw = values.get(names[self.yaw], q_previous[self.yaw])
         pitch = values.get(names[self.pitch], q_previous[self.pitch])
+        for j, value in zip(self.joints, self.translation(yaw, pitch, q_previous, dt)):
+            values[names[j]] = value
+
+    def translation(
+        self, yaw: float, pitch: float, q_previous: np.ndarray, dt: float
+    ) -> list[float]:
+        """The x, y and z joints' values at the end of a step whose heading is turned
+        by ``yaw`` and ``pitch`` (the yaw and pitch joints' values then), from
+        ``q_previous``, the configuration at its start."""
         # d = Rz(yaw) Ry(pitch) [1, 0, 0]
         direction = (
             np.cos(yaw) * np.cos(pitch),
             np.sin(yaw) * np.cos(pitch),
             -np.sin(pitch),
         )
-        for j, d in zip(self.joints, direction):
-            values[names[j]] = q_previous[j] + self.speed * dt * d
+        values = [q_previous[j] + self.speed * dt * d for j, d in zip(self.joints, direction)]
         if self.wrap is not None:
             j, at, to = self.wrap
-            if values[names[j]] >= at:
-                values[names[j]] = to
+            k = self.joints.index(j)
+            if values[k] >= at:
+                values[k] = to
+        return values
 
 
 def read_travel(table: Table, robot: Robot, motions: Mapping[str, JointMotion]) -> Travel:

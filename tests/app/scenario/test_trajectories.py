@@ -7,7 +7,10 @@ import chester_qp as cq
 from chester_qp.app.scenario.trajectories import (
     Constant,
     Ellipse,
+    FigureEight,
     Hold,
+    JointMotion,
+    PointGoal,
     Ramp,
     Relative,
     Rotation,
@@ -75,3 +78,54 @@ def test_rotation_about_each_axis_is_a_rotation_with_its_derivative():
 def test_unknown_rotation_axis_is_refused():
     with pytest.raises(cq.ChesterError, match="'w'"):
         Rotation(Constant(0.0), "w")
+
+
+class _OwnCall(PointGoal):
+    """A goal that defines only its call: its ``over`` asks the call at every time."""
+
+    def __call__(self, t):
+        return np.array([t, 2 * t, 0.5]), np.array([1.0, 2.0, 0.0])
+
+
+class _OwnMotion(JointMotion):
+    def __call__(self, t):
+        return 3 * t * t, 6 * t
+
+
+def _goals():
+    sine = Sine(0.26, 1.0, phase=0.2, offset=0.1)
+    ellipse = Ellipse([0.1, 0.0, -0.2], [-0.06, 0, 0], [0, 0, -0.04], 3.0, [0, 0, 0.02],
+                      Rotation(sine, "y"))  # fmt: skip
+    return [
+        Hold([0.1, -0.2, 0.3]),
+        ellipse,
+        Ellipse([0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], 2.0),
+        FigureEight([0, 0.1, 0], [0.05, 0, 0], [0, 0, 0.03], 1.5, Rotation(sine, "z")),
+        Relative(ellipse, [0.0, 0.2, 0.0], Rotation(SineSquared(0.3, 0.4), "x")),
+        _OwnCall(),
+    ]
+
+
+MOTIONS = [Constant(0.3), Sine(0.5, 2.0, 0.3, -0.1), SineSquared(-0.1, 0.4),
+           Ramp(-0.2, 0.5, -0.1, 0.8), Ramp(0.0, -1.0), _OwnMotion()]  # fmt: skip
+
+
+@pytest.mark.parametrize("goal", _goals(), ids=lambda g: type(g).__name__)
+def test_a_goal_over_many_times_is_its_call_at_each_bit_for_bit(goal):
+    times = np.arange(501) * 0.01  # a run's grid, k·dt
+    positions, velocities = goal.over(times)
+    assert positions.shape == velocities.shape == (len(times), 3)
+    for k in range(len(times)):
+        position, velocity = goal(k * 0.01)
+        assert positions[k].tobytes() == np.asarray(position, float).tobytes(), k
+        assert velocities[k].tobytes() == np.asarray(velocity, float).tobytes(), k
+
+
+@pytest.mark.parametrize("motion", MOTIONS, ids=lambda m: type(m).__name__)
+def test_a_motion_over_many_times_is_its_call_at_each_bit_for_bit(motion):
+    times = np.arange(501) * 0.01
+    values, rates = motion.over(times)
+    for k in range(len(times)):
+        value, rate = motion(k * 0.01)
+        assert values[k].tobytes() == np.float64(value).tobytes(), k
+        assert rates[k].tobytes() == np.float64(rate).tobytes(), k
