@@ -30,6 +30,9 @@ GUARD_PREFIX = "guarded:"
 # A step counts as under the minimum only beyond the solver's tolerance: the damper
 # lets a pair settle at min_distance, where round-off puts it a hair either side.
 _UNDER_TOL = 1e-6  # m
+# How far a pair's bound (centres' distance less bounding radii) may err by round-off:
+# a pair is left out only when its bound exceeds the smallest distance by more.
+_BOUND_SLACK = 1e-9  # m
 
 
 class Clearance:
@@ -125,6 +128,14 @@ class Clearance:
             for key, guard in self.guards.items()
         }
         self.keys = tuple(keys) + tuple(self.guards)
+        groups = {"legs": self.leg_pairs, "board": self.board_pairs, **self.guard_pairs}
+        self._pair_arrays = {
+            key: (
+                np.array([p[0] for p in groups[key]], dtype=int),
+                np.array([p[1] for p in groups[key]], dtype=int),
+            )
+            for key in self.keys
+        }
         #: ``min_distance`` (m) of every guard, by its key.
         self.min_distances = {key: guard.min_distance for key, guard in self.guards.items()}
 
@@ -139,14 +150,34 @@ class Clearance:
         d.qpos[:] = q
         mujoco.mj_kinematics(m, d)
         result = {}
-        groups = {"legs": self.leg_pairs, "board": self.board_pairs, **self.guard_pairs}
         for key in self.keys:
-            best = self.max_distance
-            for a, b in groups[key]:
-                distance = mujoco.mj_geomDistance(m, d, int(a), int(b), self.max_distance, None)
-                best = min(best, distance)
-            result[key] = float(best)
+            result[key] = self._smallest(m, d, *self._pair_arrays[key])
         return result
+
+    def _smallest(self, m: mujoco.MjModel, d: mujoco.MjData, a: np.ndarray, b: np.ndarray) -> float:
+        """The smallest distance between the shapes ``a[k]`` and ``b[k]`` (posed in
+        ``d``), at most :attr:`max_distance`.
+
+        Two shapes are no nearer than their centres' distance less their bounding
+        spheres' radii: the pairs are measured nearest bound first, and the rest are
+        left out once their bound is beyond the smallest distance found (minus
+        :data:`_BOUND_SLACK`, for the bound's round-off). The smallest of the pairs
+        measured is the smallest of all, exactly.
+        """
+        best = self.max_distance
+        if a.size == 0:
+            return float(best)
+        gap = np.linalg.norm(d.geom_xpos[a] - d.geom_xpos[b], axis=1)
+        bound = gap - m.geom_rbound[a] - m.geom_rbound[b]
+        # A radius of 0 is an unbounded shape (a plane): no bound.
+        bound[(m.geom_rbound[a] == 0) | (m.geom_rbound[b] == 0)] = -np.inf
+        order = np.argsort(bound, kind="stable")
+        for k, low in zip(order.tolist(), bound[order].tolist()):
+            if low - _BOUND_SLACK >= best:
+                break
+            distance = mujoco.mj_geomDistance(m, d, int(a[k]), int(b[k]), self.max_distance, None)
+            best = min(best, distance)
+        return float(best)
 
     def over(self, qs: np.ndarray) -> dict[str, np.ndarray]:
         """:meth:`at` for every row of ``qs``, as arrays."""

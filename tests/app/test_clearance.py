@@ -146,3 +146,25 @@ def test_the_cli_prints_the_steps_a_guarded_pair_spent_under_its_minimum(tmp_pat
     assert f"[{under} of 20]" in printed
     # The guard is not a clearance row of its own (the legs and board are).
     assert set(summary["clearance"]) == {"legs", "board"}
+
+
+def test_the_pairs_left_out_by_their_bounds_change_no_distance(robot):
+    """The checker measures the pairs nearest bound first and stops where no bound can
+    beat the smallest distance found: the same numbers as measuring every pair."""
+    checker = skate_clearance(robot)
+    m = robot.mj_model
+    d = mujoco.MjData(m)
+    groups = {"legs": checker.leg_pairs, "board": checker.board_pairs}
+    rng = np.random.default_rng(3)
+    low, high = np.maximum(robot.lower, -2.0), np.minimum(robot.upper, 2.0)
+    for q in [np.zeros(20), *rng.uniform(low, high, size=(40, 20))]:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        every = {
+            key: min(
+                [checker.max_distance]
+                + [mujoco.mj_geomDistance(m, d, a, b, checker.max_distance, None) for a, b in pairs]
+            )
+            for key, pairs in groups.items()
+        }
+        assert checker.at(q) == every  # exactly

@@ -118,12 +118,14 @@ class Recorder:
         self.posture_specs = [s for s in tracking if isinstance(s, PostureSpec)]
         frames = [spec.task.frame_points(model) for spec in self.point_specs]
         self.bodies = sorted({f.body for pair in frames for f in pair})
-        self.body_index = np.array(self.bodies, dtype=np.intp)
         self.frames = frames
-        self.body_row = {b: k for k, b in enumerate(self.bodies)}
         size = min(BATCH, steps)
-        self.xpos = np.zeros((size, len(self.bodies), 3))
-        self.xmat = np.zeros((size, len(self.bodies), 9))
+        # Every body's world pose per row (one copy of MuJoCo's arrays is cheaper
+        # than picking the bodies at each step); rows whose poses the controller's
+        # data did not hold are posed by the recorder's own kinematics, in flush.
+        self.xpos = np.zeros((size, model.nbody, 3)) if self.point_specs else np.zeros((size, 0, 3))
+        self.xmat = np.zeros((size, model.nbody, 9)) if self.point_specs else np.zeros((size, 0, 9))
+        self.own_kinematics = np.zeros(size, dtype=bool)
         self.goals = np.zeros((size, len(self.point_specs), 3))
         # Tasks of other kinds are measured step by step on a mink configuration.
         batched = {id(s) for s in (*self.point_specs, *self.posture_specs)}
@@ -179,8 +181,6 @@ class Recorder:
         self.t[i] = t
         self.q[i] = q_next
         self.step_time[i] = elapsed
-        if self.scenario.couplings:
-            self.coupling_error[i] = float(np.max(np.abs(self.controller.coupling_errors(q_next))))
         self.infeasible[i] = info.infeasible is not None
         # The previous row's poses: the controller has just evaluated its kinematics
         # at the configuration that row ended on, if it started this step there.
@@ -271,17 +271,15 @@ class Recorder:
         ``data`` when it holds the kinematics of the configuration row ``i`` ended on,
         else from ``mj_kinematics`` of that configuration (nothing else of the
         model's state is read); a full batch's errors are then computed."""
-        q = self.q[i]
+        k = i - self.batch_start
         # The same bytes: the same configuration (a -0.0 for a 0.0 only costs a
         # kinematics of our own).
-        if data is not self.data and data.qpos.tobytes() != q.tobytes():
-            data = self.data
-        if data is self.data:
-            data.qpos[:] = q
-            mujoco.mj_kinematics(self.model, data)
-        k = i - self.batch_start
-        np.take(data.xpos, self.body_index, axis=0, out=self.xpos[k])
-        np.take(data.xmat, self.body_index, axis=0, out=self.xmat[k])
+        if data is not self.data and data.qpos.tobytes() == self.q[i].tobytes():
+            self.xpos[k] = data.xpos
+            self.xmat[k] = data.xmat
+            self.own_kinematics[k] = False
+        else:
+            self.own_kinematics[k] = True
         self.waiting = -1
         if k + 1 == len(self.xpos):
             self.flush(i + 1)
@@ -297,6 +295,13 @@ class Recorder:
         if count <= 0:
             return
         rows = slice(start, end)
+        if self.point_specs:
+            data = self.data
+            for k in np.flatnonzero(self.own_kinematics[:count]):
+                data.qpos[:] = self.q[start + k]
+                mujoco.mj_kinematics(self.model, data)
+                self.xpos[k] = data.xpos
+                self.xmat[k] = data.xmat
         for j, (spec, (frame, ref)) in enumerate(zip(self.point_specs, self.frames)):
             x, _ = self._world_pose(frame, count)
             x_ref, R_ref = self._world_pose(ref, count)
@@ -314,10 +319,21 @@ class Recorder:
             self.task_error[posture.name][rows] = _norms(offsets)
         self.batch_start = end
 
+    def _coupling_errors(self, q: np.ndarray) -> np.ndarray:
+        """``(rows, couplings)``: :meth:`~chester_qp.Controller.coupling_errors` of every
+        row of ``q``; for a robot whose ``q`` is its dofs' values, one matrix-vector
+        product per row with the couplings' matrix (the same products as the
+        controller's), else row by row."""
+        reduction = self.controller.reduction
+        if not reduction.dofs.identity:
+            return np.array([self.controller.coupling_errors(row) for row in q])
+        couplings = reduction.couplings
+        return np.matmul(couplings.C, q[..., None])[..., 0] - couplings.value
+
     def _world_pose(self, frame: FramePoint, count: int) -> tuple[np.ndarray, np.ndarray]:
         """:func:`~chester_qp.model.frames.world_pose` of ``frame`` at the first
         ``count`` poses of the batch: ``(count, 3)`` origins and ``(count, 3, 3)`` axes."""
-        k = self.body_row[frame.body]
+        k = frame.body
         R_body = self.xmat[:count, k].reshape(count, 3, 3)
         x = self.xpos[:count, k] + np.matmul(R_body, np.asarray(frame.offset))
         return x, np.matmul(R_body, np.reshape(frame.rotation, (3, 3)))
@@ -340,6 +356,8 @@ class Recorder:
         self.qdot[:] = np.diff(q, axis=0, prepend=self.q_start[None, :]) / scenario.dt
         excess = np.maximum(np.max(robot.lower - q, axis=1), np.max(q - robot.upper, axis=1))
         self.limit_excess[:] = np.maximum(excess, 0.0)
+        if scenario.couplings:
+            self.coupling_error[:] = np.max(np.abs(self._coupling_errors(q)), axis=1)
         rollout = Rollout(
             scenario=scenario.name,
             mode=controller.mode,
