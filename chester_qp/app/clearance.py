@@ -128,11 +128,11 @@ class Clearance:
             for key, guard in self.guards.items()
         }
         self.keys = tuple(keys) + tuple(self.guards)
-        groups = {"legs": self.leg_pairs, "board": self.board_pairs, **self.guard_pairs}
+        pairs_of = {"legs": self.leg_pairs, "board": self.board_pairs, **self.guard_pairs}
         self._pair_arrays = {
             key: (
-                np.array([p[0] for p in groups[key]], dtype=int),
-                np.array([p[1] for p in groups[key]], dtype=int),
+                np.array([p[0] for p in pairs_of[key]], dtype=int),
+                np.array([p[1] for p in pairs_of[key]], dtype=int),
             )
             for key in self.keys
         }
