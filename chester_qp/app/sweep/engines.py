@@ -33,20 +33,23 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import sys
 import threading
-from collections.abc import Iterable, Iterator
-from concurrent.futures import Future, ProcessPoolExecutor
-from concurrent.futures import as_completed as futures_completed
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import forkserver
 from pathlib import Path
 from typing import Any, Protocol
 
 from ...errors import InvalidInputError, check_name
 from .deps import require
-from .jobs import Job, run_job
+from .jobs import Job, failed_row, run_job
 
-__all__ = ["ENGINES", "DaskEngine", "Engine", "ProcessEngine", "make_engine"]
+__all__ = ["DEATHS_ALLOWED", "ENGINES", "DaskEngine", "Engine", "ProcessEngine", "make_engine"]
 
 #: The engines a sweep may name.
 ENGINES = ("processes", "dask")
@@ -117,28 +120,226 @@ def _worker_context() -> multiprocessing.context.BaseContext:
     return context
 
 
+#: Where a worker process notes each job it starts (set in every worker).
+_starts: Any = None
+
+
+def _note_starts(queue: Any) -> None:
+    """A worker's initializer: keep the queue it notes the jobs it starts on."""
+    global _starts
+    _starts = queue
+
+
+def _run_noted(target: Callable[[Job], dict[str, Any]], job: Job) -> dict[str, Any]:
+    """Note ``(job id, this process's pid)`` for the engine, then run ``target(job)``."""
+    if _starts is not None:
+        _starts.put((job.id, os.getpid()))
+    return target(job)
+
+
+def _death(exitcode: int | None) -> str:
+    """How a worker process stopped, from its exit code."""
+    if exitcode is None:
+        return "stopped"
+    if exitcode is not None and exitcode < 0:
+        try:
+            return f"was killed by signal {signal.Signals(-exitcode).name}"
+        except ValueError:
+            return f"was killed by signal {-exitcode}"
+    return f"exited with code {exitcode}"
+
+
+#: How many times a rollout may be running in a worker that dies, with no telling
+#: which rollout stopped it, before it is a failed row.
+DEATHS_ALLOWED = 2
+
+
 class ProcessEngine:
     """Rollouts in local worker processes.
+
+    The engine keeps its own queue and gives the pool one job per worker at a time,
+    so that it knows which jobs a pool was running. A worker that dies (killed
+    outright, a crash in compiled code) breaks a
+    :class:`~concurrent.futures.ProcessPoolExecutor`: every job it held fails at
+    once. The engine then finds which job was running in the process that died (each
+    worker notes every job it starts, with its pid, and the dead process is the one
+    whose exit was not the pool's own ending of the others), gives that job a failed
+    row saying how its worker stopped, starts a new pool and runs the others again.
+    Where the dead process cannot be told apart (it stopped with the signal the pool
+    ends the others with, or its job was not noted), every job the pool held counts a
+    death and is run
+    again alone; one that has been in a dying worker :data:`DEATHS_ALLOWED` times is
+    a failed row.
 
     Parameters
     ----------
     workers
         How many processes; default: the cores this process may use.
+    target
+        What a worker runs for a job (default :func:`~.jobs.run_job`); a module-level
+        function, for the workers to find it.
     """
 
-    def __init__(self, workers: int | None = None) -> None:
+    def __init__(
+        self, workers: int | None = None, target: Callable[[Job], dict[str, Any]] = run_job
+    ) -> None:
         self.workers = _check_workers(workers)
-        context = _worker_context()
-        self.start_method = context.get_start_method()
-        self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context)
+        self._context = _worker_context()
+        self.start_method = self._context.get_start_method()
+        self._target = target
+        self._starts_queue: Any = None
+        self._pool = self._new_pool()
+        self._jobs: dict[Future, Job] = {}  # every future not yet finished: its job
+        self._ids: set[str] = set()  # their jobs' ids
+        self._queue: deque[Future] = deque()  # waiting for a worker
+        self._inner: dict[Future, Future] = {}  # the pool's future → the engine's
+        self._running_in: dict[str, int] = {}  # job id → the pid of the worker running it
+        self._deaths: dict[str, int] = {}  # job id → dying workers it was running in
+        self._started: dict[str, float] = {}  # job id → when it was submitted
+
+    def _new_pool(self) -> ProcessPoolExecutor:
+        # A queue of its own per pool: a worker killed while writing to it may leave
+        # it locked.
+        self._starts_queue = self._context.SimpleQueue()
+        return ProcessPoolExecutor(
+            max_workers=self.workers,
+            mp_context=self._context,
+            initializer=_note_starts,
+            initargs=(self._starts_queue,),
+        )
 
     def submit(self, job: Job) -> Future:
-        """Start ``job`` in a worker."""
-        return self._pool.submit(run_job, job)
+        """Queue ``job`` for a worker."""
+        outer: Future = Future()
+        self._jobs[outer] = job
+        self._ids.add(job.id)
+        self._queue.append(outer)
+        self._fill()
+        return outer
+
+    def _fill(self) -> None:
+        """Give the pool queued jobs while a worker is free; a job that was running in
+        a dying worker (a suspect) runs alone."""
+
+        def suspect(outer: Future) -> bool:
+            return self._deaths.get(self._jobs[outer].id, 0) > 0
+
+        while self._queue and len(self._inner) < self.workers:
+            if any(suspect(o) for o in self._inner.values()):
+                return
+            ahead = next((o for o in self._queue if suspect(o)), None)
+            if ahead is not None and self._inner:
+                return  # wait for the pool to empty, then run the suspect alone
+            outer = ahead if ahead is not None else self._queue[0]
+            self._queue.remove(outer)
+            job = self._jobs[outer]
+            self._started[job.id] = time.perf_counter()
+            self._inner[self._pool.submit(_run_noted, self._target, job)] = outer
 
     def finished(self, futures: Iterable[Future]) -> Iterator[Future]:
-        """The futures as they finish."""
-        return futures_completed(list(futures))
+        """The futures as they finish; a rollout whose worker died finishes with a
+        failed row (see the class)."""
+        waiting = set(futures)
+        for outer in list(waiting):
+            if outer.done():
+                waiting.discard(outer)
+                yield outer
+        while waiting:
+            self._fill()
+            inner = list(self._inner)
+            if not inner:
+                return  # cancelled, or not this engine's
+            done, _ = wait(inner, return_when=FIRST_COMPLETED)
+            self._read_starts()
+            broken = False
+            settled = []
+            for future in done:
+                if not future.cancelled() and isinstance(future.exception(), BrokenProcessPool):
+                    broken = True
+                    continue
+                outer = self._inner.pop(future)
+                self._settle(outer, future)
+                settled.append(outer)
+            if broken:
+                settled += self._recover()
+            self._fill()
+            for outer in settled:
+                if outer in waiting:
+                    waiting.discard(outer)
+                    yield outer
+
+    def _settle(self, outer: Future, inner: Future) -> None:
+        """Give ``outer`` what the pool's ``inner`` future holds."""
+        job = self._jobs.pop(outer, None)
+        if job is not None:
+            self._ids.discard(job.id)
+            self._running_in.pop(job.id, None)
+            self._started.pop(job.id, None)
+        if inner.cancelled():
+            outer.cancel()
+            outer.set_running_or_notify_cancel()
+        elif inner.exception() is not None:
+            outer.set_exception(inner.exception())
+        else:
+            outer.set_result(inner.result())
+
+    def _recover(self) -> list[Future]:
+        """After a worker died: the failed rows of the jobs that were running in it,
+        the rows of those that finished before, and the others queued again for a new
+        pool. Returns the futures finished."""
+        # The pool's processes by pid (a private attribute: without it there is no
+        # telling which process died, and every job that was running counts a death).
+        processes = dict(getattr(self._pool, "_processes", None) or {})
+        self._pool.shutdown(wait=True)  # the others are ended and joined: exit codes
+        self._read_starts()
+        finished, lost = [], []
+        for inner, outer in self._inner.items():
+            if inner.done() and not isinstance(inner.exception(), BrokenProcessPool):
+                self._settle(outer, inner)  # finished before the pool broke
+                finished.append(outer)
+            else:
+                lost.append(outer)
+        self._inner.clear()
+        # The dead: the workers that did not stop by the pool's own terminate().
+        dead = {
+            pid: p.exitcode
+            for pid, p in processes.items()
+            if p.exitcode is not None and p.exitcode != -signal.SIGTERM
+        }
+        running = {o: self._running_in.get(self._jobs[o].id) for o in lost if o in self._jobs}
+        culprits = [outer for outer, pid in running.items() if pid in dead]
+        if not culprits:  # no telling which: every job the pool held counts a death
+            for outer in running:
+                job_id = self._jobs[outer].id
+                self._deaths[job_id] = self._deaths.get(job_id, 0) + 1
+                if self._deaths[job_id] >= DEATHS_ALLOWED:
+                    culprits.append(outer)
+        for outer in culprits:
+            job = self._jobs.pop(outer)
+            self._ids.discard(job.id)
+            pid = running[outer]
+            how = _death(dead.get(pid, -signal.SIGTERM) if pid is not None else None)
+            error = f"WorkerDied: the worker process running this rollout (pid {pid}) {how}"
+            if self._deaths.get(job.id, 0) >= DEATHS_ALLOWED:
+                error += f", {self._deaths[job.id]} times"
+            wall = time.perf_counter() - self._started.pop(job.id, time.perf_counter())
+            self._running_in.pop(job.id, None)
+            outer.set_result(failed_row(job, error, wall))
+            finished.append(outer)
+        self._pool = self._new_pool()
+        for outer in reversed(lost):  # back at the head of the queue, in their order
+            if outer in self._jobs:
+                self._running_in.pop(self._jobs[outer].id, None)
+                self._queue.appendleft(outer)
+        return finished
+
+    def _read_starts(self) -> None:
+        """Note which worker each job started in, from what the workers said."""
+        queue = self._starts_queue
+        while not queue.empty():
+            job_id, pid = queue.get()
+            if job_id in self._ids:
+                self._running_in[job_id] = pid
 
     def result(self, future: Future) -> dict[str, Any]:
         """The row of a finished future."""
@@ -146,11 +347,20 @@ class ProcessEngine:
 
     def cancel(self, futures: Iterable[Future]) -> None:
         """Cancel the futures not yet started."""
-        for future in futures:
-            future.cancel()
+        chosen = set(futures)
+        for outer in [o for o in self._queue if o in chosen]:
+            self._queue.remove(outer)
+        for inner, outer in list(self._inner.items()):
+            if outer in chosen and inner.cancel():
+                del self._inner[inner]
+        for outer in chosen:
+            if outer in self._jobs and outer not in self._inner.values():
+                self._ids.discard(self._jobs.pop(outer).id)
+                outer.cancel()
 
     def close(self) -> None:
         """Stop the workers; a rollout still running is abandoned."""
+        self._queue.clear()
         self._pool.shutdown(wait=False, cancel_futures=True)
 
 
@@ -190,19 +400,30 @@ class DaskEngine:
             self._client = distributed.Client(scheduler)
         self._distributed = distributed
         self.workers = max(1, sum(self._client.nthreads().values()))
+        self._jobs: dict[str, Job] = {}  # a future's key → its job
 
     def submit(self, job: Job) -> Any:
         """Start ``job`` on a worker (its key is the job's id: resubmitting a running
         job does not run it twice)."""
-        return self._client.submit(run_job, job, key=f"rollout-{job.id}", pure=False)
+        future = self._client.submit(run_job, job, key=f"rollout-{job.id}", pure=False)
+        self._jobs[future.key] = job
+        return future
 
     def finished(self, futures: Iterable[Any]) -> Iterator[Any]:
         """The futures as they finish."""
         return iter(self._distributed.as_completed(list(futures)))
 
     def result(self, future: Any) -> dict[str, Any]:
-        """The row of a finished future."""
-        return future.result()
+        """The row of a finished future: a failed row, saying so, for a rollout whose
+        workers died every time the scheduler gave it to one (Dask's ``KilledWorker``,
+        after its ``allowed-failures``)."""
+        try:
+            return future.result()
+        except self._distributed.KilledWorker as error:
+            job = self._jobs[future.key]
+            return failed_row(job, f"WorkerDied: every worker running this rollout died: {error}")
+        finally:
+            self._jobs.pop(future.key, None)
 
     def cancel(self, futures: Iterable[Any]) -> None:
         """Cancel the futures not yet finished."""

@@ -23,7 +23,7 @@ from typing import Any
 
 from ..files import atomic_path
 
-__all__ = ["Job", "flatten", "run_job"]
+__all__ = ["Job", "failed_row", "flatten", "run_job"]
 
 #: The columns every row has besides its swept keys and its summary.
 ROW_COLUMNS = ("id", "seed", "status", "error", "wall_s")
@@ -110,8 +110,7 @@ def run_job(job: Job) -> dict[str, Any]:
     from ..scenario import load_scenario  # in the worker: no import at unpickling
 
     start = time.perf_counter()
-    row: dict[str, Any] = {"id": job.id, "seed": job.seed}
-    row.update({key: _cell(value) for key, value in job.overrides.items()})
+    row = _settings_row(job)
     try:
         scenario = load_scenario(_scenario_path(job), overrides=job.overrides)
         rollout = scenario.run(duration=job.duration)
@@ -122,6 +121,31 @@ def run_job(job: Job) -> dict[str, Any]:
         row.update(status="ok", error="")
         row.update({k: v for k, v in figures.items() if k not in row})
     row["wall_s"] = time.perf_counter() - start
+    return row
+
+
+def _settings_row(job: Job) -> dict[str, Any]:
+    """The cells of a row that say which rollout it is: its id, seed and overrides."""
+    row: dict[str, Any] = {"id": job.id, "seed": job.seed}
+    row.update({key: _cell(value) for key, value in job.overrides.items()})
+    return row
+
+
+def failed_row(job: Job, error: str, wall: float = float("nan")) -> dict[str, Any]:
+    """The row of a rollout that gave none of its own (its worker died while running
+    it): status ``"failed"``, ``error`` saying what happened, its settings, no figures.
+
+    Parameters
+    ----------
+    job
+        The rollout.
+    error
+        What happened, for the row's ``error``.
+    wall
+        Seconds it ran before it stopped, if known.
+    """
+    row = _settings_row(job)
+    row.update(status="failed", error=error, wall_s=wall)
     return row
 
 
