@@ -145,45 +145,61 @@ class Clearance:
 
         ``data`` is the MuJoCo data to pose (default: a new one); each call has its
         own, so that runs in several threads may share one checker."""
-        m = self.robot.mj_model
-        d = mujoco.MjData(m) if data is None else data
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        result = {}
-        for key in self.keys:
-            result[key] = self._smallest(m, d, *self._pair_arrays[key])
-        return result
-
-    def _smallest(self, m: mujoco.MjModel, d: mujoco.MjData, a: np.ndarray, b: np.ndarray) -> float:
-        """The smallest distance between the shapes ``a[k]`` and ``b[k]`` (posed in
-        ``d``), at most :attr:`max_distance`.
-
-        Two shapes are no nearer than their centres' distance less their bounding
-        spheres' radii: the pairs are measured nearest bound first, and the rest are
-        left out once their bound is beyond the smallest distance found (minus
-        :data:`_BOUND_SLACK`, for the bound's round-off). The smallest of the pairs
-        measured is the smallest of all, exactly.
-        """
-        best = self.max_distance
-        if a.size == 0:
-            return float(best)
-        gap = np.linalg.norm(d.geom_xpos[a] - d.geom_xpos[b], axis=1)
-        bound = gap - m.geom_rbound[a] - m.geom_rbound[b]
-        # A radius of 0 is an unbounded shape (a plane): no bound.
-        bound[(m.geom_rbound[a] == 0) | (m.geom_rbound[b] == 0)] = -np.inf
-        order = np.argsort(bound, kind="stable")
-        for k, low in zip(order.tolist(), bound[order].tolist()):
-            if low - _BOUND_SLACK >= best:
-                break
-            distance = mujoco.mj_geomDistance(m, d, int(a[k]), int(b[k]), self.max_distance, None)
-            best = min(best, distance)
-        return float(best)
+        rows = self._measure(np.asarray(q, dtype=float)[None, :], data)
+        return {key: float(values[0]) for key, values in rows.items()}
 
     def over(self, qs: np.ndarray) -> dict[str, np.ndarray]:
         """:meth:`at` for every row of ``qs``, as arrays."""
-        data = mujoco.MjData(self.robot.mj_model)
-        rows = [self.at(q, data) for q in qs]
-        return {key: np.array([r[key] for r in rows]) for key in self.keys}
+        return self._measure(np.asarray(qs, dtype=float), None)
+
+    def _measure(self, qs: np.ndarray, data: mujoco.MjData | None) -> dict[str, np.ndarray]:
+        """The smallest distance of every group of pairs at every row of ``qs``, each
+        at most :attr:`max_distance`.
+
+        Two shapes are no nearer than their centres' distance less their bounding
+        spheres' radii. The bounds of every pair at every row are computed at once
+        (one kinematics per row for the centres); then, row by row, the pairs are
+        measured nearest bound first, and the rest left out once their bound exceeds
+        the smallest distance found by more than :data:`_BOUND_SLACK` (the bound's
+        round-off): the smallest of the pairs measured is the smallest of all,
+        exactly.
+        """
+        m = self.robot.mj_model
+        d = mujoco.MjData(m) if data is None else data
+        count = len(qs)
+        centres = np.empty((count, m.ngeom, 3))
+        for k, q in enumerate(qs):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            centres[k] = d.geom_xpos
+        radius = m.geom_rbound
+        plans = []
+        out = {key: np.full(count, self.max_distance) for key in self.keys}
+        for key in self.keys:
+            a, b = self._pair_arrays[key]
+            if a.size == 0:
+                continue
+            gap = np.linalg.norm(centres[:, a] - centres[:, b], axis=2)
+            bound = gap - radius[a] - radius[b]
+            # A radius of 0 is an unbounded shape (a plane): no bound.
+            bound[:, (radius[a] == 0) | (radius[b] == 0)] = -np.inf
+            order = np.argsort(bound, axis=1, kind="stable")
+            low = np.take_along_axis(bound, order, axis=1) - _BOUND_SLACK
+            plans.append((out[key], a.tolist(), b.tolist(), order.tolist(), low.tolist()))
+        if not plans:
+            return out
+        distance, limit = mujoco.mj_geomDistance, self.max_distance
+        for k, q in enumerate(qs):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            for values, a_list, b_list, order, low in plans:
+                best = limit
+                for j, bound_j in zip(order[k], low[k]):
+                    if bound_j >= best:
+                        break
+                    best = min(best, distance(m, d, a_list[j], b_list[j], limit, None))
+                values[k] = best
+        return out
 
 
 def guard_figures(

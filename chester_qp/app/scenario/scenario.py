@@ -364,6 +364,26 @@ def _motion_values(
     names = scenario.robot.joint_names
     yaw_at = position.get(names[travel.yaw], -1)
     pitch_at = position.get(names[travel.pitch], -1)
+    if yaw_at >= 0 and pitch_at >= 0:
+        # The heading turns with prescribed joints only: known for every step ahead.
+        headings = travel.directions(table[:, yaw_at], table[:, pitch_at])
+        moved = np.array(travel.joints)
+        length = travel.speed * dt
+        wrap = None
+        if travel.wrap is not None:
+            joint, at, to = travel.wrap
+            wrap = (count + travel.joints.index(joint), at, to)
+
+        def ahead(k: int, q_previous: np.ndarray) -> np.ndarray:
+            out = np.empty(len(order))
+            out[:count] = table[k]
+            # Travel.translation's sums, element for element.
+            out[count:] = q_previous[moved] + length * headings[k]
+            if wrap is not None and out[wrap[0]] >= wrap[1]:
+                out[wrap[0]] = wrap[2]
+            return out
+
+        return ahead
 
     def values(k: int, q_previous: np.ndarray) -> np.ndarray:
         out = np.empty(len(order))

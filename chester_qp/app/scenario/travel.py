@@ -77,6 +77,14 @@ class Travel:
         for j, value in zip(self.joints, self.translation(yaw, pitch, q_previous, dt)):
             values[names[j]] = value
 
+    @staticmethod
+    def directions(yaw: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+        """``(len(yaw), 3)`` headings ``d`` for arrays of yaw and pitch values: the
+        numbers :meth:`translation` computes for each pair."""
+        return np.stack(
+            [np.cos(yaw) * np.cos(pitch), np.sin(yaw) * np.cos(pitch), -np.sin(pitch)], axis=1
+        )
+
     def translation(
         self, yaw: float, pitch: float, q_previous: np.ndarray, dt: float
     ) -> list[float]:
