@@ -110,10 +110,11 @@ def rollout_ratio(duration: float, repeats: int) -> list[list[object]]:
 
 def details_share(duration: float, repeats: int) -> list[list[object]]:
     """Rows of what reading a step's :class:`~chester_qp.StepInfo` details costs (the
-    tasks' residuals, reach and condition matrices, which a rollout records and the
-    controller computes only when read) against the controller's step: the part of
-    ``Scenario.run``'s cost that the recorder cannot remove, so the ratio's floor is
-    1 + this."""
+    tasks' residuals, reach, condition matrices, active limits and bounds, which the
+    controller computes only when read) against the controller's step: what a caller
+    reading every step's details pays. ``Scenario.run`` does not: its recorder copies
+    the step's rows (:attr:`~chester_qp.StepInfo.rows`) and derives the figures it
+    records from them in batches."""
     skate = cq.load_scenario("skate")
     rows: list[list[object]] = []
     for mode in ("hqp", "weighted", "dls"):
@@ -136,8 +137,8 @@ def details_share(duration: float, repeats: int) -> list[list[object]]:
             shares.append(details / step)
         median = float(np.median(shares))
         spread = 100 * (max(shares) - min(shares)) / median
-        rows.append([f"StepInfo details read / controller step, {mode} (the floor of the "
-                     f"ratio above is 1 + this)", f"{median:.2f}x", f"{spread:.0f} %",
+        rows.append([f"StepInfo details read per step / controller step, {mode} (what "
+                     "Scenario.run no longer pays)", f"{median:.2f}x", f"{spread:.0f} %",
                      "", ""])  # fmt: skip
     return rows
 
