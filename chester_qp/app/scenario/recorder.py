@@ -123,8 +123,9 @@ class Recorder:
         # Every body's world pose per row (one copy of MuJoCo's arrays is cheaper
         # than picking the bodies at each step); rows whose poses the controller's
         # data did not hold are posed by the recorder's own kinematics, in flush.
-        self.xpos = np.zeros((size, model.nbody, 3)) if self.point_specs else np.zeros((size, 0, 3))
-        self.xmat = np.zeros((size, model.nbody, 9)) if self.point_specs else np.zeros((size, 0, 9))
+        bodies = model.nbody if self.point_specs else 0  # no point task: no pose to keep
+        self.xpos = np.zeros((size, bodies, 3))
+        self.xmat = np.zeros((size, bodies, 9))
         self.own_kinematics = np.zeros(size, dtype=bool)
         self.goals = np.zeros((size, len(self.point_specs), 3))
         # Tasks of other kinds are measured step by step on a mink configuration.
@@ -274,7 +275,9 @@ class Recorder:
         k = i - self.batch_start
         # The same bytes: the same configuration (a -0.0 for a 0.0 only costs a
         # kinematics of our own).
-        if data is not self.data and data.qpos.tobytes() == self.q[i].tobytes():
+        if not self.point_specs:
+            self.own_kinematics[k] = False
+        elif data is not self.data and data.qpos.tobytes() == self.q[i].tobytes():
             self.xpos[k] = data.xpos
             self.xmat[k] = data.xmat
             self.own_kinematics[k] = False
