@@ -30,6 +30,9 @@ GUARD_PREFIX = "guarded:"
 # A step counts as under the minimum only beyond the solver's tolerance: the damper
 # lets a pair settle at min_distance, where round-off puts it a hair either side.
 _UNDER_TOL = 1e-6  # m
+# How far a pair's bound (centres' distance less bounding radii) may err by round-off:
+# a pair is left out only when its bound exceeds the smallest distance by more.
+_BOUND_SLACK = 1e-9  # m
 
 
 class Clearance:
@@ -125,6 +128,14 @@ class Clearance:
             for key, guard in self.guards.items()
         }
         self.keys = tuple(keys) + tuple(self.guards)
+        pairs_of = {"legs": self.leg_pairs, "board": self.board_pairs, **self.guard_pairs}
+        self._pair_arrays = {
+            key: (
+                np.array([p[0] for p in pairs_of[key]], dtype=int),
+                np.array([p[1] for p in pairs_of[key]], dtype=int),
+            )
+            for key in self.keys
+        }
         #: ``min_distance`` (m) of every guard, by its key.
         self.min_distances = {key: guard.min_distance for key, guard in self.guards.items()}
 
@@ -134,25 +145,61 @@ class Clearance:
 
         ``data`` is the MuJoCo data to pose (default: a new one); each call has its
         own, so that runs in several threads may share one checker."""
-        m = self.robot.mj_model
-        d = mujoco.MjData(m) if data is None else data
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        result = {}
-        groups = {"legs": self.leg_pairs, "board": self.board_pairs, **self.guard_pairs}
-        for key in self.keys:
-            best = self.max_distance
-            for a, b in groups[key]:
-                distance = mujoco.mj_geomDistance(m, d, int(a), int(b), self.max_distance, None)
-                best = min(best, distance)
-            result[key] = float(best)
-        return result
+        rows = self._measure(np.asarray(q, dtype=float)[None, :], data)
+        return {key: float(values[0]) for key, values in rows.items()}
 
     def over(self, qs: np.ndarray) -> dict[str, np.ndarray]:
         """:meth:`at` for every row of ``qs``, as arrays."""
-        data = mujoco.MjData(self.robot.mj_model)
-        rows = [self.at(q, data) for q in qs]
-        return {key: np.array([r[key] for r in rows]) for key in self.keys}
+        return self._measure(np.asarray(qs, dtype=float), None)
+
+    def _measure(self, qs: np.ndarray, data: mujoco.MjData | None) -> dict[str, np.ndarray]:
+        """The smallest distance of every group of pairs at every row of ``qs``, each
+        at most :attr:`max_distance`.
+
+        Two shapes are no nearer than their centres' distance less their bounding
+        spheres' radii. The bounds of every pair at every row are computed at once
+        (one kinematics per row for the centres); then, row by row, the pairs are
+        measured nearest bound first, and the rest left out once their bound exceeds
+        the smallest distance found by more than :data:`_BOUND_SLACK` (the bound's
+        round-off): the smallest of the pairs measured is the smallest of all,
+        exactly.
+        """
+        m = self.robot.mj_model
+        d = mujoco.MjData(m) if data is None else data
+        count = len(qs)
+        centres = np.empty((count, m.ngeom, 3))
+        for k, q in enumerate(qs):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            centres[k] = d.geom_xpos
+        radius = m.geom_rbound
+        plans = []
+        out = {key: np.full(count, self.max_distance) for key in self.keys}
+        for key in self.keys:
+            a, b = self._pair_arrays[key]
+            if a.size == 0:
+                continue
+            gap = np.linalg.norm(centres[:, a] - centres[:, b], axis=2)
+            bound = gap - radius[a] - radius[b]
+            # A radius of 0 is an unbounded shape (a plane): no bound.
+            bound[:, (radius[a] == 0) | (radius[b] == 0)] = -np.inf
+            order = np.argsort(bound, axis=1, kind="stable")
+            low = np.take_along_axis(bound, order, axis=1) - _BOUND_SLACK
+            plans.append((out[key], a.tolist(), b.tolist(), order.tolist(), low.tolist()))
+        if not plans:
+            return out
+        distance, limit = mujoco.mj_geomDistance, self.max_distance
+        for k, q in enumerate(qs):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            for values, a_list, b_list, order, low in plans:
+                best = limit
+                for j, bound_j in zip(order[k], low[k]):
+                    if bound_j >= best:
+                        break
+                    best = min(best, distance(m, d, a_list[j], b_list[j], limit, None))
+                values[k] = best
+        return out
 
 
 def guard_figures(

@@ -45,7 +45,7 @@ from ..model.robot import Robot
 from ..tasks import Task
 from .kinematics import KinematicsUpdate
 from .qp_stepper import TaskReport
-from .records import StepDetails, StepInfo
+from .records import DeferredDetails, StepDetails, StepInfo, StepRows
 from .reduction import Reduction
 from .stack import TaskStack
 
@@ -283,11 +283,15 @@ class DLSStepper:
         if status != STEPPED:
             self._unusual(status, q_next, out, dt)
         t2 = time.perf_counter()
+        J, rhs, _, qdot, _ = step_parts(out, self._rows.size, self._cols.size)
         info = StepInfo(
             mode="dls",
             solver="dls",
             timings={"kinematics": t1 - t0, "assembly": 0.0, "solve": t2 - t1},
-            details=lambda: self._details(out, dt),
+            details=DeferredDetails(
+                lambda: self._details(out, dt),
+                StepRows(J, qdot, rhs, self.report.block_layout(self.names, self._blocks), dt),
+            ),
         )
         return q_next, info
 
