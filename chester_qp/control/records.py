@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .linalg import _RANK_FLOOR, condition_numbers
+from .linalg import condition_numbers, stacked_condition_numbers
 
 __all__ = ["DeferredDetails", "FigureLayout", "StepDetails", "StepInfo", "StepRows"]
 
@@ -106,7 +106,7 @@ class FigureLayout:
             block = J[:, rows][:, :, cols]
             if divisor is not None:
                 block = block / divisor
-            out[:, k] = _stacked_condition_numbers(block)
+            out[:, k] = stacked_condition_numbers(block)
         return out
 
     @classmethod
@@ -129,20 +129,6 @@ class FigureLayout:
             condition_divisors=(None,) * len(names),
             dot_norms=True,
         )
-
-
-def _stacked_condition_numbers(J: np.ndarray) -> np.ndarray:
-    """:func:`~chester_qp.control.linalg.condition_numbers` of a stack of matrices of
-    one shape ``(count, m, c)``, without making a list of them: the same products and
-    eigenvalues (one ``J Jᵀ`` and one ``eigvalsh`` per matrix), so the same numbers."""
-    count, m, c = J.shape
-    cond = np.full(count, np.inf)
-    if c < m or m == 0 or c == 0 or count == 0:
-        return cond
-    sigma2 = np.linalg.eigvalsh(J @ J.transpose(0, 2, 1))
-    ok = sigma2[:, 0] > _RANK_FLOOR * sigma2[:, -1]
-    cond[ok] = np.sqrt(sigma2[ok, -1] / sigma2[ok, 0])
-    return cond
 
 
 class StepRows(NamedTuple):
