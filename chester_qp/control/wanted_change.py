@@ -51,6 +51,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from ..jit import kernel
 from .stack import TaskStack
 
 __all__ = [
@@ -59,6 +60,7 @@ __all__ = [
     "WANTED_CAP",
     "WantedChange",
     "floor_weak_directions",
+    "over_cap",
 ]
 
 #: The longest wanted change a task with curved rows keeps per step, as radians of turn
@@ -79,6 +81,30 @@ LINEAR_WANTED_CAP = 10.0
 #: at 0.25 and 0.5; 0.25 is the least that settles, since the floor also slows a
 #: reachable goal's weak directions.
 RESIDUAL_DAMPING = 0.25
+
+
+@kernel
+def over_cap(A, r, starts, stops, caps):
+    r"""Whether some task's wanted change is longer than its cap,
+    :math:`\|r_t\| > c_t\,\|A_t\|_F` for a task :math:`t` on rows
+    ``starts[t]:stops[t]``; in NumPy, with ``task_norms`` the norm of each task's slice,
+
+    .. code-block:: python
+
+        (task_norms(r) > caps * task_norms(np.sqrt((A * A).sum(axis=1)))).any()
+
+    compared as squares, :math:`\|r_t\|^2 > c_t^2 \|A_t\|_F^2`, in one pass over the
+    rows (a step asks this of every task, and on most steps no task is over)."""
+    for t in range(starts.size):
+        length = 0.0
+        size = 0.0
+        for i in range(starts[t], stops[t]):
+            length += r[i] * r[i]
+            for j in range(A.shape[1]):
+                size += A[i, j] * A[i, j]
+        if length > caps[t] * caps[t] * size:
+            return True
+    return False
 
 
 def _frobenius(M: np.ndarray) -> float:
@@ -104,12 +130,16 @@ class WantedChange:
         linear = np.array([getattr(task, "linear", False) for task in stack.tasks], dtype=bool)
         self._curved_task = ~linear
         self._cap = np.where(linear, LINEAR_WANTED_CAP, WANTED_CAP)
+        self._starts = np.array([s.start for s in stack.task_slices], dtype=np.int64)
+        self._stops = np.array([s.stop for s in stack.task_slices], dtype=np.int64)
         self._positions: dict[object, list[np.ndarray]] = {}
 
     def capped(self, A: np.ndarray, r: np.ndarray) -> np.ndarray:
         r"""``r`` with every task's share scaled down to at most :data:`WANTED_CAP`
         :math:`\|A_t\|_F` (:data:`LINEAR_WANTED_CAP` for linear rows); ``r`` itself
         when no task is over its cap."""
+        if not over_cap(A, r, self._starts, self._stops, self._cap):
+            return r  # the common step: one compiled pass, nothing copied
         stack = self.stack
         lengths = stack.task_norms(r)
         caps = self._cap * stack.task_norms(np.sqrt(np.einsum("ij,ij->i", A, A)))

@@ -8,7 +8,7 @@ import pytest
 from conftest import BOARD_COUPLING, LOCKED_SHOULDERS, WORLD_BASE, bent_configuration, set_joints
 
 import chester_qp as cq
-from chester_qp.control.wanted_change import RESIDUAL_DAMPING, floor_weak_directions
+from chester_qp.control.wanted_change import RESIDUAL_DAMPING, floor_weak_directions, over_cap
 
 DT = 0.01
 TOE = "front_right_toe_link"
@@ -124,3 +124,25 @@ def test_a_wanted_change_within_its_cap_reaches_the_qp_as_it_is(robot):
     np.testing.assert_allclose(np.linalg.norm(capped[:3]), 0.2 * 0.1 * np.sqrt(3), rtol=1e-12)
     np.testing.assert_allclose(capped[:3] / np.linalg.norm(capped[:3]), [0.6, 0.0, 0.8])
     assert capped[3] == 0.1
+
+
+def test_the_compiled_cap_check_agrees_with_numpy():
+    # Three tasks of 3, 1 and 2 rows; each case scales one task's wanted change to a
+    # ratio of its cap: well within, well over, and 1e-6 either side of it.
+    rng = np.random.default_rng(3)
+    starts, stops = np.array([0, 3, 4]), np.array([3, 4, 6])
+    caps = np.array([0.2, 10.0, 0.2])
+    for _ in range(50):
+        A = rng.normal(size=(6, 5))
+        r = rng.normal(size=6)
+        sizes = np.sqrt(np.add.reduceat((A * A).sum(axis=1), starts))
+        lengths = np.sqrt(np.add.reduceat(r * r, starts))
+        task = rng.integers(3)
+        for ratio in (0.5, 1.0 - 1e-6, 1.0 + 1e-6, 2.0):
+            scaled = r * np.repeat(caps * sizes / lengths * 0.1, stops - starts)
+            rows = slice(starts[task], stops[task])
+            scaled[rows] *= ratio / 0.1
+            norms = np.sqrt(np.add.reduceat(scaled * scaled, starts))
+            expected = bool((norms > caps * sizes).any())
+            assert over_cap(A, scaled, starts, stops, caps) == expected
+            assert expected == (ratio > 1.0)
