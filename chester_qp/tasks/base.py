@@ -241,6 +241,9 @@ class Task(mink.Task):
             )
         self.name = name
         self._dim = dim
+        # (o, v_d, W, λ) as the rows read them, once a subclass keeps its target here
+        # (see live_parameters); None: read afresh from the properties.
+        self._live: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None = None
         super().__init__(cost=self._checked_cost(cost))
         self.gain = gain
         self._own: tuple[mujoco.MjModel, FrameRequests, TaskRows] | None = None
@@ -361,6 +364,9 @@ class Task(mink.Task):
         if gain == 0.0 and getattr(self, "_lower", None) is not None:
             raise TaskDefinitionError(_NO_RATE.format(self.label))
         self._gain = gain
+        live = getattr(self, "_live", None)  # none before Task.__init__ has set it
+        if live is not None:
+            self._live = (live[0], live[1], live[2], gain)
 
     @property
     def cost(self) -> np.ndarray:
@@ -370,6 +376,28 @@ class Task(mink.Task):
     @cost.setter
     def cost(self, value: float | Sequence[float] | np.ndarray) -> None:
         self._cost = self._checked_cost(value)
+        live = getattr(self, "_live", None)  # none before Task.__init__ has set it
+        if live is not None:
+            self._live = (live[0], live[1], self._cost, live[3])
+
+    def live_parameters(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        r"""What the task's rows read at every step, ``(o, v_d, W, λ)``: its
+        :meth:`value_offset`, ``target_velocity``, ``cost`` and ``gain``.
+
+        One call per task and step where a stack's kernel takes them: a task type whose
+        setters give every new target to :meth:`keep_live_target` returns the tuple
+        they keep; any other reads the four afresh."""
+        live = self._live
+        if live is None:
+            return (self.value_offset(), self.target_velocity, self.cost, self.gain)
+        return live
+
+    def keep_live_target(self, offset: np.ndarray, velocity: np.ndarray) -> None:
+        """Keep ``offset`` and ``velocity`` as the task's :meth:`value_offset` and
+        ``target_velocity`` in :meth:`live_parameters` (the gain's and the cost's
+        setters keep the rest). A task type that calls this must call it whenever
+        either changes: from then on its live parameters are the ones kept here."""
+        self._live = (offset, velocity, self._cost, self._gain)
 
     def _checked_cost(self, value: float | Sequence[float] | np.ndarray) -> np.ndarray:
         return as_numbers(value, self._dim, f"{self.label}: cost", TaskDefinitionError, minimum=0.0)

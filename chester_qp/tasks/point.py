@@ -47,15 +47,15 @@ TARGET_BOUND = 1e150  # far above any position; squares of the values stay finit
 
 
 @kernel
-def point_rows(positions, jacobians, rows, targets, velocities, costs, gains, dt, A, r, E):
+def point_rows(positions, jacobians, rows, parameters, weighted, dt, A, r, E):
     r"""The stack's rows of point tasks: for every row :math:`m` of task :math:`k` on
     axis :math:`a` of frame :math:`f`,
 
     .. math:: e_m = p_{f,a} - p_d,\quad A_m = c\,J_{f,a},\quad
               r_m = c\,\Delta t\,\big(v_d - \lambda\, e_m\big)
 
-    with :math:`c, \lambda, p_d, v_d` the task's cost, gain, target and its velocity
-    on that axis.
+    with :math:`c, \lambda, p_d, v_d` the task's cost (1 unless ``weighted``), gain,
+    target and its velocity on that axis.
 
     Parameters
     ----------
@@ -64,10 +64,11 @@ def point_rows(positions, jacobians, rows, targets, velocities, costs, gains, dt
     rows
         ``(R, 5)`` ints: task index ``k``, axis ``a``, the axis's index within the
         task, the row of the stack, the frame index ``f``.
-    targets, velocities, costs
-        Tuples of every task's arrays (one value per axis).
-    gains
-        Tuple of every task's gain.
+    parameters
+        Tuple of every task's ``(p_d, v_d, c, λ)``, the first three one value per
+        axis (:meth:`~chester_qp.tasks.Task.live_parameters`).
+    weighted
+        Whether the rows are weighted by the costs.
     dt
         The step.
     A, r, E
@@ -76,10 +77,11 @@ def point_rows(positions, jacobians, rows, targets, velocities, costs, gains, dt
     nv = A.shape[1]
     for m in range(rows.shape[0]):
         k, a, local, row, f = rows[m, 0], rows[m, 1], rows[m, 2], rows[m, 3], rows[m, 4]
-        c = costs[k][local]
-        error = positions[f, a] - targets[k][local]
+        target, velocity, cost, gain = parameters[k]
+        c = cost[local] if weighted else 1.0
+        error = positions[f, a] - target[local]
         E[row] = error
-        r[row] = c * dt * (velocities[k][local] - gains[k] * error)
+        r[row] = c * dt * (velocity[local] - gain * error)
         for col in range(nv):
             A[row, col] = c * jacobians[f, a, col]
 
@@ -233,6 +235,9 @@ class PointTask(Task):
         self._target_position: np.ndarray | None = None
         self._shape = (len(axes),)
         self._target_velocity = np.zeros(len(axes))
+        # Every new target is kept as the rows read it (live_parameters): one tuple per
+        # task and step for the stack's kernel.
+        self.keep_live_target(np.zeros(len(axes)), self._target_velocity)
         self._frames: tuple[mujoco.MjModel, FramePoint, FramePoint] | None = None
         if lower is not None or upper is not None or track is not None:
             self.set_bounds(lower, upper, track)
@@ -271,6 +276,7 @@ class PointTask(Task):
             still = _STILL if velocity is None else velocity
             if target_on_axes(position, still, self.axis_indices, p, v):
                 self._target_position, self._target_velocity = p, v
+                self.keep_live_target(p, v)
                 return
         # Every task's arrays are alike (new, writable, contiguous float64): the stack's
         # kernel takes them together.
@@ -281,6 +287,7 @@ class PointTask(Task):
             else self._finite_on_axes(velocity, "target velocity")
         )
         self._target_position, self._target_velocity = p, v
+        self.keep_live_target(p, v)
 
     @property
     def target_position(self) -> np.ndarray | None:
@@ -290,6 +297,7 @@ class PointTask(Task):
     @target_position.setter
     def target_position(self, value: Sequence[float] | np.ndarray) -> None:
         self._target_position = self._finite_on_axes(value, "target position")
+        self.keep_live_target(self._target_position, self._target_velocity)
 
     @property
     def target_velocity(self) -> np.ndarray:
@@ -299,6 +307,7 @@ class PointTask(Task):
     @target_velocity.setter
     def target_velocity(self, value: Sequence[float] | np.ndarray) -> None:
         self._target_velocity = self._finite_on_axes(value, "target velocity")
+        self.keep_live_target(self.value_offset(), self._target_velocity)
 
     def missing_target(self) -> str | None:
         """Why the task cannot be evaluated yet, or ``None`` (a task that only bounds
@@ -392,7 +401,6 @@ class AxisRows(TaskRows[AxisTaskT]):
             ],
             dtype=np.int64,
         ).reshape(-1, 5)
-        self._unit_costs = tuple(np.ones(task.dim) for task in tasks)
 
     def frame_of(self, task: AxisTaskT, model: mujoco.MjModel, frames: FrameRequests) -> int:
         """The index in ``frames`` of the point ``task`` places."""
@@ -401,18 +409,15 @@ class AxisRows(TaskRows[AxisTaskT]):
     def evaluate(self, configuration, frames, dt, weighted, A, r, E) -> None:
         """The tasks' rows (see :class:`TaskRows`)."""
         # Targets, gains and costs are read at every step: a user may retune a task
-        # live. (The properties checked them when they were set.)
-        tasks = self.tasks
+        # live (the setters checked them, and keep them as one tuple per task). A task
+        # that only bounds its point may have no target: its errors are then the
+        # positions themselves (a value offset of zeros).
         point_rows(
             frames.positions,
             frames.jacobians,
             self.row_map,
-            # A task that only bounds its point may have no target: its errors are
-            # then the positions themselves.
-            tuple([t.value_offset() for t in tasks]),
-            tuple([t.target_velocity for t in tasks]),
-            tuple([t.cost for t in tasks]) if weighted else self._unit_costs,
-            tuple([t.gain for t in tasks]),
+            tuple([t.live_parameters() for t in self.tasks]),
+            weighted,
             dt,
             A,
             r,

@@ -107,8 +107,10 @@ class PostureTask(Task):
         self.coordinate_counts = sizes
         self._slices = np.cumsum([0, *sizes])
         super().__init__(name, sum(_DOFS[s] for s in sizes), gain, cost)
-        self.target = np.concatenate([np.ravel(v) for v in targets.values()])
+        # The velocity first: every new target is kept with it as the rows read them
+        # (live_parameters).
         self._target_velocity = np.zeros(self.dim)
+        self.target = np.concatenate([np.ravel(v) for v in targets.values()])
         self.names = ModelNames()
         self._dofs: np.ndarray | None = None
         if lower is not None or upper is not None or track is not None:
@@ -172,6 +174,7 @@ class PostureTask(Task):
                         f"have norm 1 (within 1e-9), got {quaternion.tolist()}"
                     )
         self._target = target
+        self.keep_live_target(target, self._target_velocity)
 
     @property
     def target_velocity(self) -> np.ndarray:
@@ -181,6 +184,7 @@ class PostureTask(Task):
     @target_velocity.setter
     def target_velocity(self, values: Sequence[float] | np.ndarray) -> None:
         self._target_velocity = finite_vector(values, self.dim, f"{self.name}: target velocity")
+        self.keep_live_target(self._target, self._target_velocity)
 
     def check(self, robot: Robot) -> None:
         """Check that every joint exists on the robot and its target fits its type."""
@@ -271,15 +275,16 @@ class PostureRows(TaskRows[PostureTask]):
                     E,
                 )
                 continue
+            target, velocity, cost, gain = task.live_parameters()
             posture_rows(
                 qpos,
                 coordinates,
                 dofs,
                 rows,
-                task.cost if weighted else ones,
-                task.gain,
-                task.target,
-                task.target_velocity,
+                cost if weighted else ones,
+                gain,
+                target,
+                velocity,
                 dt,
                 A,
                 r,

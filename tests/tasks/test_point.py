@@ -311,11 +311,18 @@ def test_point_rows_kernel(rng):
             row += 1
     A, r, E = np.full((row, nv), 7.0), np.full(row, 7.0), np.full(row, 7.0)
     dt = 0.01
-    point_rows(positions, jacobians, np.array(rows), targets, velocities, costs, gains, dt, A, r, E)
+    parameters = tuple(zip(targets, velocities, costs, gains))
+    point_rows(positions, jacobians, np.array(rows), parameters, True, dt, A, r, E)
+    A1, r1, E1 = A.copy(), r.copy(), E.copy()
+    point_rows(positions, jacobians, np.array(rows), parameters, False, dt, A1, r1, E1)
     for k, a in enumerate(axes):
         first = 1 + sum(x.size for x in axes[:k])
         block = slice(first, first + a.size)
         c, f = costs[k], frame_of[k]
+        # Unweighted: the same rows with every cost 1.
+        unit = dt * (velocities[k] - gains[k] * (positions[f, a] - targets[k]))
+        np.testing.assert_allclose(r1[block], unit, rtol=0, atol=KERNEL_TOL)
+        np.testing.assert_allclose(A1[block], jacobians[f, a], rtol=0, atol=KERNEL_TOL)
         error = positions[f, a] - targets[k]
         expected_r = c * dt * (velocities[k] - gains[k] * error)
         np.testing.assert_allclose(E[block], error, rtol=0, atol=KERNEL_TOL)
@@ -460,3 +467,46 @@ def test_unknown_frame_names_the_bodies_and_sites():
 def test_bad_offsets_are_refused_naming_them(offset):
     with pytest.raises(cq.TaskDefinitionError, match=r"PointTask\('toe'\): offset must be 3"):
         PointTask("toe", offset=offset)
+
+
+# -- live parameters: every setter reaches the stack's rows -------------------------------
+
+LIVE_TOL = 1e-15  # the same formula on the same numbers: exact up to round-off
+
+
+def test_every_setter_reaches_a_stack_built_before_it(robot):
+    # A stack keeps each task's live parameters as one tuple per step: retuning the
+    # gain, the cost, the target or its velocity between steps must reach the rows, as
+    # the task's own evaluation (its rows alone) says.
+    q = bent_configuration(robot)
+    toe = PointTask("front_right_toe_link", relative_to="world_yaw_d", axes="xz", gain=20.0)
+    posture = PostureTask({"front_right_foot": -1.0, "front_right_leg": 0.5}, gain=10.0)
+    stack = TaskStack([[toe], [posture]], robot.mj_model)
+    configuration = mink.Configuration(robot.mj_model)
+    configuration.update(q)
+    toe.set_target([0.1, 0.0, -0.2])
+
+    def agrees():
+        A, r = stack.evaluate(configuration, DT)
+        for task, rows in zip((toe, posture), stack.task_slices):
+            A_alone, r_alone = task.rows(configuration, DT)
+            np.testing.assert_allclose(A[rows], A_alone, rtol=0, atol=LIVE_TOL)
+            np.testing.assert_allclose(r[rows], r_alone, rtol=0, atol=LIVE_TOL)
+        return r.copy()
+
+    seen = [agrees()]
+    changes = [
+        lambda: toe.set_target([0.2, 0.0, -0.1], [0.5, 0.0, 0.1]),
+        lambda: setattr(toe, "gain", 5.0),
+        lambda: setattr(toe, "cost", [2.0, 0.5]),
+        lambda: setattr(toe, "target_position", [0.0, -0.3]),
+        lambda: setattr(toe, "target_velocity", [0.0, 1.0]),
+        lambda: posture.set_target({"front_right_leg": 0.8}),
+        lambda: setattr(posture, "gain", 3.0),
+        lambda: setattr(posture, "cost", [1.0, 4.0]),
+        lambda: setattr(posture, "target_velocity", [0.2, -0.2]),
+    ]
+    for change in changes:
+        change()
+        seen.append(agrees())
+        assert not np.array_equal(seen[-1], seen[-2])  # the change did reach the rows
