@@ -19,7 +19,6 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..errors import InvalidInputError
-from ..kernels import squares_finite
 from .hierarchy import (
     HierarchyResult,
     Level,
@@ -211,22 +210,28 @@ class QPStepper:
         # serves every step.
         self._errors = None if stack.has_bounds else np.zeros(stack.rows)
         self._wanted = WantedChange(stack, settings.residual_damping)
+        # Whether a step's record names some hard constraint's rows (collision
+        # avoidance's pairs): without one, a step gathers no blocks.
+        self._labelled = any(hasattr(c, "step_row_labels") for c in reduction.per_step)
 
     def step(self, q: np.ndarray, dq_fixed: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         """One step from ``q`` with the fixed joints' change ``dq_fixed``."""
         t0 = time.perf_counter()
         self.kinematics(q)
         A, r, E = self.stack.evaluate_errors(self.kinematics.configuration, dt, True, self._errors)
-        if not squares_finite(r):
-            raise self.report.non_finite_error(self.stack, r)
         t1 = time.perf_counter()
+        # The QP sees the capped wanted change; the record measures the step against
+        # the full one.
+        wanted = self._wanted.capped(A, r)
+        if wanted is None:
+            raise self.report.non_finite_error(self.stack, r)
         # The known part of Δq: fixed joints, and the share of the free ones that the
-        # couplings force (x₀); the free rest is Δq_F = x₀ + Z y. The QP sees the
-        # capped wanted change; the record measures the step against the full one.
+        # couplings force (x₀); the free rest is Δq_F = x₀ + Z y.
         known, M, b, (C, lower, upper) = self.reduction.reduce(
-            A, self._wanted.capped(A, r), q, dq_fixed, dt, self.kinematics.configuration
+            A, wanted, q, dq_fixed, dt, self.kinematics.configuration
         )
-        hard = _hard_blocks(self.reduction.bounds.step_blocks) if C is not None else []
+        labelled = self._labelled and C is not None
+        hard = _hard_blocks(self.reduction.bounds.step_blocks) if labelled else []
         bounds = self._task_bounds(M, b, r, E, dt) if self.stack.has_bounds else None
         t2 = time.perf_counter()
         result = self._solve(M, b, C, lower, upper, bounds)

@@ -60,7 +60,7 @@ __all__ = [
     "WANTED_CAP",
     "WantedChange",
     "floor_weak_directions",
-    "over_cap",
+    "wanted_state",
 ]
 
 #: The longest wanted change a task with curved rows keeps per step, as radians of turn
@@ -83,28 +83,44 @@ LINEAR_WANTED_CAP = 10.0
 RESIDUAL_DAMPING = 0.25
 
 
+#: What :func:`wanted_state` finds of a step's wanted change.
+WITHIN_CAPS, OVER_CAP, NOT_FINITE = 0, 1, 2
+
+
 @kernel
-def over_cap(A, r, starts, stops, caps):
-    r"""Whether some task's wanted change is longer than its cap,
-    :math:`\|r_t\| > c_t\,\|A_t\|_F` for a task :math:`t` on rows
-    ``starts[t]:stops[t]``; in NumPy, with ``task_norms`` the norm of each task's slice,
+def wanted_state(A, r, starts, stops, caps):
+    r"""Whether the wanted change is finite and whether some task's share is longer
+    than its cap, :math:`\|r_t\| > c_t\,\|A_t\|_F` for a task :math:`t` on rows
+    ``starts[t]:stops[t]`` (the tasks' rows in order, covering ``r``); in NumPy, with
+    ``task_norms`` the norm of each task's slice,
 
     .. code-block:: python
 
-        (task_norms(r) > caps * task_norms(np.sqrt((A * A).sum(axis=1)))).any()
+        if not np.isfinite(r @ r):
+            return NOT_FINITE
+        sizes = task_norms(np.sqrt((A * A).sum(axis=1)))
+        return OVER_CAP if (task_norms(r) > caps * sizes).any() else WITHIN_CAPS
 
-    compared as squares, :math:`\|r_t\|^2 > c_t^2 \|A_t\|_F^2`, in one pass over the
-    rows (a step asks this of every task, and on most steps no task is over)."""
+    with the lengths compared as squares, :math:`\|r_t\|^2 > c_t^2 \|A_t\|_F^2`, in one
+    pass over the rows (a step asks this of every task, and on most steps no task is
+    over). Finite means :func:`~chester_qp.kernels.squares_finite`: the sum of the
+    squares, taken in the same order, is finite."""
+    total = 0.0
+    over = False
     for t in range(starts.size):
         length = 0.0
         size = 0.0
         for i in range(starts[t], stops[t]):
-            length += r[i] * r[i]
+            square = r[i] * r[i]
+            length += square
+            total += square
             for j in range(A.shape[1]):
                 size += A[i, j] * A[i, j]
         if length > caps[t] * caps[t] * size:
-            return True
-    return False
+            over = True
+    if not np.isfinite(total):
+        return NOT_FINITE
+    return OVER_CAP if over else WITHIN_CAPS
 
 
 def _frobenius(M: np.ndarray) -> float:
@@ -134,12 +150,16 @@ class WantedChange:
         self._stops = np.array([s.stop for s in stack.task_slices], dtype=np.int64)
         self._positions: dict[object, list[np.ndarray]] = {}
 
-    def capped(self, A: np.ndarray, r: np.ndarray) -> np.ndarray:
+    def capped(self, A: np.ndarray, r: np.ndarray) -> np.ndarray | None:
         r"""``r`` with every task's share scaled down to at most :data:`WANTED_CAP`
         :math:`\|A_t\|_F` (:data:`LINEAR_WANTED_CAP` for linear rows); ``r`` itself
-        when no task is over its cap."""
-        if not over_cap(A, r, self._starts, self._stops, self._cap):
+        when no task is over its cap, and ``None`` when ``r`` is not finite or so large
+        that its square is not (see :func:`wanted_state`)."""
+        state = wanted_state(A, r, self._starts, self._stops, self._cap)
+        if state == WITHIN_CAPS:
             return r  # the common step: one compiled pass, nothing copied
+        if state == NOT_FINITE:
+            return None
         stack = self.stack
         lengths = stack.task_norms(r)
         caps = self._cap * stack.task_norms(np.sqrt(np.einsum("ij,ij->i", A, A)))

@@ -8,7 +8,15 @@ import pytest
 from conftest import BOARD_COUPLING, LOCKED_SHOULDERS, WORLD_BASE, bent_configuration, set_joints
 
 import chester_qp as cq
-from chester_qp.control.wanted_change import RESIDUAL_DAMPING, floor_weak_directions, over_cap
+from chester_qp.control.wanted_change import (
+    NOT_FINITE,
+    OVER_CAP,
+    RESIDUAL_DAMPING,
+    WITHIN_CAPS,
+    floor_weak_directions,
+    wanted_state,
+)
+from chester_qp.kernels import squares_finite
 
 DT = 0.01
 TOE = "front_right_toe_link"
@@ -126,7 +134,7 @@ def test_a_wanted_change_within_its_cap_reaches_the_qp_as_it_is(robot):
     assert capped[3] == 0.1
 
 
-def test_the_compiled_cap_check_agrees_with_numpy():
+def test_the_compiled_check_of_the_wanted_change_agrees_with_numpy():
     # Three tasks of 3, 1 and 2 rows; each case scales one task's wanted change to a
     # ratio of its cap: well within, well over, and 1e-6 either side of it.
     rng = np.random.default_rng(3)
@@ -144,5 +152,15 @@ def test_the_compiled_cap_check_agrees_with_numpy():
             scaled[rows] *= ratio / 0.1
             norms = np.sqrt(np.add.reduceat(scaled * scaled, starts))
             expected = bool((norms > caps * sizes).any())
-            assert over_cap(A, scaled, starts, stops, caps) == expected
+            state = wanted_state(A, scaled, starts, stops, caps)
+            assert state == (OVER_CAP if expected else WITHIN_CAPS)
             assert expected == (ratio > 1.0)
+    # Not finite exactly where squares_finite says so: a NaN, an infinity, and values
+    # each finite whose squares' sum overflows (1e154² · 6 > 1.8e308).
+    for bad in (np.nan, np.inf, 1e154):
+        r = np.full(6, bad)
+        assert not squares_finite(r)
+        assert wanted_state(A, r, starts, stops, caps) == NOT_FINITE
+    r = np.full(6, 1e153)  # squares finite, every task far over its cap
+    assert squares_finite(r)
+    assert wanted_state(A, r, starts, stops, caps) == OVER_CAP
