@@ -56,8 +56,11 @@ from .stack import TaskStack
 
 __all__ = [
     "LINEAR_WANTED_CAP",
+    "NOT_FINITE",
+    "OVER_CAP",
     "RESIDUAL_DAMPING",
     "WANTED_CAP",
+    "WITHIN_CAPS",
     "WantedChange",
     "floor_weak_directions",
     "wanted_state",
