@@ -152,9 +152,7 @@ class TaskStack:
         a new array per step)."""
         A, r = np.zeros((self.rows, self.nv)), np.empty(self.rows)
         E = np.zeros(self.rows) if errors is None else errors
-        self.frames.evaluate(configuration.data)
-        for group in self.groups:
-            group.evaluate(configuration, self.frames, dt, weighted, A, r, E)
+        self.evaluate_into(configuration, dt, weighted, A, r, E)
         return A, r, E
 
     def task_norms(self, values: np.ndarray) -> np.ndarray:
