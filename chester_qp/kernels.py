@@ -30,6 +30,7 @@ __all__ = [
     "damped_pseudoinverse_step",
     "finish_step",
     "hand_down",
+    "hand_down_rows",
     "integrate_and_couple",
     "level_cost",
     "normal_equations",
@@ -71,11 +72,18 @@ def reduce_rows(A, r, known, Z, M, b):
         for j in range(nv):
             s -= A[i, j] * known[j]
         b[i] = s
+        # Row by row of Z (contiguous), each M[i, c] summed over j in the same order
+        # as a dot product would, so the result does not depend on the loop order. A
+        # task's row is zero on the dofs that do not move its frame: a zero term
+        # adds nothing and is skipped.
         for c in range(ny):
-            s = 0.0
-            for j in range(nv):
-                s += A[i, j] * Z[j, c]
-            M[i, c] = s
+            M[i, c] = 0.0
+        for j in range(nv):
+            a = A[i, j]
+            if a == 0.0:
+                continue
+            for c in range(ny):
+                M[i, c] += a * Z[j, c]
 
 
 @kernel
@@ -324,6 +332,126 @@ def hand_down(G, rows, sigma0, sv_tolerance, N, penalty):
             price[c] = s2 / gap
     P = W.T @ penalty @ W if penalty.shape[0] > 0 else np.zeros((weak.size, weak.size))
     for c in range(weak.size):
+        P[c, c] += price[c]
+    return (W if N.shape[0] == 0 else N @ W), P
+
+
+@kernel
+def _householder_basis(B, R, Q):
+    r"""A full orthonormal basis :math:`Q` (``n × n``) whose first ``m`` columns span
+    the rows of ``B`` (``m × n``, :math:`m \le n`), and :math:`R` (``m × m``, upper
+    triangular) with :math:`B^T = Q_{:, :m} R`: a Householder QR of :math:`B^T`. The
+    last :math:`n - m` columns of :math:`Q` are orthogonal to every row of ``B``
+    (to round-off), whatever its rank (a zero column of :math:`B^T` gets no
+    reflection). Worked on ``B``'s rows and :math:`Q`'s rows so that every inner loop
+    runs over contiguous memory."""
+    m, n = B.shape
+    work = B.copy()  # row c is column c of Bᵀ, reflected in place
+    V = np.zeros((m, n))  # row j: the reflection vector v_j (zero before j)
+    tau = np.zeros(m)
+    for j in range(m):
+        norm = 0.0
+        for i in range(j, n):
+            norm += work[j, i] * work[j, i]
+        norm = np.sqrt(norm)
+        if norm == 0.0:
+            continue
+        # The reflection maps the column onto -sign(a_jj) ‖a‖ e_j: no cancellation.
+        alpha = -norm if work[j, j] >= 0.0 else norm
+        length = 0.0
+        for i in range(j, n):
+            V[j, i] = work[j, i]
+        V[j, j] -= alpha
+        for i in range(j, n):
+            length += V[j, i] * V[j, i]
+        tau[j] = 2.0 / length
+        for c in range(j, m):
+            s = 0.0
+            for i in range(j, n):
+                s += V[j, i] * work[c, i]
+            s *= tau[j]
+            for i in range(j, n):
+                work[c, i] -= s * V[j, i]
+    for i in range(m):
+        for c in range(m):
+            R[i, c] = work[c, i] if c >= i else 0.0
+    # Q = H_0 H_1 … H_{m-1} = I - Vᵀ T V with T upper triangular (LAPACK's compact
+    # WY form, dlarft): two matrix products instead of m rank-one updates.
+    T = np.zeros((m, m))
+    Y = V @ V.T
+    for j in range(m):
+        T[j, j] = tau[j]
+        for k in range(j):
+            s = 0.0
+            for c in range(k, j):
+                s += T[k, c] * Y[c, j]
+            T[k, j] = -tau[j] * s
+    Q[:, :] = -(V.T @ (T @ V))
+    for i in range(n):
+        Q[i, i] += 1.0
+
+
+@kernel
+def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
+    r""":func:`hand_down` for a level with fewer rows than free directions, worked in
+    the level's row space: the same freedom and price, from a QR factorisation and an
+    eigensolve of ``rows × rows`` matrices instead of ``dim × dim``.
+
+    With the Householder QR :math:`(MN)^T = Q_1 R` and :math:`Q = [Q_1\ Q_2]`
+    orthogonal (:func:`_householder_basis`), :math:`MN\,Q_2 = 0` and
+    :math:`MN\,Q_1 = R^T`: the directions of :math:`Q_2` have :math:`\sigma = 0`, and
+    the others' :math:`\sigma^2` and right singular vectors are the eigenvalues
+    :math:`\sigma^2` and :math:`Q_1 U` of :math:`R R^T = U \operatorname{diag}(\sigma^2)
+    U^T` (the non-zero eigenvalues of :math:`G = (MN)^T MN`, whose trace it shares).
+    The weak directions are :math:`W = [Q_1 U_{weak}\ \ Q_2]`, with the thresholds,
+    prices and Cholesky test of :func:`hand_down` (the test on :math:`R R^T`: it
+    passes when only :math:`Q_2` is weak). :math:`W` spans the same space as
+    :func:`hand_down`'s; only the basis of the null directions differs (any
+    orthonormal one: their price is 0, and :math:`W^T P W` follows the basis), so the
+    levels below find the same step.
+
+    ``N`` of shape ``(0, 0)`` stands for the identity, ``penalty`` of shape ``(0, 0)``
+    for none. Returns ``(N W, P')``.
+    """
+    rows, dim = MN.shape
+    R = np.empty((rows, rows))
+    Q = np.empty((dim, dim))
+    _householder_basis(MN, R, Q)
+    K = R @ R.T
+    sigma0_2 = sigma0 * sigma0
+    relative = max(max(sv_tolerance, 1e-8) ** 2, 1e-13) * np.trace(K)
+    sigma2 = np.zeros(rows)
+    U = np.zeros((rows, rows))
+    weak = np.zeros(0, dtype=np.int64)
+    if not _cholesky(K, max(sigma0_2, relative), np.empty((rows, rows))):
+        values, vectors = np.linalg.eigh(K)
+        sigma2[:] = values
+        U[:, :] = vectors
+        top = max(sigma2[-1], 0.0)
+        floor = max(sigma0, max(sv_tolerance, 1e-8) * np.sqrt(top))
+        weak = np.flatnonzero(sigma2 <= max(floor * floor, 1e-13 * top))
+        for c in range(weak.size):  # an eigensolver's round-off of 0 is 0
+            if sigma2[weak[c]] <= 1e-13 * top:
+                sigma2[weak[c]] = 0.0
+    free = dim - rows
+    count = weak.size + free
+    W = np.empty((dim, count))
+    for c in range(free):
+        W[:, c] = Q[:, rows + c]
+    price = np.zeros(count)
+    for c in range(weak.size):
+        column = np.zeros(dim)
+        for k in range(rows):
+            u = U[k, weak[c]]
+            for i in range(dim):
+                column[i] += Q[i, k] * u
+        W[:, free + c] = column
+        s2 = sigma2[weak[c]]
+        gap = sigma0_2 - s2
+        if gap > 1e-12 * sigma0_2:
+            price[free + c] = s2 / gap
+    P = W.T @ penalty @ W if penalty.shape[0] > 0 else np.zeros((count, count))
+    for c in range(count):
         P[c, c] += price[c]
     return (W if N.shape[0] == 0 else N @ W), P
 

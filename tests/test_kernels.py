@@ -201,6 +201,54 @@ def test_hand_down_without_weak_directions_leaves_no_freedom(gen):
     assert N.shape == (4, 0) and P.shape == (0, 0)
 
 
+@pytest.mark.parametrize("rank_deficient", [False, True])
+def test_householder_basis_spans_the_rows_and_their_complement(gen, rank_deficient):
+    B = gen.normal(size=(4, 9))
+    if rank_deficient:
+        B[2] = 0.0  # a zero column of Bᵀ: no reflection
+        B[3] = B[0] - B[1]
+    R, Q = np.empty((4, 4)), np.empty((9, 9))
+    kernels._householder_basis(B, R, Q)
+    np.testing.assert_allclose(Q.T @ Q, np.eye(9), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(Q[:, :4] @ R, B.T, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(B @ Q[:, 4:], 0.0, rtol=0, atol=1e-14)
+    assert np.all(np.tril(R, -1) == 0.0)
+
+
+@pytest.mark.parametrize("with_basis", [False, True])
+@pytest.mark.parametrize("case", ["generic", "weak", "rank_deficient", "tiny"])
+def test_hand_down_rows_equals_the_full_hand_down(gen, with_basis, case):
+    # The rows-space hand-down against the eigensolve of G: the same freedom (its
+    # projector N Nᵀ) and the same price (N P Nᵀ), whatever basis either picks.
+    rows, dim = 5, 12
+    U = np.linalg.qr(gen.normal(size=(rows, rows)))[0]
+    V = np.linalg.qr(gen.normal(size=(dim, rows)))[0]
+    sigma = {
+        "generic": [0.5, 1.0, 2.0, 3.0, 4.0],
+        "weak": [1e-3, 5e-3, 0.02, 1.0, 2.0],  # two weak (σ < σ0 = 1e-2), priced
+        "rank_deficient": [0.0, 0.0, 0.3, 1.0, 2.0],
+        "tiny": [1e-4, 2e-4, 3e-4, 4e-4, 5e-4],  # every row weak
+    }[case]
+    MN = U @ np.diag(sigma) @ V.T
+    N = np.linalg.qr(gen.normal(size=(dim + 3, dim)))[0] if with_basis else np.zeros((0, 0))
+    P = np.diag(gen.uniform(0.0, 1.0, dim)) if with_basis else np.zeros((0, 0))
+    full_N, full_P = kernels.hand_down(MN.T @ MN, rows, 1e-2, 1e-9, N, P)
+    new_N, new_P = kernels.hand_down_rows(MN, 1e-2, 1e-9, N, P)
+    assert new_N.shape == full_N.shape and new_P.shape == full_P.shape
+    np.testing.assert_allclose(new_N.T @ new_N, np.eye(new_N.shape[1]), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(new_N @ new_N.T, full_N @ full_N.T, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(
+        new_N @ new_P @ new_N.T, full_N @ full_P @ full_N.T, rtol=0, atol=1e-10
+    )
+    # The prices themselves, where the spectrum is known: σ²/(σ0² - σ²) per weak σ.
+    if case == "weak":
+        W = (N @ V if with_basis else V)[:, :2]  # the weak directions, in y
+        above = N @ P @ N.T if with_basis else np.zeros((dim, dim))  # the price before
+        kept = W.T @ (new_N @ new_P @ new_N.T - above) @ W
+        price = [s * s / (1e-4 - s * s) for s in sigma[:2]]
+        np.testing.assert_allclose(np.diag(kept), price, rtol=1e-8, atol=0)
+
+
 def test_squares_finite():
     assert kernels.squares_finite(np.array([1.0, -2.0, 1e150]))
     for bad in (np.nan, np.inf, 1e160):

@@ -53,7 +53,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import SolverError
-from ..kernels import hand_down, level_cost, normal_equations, restrict_level
+from ..kernels import hand_down, hand_down_rows, level_cost, normal_equations, restrict_level
 from ..solvers import QPBackend
 from .wanted_change import floor_weak_directions
 
@@ -267,7 +267,7 @@ def solve_cascade(
             if N is None:  # y has moved: the freedom is no longer "y = 0 and all of it"
                 N = np.eye(ny)
         if k + 1 < len(levels) and MN.shape[0]:
-            N, penalty = _hand_down(G, MN.shape[0], threshold[k], sv_tolerance, N, penalty, k)
+            N, penalty = _hand_down(G, MN, threshold[k], sv_tolerance, N, penalty, k)
     # Residuals are those of the final y (lower levels may have moved along directions
     # a level left free), computed when first read.
     bounds = [lv.bound_rows() for lv in levels]
@@ -416,7 +416,7 @@ def _solve_level(
 
 def _hand_down(
     G: np.ndarray,
-    rows: int,
+    MN: np.ndarray,
     sigma0: float,
     sv_tolerance: float,
     N: np.ndarray | None,
@@ -429,8 +429,12 @@ def _hand_down(
     ones (:math:`\sigma \le \sigma_0`, which the damping suppressed) stay free for the
     levels below, so the damping does not decide task values nobody can then use.
     :math:`\sigma^2` and the right singular vectors come from
-    :math:`G = (MN)^T MN` (``rows`` rows; the thresholds are far above where squaring
-    loses precision). The levels below pay for what they change of this level's value
+    :math:`G = (MN)^T MN` (the thresholds are far above where squaring loses
+    precision), or, for a level with fewer rows than free directions, from a QR
+    factorisation of :math:`(MN)^T` and the eigensolve of the rows × rows
+    :math:`R R^T` (:func:`chester_qp.kernels.hand_down_rows`: the same freedom and
+    price, a fraction of the work when the rows are few, as a humanoid's feet among
+    its 35 dofs). The levels below pay for what they change of this level's value
     along its weak directions, :math:`\tfrac12 p(\sigma) u^2` with
     :math:`p = \sigma^2/(\sigma_0^2 - \sigma^2)`: nothing where :math:`\sigma = 0`,
     more and more up to the threshold, so a direction passes from this level to the
@@ -441,15 +445,13 @@ def _hand_down(
     ``None`` stands for the identity and for no penalty. Raises :class:`SolverError`
     if ``G`` has no eigensolve (it is not finite).
     """
+    basis = _IDENTITY if N is None else N
+    price = _NO_PENALTY if penalty is None else penalty
+    rows, dim = MN.shape
     try:
-        return hand_down(
-            G,
-            rows,
-            sigma0,
-            sv_tolerance,
-            _IDENTITY if N is None else N,
-            _NO_PENALTY if penalty is None else penalty,
-        )
+        if rows < dim:
+            return hand_down_rows(MN, sigma0, sv_tolerance, basis, price)
+        return hand_down(G, rows, sigma0, sv_tolerance, basis, price)
     except np.linalg.LinAlgError as error:
         raise SolverError(
             f"the weak directions of priority level {level} were not found: {error}",

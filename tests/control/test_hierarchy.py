@@ -279,8 +279,10 @@ def test_daqp_solves_a_level_left_a_single_feasible_point():
     # One row that no y in the box meets: level 0 takes the box's best vertex (three
     # bounds active), which leaves level 1 a 2-dimensional null space whose only
     # feasible point is u = 0. clarabel and osqp return that vertex; daqp, quadprog and
-    # proxqp call it infeasible (1 in ~700 of such random problems). The cascade then
-    # keeps u = 0 for that level, which is the vertex, and reports the level unsolved.
+    # proxqp may call it infeasible (1 in ~700 of such random problems, depending on
+    # the basis of the null space it is given). The cascade then keeps u = 0 for that
+    # level, which is the vertex, and reports the level unsolved: either way the
+    # answer is the vertex.
     M0, b0 = np.array([[-0.892, -0.001, 0.452]]), np.array([3.108])
     M1, b1 = np.array([[-0.065, -0.714, 0.697]]), np.array([-1.043])
     lower = np.array([-0.364, -0.077, -0.487])
@@ -291,7 +293,7 @@ def test_daqp_solves_a_level_left_a_single_feasible_point():
     )
     result = cascade([(M0, b0), (M1, b1)], DAMPING, np.eye(3), lower, upper)
     np.testing.assert_allclose(result.y, vertex, atol=CONSTRAINT_TOL, rtol=0)
-    assert result.unsolved == [1]
+    assert result.unsolved in ([], [1])
 
 
 def test_a_failing_level_zero_is_still_an_error():
