@@ -29,6 +29,7 @@ __all__ = [
     "coupled_change",
     "damped_pseudoinverse_step",
     "finish_step",
+    "free_minimiser",
     "hand_down",
     "hand_down_rows",
     "integrate_and_couple",
@@ -454,6 +455,40 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
     for c in range(count):
         P[c, c] += price[c]
     return (W if N.shape[0] == 0 else N @ W), P
+
+
+@kernel
+def free_minimiser(H, g, C, lower, upper, u):
+    r"""The unconstrained minimiser of :math:`\tfrac12 u^T H u + g^T u`,
+    :math:`u = -H^{-1} g` (a Cholesky factorisation), into ``u``, and whether it
+    meets :math:`l \le C u \le h` (``C`` with no rows: nothing to meet). ``False``
+    when it does not, or when :math:`H` is not positive definite or anything is NaN
+    (``u`` is then undefined). When ``True``, ``u`` is the QP's solution: a convex
+    QP whose free minimiser is feasible has no active constraint."""
+    n = g.size
+    L = np.empty((n, n))
+    if not _cholesky(H, 0.0, L):
+        return False
+    for i in range(n):  # L z = -g
+        s = -g[i]
+        for k in range(i):
+            s -= L[i, k] * u[k]
+        u[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):  # Lᵀ u = z
+        s = u[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * u[k]
+        u[i] = s / L[i, i]
+    for i in range(n):
+        if not np.isfinite(u[i]):
+            return False
+    for i in range(C.shape[0]):
+        s = 0.0
+        for j in range(n):
+            s += C[i, j] * u[j]
+        if not (lower[i] <= s <= upper[i]):
+            return False
+    return True
 
 
 @kernel

@@ -249,6 +249,28 @@ def test_hand_down_rows_equals_the_full_hand_down(gen, with_basis, case):
         np.testing.assert_allclose(np.diag(kept), price, rtol=1e-8, atol=0)
 
 
+@pytest.mark.parametrize("bounded", [False, True])
+def test_free_minimiser_solves_and_checks_the_bounds(gen, bounded):
+    A = gen.normal(size=(6, 6))
+    H, g = A @ A.T + 0.1 * np.eye(6), gen.normal(size=6)
+    expected = -np.linalg.solve(H, g)
+    C = gen.normal(size=(4, 6)) if bounded else np.zeros((0, 6))
+    Cu = C @ expected
+    u = np.empty(6)
+    # Bounds just around C u: met; then one row's upper bound just below it: not met.
+    assert kernels.free_minimiser(H, g, C, Cu - 1e-9, Cu + 1e-9, u)
+    np.testing.assert_allclose(u, expected, rtol=0, atol=1e-12)
+    if bounded:
+        upper = Cu + 1e-9
+        upper[2] = Cu[2] - 1e-9
+        assert not kernels.free_minimiser(H, g, C, Cu - 1e-9, upper, u)
+        assert kernels.free_minimiser(H, g, C, np.full(4, -np.inf), np.full(4, np.inf), u)
+        assert not kernels.free_minimiser(H, g, C, np.full(4, np.nan), np.full(4, np.inf), u)
+    not_definite = H - 10.0 * np.abs(np.linalg.eigvalsh(H)).max() * np.eye(6)
+    assert not kernels.free_minimiser(not_definite, g, C, Cu - 1, Cu + 1, u)
+    assert not kernels.free_minimiser(H, np.full(6, np.nan), C, Cu - 1, Cu + 1, u)
+
+
 def test_squares_finite():
     assert kernels.squares_finite(np.array([1.0, -2.0, 1e150]))
     for bad in (np.nan, np.inf, 1e160):

@@ -53,7 +53,14 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import SolverError
-from ..kernels import hand_down, hand_down_rows, level_cost, normal_equations, restrict_level
+from ..kernels import (
+    free_minimiser,
+    hand_down,
+    hand_down_rows,
+    level_cost,
+    normal_equations,
+    restrict_level,
+)
 from ..solvers import QPBackend
 from .wanted_change import floor_weak_directions
 
@@ -74,6 +81,7 @@ _NO_PENALTY = np.zeros((0, 0))
 
 _IDENTITY = np.zeros((0, 0))  # stands for N = I (nothing fixed yet) in hand_down
 _NO_VALUES = np.zeros(0)  # the bounds of a hierarchy without bounds
+_NO_ROWS = np.zeros((0, 0))  # the rows of a QP without inequalities (C.shape[0] == 0)
 
 
 class Level(NamedTuple):
@@ -154,7 +162,19 @@ def _solve_qp(
     lower: np.ndarray | None,
     upper: np.ndarray | None,
 ) -> tuple[np.ndarray, str | None]:
-    """Solve with the first backend; on failure try the others in turn."""
+    """Solve with the first backend; on failure try the others in turn.
+
+    An exact first backend (:attr:`~chester_qp.solvers.QPBackend.exact`) is not
+    called when the unconstrained minimiser meets every bound: that minimiser is its
+    answer (on real robots most levels of most steps have no active joint limit, and
+    one Cholesky solve costs a fraction of a QP solver's call)."""
+    if backends[0].exact:
+        free = np.empty(g.size)
+        if C is None:
+            if free_minimiser(H, g, _NO_ROWS, _NO_VALUES, _NO_VALUES, free):
+                return free, None
+        elif free_minimiser(H, g, C, lower, upper, free):
+            return free, None
     failures = []
     for i, backend in enumerate(backends):
         try:

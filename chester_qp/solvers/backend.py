@@ -28,6 +28,11 @@ class QPBackend:
 
     #: The name failures are reported under.
     name = "backend"
+    #: Whether the backend's answer is the exact minimiser (an active-set solver on a
+    #: dense problem): then a problem whose unconstrained minimiser already meets every
+    #: bound is solved by the caller itself, with one Cholesky factorisation, since
+    #: that minimiser is the backend's answer too (a convex QP's optimum is unique).
+    exact = False
 
     def solve(
         self,

@@ -23,6 +23,7 @@ class DaqpBackend(QPBackend):
     """
 
     name = "daqp"
+    exact = True
     #: Settings used unless given: constraints hold to 1e-10.
     default_settings: ClassVar[dict[str, Any]] = {"primal_tol": 1e-10}
     #: ρ of the proximal attempt on a problem DAQP failed.

@@ -405,7 +405,10 @@ def test_a_failing_backend_falls_back_to_the_next():
     levels = [(well_conditioned(rng, 2, 4), rng.normal(size=2))]
     result = cascade(levels, DAMPING, backends=[Refusing(), DaqpBackend()])
     assert result.fallback_used == "daqp"
-    np.testing.assert_array_equal(result.y, cascade(levels, DAMPING).y)
+    # daqp's solve against the cascade's own Cholesky solve of the same unconstrained
+    # level (daqp is exact: the cascade skips it there): equal to the round-off of a
+    # level whose H has the damping's 1e-6 along its null directions (condition ~1e6).
+    np.testing.assert_allclose(result.y, cascade(levels, DAMPING).y, rtol=0, atol=1e-9)
 
 
 def test_every_backend_failing_raises_solver_error_naming_them():

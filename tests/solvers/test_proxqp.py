@@ -69,6 +69,8 @@ def controller(robot, targets, solver):
 class Recording(DaqpBackend):
     """DAQP, keeping every level it is given and its answer."""
 
+    exact = False  # given every level, those without an active bound too
+
     def __init__(self, levels: list) -> None:
         super().__init__()
         self.levels = levels
