@@ -571,6 +571,8 @@ class FrameTask(Task):
 
     def missing_target(self) -> str | None:
         """Why the task cannot be evaluated yet, or ``None``."""
+        if self._target_position is not None and self._target_rotation is not None:
+            return None  # the case of every step: answered without building the list
         missing = [
             part
             for part, target in (
