@@ -53,7 +53,14 @@ from typing import NamedTuple
 import numpy as np
 
 from ..errors import SolverError
-from ..kernels import hand_down, level_cost, normal_equations, restrict_level
+from ..kernels import (
+    free_minimiser,
+    hand_down,
+    hand_down_rows,
+    level_cost,
+    normal_equations,
+    restrict_level,
+)
 from ..solvers import QPBackend
 from .wanted_change import floor_weak_directions
 
@@ -74,6 +81,7 @@ _NO_PENALTY = np.zeros((0, 0))
 
 _IDENTITY = np.zeros((0, 0))  # stands for N = I (nothing fixed yet) in hand_down
 _NO_VALUES = np.zeros(0)  # the bounds of a hierarchy without bounds
+_NO_ROWS = np.zeros((0, 0))  # the rows of a QP without inequalities (C.shape[0] == 0)
 
 
 class Level(NamedTuple):
@@ -154,7 +162,19 @@ def _solve_qp(
     lower: np.ndarray | None,
     upper: np.ndarray | None,
 ) -> tuple[np.ndarray, str | None]:
-    """Solve with the first backend; on failure try the others in turn."""
+    """Solve with the first backend; on failure try the others in turn.
+
+    An exact first backend (:attr:`~chester_qp.solvers.QPBackend.exact`) is not
+    called when the unconstrained minimiser meets every bound: that minimiser is its
+    answer (on real robots most levels of most steps have no active joint limit, and
+    one Cholesky solve costs a fraction of a QP solver's call)."""
+    if backends[0].exact:
+        free = np.empty(g.size)
+        if C is None:
+            if free_minimiser(H, g, _NO_ROWS, _NO_VALUES, _NO_VALUES, free):
+                return free, None
+        elif free_minimiser(H, g, C, lower, upper, free):
+            return free, None
     failures = []
     for i, backend in enumerate(backends):
         try:
@@ -267,7 +287,7 @@ def solve_cascade(
             if N is None:  # y has moved: the freedom is no longer "y = 0 and all of it"
                 N = np.eye(ny)
         if k + 1 < len(levels) and MN.shape[0]:
-            N, penalty = _hand_down(G, MN.shape[0], threshold[k], sv_tolerance, N, penalty, k)
+            N, penalty = _hand_down(G, MN, threshold[k], sv_tolerance, N, penalty, k)
     # Residuals are those of the final y (lower levels may have moved along directions
     # a level left free), computed when first read.
     bounds = [lv.bound_rows() for lv in levels]
@@ -416,7 +436,7 @@ def _solve_level(
 
 def _hand_down(
     G: np.ndarray,
-    rows: int,
+    MN: np.ndarray,
     sigma0: float,
     sv_tolerance: float,
     N: np.ndarray | None,
@@ -429,8 +449,12 @@ def _hand_down(
     ones (:math:`\sigma \le \sigma_0`, which the damping suppressed) stay free for the
     levels below, so the damping does not decide task values nobody can then use.
     :math:`\sigma^2` and the right singular vectors come from
-    :math:`G = (MN)^T MN` (``rows`` rows; the thresholds are far above where squaring
-    loses precision). The levels below pay for what they change of this level's value
+    :math:`G = (MN)^T MN` (the thresholds are far above where squaring loses
+    precision), or, for a level with fewer rows than free directions, from a QR
+    factorisation of :math:`(MN)^T` and the eigensolve of the rows × rows
+    :math:`R R^T` (:func:`chester_qp.kernels.hand_down_rows`: the same freedom and
+    price, a fraction of the work when the rows are few, as a humanoid's feet among
+    its 35 dofs). The levels below pay for what they change of this level's value
     along its weak directions, :math:`\tfrac12 p(\sigma) u^2` with
     :math:`p = \sigma^2/(\sigma_0^2 - \sigma^2)`: nothing where :math:`\sigma = 0`,
     more and more up to the threshold, so a direction passes from this level to the
@@ -441,15 +465,13 @@ def _hand_down(
     ``None`` stands for the identity and for no penalty. Raises :class:`SolverError`
     if ``G`` has no eigensolve (it is not finite).
     """
+    basis = _IDENTITY if N is None else N
+    price = _NO_PENALTY if penalty is None else penalty
+    rows, dim = MN.shape
     try:
-        return hand_down(
-            G,
-            rows,
-            sigma0,
-            sv_tolerance,
-            _IDENTITY if N is None else N,
-            _NO_PENALTY if penalty is None else penalty,
-        )
+        if rows < dim:
+            return hand_down_rows(MN, sigma0, sv_tolerance, basis, price)
+        return hand_down(G, rows, sigma0, sv_tolerance, basis, price)
     except np.linalg.LinAlgError as error:
         raise SolverError(
             f"the weak directions of priority level {level} were not found: {error}",
