@@ -13,6 +13,8 @@ from .base import JointSet, scalar_dof
 
 __all__ = ["Prescribed"]
 
+_FLOAT = np.dtype(float)
+
 
 class Prescribed(JointSet):
     r"""Joints moved to given values at every step, exactly: :math:`q_S + \Delta q_S = v`.
@@ -42,6 +44,13 @@ class Prescribed(JointSet):
 
     def set_values(self, values: Mapping[str, float] | Sequence[float] | np.ndarray) -> None:
         """The values the joints take at the end of the next step."""
+        if type(values) is np.ndarray and values.dtype == _FLOAT:
+            # The common call (a float vector, as a run gives at every step): its copy
+            # and one finiteness test, then the same checks as any other input.
+            array = values.copy()
+            if array.shape == (len(self.joints),) and math.isfinite(array @ array):
+                self._values = array
+                return
         if isinstance(values, Mapping):
             missing = [j for j in self.joints if j not in values]
             extra = [j for j in values if j not in self.joints]

@@ -31,6 +31,7 @@ __all__ = [
     "TARGET_BOUND",
     "AxisRows",
     "PointRows",
+    "PointTargets",
     "PointTask",
     "axes_of",
     "axis_values",
@@ -289,6 +290,27 @@ class PointTask(Task):
         self._target_position, self._target_velocity = p, v
         self.keep_live_target(p, v)
 
+    def targets_over(
+        self, positions: np.ndarray, velocities: np.ndarray | None = None
+    ) -> PointTargets:
+        """The task's targets over a run, known ahead (a goal sampled at every step),
+        checked once here: :meth:`PointTargets.set` then makes a sample the target at
+        each step, as :meth:`set_target` would, without checking it again.
+
+        Parameters
+        ----------
+        positions, velocities
+            ``(samples, 3)`` or ``(samples, len(axes))``, one row per sample;
+            ``velocities=None`` for a still target at every sample.
+
+        Raises
+        ------
+        InvalidInputError
+            Tables of another shape, or a value that is not finite (or beyond
+            ±1e150), named by its sample.
+        """
+        return PointTargets(self, positions, velocities)
+
     @property
     def target_position(self) -> np.ndarray | None:
         """The goal :math:`p_d` on the task's axes (``None`` until set)."""
@@ -434,3 +456,76 @@ class PointRows(AxisRows[PointTask]):
 
 
 PointTask.rows_type = PointRows
+
+
+class PointTargets:
+    """A :class:`PointTask`'s targets at every sample of a run, checked once (see
+    :meth:`PointTask.targets_over`): :meth:`set` gives the task the targets of a sample
+    at the cost of two copies, for a run that sets them at every step."""
+
+    def __init__(
+        self, task: PointTask, positions: np.ndarray, velocities: np.ndarray | None = None
+    ) -> None:
+        self.task = task
+        self.positions = self._table(positions, "target positions")
+        self.samples = self.positions.shape[0]
+        if velocities is None:
+            self.velocities = np.zeros_like(self.positions)
+        else:
+            self.velocities = self._table(velocities, "target velocities")
+            if self.velocities.shape[0] != self.samples:
+                raise InvalidInputError(
+                    f"{task.name}: {self.velocities.shape[0]} target velocities for "
+                    f"{self.samples} target positions: give one per sample"
+                )
+
+    def _table(self, values: np.ndarray, what: str) -> np.ndarray:
+        """``values`` on the task's axes, one row per sample, as a new C-ordered array
+        (the same checks as :func:`axis_values`, row by row)."""
+        task = self.task
+        label = f"{task.name}: {what}"
+        if holds_bool_or_text(values):
+            raise InvalidInputError(f"{label} must be numbers, not bools or text")
+        try:
+            table = np.array(values, dtype=float, ndmin=2)
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"{label} must be a table of numbers") from None
+        rows = task.axis_indices
+        if table.ndim == 2 and table.shape[1] == 3:
+            table = np.ascontiguousarray(table[:, rows])
+        elif table.ndim != 2 or table.shape[1] != rows.size:
+            raise InvalidInputError(
+                f"{label} must have {rows.size} columns (axes {task.axes!r}) or 3, one row "
+                f"per sample; got shape {table.shape}"
+            )
+        bad = np.flatnonzero(~np.all(np.abs(table) <= TARGET_BOUND, axis=1))
+        if bad.size:
+            raise InvalidInputError(
+                f"{label} must be finite (and within ±1e150); sample {int(bad[0])} is "
+                f"{table[bad[0]]}"
+            )
+        return table
+
+    def set(self, position_sample: int, velocity_sample: int | None = None) -> None:
+        """Make sample ``position_sample``'s position (and ``velocity_sample``'s
+        velocity, default the same sample) the task's target.
+
+        Raises
+        ------
+        InvalidInputError
+            A sample outside ``0 … samples − 1``.
+        """
+        velocity_sample = position_sample if velocity_sample is None else velocity_sample
+        n = self.samples
+        if not (0 <= position_sample < n and 0 <= velocity_sample < n):
+            raise InvalidInputError(
+                f"{self.task.name}: samples {position_sample}, {velocity_sample} of targets "
+                f"known at {n} samples (0 … {n - 1})"
+            )
+        # New arrays, as set_target gives the task: a caller changing them in place
+        # leaves the table alone.
+        p = self.positions[position_sample].copy()
+        v = self.velocities[velocity_sample].copy()
+        task = self.task
+        task._target_position, task._target_velocity = p, v
+        task.keep_live_target(p, v)

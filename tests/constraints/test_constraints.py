@@ -93,6 +93,18 @@ def test_prescribed_values_must_match_the_joints():
         a.set_values([0.0, math.nan])
     with pytest.raises(cq.InvalidInputError, match="2 finite values"):
         a.set_values([0.0, 1.0, 2.0])
+    # Float arrays (a run's own calls) take the same checks.
+    for bad in (np.array([0.0, math.nan]), np.array([0.0, 1.0, 2.0]), np.zeros((2, 2))):
+        with pytest.raises(cq.InvalidInputError, match="2 finite values"):
+            a.set_values(bad)
+
+
+def test_prescribed_values_from_a_float_array_are_a_copy():
+    a = Prescribed(["base_vert", "base_roll"])
+    given = np.array([0.3, -0.4])
+    a.set_values(given)
+    given[0] = 9.0
+    np.testing.assert_array_equal(a.values, [0.3, -0.4])
 
 
 def test_coupling_needs_finite_non_zero_coefficients():

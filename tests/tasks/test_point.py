@@ -510,3 +510,55 @@ def test_every_setter_reaches_a_stack_built_before_it(robot):
         change()
         seen.append(agrees())
         assert not np.array_equal(seen[-1], seen[-2])  # the change did reach the rows
+
+
+@pytest.mark.parametrize(("axes", "full"), [("xyz", True), ("xz", True), ("xz", False)])
+def test_targets_over_a_run_set_what_set_target_sets(axes, full, rng):
+    columns = 3 if full else len(axes)
+    positions, velocities = rng.normal(size=(6, columns)), rng.normal(size=(6, columns))
+    by_call, by_table = (
+        PointTask("front_right_toe_link", axes=axes),
+        PointTask("front_right_toe_link", axes=axes),
+    )
+    targets = by_table.targets_over(positions, velocities)
+    for k in range(1, 6):
+        by_call.set_target(positions[k - 1], velocities[k])
+        targets.set(k - 1, k)
+        # Bit for bit, and the same live parameters a stack reads.
+        np.testing.assert_array_equal(by_table.target_position, by_call.target_position)
+        np.testing.assert_array_equal(by_table.target_velocity, by_call.target_velocity)
+        for a, b in zip(by_table.live_parameters(), by_call.live_parameters()):
+            np.testing.assert_array_equal(a, b)
+    # The task's arrays are its own: changing them leaves the table as it was.
+    by_table.target_position[0] = 99.0
+    assert targets.positions[4, 0] != 99.0
+
+
+def test_targets_over_without_velocities_are_still():
+    task = PointTask("front_right_toe_link", axes="xz")
+    task.targets_over(np.ones((3, 3))).set(2)
+    np.testing.assert_array_equal(task.target_velocity, [0.0, 0.0])
+    np.testing.assert_array_equal(task.target_position, [1.0, 1.0])
+
+
+@pytest.mark.parametrize(
+    ("positions", "velocities", "match"),
+    [
+        (np.ones((4, 2)), None, r"3 columns \(axes 'xyz'\) or 3"),
+        (np.ones(3), np.ones((2, 3)), "2 target velocities for 1 target positions"),
+        (np.array([[0.0, 0.0, 0.0], [0.0, math.nan, 0.0]]), None, "sample 1 is"),
+        (np.ones((2, 3)), np.array([[0.0, 0.0, 0.0], [math.inf, 0, 0]]), "sample 1 is"),
+        ([["a", "b", "c"]], None, "not bools or text"),
+    ],
+)
+def test_targets_over_refuse_bad_tables_naming_the_sample(positions, velocities, match):
+    task = PointTask("front_right_toe_link")
+    with pytest.raises(cq.InvalidInputError, match=match):
+        task.targets_over(positions, velocities)
+
+
+def test_targets_over_refuse_a_sample_they_do_not_have():
+    targets = PointTask("front_right_toe_link").targets_over(np.zeros((3, 3)))
+    for position, velocity in ((3, None), (-1, None), (0, 3)):
+        with pytest.raises(cq.InvalidInputError, match=r"known at 3 samples \(0 … 2\)"):
+            targets.set(position, velocity)

@@ -433,7 +433,9 @@ def _point_setter(
     ``velocities`` over the run's times, as :meth:`~.task_specs.PointSpec.set_target`
     does."""
 
+    targets = task.targets_over(positions, velocities)
+
     def set_target(k: int) -> None:
-        task.set_target(positions[k - 1], velocities[k])
+        targets.set(k - 1, k)
 
     return set_target
