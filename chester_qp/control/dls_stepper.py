@@ -184,6 +184,13 @@ class DLSStepper:
         ]
         self._coupling = self._coupling_solver(moved)
         self._refuse_what_the_report_has_not(robot)
+        # What a step's record derives its task figures from: J, q̇ and the wanted
+        # change, where step_parts lays them out in report_step's array.
+        m, n = self._rows.size, self._cols.size
+        self._layout = report.block_layout(self.names, self._blocks)
+        self._J_at, self._J_shape = slice(0, m * n), (m, n)
+        self._rhs_at = slice(m * n, m * n + m)
+        self._qdot_at = slice(m * n + m + n, m * n + m + 2 * n)
         # Every posture row selects one joint: where its q̇_s goes among the columns.
         position = {int(j): i for i, j in enumerate(self._cols)}
         posture_rows = stack.level_slices[1] if self._postures else slice(0, 0)
@@ -283,15 +290,18 @@ class DLSStepper:
         if status != STEPPED:
             self._unusual(status, q_next, out, dt)
         t2 = time.perf_counter()
-        J, rhs, _, qdot, _ = step_parts(out, self._rows.size, self._cols.size)
+        rows = StepRows(
+            out[self._J_at].reshape(self._J_shape),
+            out[self._qdot_at],
+            out[self._rhs_at],
+            self._layout,
+            dt,
+        )
         info = StepInfo(
             mode="dls",
             solver="dls",
             timings={"kinematics": t1 - t0, "assembly": 0.0, "solve": t2 - t1},
-            details=DeferredDetails(
-                lambda: self._details(out, dt),
-                StepRows(J, qdot, rhs, self.report.block_layout(self.names, self._blocks), dt),
-            ),
+            details=DeferredDetails(lambda: self._details(out, dt), rows),
         )
         return q_next, info
 
