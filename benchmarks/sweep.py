@@ -6,8 +6,9 @@ Three measurements, each in the same run so that they share the machine's load:
    time per step against the controller's own step time (the sum of the rollout's
    ``step_time``) over ``--repeats`` runs: median and spread of the ratio.
 2. **Workers**: rollouts per second of a sweep of ``--scaling`` rollouts on 1 and on 2
-   worker processes (each sweep's wall time includes starting its workers), and the
-   speed-up.
+   worker processes (each sweep's wall time includes starting its workers), the
+   speed-up, and the machine's own speed-up for plain Python loops in 1 and 2
+   processes, measured between the sweeps: the ceiling the sweep's is read against.
 3. **The grid**: ``--grid`` rollouts of the skate (``--duration`` s each): in
    ``hqp`` a grid over λ (the toe gains), λs (the elbow-down gain) and level 0's
    damping, in ``dls`` over λ, λs and γ, on ``--workers`` processes; its wall time.
@@ -153,15 +154,42 @@ def _timed_sweep(scenario: cq.Scenario, grid: dict, duration: float, workers: in
     return wall, len(frame), int((frame["status"] != "ok").sum())
 
 
+def _busy_loop(count: int) -> int:
+    """Pure Python work of a fixed size (no chester_qp, no NumPy)."""
+    total = 0
+    for i in range(count):
+        total += i
+    return total
+
+
+def _machine_speedup(loops: int = 4, size: int = 4_000_000) -> float:
+    """The machine's own 1 → 2 process speed-up: ``loops`` equal pure-Python loops in
+    one process, then shared by a pool of two (what two cores give, whatever runs)."""
+    import multiprocessing
+
+    start = time.perf_counter()
+    for _ in range(loops):
+        _busy_loop(size)
+    one = time.perf_counter() - start
+    with multiprocessing.get_context("fork").Pool(2) as pool:
+        start = time.perf_counter()
+        pool.map(_busy_loop, [size] * loops)
+        two = time.perf_counter() - start
+    return one / two
+
+
 def scaling(count: int, duration: float, repeats: int, folder: Path) -> list[list[object]]:
-    """Rows of rollouts per second on 1 and 2 workers, and the speed-up."""
+    """Rows of rollouts per second on 1 and 2 workers, the speed-up, and the machine's
+    own speed-up measured between the sweeps."""
     scenario = cq.load_scenario("skate", overrides={"controller.mode": "hqp"})
     grid = {"tasks.*_toe.gain": list(np.linspace(10.0, 40.0, count))}
     rates: dict[int, list[float]] = {1: [], 2: []}
+    machine: list[float] = []
     for _ in range(repeats):
         for workers in (1, 2):  # taking turns, so that both see the same load
             wall, done, _ = _timed_sweep(scenario, grid, duration, workers, folder / "scaling")
             rates[workers].append(done / wall)
+        machine.append(_machine_speedup())
     rows: list[list[object]] = []
     for workers, values in rates.items():
         median = float(np.median(values))
@@ -172,6 +200,11 @@ def scaling(count: int, duration: float, repeats: int, folder: Path) -> list[lis
     speedup = float(np.median(rates[2])) / float(np.median(rates[1]))
     rows.append(["speed-up 1 → 2 workers", f"{speedup:.2f}x", "", ">= 1.8x",
                  "yes" if speedup >= 1.8 else "no"])  # fmt: skip
+    own = float(np.median(machine))
+    own_spread = 100 * (max(machine) - min(machine)) / own
+    rows.append(["the machine's own 1 → 2 speed-up (4 pure-Python loops in 1, then 2 "
+                 "processes, between the sweeps)", f"{own:.2f}x", f"{own_spread:.0f} %",
+                 "", ""])  # fmt: skip
     return rows
 
 
