@@ -14,7 +14,7 @@ one pass.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TypeGuard, TypeVar
 
 import mink
@@ -309,7 +309,12 @@ class PointTask(Task):
             Tables of another shape, or a value that is not finite (or beyond
             ±1e150), named by its sample.
         """
-        return PointTargets(self, positions, velocities)
+        return PointTargets(self, positions, velocities, self._take_target)
+
+    def _take_target(self, position: np.ndarray, velocity: np.ndarray) -> None:
+        """Make checked arrays on the axes the target (:class:`PointTargets`' way in)."""
+        self._target_position, self._target_velocity = position, velocity
+        self.keep_live_target(position, velocity)
 
     @property
     def target_position(self) -> np.ndarray | None:
@@ -459,14 +464,20 @@ PointTask.rows_type = PointRows
 
 
 class PointTargets:
-    """A :class:`PointTask`'s targets at every sample of a run, checked once (see
-    :meth:`PointTask.targets_over`): :meth:`set` gives the task the targets of a sample
-    at the cost of two copies, for a run that sets them at every step."""
+    """A :class:`PointTask`'s targets at every sample of a run, checked once (made by
+    :meth:`PointTask.targets_over`, which gives it ``take``, the task's way of taking a
+    checked target): :meth:`set` gives the task the targets of a sample at the cost of
+    two copies, for a run that sets them at every step."""
 
     def __init__(
-        self, task: PointTask, positions: np.ndarray, velocities: np.ndarray | None = None
+        self,
+        task: PointTask,
+        positions: np.ndarray,
+        velocities: np.ndarray | None,
+        take: Callable[[np.ndarray, np.ndarray], None],
     ) -> None:
         self.task = task
+        self._take = take
         self.positions = self._table(positions, "target positions")
         self.samples = self.positions.shape[0]
         if velocities is None:
@@ -524,8 +535,4 @@ class PointTargets:
             )
         # New arrays, as set_target gives the task: a caller changing them in place
         # leaves the table alone.
-        p = self.positions[position_sample].copy()
-        v = self.velocities[velocity_sample].copy()
-        task = self.task
-        task._target_position, task._target_velocity = p, v
-        task.keep_live_target(p, v)
+        self._take(self.positions[position_sample].copy(), self.velocities[velocity_sample].copy())

@@ -18,7 +18,7 @@ numbers as step by step).
 The tasks' residuals, reach and condition numbers come from each step's rows, change
 and wanted change (:attr:`~chester_qp.StepInfo.rows`), copied as the step ends and
 turned into figures :data:`BATCH` steps at a time
-(:class:`~chester_qp.control.records.FigureLayout`): the same numbers as a step's
+(:class:`~.row_figures.RowFigures`): the same numbers as a step's
 :attr:`~chester_qp.StepInfo.task_residuals` and :attr:`~chester_qp.StepInfo.condition`,
 which a step without rows (a held step) still gives. The goals' positions may be given
 for the whole run at once (``goals``: what :meth:`Scenario.run` computed for the
@@ -34,9 +34,9 @@ import mujoco
 import numpy as np
 
 from ...control.linalg import condition_numbers
-from ...control.records import FigureLayout, StepRows
 from ...model.frames import FramePoint
 from ..rollout import Rollout
+from .row_figures import RowFigures
 from .task_specs import PointSpec, PostureSpec
 
 if TYPE_CHECKING:
@@ -147,14 +147,8 @@ class Recorder:
             for j, (spec, given) in enumerate(zip(self.point_specs, self.goals_ahead))
             if given is None
         ]
-        # Steps' rows waiting for their figures: copies, the rows of the record they
-        # belong to, and the layout they share (allocated at the first step that has
-        # rows).
-        self.layout: FigureLayout | None = None
-        self.raw_J = self.raw_x = self.raw_r = self.raw_scale = np.zeros(0)
-        self.raw_rows: list[int] = []
-        self.raw_size = size
-        self.task_column = {name: k for k, name in enumerate(names)}
+        # Steps' rows waiting for their figures.
+        self.row_figures = RowFigures(self.task_residual, self.out_of_reach, self.condition, size)
         # Per task: its name and the rows of its residual and reach.
         self.task_rows = [
             (name, self.task_residual[name], self.out_of_reach[name]) for name in names
@@ -200,7 +194,7 @@ class Recorder:
                 self.task_error[other.name][i] = float(np.linalg.norm(error))
         step_rows = info.rows
         if step_rows is not None:
-            self._keep_rows(i, step_rows)
+            self.row_figures.keep(i, step_rows)
             return
         residuals, out_of_reach = info.task_residuals, info.out_of_reach
         for name, residual, reach in self.task_rows:
@@ -218,54 +212,6 @@ class Recorder:
                 if name in self.condition:
                     self.pending.append((i, name))
                     self.blocks.append(block)
-
-    def _keep_rows(self, i: int, rows: StepRows) -> None:
-        """Copy row ``i``'s step rows for its figures, computed with others later."""
-        J = rows.J
-        if rows.layout is not self.layout or J.shape != self.raw_J.shape[1:]:
-            self._raw_figures()  # the rows kept so far have the old layout
-            size = self.raw_size
-            self.layout = rows.layout
-            # Each matrix in the memory order of the step's own (a product's order
-            # of sums follows it): row-major, or column-major for a transposed view.
-            if J.ndim == 2 and not J.flags.c_contiguous and J.flags.f_contiguous:
-                self.raw_J = np.empty((size, J.shape[1], J.shape[0])).transpose(0, 2, 1)
-            else:
-                self.raw_J = np.empty((size, *J.shape))
-            self.raw_x = np.empty((size, *rows.x.shape))
-            self.raw_r = np.empty((size, *rows.r.shape))
-            self.raw_scale = np.empty(size)
-        k = len(self.raw_rows)
-        self.raw_J[k] = J
-        self.raw_x[k] = rows.x
-        self.raw_r[k] = rows.r
-        self.raw_scale[k] = rows.scale
-        self.raw_rows.append(i)
-        if k + 1 == self.raw_size:
-            self._raw_figures()
-
-    def _raw_figures(self) -> None:
-        """The residuals, reach and condition numbers of the rows kept."""
-        count, layout = len(self.raw_rows), self.layout
-        if count == 0 or layout is None:
-            return
-        index = np.array(self.raw_rows)
-        J, x = self.raw_J[:count], self.raw_x[:count]
-        # The same products as the step's own A @ dq - r (one matmul per matrix).
-        misfit = np.matmul(J, x[..., None])[..., 0] - self.raw_r[:count]
-        residuals = layout.residuals(misfit, self.raw_scale[:count])
-        far = layout.out_of_reach(residuals)
-        for j, name in enumerate(layout.names):
-            if name in self.task_residual:
-                self.task_residual[name][index] = residuals[:, j]
-                self.out_of_reach[name][index] = far[:, j]
-        condition = layout.condition(J)
-        for rows in self.condition_rows:
-            rows[index] = np.nan
-        for j, name in enumerate(layout.condition_names):
-            if name in self.condition:
-                self.condition[name][index] = condition[:, j]
-        self.raw_rows = []
 
     def poses(self, i: int, data: mujoco.MjData) -> None:
         """Keep the world poses of row ``i`` (the bodies the point tasks need) from
@@ -354,7 +300,7 @@ class Recorder:
         if self.waiting >= 0:  # the last row: no step came after it
             self.poses(self.waiting, self.data)
         self.flush(self.steps)
-        self._raw_figures()
+        self.row_figures.compute()
         robot, q = scenario.robot, self.q
         self.qdot[:] = np.diff(q, axis=0, prepend=self.q_start[None, :]) / scenario.dt
         excess = np.maximum(np.max(robot.lower - q, axis=1), np.max(q - robot.upper, axis=1))

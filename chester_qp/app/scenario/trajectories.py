@@ -252,8 +252,6 @@ class PointGoal:
 
     def _shape_over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_shape` at every time, ``(len(times), 3)`` each."""
-        if type(self)._shape is PointGoal._shape:
-            return np.zeros((len(times), 3)), np.zeros((len(times), 3))
         return _stacked([self._shape(float(t)) for t in times], len(times))
 
 
