@@ -63,6 +63,23 @@ def _cholesky(G, shift, L):
 
 
 @kernel
+def _cholesky_solve(L, b, x):
+    r""":math:`x = (L L^T)^{-1} b` into ``x``, by the two triangular solves
+    (:math:`L z = b`, then :math:`L^T x = z`, in place)."""
+    n = b.size
+    for i in range(n):  # L z = b
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * x[k]
+        x[i] = s / L[i, i]
+    for i in range(n - 1, -1, -1):  # Lᵀ x = z
+        s = x[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+
+
+@kernel
 def reduce_rows(A, r, known, Z, M, b):
     r"""The stack in the free unknowns: with :math:`\Delta q = x_k + Z y`,
     :math:`M = A Z` and :math:`b = r - A x_k`."""
@@ -135,16 +152,7 @@ def damped_pseudoinverse_step(J, rhs, qdot_s, gamma2, qdot):
         return False
     residual = rhs - J @ qdot_s
     x = np.empty(m)
-    for i in range(m):  # L z = residual
-        s = residual[i]
-        for k in range(i):
-            s -= L[i, k] * x[k]
-        x[i] = s / L[i, i]
-    for i in range(m - 1, -1, -1):  # Lᵀ x = z
-        s = x[i]
-        for k in range(i + 1, m):
-            s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
+    _cholesky_solve(L, residual, x)
     for c in range(n):
         s = qdot_s[c]
         for i in range(m):
@@ -469,16 +477,7 @@ def free_minimiser(H, g, C, lower, upper, u):
     L = np.empty((n, n))
     if not _cholesky(H, 0.0, L):
         return False
-    for i in range(n):  # L z = -g
-        s = -g[i]
-        for k in range(i):
-            s -= L[i, k] * u[k]
-        u[i] = s / L[i, i]
-    for i in range(n - 1, -1, -1):  # Lᵀ u = z
-        s = u[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * u[k]
-        u[i] = s / L[i, i]
+    _cholesky_solve(L, -g, u)
     for i in range(n):
         if not np.isfinite(u[i]):
             return False
