@@ -135,3 +135,18 @@ def test_sweep_benchmark_prints_its_measures_and_draws_the_grids_figures(tmp_pat
     assert lines == []
     for name in ("heatmap_hqp.png", "heatmap_dls.png", "pareto_condition.png"):
         assert (tmp_path / "figures" / name).stat().st_size > 1000
+
+
+def test_sweep_benchmark_measures_the_machines_own_speed_up():
+    speedup = _module("sweep")._machine_speedup(loops=2, size=200_000)
+    assert math.isfinite(speedup) and speedup > 0.0
+
+
+def test_interleaved_takes_turns_and_gives_each_revision_its_ratio(capsys):
+    interleaved = _module("interleaved")
+    medians = interleaved.measure([ROOT, ROOT], "dls", turns=2, steps=20)
+    assert medians.shape == (2, 2) and (medians > 0).all()
+    header, first, second = _tables(interleaved.table(["a", "b"], medians, "dls"))[0]
+    assert header[0] == "revision" and first[0] == "a" and second[0] == "b"
+    assert first[3] == "1.00"  # the first revision against itself
+    assert math.isfinite(float(second[3]))
