@@ -70,7 +70,8 @@ class TaskReport:
     reach_tolerance: float
     condition_tasks: list[int]
     condition_columns: list[np.ndarray]
-    _layouts: dict[int, tuple[FigureLayout, list[np.ndarray]]] = field(
+    # Per stack (by id): its layout, and the cost objects it was built for.
+    _layouts: dict[int, tuple[FigureLayout, list[object]]] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
 
@@ -81,12 +82,15 @@ class TaskReport:
 
     def layout(self, stack: TaskStack) -> FigureLayout:
         """Where the figures :meth:`details` gives lie in ``stack``'s rows (built once,
-        and again whenever a task reporting a condition number has a new cost)."""
+        and again whenever a task reporting a condition number is given a new cost:
+        the cost arrays are compared by identity, as a task's cost setter makes a new
+        one, so the check at every step is one attribute read per task)."""
         tasks = [stack.tasks[i] for i in self.condition_tasks]
-        costs = [np.asarray(getattr(t, "cost", 1.0), dtype=float) for t in tasks]
+        given = [getattr(t, "cost", None) for t in tasks]
         kept = self._layouts.get(id(stack))
-        if kept is not None and all(np.array_equal(a, b) for a, b in zip(kept[1], costs)):
+        if kept is not None and all(a is b for a, b in zip(kept[1], given)):
             return kept[0]
+        costs = [np.asarray(1.0 if c is None else c, dtype=float) for c in given]
         rows: list[np.ndarray | slice] = []
         divisors: list[np.ndarray | None] = []
         for i, cost in zip(self.condition_tasks, costs):
@@ -112,7 +116,7 @@ class TaskReport:
             condition_columns=tuple(self.condition_columns),
             condition_divisors=tuple(divisors),
         )
-        self._layouts[id(stack)] = (layout, [c.copy() for c in costs])
+        self._layouts[id(stack)] = (layout, given)
         return layout
 
     def block_layout(self, names: list[str], blocks: list[tuple[slice, slice]]) -> FigureLayout:

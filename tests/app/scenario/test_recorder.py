@@ -142,3 +142,31 @@ def test_a_step_without_rows_is_recorded_from_its_details(skate, monkeypatch):
     for table in ("task_residual", "out_of_reach", "condition"):
         for task, values in getattr(fast, table).items():
             np.testing.assert_array_equal(getattr(mixed, table)[task], values, err_msg=task)
+
+
+def test_a_new_cost_gives_the_steps_rows_a_new_layout():
+    """A toe given a new cost (a row of cost 0 is no longer controlled) is laid out
+    anew in the next step's rows, and its condition number follows the new rows."""
+    scenario = cq.load_scenario("skate")
+    own = scenario.copy()
+    controller, prescribed = own.build_controller(mode="hqp")
+    q, dt = scenario.q_start.copy(), scenario.dt
+
+    def step(k, q):
+        prescribed.set_values(own.prescribed_values((k + 1) * dt, q))
+        own.set_targets(k * dt, (k + 1) * dt)
+        return controller.step(q, dt)
+
+    q, first = step(0, q)
+    q, same = step(1, q)
+    assert same.rows.layout is first.rows.layout  # nothing changed: the one layout
+    toe = own.task("front_right_toe")
+    toe.cost = [1.0, 0.0, 1.0]
+    q, after = step(2, q)
+    assert after.rows.layout is not first.rows.layout
+    k = after.rows.layout.condition_names.index("front_right_toe")
+    kept = np.arange(after.rows.J.shape[0])[after.rows.layout.condition_rows[k]]
+    assert kept.size == 2  # the row of cost 0 is left out
+    # The figure the layout gives is the step's own.
+    figures = after.rows.layout.condition(after.rows.J[None])
+    assert figures[0, k] == after.condition["front_right_toe"]
