@@ -188,6 +188,9 @@ def test_an_interrupted_run_leaves_the_folder_as_it_was(rollouts, tmp_path):
 def test_a_ctrl_c_while_the_files_move_in_waits_until_they_have(rollouts, tmp_path, monkeypatch):
     from chester_qp.app.files import OutputFolder
 
+    # Ctrl-C as a user's terminal delivers it, whatever the test runner's worker made
+    # of SIGINT before this test.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     real = os.replace
     moves = []
 
@@ -198,11 +201,14 @@ def test_a_ctrl_c_while_the_files_move_in_waits_until_they_have(rollouts, tmp_pa
                 signal.raise_signal(signal.SIGINT)  # Ctrl-C as the first file moves in
         real(src, dst)
 
-    with pytest.raises(KeyboardInterrupt), OutputFolder(tmp_path) as out:
-        staged = [rollouts[1].save(out.staging / "log.npz")]
-        staged.append(_save_figure(rollouts[1], out.staging / "joints.png"))
-        monkeypatch.setattr(os, "replace", replace)
-        out.commit(staged, rollouts[1].summary())
+    try:
+        with pytest.raises(KeyboardInterrupt), OutputFolder(tmp_path) as out:
+            staged = [rollouts[1].save(out.staging / "log.npz")]
+            staged.append(_save_figure(rollouts[1], out.staging / "joints.png"))
+            monkeypatch.setattr(os, "replace", replace)
+            out.commit(staged, rollouts[1].summary())
+    finally:
+        signal.signal(signal.SIGINT, previous)
     monkeypatch.undo()
     from chester_qp.app.files import check_outputs
 

@@ -33,6 +33,10 @@ def log(tmp_path_factory) -> Path:
     return run.save(folder / "log.npz")
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_view_prints_the_address_and_serves_the_page_until_interrupted(log):
     port = free_port()
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
@@ -42,6 +46,9 @@ def test_view_prints_the_address_and_serves_the_page_until_interrupted(log):
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        # Ctrl-C's signal as a shell starts a command: an ignored SIGINT would be
+        # inherited from the test runner's worker, which may ignore it.
+        preexec_fn=_default_sigint,
     )
     try:
         deadline = time.monotonic() + 120
