@@ -24,7 +24,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar, cast
+from typing import Any, ClassVar, TypeVar, cast
 
 import mink
 import mujoco
@@ -58,8 +58,35 @@ def bound_excess(task: Task, value: np.ndarray) -> np.ndarray:
     return np.maximum(np.maximum(task.lower - value, value - task.upper), 0.0)
 
 
+_Spec = TypeVar("_Spec", bound="_SpecBase")
+
+
+class _SpecBase:
+    """What every kind of task spec does alike: its copy, and (for a kind without a
+    moving goal) no goal and nothing to set at a step. The kinds that have more
+    override them."""
+
+    kind: ClassVar[str]
+    name: str
+    task: Any
+
+    def copy(self: _Spec, memo: dict[int, Any]) -> _Spec:
+        """The spec with a copy of its task (``memo``: :func:`copy.deepcopy`'s, holding
+        what stays shared); the rest of the spec (goals, held targets), which does not
+        change, is shared."""
+        return replace(self, task=copy.deepcopy(self.task, memo))  # type: ignore[type-var]
+
+    def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """No point goal: an :class:`~chester_qp.InvalidInputError`."""
+        kind = self.kind.replace("_", " ")
+        raise InvalidInputError(f"{self.name!r} is a {kind} task: it has no goal")
+
+    def set_target(self, t_previous: float, t: float) -> None:
+        """Nothing: the task's target does not move."""
+
+
 @dataclass
-class PointSpec:
+class PointSpec(_SpecBase):
     """A point task of a scenario and its goal.
 
     Attributes
@@ -79,11 +106,6 @@ class PointSpec:
     level: int
     task: PointTask
     goal: PointGoal | None = None
-
-    def copy(self, memo: dict[int, Any]) -> PointSpec:
-        """The spec with a copy of its task (``memo``: :func:`copy.deepcopy`'s, holding
-        what stays shared); the goal, which does not change, is shared."""
-        return replace(self, task=copy.deepcopy(self.task, memo))
 
     def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Full ``(3,)`` position and velocity of the goal at ``t``."""
@@ -112,7 +134,7 @@ class PointSpec:
 
 
 @dataclass
-class PostureSpec:
+class PostureSpec(_SpecBase):
     """A posture task of a scenario: its joints keep the file's targets.
 
     Attributes
@@ -126,17 +148,6 @@ class PostureSpec:
     level: int
     task: PostureTask
 
-    def copy(self, memo: dict[int, Any]) -> PostureSpec:
-        """The spec with a copy of its task (see :meth:`PointSpec.copy`)."""
-        return replace(self, task=copy.deepcopy(self.task, memo))
-
-    def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """A posture has no point goal: an :class:`~chester_qp.InvalidInputError`."""
-        raise InvalidInputError(f"{self.name!r} is a posture task: it has no point goal")
-
-    def set_target(self, t_previous: float, t: float) -> None:
-        """Nothing: a posture's targets do not move."""
-
     def error(self, configuration: mink.Configuration, t: float) -> np.ndarray:
         """:math:`q_S - q_d` at the configuration; for a posture that only bounds its
         joints, how far they lie outside their bounds."""
@@ -147,7 +158,7 @@ class PostureSpec:
 
 
 @dataclass
-class CollisionSpec:
+class CollisionSpec(_SpecBase):
     """A collision avoidance task of a scenario.
 
     Attributes
@@ -161,17 +172,6 @@ class CollisionSpec:
     level: int
     task: CollisionAvoidance
 
-    def copy(self, memo: dict[int, Any]) -> CollisionSpec:
-        """The spec with a copy of its task (see :meth:`PointSpec.copy`)."""
-        return replace(self, task=copy.deepcopy(self.task, memo))
-
-    def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """No point goal: an :class:`~chester_qp.InvalidInputError`."""
-        raise InvalidInputError(f"{self.name!r} is a collision avoidance task: it has no goal")
-
-    def set_target(self, t_previous: float, t: float) -> None:
-        """Nothing: the task has no target."""
-
     def error(self, configuration: mink.Configuration, t: float) -> np.ndarray:
         """How far every pair comes within ``min_distance`` (0 for those that keep it)."""
         task = self.task
@@ -180,7 +180,7 @@ class CollisionSpec:
 
 
 @dataclass
-class FrameSpec:
+class FrameSpec(_SpecBase):
     """A frame task of a scenario: its position follows a point goal (the kinds of a
     point task's ``goal``), its orientation is held.
 
@@ -201,10 +201,6 @@ class FrameSpec:
     task: FrameTask
     rotation: np.ndarray
     goal: PointGoal | None = None
-
-    def copy(self, memo: dict[int, Any]) -> FrameSpec:
-        """The spec with a copy of its task (see :meth:`PointSpec.copy`)."""
-        return replace(self, task=copy.deepcopy(self.task, memo))
 
     def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Full ``(3,)`` position and velocity of the frame's goal at ``t``."""
@@ -237,7 +233,7 @@ class FrameSpec:
 
 
 @dataclass
-class ComSpec:
+class ComSpec(_SpecBase):
     """A centre of mass task of a scenario, held at its target.
 
     Attributes
@@ -254,10 +250,6 @@ class ComSpec:
     task: ComTask
     target: np.ndarray
 
-    def copy(self, memo: dict[int, Any]) -> ComSpec:
-        """The spec with a copy of its task (see :meth:`PointSpec.copy`)."""
-        return replace(self, task=copy.deepcopy(self.task, memo))
-
     def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The held target and a zero velocity."""
         return self.target, np.zeros(3)
@@ -273,7 +265,7 @@ class ComSpec:
 
 
 @dataclass
-class DampingSpec:
+class DampingSpec(_SpecBase):
     """A damping task of a scenario (the smallest step, for the last level).
 
     Attributes
@@ -286,17 +278,6 @@ class DampingSpec:
     name: str
     level: int
     task: DampingTask
-
-    def copy(self, memo: dict[int, Any]) -> DampingSpec:
-        """The spec with a copy of its task (see :meth:`PointSpec.copy`)."""
-        return replace(self, task=copy.deepcopy(self.task, memo))
-
-    def goal_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """No goal: an :class:`~chester_qp.InvalidInputError`."""
-        raise InvalidInputError(f"{self.name!r} is a damping task: it has no goal")
-
-    def set_target(self, t_previous: float, t: float) -> None:
-        """Nothing: the task has no target."""
 
     def error(self, configuration: mink.Configuration, t: float) -> np.ndarray:
         """Nothing to report: an empty error."""
