@@ -21,15 +21,14 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 try:
-    from .revisions import ROOT, checkout
+    from .revisions import checkouts
 except ImportError:  # run as a script
-    from revisions import ROOT, checkout
+    from revisions import checkouts
 
 #: What each revision's process runs: a warm pass, then one timed pass per "go".
 CHILD = r"""
@@ -118,22 +117,8 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=300, help="recorded steps per pass")
     args = parser.parse_args()
     load = os.getloadavg()[0]
-    with tempfile.TemporaryDirectory() as tmp:
-        trees = [
-            Path(label).resolve()
-            if Path(label).is_dir()
-            else checkout(label, Path(tmp) / f"tree{i}")
-            for i, label in enumerate(args.revisions)
-        ]
-        try:
-            medians = measure(trees, args.mode, args.turns, args.steps)
-        finally:
-            for tree in trees:
-                if tree.is_relative_to(tmp):
-                    subprocess.run(
-                        ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
-                        capture_output=True,
-                    )
+    with checkouts(args.revisions) as trees:
+        medians = measure(trees, args.mode, args.turns, args.steps)
     print(table(args.revisions, medians, args.mode))
     print(
         f"\n- {args.turns} turns of {args.steps} recorded skate steps per revision, daqp; "

@@ -22,6 +22,8 @@ import re
 import subprocess
 import sys
 import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +40,28 @@ def checkout(revision: str, folder: Path) -> Path:
         capture_output=True,
     )
     return folder
+
+
+@contextmanager
+def checkouts(labels: list[str]) -> Iterator[list[Path]]:
+    """A tree per label: a folder given is used where it is, a git revision is checked
+    out into a temporary worktree, removed afterwards."""
+    with tempfile.TemporaryDirectory() as tmp:
+        trees = [
+            Path(label).resolve()
+            if Path(label).is_dir()
+            else checkout(label, Path(tmp) / f"tree{i}")
+            for i, label in enumerate(labels)
+        ]
+        try:
+            yield trees
+        finally:
+            for tree in trees:
+                if tree.is_relative_to(tmp):  # a folder given is not ours to remove
+                    subprocess.run(
+                        ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
+                        capture_output=True,
+                    )
 
 
 def run_step_time(
@@ -109,14 +133,9 @@ def main() -> None:
     args = parser.parse_args()
     labels = [args.before, args.after]
     load = os.getloadavg()[0]
-    with tempfile.TemporaryDirectory() as tmp:
-        trees = {
-            label: Path(label).resolve()
-            if Path(label).is_dir()
-            else checkout(label, Path(tmp) / f"tree{i}")
-            for i, label in enumerate(labels)
-        }
-        try:
+    with checkouts(labels) as folders:
+        trees = dict(zip(labels, folders))
+        with tempfile.TemporaryDirectory() as tmp:
             tables = {label: Path(tmp) / f"table{i}.md" for i, label in enumerate(labels)}
             for label, tree in trees.items():  # compile and cache each tree's kernels once
                 run_step_time(tree, 20, 1, tables[label])
@@ -126,14 +145,6 @@ def main() -> None:
                     results[label].append(
                         run_step_time(tree, args.steps, args.repeats, tables[label])
                     )
-        finally:
-            for tree in trees.values():
-                if not tree.is_relative_to(tmp):
-                    continue  # a folder given: not ours to remove
-                subprocess.run(
-                    ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
-                    capture_output=True,
-                )
     print(f"## Step time per revision ({args.rounds} rounds, medians of the rounds' medians)\n")
     print(table(results, labels))
     print(
