@@ -25,6 +25,9 @@ from .jit import kernel
 __all__ = [
     "all_within",
     "box_bounds",
+    "cascade_levels",
+    "cascade_stop",
+    "cascade_stop_size",
     "clamp_bounds",
     "coupled_change",
     "damped_pseudoinverse_step",
@@ -33,11 +36,13 @@ __all__ = [
     "hand_down",
     "hand_down_rows",
     "integrate_and_couple",
+    "keep_freedom",
     "level_cost",
     "normal_equations",
     "prescribe",
     "reduce_rows",
     "restrict_level",
+    "row_space_minimiser",
     "squares_finite",
 ]
 
@@ -110,18 +115,25 @@ def normal_equations(M, b, weights, damping, H, g):
     :math:`H = M^T W^2 M + \varepsilon I`, :math:`g = -M^T W^2 b` with :math:`W` the
     diagonal of ``weights``."""
     rows, ny = M.shape
+    H[:, :] = 0.0
+    g[:] = 0.0
+    # Row by row of M (contiguous memory), each entry summed over the rows in order
+    # as the column-by-column sums would be. A task's row is zero on the dofs that do
+    # not move it (a posture row has one non-zero): a zero term adds nothing and is
+    # skipped; a NaN still reaches the diagonal through its own term.
+    for k in range(rows):
+        w2 = weights[k] * weights[k]
+        for i in range(ny):
+            a = w2 * M[k, i]
+            if a == 0.0:
+                continue
+            g[i] -= a * b[k]
+            for j in range(i, ny):
+                H[i, j] += a * M[k, j]
     for i in range(ny):
-        s = 0.0
-        for k in range(rows):
-            s -= weights[k] * weights[k] * M[k, i] * b[k]
-        g[i] = s
-        for j in range(i, ny):
-            s = 0.0
-            for k in range(rows):
-                s += weights[k] * weights[k] * M[k, i] * M[k, j]
-            H[i, j] = s
-            H[j, i] = s
         H[i, i] += damping
+        for j in range(i + 1, ny):
+            H[j, i] = H[i, j]
 
 
 @kernel
@@ -239,17 +251,22 @@ def level_cost(MN, r, damping, penalty, G, H, g):
     :math:`H = G + P + \varepsilon I` and :math:`g = -(MN)^T r`, with :math:`P` the
     hand-over penalty of the levels above (``penalty`` of shape ``(0, 0)`` for none)."""
     rows, dim = MN.shape
+    G[:, :] = 0.0
+    g[:] = 0.0
+    # Row by row, zero terms skipped, as in normal_equations.
+    for k in range(rows):
+        for i in range(dim):
+            a = MN[k, i]
+            if a == 0.0:
+                continue
+            g[i] -= a * r[k]
+            for j in range(i, dim):
+                G[i, j] += a * MN[k, j]
     has_penalty = penalty.shape[0] > 0
     for i in range(dim):
-        s = 0.0
-        for k in range(rows):
-            s -= MN[k, i] * r[k]
-        g[i] = s
         for j in range(i, dim):
-            s = 0.0
-            for k in range(rows):
-                s += MN[k, i] * MN[k, j]
-            G[i, j] = G[j, i] = s
+            s = G[i, j]
+            G[j, i] = s
             H[i, j] = H[j, i] = s
             if has_penalty:
                 H[i, j] += penalty[i, j]
@@ -280,19 +297,64 @@ def integrate_and_couple(q, columns, qdot, dt, C, value, dependent, C_pinv):
 
 
 @kernel
+def _rows_times(A, N, y, AN, Ay):
+    r""":math:`AN = A N` and :math:`Ay = A y`, row by row of ``A``: its zero entries
+    (a joint limit's row of ``C`` has one non-zero, a task's row none on the dofs
+    that do not move it) add nothing and are skipped."""
+    rows, n = A.shape
+    dim = N.shape[1]
+    for i in range(rows):
+        s = 0.0
+        for c in range(dim):
+            AN[i, c] = 0.0
+        for j in range(n):
+            a = A[i, j]
+            if a == 0.0:
+                continue
+            s += a * y[j]
+            for c in range(dim):
+                AN[i, c] += a * N[j, c]
+        Ay[i] = s
+
+
+@kernel
 def restrict_level(M, b, N, y, C, lower, upper, MN, r, CN, lo, hi):
     r"""A lower level in the freedom :math:`y = y_p + N u` left by the levels above:
     :math:`MN = M N`, :math:`r = b - M y_p`, :math:`CN = C N` and the bounds
     :math:`\min(l - C y_p, 0) \le CN\,u \le \max(h - C y_p, 0)` (``y_p`` satisfies
     them up to round-off; widening them by that much keeps :math:`u = 0` feasible)."""
-    MN[:] = M @ N
-    r[:] = b - M @ y
+    _rows_times(M, N, y, MN, r)
+    for i in range(r.size):
+        r[i] = b[i] - r[i]
     if C.shape[0] > 0:
-        CN[:] = C @ N
-        slack = C @ y
+        slack = np.empty(C.shape[0])
+        _rows_times(C, N, y, CN, slack)
         for i in range(slack.size):
             lo[i] = min(lower[i] - slack[i], 0.0)
             hi[i] = max(upper[i] - slack[i], 0.0)
+
+
+@kernel
+def _new_penalty(W, penalty, price):
+    r"""The price the levels below pay for the directions ``W`` a level leaves them:
+    :math:`P' = W^T P W + \operatorname{diag}(\text{price})` (``penalty`` of shape
+    ``(0, 0)`` for none). Shape ``(0, 0)`` again when that is zero: a level that only
+    hands down null directions (most, on a robot with more dofs than its top level has
+    rows) sets no price, and the levels below then add none."""
+    count = price.size
+    if penalty.shape[0] == 0:
+        priced = False
+        for c in range(count):
+            if price[c] != 0.0:
+                priced = True
+        if not priced:
+            return np.zeros((0, 0))
+        P = np.zeros((count, count))
+    else:
+        P = W.T @ penalty @ W
+    for c in range(count):
+        P[c, c] += price[c]
+    return P
 
 
 @kernel
@@ -339,10 +401,7 @@ def hand_down(G, rows, sigma0, sv_tolerance, N, penalty):
         gap = sigma0_2 - s2
         if gap > 1e-12 * sigma0_2:
             price[c] = s2 / gap
-    P = W.T @ penalty @ W if penalty.shape[0] > 0 else np.zeros((weak.size, weak.size))
-    for c in range(weak.size):
-        P[c, c] += price[c]
-    return (W if N.shape[0] == 0 else N @ W), P
+    return (W if N.shape[0] == 0 else N @ W), _new_penalty(W, penalty, price)
 
 
 @kernel
@@ -459,10 +518,7 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
         gap = sigma0_2 - s2
         if gap > 1e-12 * sigma0_2:
             price[free + c] = s2 / gap
-    P = W.T @ penalty @ W if penalty.shape[0] > 0 else np.zeros((count, count))
-    for c in range(count):
-        P[c, c] += price[c]
-    return (W if N.shape[0] == 0 else N @ W), P
+    return (W if N.shape[0] == 0 else N @ W), _new_penalty(W, penalty, price)
 
 
 @kernel
@@ -491,6 +547,46 @@ def free_minimiser(H, g, C, lower, upper, u):
 
 
 @kernel
+def row_space_minimiser(MN, r, damping, C, lower, upper, u):
+    r""":func:`free_minimiser` of a level's cost without a price from above,
+    :math:`H = (MN)^T MN + \varepsilon I`, :math:`g = -(MN)^T r`, worked in the row
+    space: :math:`u = (MN)^T (MN\,(MN)^T + \varepsilon I)^{-1} r` (the same
+    minimiser, from a ``rows × rows`` factorisation instead of ``dim × dim``: a
+    humanoid's feet, 12 rows among 35 dofs). Into ``u``; whether it is finite and
+    meets :math:`l \le C u \le h` (``C`` with no rows: nothing to meet)."""
+    rows, dim = MN.shape
+    K = np.empty((rows, rows))
+    for i in range(rows):
+        for j in range(i + 1):
+            s = 0.0
+            for c in range(dim):
+                s += MN[i, c] * MN[j, c]
+            K[i, j] = K[j, i] = s
+        K[i, i] += damping
+    L = np.empty((rows, rows))
+    if not _cholesky(K, 0.0, L):
+        return False
+    z = np.empty(rows)
+    _cholesky_solve(L, r, z)
+    for c in range(dim):
+        u[c] = 0.0
+    for i in range(rows):
+        zi = z[i]
+        for c in range(dim):
+            u[c] += MN[i, c] * zi
+    for c in range(dim):
+        if not np.isfinite(u[c]):
+            return False
+    for i in range(C.shape[0]):
+        s = 0.0
+        for j in range(dim):
+            s += C[i, j] * u[j]
+        if not (lower[i] <= s <= upper[i]):
+            return False
+    return True
+
+
+@kernel
 def squares_finite(v):
     r"""Whether :math:`\sum_i v_i^2` is finite: every value finite and none beyond
     about 1e154 (a sum that overflows raises no floating-point warning here)."""
@@ -498,3 +594,132 @@ def squares_finite(v):
     for i in range(v.size):
         s += v[i] * v[i]
     return np.isfinite(s)
+
+
+@kernel
+def cascade_levels(
+    M, b, starts, first, y, state, N_store, P_store, C, lower, upper, damping, sigma0,
+    sv_tolerance, free, freedom, stop,
+):  # fmt: skip
+    r"""The strict cascade's levels from ``first`` on, in one call, for levels without
+    inequality rows: each level restricted to the freedom :math:`y + N u` left above
+    (:func:`restrict_level`), its cost (:func:`level_cost`), its QP solved by the
+    unconstrained minimiser where that meets the bounds (on the levels ``free``
+    marks: :func:`free_minimiser`, or :func:`row_space_minimiser` for a level with
+    fewer rows than freedom and no price from above), :math:`y \mathrel{+}= N u` (in
+    place), and its weak directions handed down (:func:`hand_down`,
+    :func:`hand_down_rows`), as :func:`chester_qp.control.hierarchy.solve_cascade`
+    does level by level.
+
+    Level :math:`k`'s rows are ``starts[k]:starts[k + 1]`` of ``M`` and ``b``. The
+    freedom and price kept between levels (and calls) live in ``N_store`` and
+    ``P_store`` (flat, ``ny²`` each), their sizes in ``state``: ``state[0]`` columns
+    of ``N`` (``-1``: the identity, nothing fixed yet, ``y = 0``), ``state[1]`` the
+    size of the price (0: none). ``freedom[k]`` receives the level's dimension as it
+    starts.
+
+    Returns the number of levels when every level was solved, else the first level
+    ``k`` whose QP the minimiser does not solve, with its pieces in ``stop`` (flat):
+    :math:`H`, :math:`g`, :math:`CN`, :math:`lo`, :math:`hi`, :math:`MN` and
+    :math:`G = (MN)^T MN`, one after the other (see :func:`cascade_stop`), for a
+    backend and the hand-down. (Arrays are passed in, not returned: handing a new
+    array back to Python costs more than most of a level's arithmetic.)
+    """
+    levels = starts.size - 1
+    ny = y.size
+    for k in range(first, levels):
+        identity = state[0] < 0
+        dim = ny if identity else state[0]
+        freedom[k] = dim
+        if dim == 0:
+            continue
+        N = N_store[: ny * max(dim, 0)].reshape((ny, dim))
+        priced = state[1]
+        penalty = P_store[: priced * priced].reshape((priced, priced))
+        Mk, bk = M[starts[k] : starts[k + 1]], b[starts[k] : starts[k + 1]]
+        rows = Mk.shape[0]
+        if identity:
+            MN, r, CN, lo, hi = Mk, bk, C, lower, upper
+        else:
+            MN, r = np.empty((rows, dim)), np.empty(rows)
+            CN, lo, hi = np.empty((C.shape[0], dim)), np.empty(C.shape[0]), np.empty(C.shape[0])
+            restrict_level(Mk, bk, N, y, C, lower, upper, MN, r, CN, lo, hi)
+        u = np.empty(dim)
+        # Without a price from above, a level with fewer rows than freedom is solved in
+        # its row space, and its hand-down needs only MN: no dim × dim work at all
+        # unless a bound is active.
+        in_rows = free[k] and priced == 0 and rows < dim
+        G = np.empty((0, 0))
+        if not (in_rows and row_space_minimiser(MN, r, damping[k], CN, lo, hi, u)):
+            G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
+            level_cost(MN, r, damping[k], penalty, G, H, g)
+            if in_rows or not (free[k] and free_minimiser(H, g, CN, lo, hi, u)):
+                _keep_stop(H, g, CN, lo, hi, MN, G, stop)
+                return k
+        if identity:
+            y[:] = u
+        else:
+            for i in range(ny):
+                s = 0.0
+                for c in range(dim):
+                    s += N[i, c] * u[c]
+                y[i] += s
+        if k + 1 < levels and rows > 0:
+            basis = np.zeros((0, 0)) if identity else N
+            if rows < dim:
+                N_new, P_new = hand_down_rows(MN, sigma0[k], sv_tolerance, basis, penalty)
+            else:
+                N_new, P_new = hand_down(G, rows, sigma0[k], sv_tolerance, basis, penalty)
+            keep_freedom(N_new, P_new, state, N_store, P_store)
+    return levels
+
+
+@kernel
+def keep_freedom(N, penalty, state, N_store, P_store):
+    """A hand-down's freedom ``N`` and price into the stores of
+    :func:`cascade_levels` (flat, row by row) and their sizes into ``state``."""
+    columns, priced = N.shape[1], penalty.shape[0]
+    state[0], state[1] = columns, priced
+    N_store[: N.size] = N.ravel()
+    P_store[: priced * priced] = penalty.ravel()
+
+
+@kernel
+def _keep_stop(H, g, CN, lo, hi, MN, G, stop):
+    """The stopped level's pieces into ``stop``, one after the other (the order
+    :func:`cascade_stop` reads)."""
+    at = _put(H.ravel(), stop, 0)
+    at = _put(g, stop, at)
+    at = _put(CN.ravel(), stop, at)
+    at = _put(lo, stop, at)
+    at = _put(hi, stop, at)
+    at = _put(MN.ravel(), stop, at)
+    _put(G.ravel(), stop, at)
+
+
+@kernel
+def _put(part, stop, at):
+    for i in range(part.size):
+        stop[at + i] = part[i]
+    return at + part.size
+
+
+def cascade_stop(stop, dim, hard_rows, rows):
+    """Views of the pieces :func:`cascade_levels` left in ``stop`` for a level of
+    ``dim`` free directions, ``hard_rows`` hard inequalities and ``rows`` rows:
+    ``(H, g, CN, lo, hi, MN, G)``. Its size: :func:`cascade_stop_size`."""
+    sizes = [dim * dim, dim, hard_rows * dim, hard_rows, hard_rows, rows * dim]
+    ends = np.cumsum(sizes)
+    H = stop[: ends[0]].reshape(dim, dim)
+    g = stop[ends[0] : ends[1]]
+    CN = stop[ends[1] : ends[2]].reshape(hard_rows, dim)
+    lo, hi = stop[ends[2] : ends[3]], stop[ends[3] : ends[4]]
+    MN = stop[ends[4] : ends[5]].reshape(rows, dim)
+    G = stop[ends[5] : ends[5] + dim * dim].reshape(dim, dim)
+    return H, g, CN, lo, hi, MN, G
+
+
+def cascade_stop_size(ny, hard_rows, rows):
+    """The size of :func:`cascade_levels`' ``stop`` for ``ny`` unknowns, ``hard_rows``
+    hard inequalities and at most ``rows`` rows in a level."""
+    return 2 * ny * ny + ny + hard_rows * ny + 2 * hard_rows + rows * ny

@@ -215,6 +215,11 @@ def test_householder_basis_spans_the_rows_and_their_complement(gen, rank_deficie
     assert np.all(np.tril(R, -1) == 0.0)
 
 
+def _price_in_y(N: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """A hand-down's price over y, N P Nᵀ (zero for a penalty of shape (0, 0))."""
+    return np.zeros((N.shape[0], N.shape[0])) if P.shape == (0, 0) else N @ P @ N.T
+
+
 @pytest.mark.parametrize("with_basis", [False, True])
 @pytest.mark.parametrize("case", ["generic", "weak", "rank_deficient", "tiny"])
 def test_hand_down_rows_equals_the_full_hand_down(gen, with_basis, case):
@@ -238,13 +243,16 @@ def test_hand_down_rows_equals_the_full_hand_down(gen, with_basis, case):
     np.testing.assert_allclose(new_N.T @ new_N, np.eye(new_N.shape[1]), rtol=0, atol=1e-12)
     np.testing.assert_allclose(new_N @ new_N.T, full_N @ full_N.T, rtol=0, atol=1e-10)
     np.testing.assert_allclose(
-        new_N @ new_P @ new_N.T, full_N @ full_P @ full_N.T, rtol=0, atol=1e-10
+        _price_in_y(new_N, new_P), _price_in_y(full_N, full_P), rtol=0, atol=1e-10
     )
+    # No price at all (only null directions handed down, nothing priced above) is
+    # "no penalty", shape (0, 0), which the levels below skip.
+    assert (new_P.shape == (0, 0)) == (case in ("generic", "rank_deficient") and not with_basis)
     # The prices themselves, where the spectrum is known: σ²/(σ0² - σ²) per weak σ.
     if case == "weak":
         W = (N @ V if with_basis else V)[:, :2]  # the weak directions, in y
         above = N @ P @ N.T if with_basis else np.zeros((dim, dim))  # the price before
-        kept = W.T @ (new_N @ new_P @ new_N.T - above) @ W
+        kept = W.T @ (_price_in_y(new_N, new_P) - above) @ W
         price = [s * s / (1e-4 - s * s) for s in sigma[:2]]
         np.testing.assert_allclose(np.diag(kept), price, rtol=1e-8, atol=0)
 
@@ -276,3 +284,24 @@ def test_squares_finite():
     for bad in (np.nan, np.inf, 1e160):
         assert not kernels.squares_finite(np.array([1.0, bad]))
     assert kernels.squares_finite(np.zeros(0))
+
+
+@pytest.mark.parametrize("rows", [1, 4, 8])
+def test_row_space_minimiser_is_the_free_minimiser(gen, rows):
+    # u = (MN)ᵀ (MN (MN)ᵀ + εI)⁻¹ r against the dim × dim solve of the same cost, and
+    # the same verdict on the bounds (one row that it meets, one that it breaks).
+    dim = 9
+    MN, r, eps = gen.normal(size=(rows, dim)), gen.normal(size=rows), 1e-3
+    H = MN.T @ MN + eps * np.eye(dim)
+    expected = np.linalg.solve(H, MN.T @ r)
+    C = gen.normal(size=(2, dim))
+    Cu = C @ expected
+    lower, upper = Cu - 1.0, Cu + 1.0
+    u = np.empty(dim)
+    assert kernels.row_space_minimiser(MN, r, eps, C, lower, upper, u)
+    np.testing.assert_allclose(u, expected, rtol=1e-10, atol=1e-12)
+    upper[1] = Cu[1] - 1e-6  # the minimiser now breaks row 1's upper bound
+    assert not kernels.row_space_minimiser(MN, r, eps, C, lower, upper, u)
+    bad = MN.copy()
+    bad[0, 0] = np.nan
+    assert not kernels.row_space_minimiser(bad, r, eps, C[:0], lower[:0], upper[:0], u)
