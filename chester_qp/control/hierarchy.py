@@ -48,15 +48,20 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from itertools import pairwise
 from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import SolverError
 from ..kernels import (
+    cascade_levels,
+    cascade_stop,
+    cascade_stop_size,
     free_minimiser,
     hand_down,
     hand_down_rows,
+    keep_freedom,
     level_cost,
     normal_equations,
     restrict_level,
@@ -65,6 +70,7 @@ from ..solvers import QPBackend
 from .wanted_change import floor_weak_directions
 
 __all__ = [
+    "CompiledCascade",
     "HierarchyResult",
     "Level",
     "bound_violation",
@@ -252,6 +258,24 @@ def solve_cascade(
     """
     threshold = np.sqrt(damping) if singular_threshold is None else singular_threshold
     ny = levels[0].M.shape[1] if levels else (C.shape[1] if C is not None else 0)
+    if levels and curvature is None and not any(level.has_bounds for level in levels):
+        compiled = CompiledCascade(
+            [level.b.size for level in levels],
+            ny,
+            [backends] * len(levels) if level_backends is None else level_backends,
+            damping,
+            threshold,
+            sv_tolerance,
+        )
+        result = compiled.solve(
+            np.concatenate([level.M for level in levels]),
+            np.concatenate([level.b for level in levels]),
+            C,
+            lower,
+            upper,
+        )
+        result.levels, result.stacked = levels, None
+        return result
     y = np.zeros(ny)
     N: np.ndarray | None = None  # None stands for the identity (nothing fixed yet)
     penalty: np.ndarray | None = None  # lower levels' cost of using released directions
@@ -292,6 +316,161 @@ def solve_cascade(
     # a level left free), computed when first read.
     bounds = [lv.bound_rows() for lv in levels]
     return HierarchyResult(y, freedom, times, fallback, unsolved, levels, bounds=bounds)
+
+
+class CompiledCascade:
+    """The strict cascade of one stack's levels, prepared once and solved at every step
+    in one compiled call (:func:`chester_qp.kernels.cascade_levels`), for levels
+    without inequality rows or curvature floors.
+
+    The levels whose QP has no active bound (most, on most steps) are solved inside
+    the call; a level with an active bound stops it, is solved by its backends here,
+    hands down, and the call goes on from the next level: the same steps as
+    :func:`solve_cascade`'s level-by-level loop, to round-off. The levels one call
+    solves share its time in ``solve_times``.
+
+    Parameters
+    ----------
+    level_rows
+        Every level's number of rows, highest priority first.
+    unknowns
+        The size of ``y``.
+    backends
+        Every level's backends (the first, then fall-backs).
+    damping, threshold
+        ``ε_k`` and ``σ₀`` of every level.
+    sv_tolerance
+        See :func:`solve_cascade`.
+    """
+
+    def __init__(
+        self,
+        level_rows: Sequence[int],
+        unknowns: int,
+        backends: Sequence[Sequence[QPBackend]],
+        damping: Sequence[float] | np.ndarray,
+        threshold: Sequence[float] | np.ndarray,
+        sv_tolerance: float,
+    ) -> None:
+        self.count, self.unknowns = len(level_rows), unknowns
+        self.starts = np.zeros(self.count + 1, dtype=np.int64)
+        self.starts[1:] = np.cumsum(level_rows)
+        self.slices = [slice(int(a), int(z)) for a, z in pairwise(self.starts)]
+        self.backends = list(backends)
+        self.free = np.array([chosen[0].exact for chosen in self.backends])
+        self.damping = np.asarray(damping, dtype=float) + _REGULARISATION
+        self.threshold = np.asarray(threshold, dtype=float)
+        self.sv_tolerance = sv_tolerance
+        self._most_rows = max(level_rows, default=0)
+        self._no_rows = np.zeros((0, unknowns))
+        self._stores = np.empty(0), np.empty(0)
+        self._stop = np.empty(0)
+
+    def solve(
+        self,
+        M: np.ndarray,
+        b: np.ndarray,
+        C: np.ndarray | None,
+        lower: np.ndarray | None,
+        upper: np.ndarray | None,
+    ) -> HierarchyResult:
+        """The cascade of the levels stacked in ``M`` and ``b`` (level by level, in
+        the order of ``level_rows``) under ``lower ≤ C y ≤ upper`` (``C=None``: none).
+
+        Raises
+        ------
+        SolverError
+            If no backend solves level 0, or a level's weak directions cannot be
+            found.
+        """
+        ny, count = self.unknowns, self.count
+        C_, lo, hi = (self._no_rows, _NO_VALUES, _NO_VALUES) if C is None else (C, lower, upper)
+        N_store, P_store, stop = self._buffers(C_.shape[0])
+        y = np.zeros(ny)
+        state = np.array([-1, 0])
+        freedom = np.full(count, -1, dtype=np.int64)
+        times = [0.0] * count
+        unsolved: list[int] = []
+        fallback = None
+        first = 0
+        while first < count:
+            start = time.perf_counter()
+            try:
+                k = cascade_levels(
+                    M, b, self.starts, first, y, state, N_store, P_store, C_, lo, hi,
+                    self.damping, self.threshold, self.sv_tolerance, self.free, freedom, stop,
+                )  # fmt: skip
+            except np.linalg.LinAlgError as error:
+                raise _weak_directions_error(int(np.max(freedom)), error) from None
+            elapsed = time.perf_counter() - start
+            for level in range(first, k):
+                times[level] = elapsed / (k - first)
+            if k == count:
+                break
+            first = k + 1
+            start = time.perf_counter()
+            solved, used = self._stopped_level(
+                k, y, state, N_store, P_store, stop, C_.shape[0], C is not None
+            )
+            times[k] = time.perf_counter() - start
+            fallback = fallback or used
+            if not solved:
+                unsolved.append(k)
+        return HierarchyResult(
+            y,
+            [int(f) for f in freedom],
+            times,
+            fallback,
+            unsolved,
+            stacked=(M, b, self.slices),
+            bounds=[None] * count,
+        )
+
+    def _stopped_level(
+        self,
+        k: int,
+        y: np.ndarray,
+        state: np.ndarray,
+        N_store: np.ndarray,
+        P_store: np.ndarray,
+        stop: np.ndarray,
+        hard_rows: int,
+        bounded: bool,
+    ) -> tuple[bool, str | None]:
+        """Level ``k``'s QP, where the compiled call stopped, by its backends (with
+        the ``hard_rows`` hard inequalities if ``bounded``), and ``y`` and the stores
+        moved on past it: ``(solved, fall-back used)``."""
+        ny = self.unknowns
+        identity = state[0] < 0
+        dim = ny if identity else int(state[0])
+        rows = self.starts[k + 1] - self.starts[k]
+        H, g, CN, lo, hi, MN, G = cascade_stop(stop, dim, hard_rows, rows)
+        u, used, solved = _solve_level(self.backends[k], k, H, g, CN if bounded else None, lo, hi)
+        if identity:
+            y += u
+        else:
+            y += N_store[: ny * dim].reshape(ny, dim) @ u
+        if k + 1 < self.count and rows:
+            priced = int(state[1])
+            N, penalty = _hand_down(
+                G, MN, self.threshold[k], self.sv_tolerance,
+                None if identity else N_store[: ny * dim].reshape(ny, dim).copy(),
+                P_store[: priced * priced].reshape(priced, priced).copy() if priced else None,
+                k,
+            )  # fmt: skip
+            keep_freedom(N, penalty, state, N_store, P_store)
+        return solved, used
+
+    def _buffers(self, hard_rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The stores of the freedom and price, and the stopped level's pieces, grown
+        to this step's number of hard inequalities (a collision avoidance's rows vary)."""
+        ny = self.unknowns
+        size = cascade_stop_size(ny, hard_rows, self._most_rows)
+        if self._stop.size < size:
+            self._stop = np.empty(size)
+        if self._stores[0].size < ny * ny:
+            self._stores = np.empty(ny * ny), np.empty(ny * ny)
+        return self._stores[0], self._stores[1], self._stop
 
 
 def _slack_rows(
@@ -473,11 +652,15 @@ def _hand_down(
             return hand_down_rows(MN, sigma0, sv_tolerance, basis, price)
         return hand_down(G, rows, sigma0, sv_tolerance, basis, price)
     except np.linalg.LinAlgError as error:
-        raise SolverError(
-            f"the weak directions of priority level {level} were not found: {error}",
-            solver="eigh",
-            level=level,
-        ) from None
+        raise _weak_directions_error(level, error) from None
+
+
+def _weak_directions_error(level: int, error: Exception) -> SolverError:
+    return SolverError(
+        f"the weak directions of priority level {level} were not found: {error}",
+        solver="eigh",
+        level=level,
+    )
 
 
 def solve_weighted_rows(

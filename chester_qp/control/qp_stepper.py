@@ -20,6 +20,7 @@ import numpy as np
 
 from ..errors import InvalidInputError
 from .hierarchy import (
+    CompiledCascade,
     HierarchyResult,
     Level,
     bound_violation,
@@ -271,6 +272,18 @@ class QPStepper:
         # Whether a step's record names some hard constraint's rows (collision
         # avoidance's pairs): without one, a step gathers no blocks.
         self._labelled = any(hasattr(c, "step_row_labels") for c in reduction.per_step)
+        # The strict cascade of a stack without inequality rows or curvature floors is
+        # prepared once and solved in one compiled call per step.
+        self._compiled: CompiledCascade | None = None
+        if settings.mode == "hqp" and not stack.has_bounds and not settings.residual_damping:
+            self._compiled = CompiledCascade(
+                [s.stop - s.start for s in stack.level_slices],
+                reduction.unknowns,
+                settings.level_backends or [settings.backends] * len(stack.level_slices),
+                settings.damping,
+                settings.singular_threshold,
+                settings.sv_tolerance,
+            )
 
     def step(self, q: np.ndarray, dq_fixed: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         """One step from ``q`` with the fixed joints' change ``dq_fixed``."""
@@ -354,6 +367,8 @@ class QPStepper:
         s = self.settings
         if bounds is not None:
             return self._solve_bounded(M, b, C, lower, upper, bounds)
+        if self._compiled is not None:
+            return self._compiled.solve(M, b, C, lower, upper)
         if s.mode == "hqp":
             slices = self.stack.level_slices
             return self._cascade(M, b, slices, [Level(M[r], b[r]) for r in slices], C, lower, upper)

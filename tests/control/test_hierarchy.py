@@ -440,3 +440,82 @@ def test_exactly_null_directions_are_handed_down_at_zero_damping():
         assert result.freedom == [4, 3]
         expected = b1 + np.linalg.pinv(M0) @ (b0 - M0 @ b1)
         np.testing.assert_allclose(result.y, expected, rtol=0, atol=1e-9)
+
+
+# -- the compiled cascade ----------------------------------------------------------------
+
+
+def _loop_and_compiled(levels, C, lower, upper, damping, backends):
+    """The same cascade by the level-by-level loop (taken whenever a curvature floor
+    list is given, here an empty one per level) and by the compiled call."""
+    args = ([Level(M, b) for M, b in levels], C, lower, upper, backends, damping)
+    loop = solve_cascade(*args, curvature=[[] for _ in levels])
+    compiled = solve_cascade(*args)
+    return loop, compiled
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_compiled_cascade_takes_the_loops_steps(seed):
+    # Bounds active at some levels (the call stops there for the backend and goes on),
+    # weak rows handed down with a price (σ below √ε), levels with more and with fewer
+    # rows than freedom, a level left no freedom: the same y to round-off.
+    rng = np.random.default_rng(seed)
+    n = 7
+    weak = well_conditioned(rng, 3, n)
+    weak[2] *= 1e-4  # a row below the threshold √1e-6: handed down, priced
+    levels = [
+        (weak, rng.normal(size=3)),
+        (well_conditioned(rng, 2, n), rng.normal(size=2) * 3),
+        (well_conditioned(rng, 5, n), rng.normal(size=5)),
+        (np.eye(n), rng.normal(size=n)),
+    ]
+    C = np.vstack([np.eye(n), rng.normal(size=(2, n))]) if seed % 3 else None
+    lower = -rng.uniform(0.05, 0.5, n + 2) if C is not None else None
+    upper = rng.uniform(0.05, 0.5, n + 2) if C is not None else None
+    damping = [1e-6, 1e-4, 1e-6, 1e-3]
+    loop, compiled = _loop_and_compiled(levels, C, lower, upper, damping, daqp())
+    # The compiled call solves a level with fewer rows than freedom in its row space
+    # (the same minimiser by another factorisation): equal to round-off, relative to
+    # y (whose weak-row part is large: ~1/σ).
+    np.testing.assert_allclose(compiled.y, loop.y, rtol=1e-10, atol=1e-12)
+    assert compiled.freedom == loop.freedom
+    assert compiled.unsolved == loop.unsolved
+    assert compiled.fallback_used == loop.fallback_used
+    assert len(compiled.solve_times) == len(levels)
+    np.testing.assert_allclose(compiled.residuals, loop.residuals, rtol=1e-10, atol=1e-12)
+
+
+def test_the_compiled_cascade_calls_a_backend_that_is_not_exact_at_every_level():
+    # An inexact first backend is asked every level's QP (the compiled minimiser only
+    # stands in for an exact one): its answers are the result.
+    calls = []
+
+    class Counting(QPBackend):
+        name = "counting"
+
+        def __init__(self):
+            self.inner = DaqpBackend()
+
+        def solve(self, H, g, C, lower, upper):
+            calls.append(g.size)
+            return self.inner.solve(H, g, C, lower, upper)
+
+    rng = np.random.default_rng(3)
+    levels = [(well_conditioned(rng, 2, 5), rng.normal(size=2)), (np.eye(5), rng.normal(size=5))]
+    loop, compiled = _loop_and_compiled(levels, None, None, None, [1e-6, 1e-6], [Counting()])
+    assert calls == [5, 3, 5, 3]  # the loop's two levels, then the compiled call's
+    np.testing.assert_allclose(compiled.y, loop.y, rtol=0, atol=1e-12)
+
+
+def test_a_non_finite_level_in_the_compiled_cascade_names_its_level():
+    rng = np.random.default_rng(4)
+    bad = well_conditioned(rng, 2, 5)
+    levels = [
+        Level(np.eye(5)[:2], np.ones(2)),
+        Level(bad, np.ones(2)),
+        Level(np.eye(5), np.ones(5)),
+    ]
+    levels[1].M[0, 0] = np.nan
+    with pytest.raises(cq.SolverError) as caught:
+        solve_cascade(levels, None, None, None, daqp(), [1e-6] * 3)
+    assert caught.value.level == 1
