@@ -405,17 +405,18 @@ def hand_down(G, rows, sigma0, sv_tolerance, N, penalty):
 
 
 @kernel
-def _householder_basis(B, R, Q):
-    r"""A full orthonormal basis :math:`Q` (``n × n``) whose first ``m`` columns span
-    the rows of ``B`` (``m × n``, :math:`m \le n`), and :math:`R` (``m × m``, upper
-    triangular) with :math:`B^T = Q_{:, :m} R`: a Householder QR of :math:`B^T`. The
-    last :math:`n - m` columns of :math:`Q` are orthogonal to every row of ``B``
-    (to round-off), whatever its rank (a zero column of :math:`B^T` gets no
-    reflection). Worked on ``B``'s rows and :math:`Q`'s rows so that every inner loop
-    runs over contiguous memory."""
+def _reflectors(B, R):
+    r"""A Householder QR of :math:`B^T` (``B`` is ``m × n``, :math:`m \le n`) in
+    LAPACK's compact WY form: ``(V, T)`` with :math:`Q = I - V^T T V` orthogonal
+    (``V``'s row :math:`j` the reflection vector :math:`v_j`, zero before :math:`j`;
+    ``T`` upper triangular, dlarft's) and :math:`R` (``m × m``, upper triangular,
+    into ``R``) with :math:`B^T = Q_{:, :m} R`. The last :math:`n - m` columns of
+    :math:`Q` are orthogonal to every row of ``B`` (to round-off), whatever its rank
+    (a zero column of :math:`B^T` gets no reflection). Worked on ``B``'s rows so that
+    every inner loop runs over contiguous memory."""
     m, n = B.shape
     work = B.copy()  # row c is column c of Bᵀ, reflected in place
-    V = np.zeros((m, n))  # row j: the reflection vector v_j (zero before j)
+    V = np.zeros((m, n))
     tau = np.zeros(m)
     for j in range(m):
         norm = 0.0
@@ -443,8 +444,8 @@ def _householder_basis(B, R, Q):
     for i in range(m):
         for c in range(m):
             R[i, c] = work[c, i] if c >= i else 0.0
-    # Q = H_0 H_1 … H_{m-1} = I - Vᵀ T V with T upper triangular (LAPACK's compact
-    # WY form, dlarft): two matrix products instead of m rank-one updates.
+    # Q = H_0 H_1 … H_{m-1} = I - Vᵀ T V: two matrix products instead of m rank-one
+    # updates wherever Q is applied.
     T = np.zeros((m, m))
     Y = V @ V.T
     for j in range(m):
@@ -454,8 +455,16 @@ def _householder_basis(B, R, Q):
             for c in range(k, j):
                 s += T[k, c] * Y[c, j]
             T[k, j] = -tau[j] * s
+    return V, T
+
+
+@kernel
+def _householder_basis(B, R, Q):
+    r"""The whole orthonormal basis :math:`Q` (``n × n``) of :func:`_reflectors`,
+    whose first ``m`` columns span the rows of ``B``, into ``Q``, and ``R``."""
+    V, T = _reflectors(B, R)
     Q[:, :] = -(V.T @ (T @ V))
-    for i in range(n):
+    for i in range(Q.shape[0]):
         Q[i, i] += 1.0
 
 
@@ -466,25 +475,28 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
     eigensolve of ``rows × rows`` matrices instead of ``dim × dim``.
 
     With the Householder QR :math:`(MN)^T = Q_1 R` and :math:`Q = [Q_1\ Q_2]`
-    orthogonal (:func:`_householder_basis`), :math:`MN\,Q_2 = 0` and
+    orthogonal (:func:`_reflectors`), :math:`MN\,Q_2 = 0` and
     :math:`MN\,Q_1 = R^T`: the directions of :math:`Q_2` have :math:`\sigma = 0`, and
     the others' :math:`\sigma^2` and right singular vectors are the eigenvalues
     :math:`\sigma^2` and :math:`Q_1 U` of :math:`R R^T = U \operatorname{diag}(\sigma^2)
     U^T` (the non-zero eigenvalues of :math:`G = (MN)^T MN`, whose trace it shares).
-    The weak directions are :math:`W = [Q_1 U_{weak}\ \ Q_2]`, with the thresholds,
+    The weak directions are :math:`W = [Q_2\ \ Q_1 U_{weak}]`, with the thresholds,
     prices and Cholesky test of :func:`hand_down` (the test on :math:`R R^T`: it
     passes when only :math:`Q_2` is weak). :math:`W` spans the same space as
     :func:`hand_down`'s; only the basis of the null directions differs (any
     orthonormal one: their price is 0, and :math:`W^T P W` follows the basis), so the
     levels below find the same step.
 
+    :math:`Q` is never formed: with :math:`Q = I - V^T T V`,
+    :math:`N Q_2 = N_{:, m:} - (N V^T)(T V_{:, m:})`, a fraction of the work of
+    :math:`N Q` when the rows are few (a centre of mass's 2 among 23 directions).
+
     ``N`` of shape ``(0, 0)`` stands for the identity, ``penalty`` of shape ``(0, 0)``
     for none. Returns ``(N W, P')``.
     """
     rows, dim = MN.shape
     R = np.empty((rows, rows))
-    Q = np.empty((dim, dim))
-    _householder_basis(MN, R, Q)
+    V, T = _reflectors(MN, R)
     K = R @ R.T
     sigma0_2 = sigma0 * sigma0
     relative = max(max(sv_tolerance, 1e-8) ** 2, 1e-13) * np.trace(K)
@@ -503,22 +515,37 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
                 sigma2[weak[c]] = 0.0
     free = dim - rows
     count = weak.size + free
-    W = np.empty((dim, count))
-    for c in range(free):
-        W[:, c] = Q[:, rows + c]
     price = np.zeros(count)
     for c in range(weak.size):
-        column = np.zeros(dim)
-        for k in range(rows):
-            u = U[k, weak[c]]
-            for i in range(dim):
-                column[i] += Q[i, k] * u
-        W[:, free + c] = column
         s2 = sigma2[weak[c]]
         gap = sigma0_2 - s2
         if gap > 1e-12 * sigma0_2:
             price[free + c] = s2 / gap
-    return (W if N.shape[0] == 0 else N @ W), _new_penalty(W, penalty, price)
+    identity = N.shape[0] == 0
+    # W, the directions handed down in this level's freedom, is needed as it is only
+    # for the identity (it is then the new N) or to carry a price from above.
+    explicit = identity or penalty.shape[0] > 0 or weak.size > 0
+    TV = T @ V
+    TV_free = np.ascontiguousarray(TV[:, rows:])
+    W = np.zeros((dim, count))
+    if explicit:
+        W[:, :free] = -(V.T @ TV_free)
+        for c in range(free):
+            W[rows + c, c] += 1.0
+        if weak.size > 0:
+            Q1 = -(V.T @ np.ascontiguousarray(TV[:, :rows]))
+            for i in range(rows):
+                Q1[i, i] += 1.0
+            Uw = np.empty((rows, weak.size))
+            for c in range(weak.size):
+                Uw[:, c] = U[:, weak[c]]
+            W[:, free:] = Q1 @ Uw
+    P = _new_penalty(W, penalty, price)
+    if identity:
+        return W, P
+    if weak.size > 0:
+        return N @ W, P
+    return np.ascontiguousarray(N[:, rows:]) - (N @ V.T) @ TV_free, P
 
 
 @kernel

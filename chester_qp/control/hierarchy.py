@@ -418,7 +418,7 @@ class CompiledCascade:
                 unsolved.append(k)
         return HierarchyResult(
             y,
-            [int(f) for f in freedom],
+            freedom.tolist(),
             times,
             fallback,
             unsolved,
