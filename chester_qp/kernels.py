@@ -41,9 +41,11 @@ __all__ = [
     "normal_equations",
     "prescribe",
     "reduce_rows",
+    "restore_and_clip",
     "restrict_level",
     "row_space_minimiser",
     "squares_finite",
+    "step_change",
 ]
 
 
@@ -218,22 +220,38 @@ def coupled_change(q, dq_fixed, C, value, C_pinv, free, known):
 
 
 @kernel
-def finish_step(q, known, Z, y, locked, clip, clip_lower, clip_upper, dq, q_next):
-    r""":math:`\Delta q = x_k + Z y` and :math:`q^+ = q + \Delta q`, with the locked
-    joints restored exactly and the joints ``clip`` clipped into their limits (solver
-    round-off)."""
+def step_change(known, Z, y, dq):
+    r""":math:`\Delta q = x_k + Z y` into ``dq``."""
     n, ny = Z.shape
     for j in range(n):
         s = known[j]
         for c in range(ny):
             s += Z[j, c] * y[c]
         dq[j] = s
-        q_next[j] = q[j] + s
+
+
+@kernel
+def restore_and_clip(q, q_next, locked, clip, clip_lower, clip_upper):
+    r"""``q_next`` with the coordinates ``locked`` restored exactly from ``q`` and the
+    coordinates ``clip`` clipped into ``[clip_lower, clip_upper]`` (a solver's
+    round-off past a limit), in place."""
     for i in range(locked.size):
         q_next[locked[i]] = q[locked[i]]
     for i in range(clip.size):
         j = clip[i]
         q_next[j] = min(max(q_next[j], clip_lower[i]), clip_upper[i])
+
+
+@kernel
+def finish_step(q, known, Z, y, locked, clip, clip_lower, clip_upper, dq, q_next):
+    r""":math:`\Delta q = x_k + Z y` and :math:`q^+ = q + \Delta q`, with the locked
+    joints restored exactly and the joints ``clip`` clipped into their limits (solver
+    round-off): :func:`step_change` and :func:`restore_and_clip` for a robot whose
+    coordinates are its dofs."""
+    step_change(known, Z, y, dq)
+    for j in range(q.size):
+        q_next[j] = q[j] + dq[j]
+    restore_and_clip(q, q_next, locked, clip, clip_lower, clip_upper)
 
 
 @kernel

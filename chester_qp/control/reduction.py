@@ -27,7 +27,13 @@ import numpy as np
 
 from ..constraints import Constraint, MinkLimit
 from ..errors import ConstraintConflictError, InvalidInputError
-from ..kernels import finish_step, reduce_rows, squares_finite
+from ..kernels import (
+    finish_step,
+    reduce_rows,
+    restore_and_clip,
+    squares_finite,
+    step_change,
+)
 from ..model.dofs import Dofs
 from ..model.robot import Robot
 from .bounds import Bounds, Inequalities, JointBounds
@@ -114,6 +120,8 @@ class Reduction:
             self.couplings.coupled_free,
             check_start=enforce_limits,
         )
+        # The coordinates of the joints a step clips (their dofs', on the manifold).
+        self._clip_at = self.dofs.qpos[self.bounds.clip[0]]
         # What a step reads, fixed here: whether q and Δq index the same coordinates
         # (then q is its own per-dof values), the size of y, and whether a coupling can
         # fail at a step at all (with speed limits, or over fixed joints within
@@ -211,11 +219,10 @@ class Reduction:
             dq, q_next = np.empty(q.size), np.empty(q.size)
             finish_step(q, known, self.Z_full, y, self.fixed.locked, clip, lower, upper, dq, q_next)
         else:  # on the manifold; the locked joints' coordinates restored exactly
-            dq = known + self.Z_full @ y
+            dq = np.empty(self.dofs.nv)
+            step_change(known, self.Z_full, y, dq)
             q_next = self.dofs.integrate(q, dq)
-            q_next[self._locked_coordinates] = q[self._locked_coordinates]
-            at = self.dofs.qpos[clip]
-            q_next[at] = np.minimum(np.maximum(q_next[at], lower), upper)
+            restore_and_clip(q, q_next, self._locked_coordinates, self._clip_at, lower, upper)
         for c, at in self._prescribed_at:
             q_next[at] = c.values
         if not squares_finite(q_next):
