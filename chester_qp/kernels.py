@@ -25,9 +25,6 @@ from .jit import kernel
 __all__ = [
     "all_within",
     "box_bounds",
-    "cascade_levels",
-    "cascade_stop",
-    "cascade_stop_size",
     "clamp_bounds",
     "coupled_change",
     "damped_pseudoinverse_step",
@@ -36,7 +33,6 @@ __all__ = [
     "hand_down",
     "hand_down_rows",
     "integrate_and_couple",
-    "keep_freedom",
     "level_cost",
     "normal_equations",
     "prescribe",
@@ -639,132 +635,3 @@ def squares_finite(v):
     for i in range(v.size):
         s += v[i] * v[i]
     return np.isfinite(s)
-
-
-@kernel
-def cascade_levels(
-    M, b, starts, first, y, state, N_store, P_store, C, lower, upper, damping, sigma0,
-    sv_tolerance, free, freedom, stop,
-):  # fmt: skip
-    r"""The strict cascade's levels from ``first`` on, in one call, for levels without
-    inequality rows: each level restricted to the freedom :math:`y + N u` left above
-    (:func:`restrict_level`), its cost (:func:`level_cost`), its QP solved by the
-    unconstrained minimiser where that meets the bounds (on the levels ``free``
-    marks: :func:`free_minimiser`, or :func:`row_space_minimiser` for a level with
-    fewer rows than freedom and no price from above), :math:`y \mathrel{+}= N u` (in
-    place), and its weak directions handed down (:func:`hand_down`,
-    :func:`hand_down_rows`), as :func:`chester_qp.control.hierarchy.solve_cascade`
-    does level by level.
-
-    Level :math:`k`'s rows are ``starts[k]:starts[k + 1]`` of ``M`` and ``b``. The
-    freedom and price kept between levels (and calls) live in ``N_store`` and
-    ``P_store`` (flat, ``ny²`` each), their sizes in ``state``: ``state[0]`` columns
-    of ``N`` (``-1``: the identity, nothing fixed yet, ``y = 0``), ``state[1]`` the
-    size of the price (0: none). ``freedom[k]`` receives the level's dimension as it
-    starts.
-
-    Returns the number of levels when every level was solved, else the first level
-    ``k`` whose QP the minimiser does not solve, with its pieces in ``stop`` (flat):
-    :math:`H`, :math:`g`, :math:`CN`, :math:`lo`, :math:`hi`, :math:`MN` and
-    :math:`G = (MN)^T MN`, one after the other (see :func:`cascade_stop`), for a
-    backend and the hand-down. (Arrays are passed in, not returned: handing a new
-    array back to Python costs more than most of a level's arithmetic.)
-    """
-    levels = starts.size - 1
-    ny = y.size
-    for k in range(first, levels):
-        identity = state[0] < 0
-        dim = ny if identity else state[0]
-        freedom[k] = dim
-        if dim == 0:
-            continue
-        N = N_store[: ny * max(dim, 0)].reshape((ny, dim))
-        priced = state[1]
-        penalty = P_store[: priced * priced].reshape((priced, priced))
-        Mk, bk = M[starts[k] : starts[k + 1]], b[starts[k] : starts[k + 1]]
-        rows = Mk.shape[0]
-        if identity:
-            MN, r, CN, lo, hi = Mk, bk, C, lower, upper
-        else:
-            MN, r = np.empty((rows, dim)), np.empty(rows)
-            CN, lo, hi = np.empty((C.shape[0], dim)), np.empty(C.shape[0]), np.empty(C.shape[0])
-            restrict_level(Mk, bk, N, y, C, lower, upper, MN, r, CN, lo, hi)
-        u = np.empty(dim)
-        # Without a price from above, a level with fewer rows than freedom is solved in
-        # its row space, and its hand-down needs only MN: no dim × dim work at all
-        # unless a bound is active.
-        in_rows = free[k] and priced == 0 and rows < dim
-        G = np.empty((0, 0))
-        if not (in_rows and row_space_minimiser(MN, r, damping[k], CN, lo, hi, u)):
-            G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
-            level_cost(MN, r, damping[k], penalty, G, H, g)
-            if in_rows or not (free[k] and free_minimiser(H, g, CN, lo, hi, u)):
-                _keep_stop(H, g, CN, lo, hi, MN, G, stop)
-                return k
-        if identity:
-            y[:] = u
-        else:
-            for i in range(ny):
-                s = 0.0
-                for c in range(dim):
-                    s += N[i, c] * u[c]
-                y[i] += s
-        if k + 1 < levels and rows > 0:
-            basis = np.zeros((0, 0)) if identity else N
-            if rows < dim:
-                N_new, P_new = hand_down_rows(MN, sigma0[k], sv_tolerance, basis, penalty)
-            else:
-                N_new, P_new = hand_down(G, rows, sigma0[k], sv_tolerance, basis, penalty)
-            keep_freedom(N_new, P_new, state, N_store, P_store)
-    return levels
-
-
-@kernel
-def keep_freedom(N, penalty, state, N_store, P_store):
-    """A hand-down's freedom ``N`` and price into the stores of
-    :func:`cascade_levels` (flat, row by row) and their sizes into ``state``."""
-    columns, priced = N.shape[1], penalty.shape[0]
-    state[0], state[1] = columns, priced
-    N_store[: N.size] = N.ravel()
-    P_store[: priced * priced] = penalty.ravel()
-
-
-@kernel
-def _keep_stop(H, g, CN, lo, hi, MN, G, stop):
-    """The stopped level's pieces into ``stop``, one after the other (the order
-    :func:`cascade_stop` reads)."""
-    at = _put(H.ravel(), stop, 0)
-    at = _put(g, stop, at)
-    at = _put(CN.ravel(), stop, at)
-    at = _put(lo, stop, at)
-    at = _put(hi, stop, at)
-    at = _put(MN.ravel(), stop, at)
-    _put(G.ravel(), stop, at)
-
-
-@kernel
-def _put(part, stop, at):
-    for i in range(part.size):
-        stop[at + i] = part[i]
-    return at + part.size
-
-
-def cascade_stop(stop, dim, hard_rows, rows):
-    """Views of the pieces :func:`cascade_levels` left in ``stop`` for a level of
-    ``dim`` free directions, ``hard_rows`` hard inequalities and ``rows`` rows:
-    ``(H, g, CN, lo, hi, MN, G)``. Its size: :func:`cascade_stop_size`."""
-    sizes = [dim * dim, dim, hard_rows * dim, hard_rows, hard_rows, rows * dim]
-    ends = np.cumsum(sizes)
-    H = stop[: ends[0]].reshape(dim, dim)
-    g = stop[ends[0] : ends[1]]
-    CN = stop[ends[1] : ends[2]].reshape(hard_rows, dim)
-    lo, hi = stop[ends[2] : ends[3]], stop[ends[3] : ends[4]]
-    MN = stop[ends[4] : ends[5]].reshape(rows, dim)
-    G = stop[ends[5] : ends[5] + dim * dim].reshape(dim, dim)
-    return H, g, CN, lo, hi, MN, G
-
-
-def cascade_stop_size(ny, hard_rows, rows):
-    """The size of :func:`cascade_levels`' ``stop`` for ``ny`` unknowns, ``hard_rows``
-    hard inequalities and at most ``rows`` rows in a level."""
-    return 2 * ny * ny + ny + hard_rows * ny + 2 * hard_rows + rows * ny

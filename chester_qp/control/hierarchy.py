@@ -55,18 +55,15 @@ import numpy as np
 
 from ..errors import SolverError
 from ..kernels import (
-    cascade_levels,
-    cascade_stop,
-    cascade_stop_size,
     free_minimiser,
     hand_down,
     hand_down_rows,
-    keep_freedom,
     level_cost,
     normal_equations,
     restrict_level,
 )
 from ..solvers import QPBackend
+from .cascade_kernel import cascade_levels, cascade_stop, cascade_stop_size, keep_freedom
 from .wanted_change import floor_weak_directions
 
 __all__ = [
