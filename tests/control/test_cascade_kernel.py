@@ -1,0 +1,62 @@
+"""The cascade's compiled call: where it stops and what it leaves for the backend."""
+
+import numpy as np
+
+from chester_qp.control.cascade_kernel import cascade_levels, cascade_stop, cascade_stop_size
+
+EPS = 1e-6
+
+
+def test_the_call_stops_at_the_first_level_with_an_active_bound_and_leaves_its_qp():
+    # Level 0 (2 rows over 4 unknowns) meets its bounds; level 1 (4 rows) wants more
+    # than the bound on y₃ allows: the call stops there with level 1's QP in its
+    # freedom y = y₀ + N u, N the null space of level 0's rows.
+    rng = np.random.default_rng(0)
+    M0, b0 = rng.normal(size=(2, 4)), rng.normal(size=2) * 0.01
+    M1, b1 = np.eye(4), np.array([0.0, 0.0, 0.0, 5.0])
+    C, lower, upper = np.eye(4), -np.ones(4), np.ones(4)
+    M, b = np.vstack([M0, M1]), np.concatenate([b0, b1])
+    starts = np.array([0, 2, 6])
+    y, state = np.zeros(4), np.array([-1, 0])
+    N_store, P_store = np.empty(16), np.empty(16)
+    freedom = np.full(2, -1)
+    stop = np.empty(cascade_stop_size(4, 4, 4))
+    damping, sigma0 = np.array([EPS, EPS]), np.sqrt([EPS, EPS])
+    k = cascade_levels(
+        M, b, starts, 0, y, state, N_store, P_store, C, lower, upper, damping, sigma0, 1e-9,
+        np.array([True, True]), freedom, stop,
+    )  # fmt: skip
+    assert k == 1
+    assert freedom.tolist() == [4, 2]
+    # Level 0's step: the damped least-norm solution, y₀ = M0ᵀ (M0 M0ᵀ + εI)⁻¹ b0.
+    y0 = M0.T @ np.linalg.solve(M0 @ M0.T + EPS * np.eye(2), b0)
+    np.testing.assert_allclose(y, y0, rtol=0, atol=1e-12)
+    assert state[0] == 2 and state[1] == 0  # two null directions, no price
+    N = N_store[:8].reshape(4, 2)
+    np.testing.assert_allclose(M0 @ N, 0.0, atol=1e-12)
+    np.testing.assert_allclose(N.T @ N, np.eye(2), atol=1e-12)
+    H, g, CN, lo, hi, MN, G = cascade_stop(stop, 2, 4, 4)
+    np.testing.assert_allclose(MN, M1 @ N, atol=1e-12)
+    np.testing.assert_allclose(G, MN.T @ MN, atol=1e-12)
+    np.testing.assert_allclose(H, MN.T @ MN + EPS * np.eye(2), atol=1e-12)
+    np.testing.assert_allclose(g, -MN.T @ (b1 - M1 @ y0), atol=1e-12)
+    np.testing.assert_allclose(CN, C @ N, atol=1e-12)
+    np.testing.assert_allclose(lo, np.minimum(lower - C @ y0, 0.0), atol=1e-12)
+    np.testing.assert_allclose(hi, np.maximum(upper - C @ y0, 0.0), atol=1e-12)
+    # The unconstrained minimiser breaks a bound (why the call stopped).
+    u = np.linalg.solve(H, -g)
+    assert np.any(CN @ u > hi + 1e-9)
+
+
+def test_a_level_marked_inexact_always_stops_the_call():
+    M, b = np.eye(3), np.ones(3)
+    stop = np.empty(cascade_stop_size(3, 0, 3))
+    k = cascade_levels(
+        M, b, np.array([0, 3]), 0, np.zeros(3), np.array([-1, 0]), np.empty(9), np.empty(9),
+        np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.array([EPS]), np.array([1e-3]), 1e-9,
+        np.array([False]), np.full(1, -1), stop,
+    )  # fmt: skip
+    assert k == 0
+    H, g, *_ = cascade_stop(stop, 3, 0, 3)
+    np.testing.assert_allclose(H, (1 + EPS) * np.eye(3), atol=1e-15)
+    np.testing.assert_allclose(g, -np.ones(3), atol=1e-15)
