@@ -13,14 +13,16 @@ The task stacks are the examples' (``examples/quadruped_go1.py``,
 - arm: the end effector's full pose on a figure eight (level 0), the start posture
   (level 1).
 
-mink solves the same weighted problem (``mink.solve_ik``): a point is a
-``mink.FrameTask`` with orientation cost 0, a pose a ``mink.FrameTask``, the centre
-of mass a ``mink.ComTask`` with cost 0 on z, the posture a ``mink.PostureTask``;
-every cost is the level's weight in chester_qp's weighted mode, the gains are the
-fractions ``λ Δt`` with the feedforward velocity as a target shifted by ``v_d/λ``,
-the damping is chester_qp's level-0 damping, and the joint limits a
-``mink.ConfigurationLimit`` of gain 1 (``q + Δq`` within the limits, as
-``cq.JointLimits``).
+hqp corrects level 0 once after every step (``top_level_corrections=1``, as the
+examples do; its time and its error are of that one configuration); weighted does
+not (its step is mink's). mink solves the same weighted problem
+(``mink.solve_ik``): a point is a ``mink.FrameTask`` with orientation cost 0, a pose
+a ``mink.FrameTask``, the centre of mass a ``mink.ComTask`` with cost 0 on z, the
+posture a ``mink.PostureTask``; every cost is the level's weight in chester_qp's
+weighted mode, the gains are the fractions ``λ Δt`` with the feedforward velocity as
+a target shifted by ``v_d/λ``, the damping is chester_qp's level-0 damping, and the
+joint limits a ``mink.ConfigurationLimit`` of gain 1 (``q + Δq`` within the limits,
+as ``cq.JointLimits``).
 
 Every contender runs its own closed loop from the same start over the same goals;
 the contenders take turns within every repeat. A step's time covers setting its
@@ -64,6 +66,9 @@ SCRIPT = "robots"
 SHARED = ROOT.parent / "shared" / "robots"
 DT = 0.01
 GOALS = {"hqp": 0.5, "weighted": 0.3}
+# Gauss–Newton corrections of level 0 after every step, per mode (the examples'):
+# hqp's long steps leave level 0 its second-order error, which one correction removes.
+TOP_LEVEL_CORRECTIONS = {"hqp": 1, "weighted": 0}
 # The clock a step is timed with: wall time, or this process's CPU time (--clock cpu),
 # which a loaded machine's waiting for a core does not inflate.
 CLOCKS = {"wall": time.perf_counter_ns, "cpu": time.process_time_ns}
@@ -186,7 +191,16 @@ class Chester:
                 task = cq.PostureTask(s.targets, gain=s.gain, cost=1e-2)
             levels[s.level].append(task)
             self.tasks.append(task)
-        self.ctrl = cq.Controller(robot, levels, [cq.JointLimits()], mode=mode, solver="daqp")
+        # hqp as the examples run it: level 0 corrected once after every step (its
+        # time is in the table with its error).
+        self.ctrl = cq.Controller(
+            robot,
+            levels,
+            [cq.JointLimits()],
+            mode=mode,
+            solver="daqp",
+            top_level_corrections=TOP_LEVEL_CORRECTIONS[mode],
+        )
 
     def step(self, q: np.ndarray, goals: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
         for s, task, (p, v) in zip(self.specs, self.tasks, goals):

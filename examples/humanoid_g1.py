@@ -55,6 +55,9 @@ def main() -> None:
         constraints=[cq.JointLimits()],
         mode=args.mode,
         solver=args.solver,
+        # The feet held to second order: one Gauss–Newton correction of level 0 after
+        # every step takes off the step's curvature error (µm, growing with the step).
+        top_level_corrections=1,
     )
 
     poses = {f: robot.frame_pose(q, f) for f in feet}

@@ -54,6 +54,9 @@ def main() -> None:
         constraints=[cq.JointLimits()],
         mode=args.mode,
         solver=args.solver,
+        # The feet held to second order: one Gauss–Newton correction of level 0 after
+        # every step takes off the step's curvature error (µm, growing with the step).
+        top_level_corrections=1,
     )
 
     feet0 = {f: robot.frame_position(q, f) for f in feet}

@@ -42,6 +42,7 @@ from .records import StepDetails, StepInfo
 from .reduction import Reduction
 from .stack import TaskStack
 from .step_input import StepInput
+from .top_level import MAX_CORRECTIONS, TopLevelCorrector
 
 __all__ = ["MODES", "ON_INFEASIBLE", "Controller"]
 
@@ -120,6 +121,25 @@ class Controller:
         settles such a leg. It costs a small SVD per curved task and level at every
         step (on the skate, about 1.5–2 × the hqp step), so turn it on where goals go
         out of reach at a singularity, as the ``reach`` scenario does.
+    top_level_corrections
+        How many Gauss–Newton corrections of level 0 alone follow every QP step (see
+        :mod:`~chester_qp.control.top_level`): a step is linear, so level 0's tasks
+        on curved rows (points, frames, the centre of mass) end it off their linear
+        prediction by its second-order term, which grows with the whole step; in
+        ``hqp``, where the lower levels are served in full, that term is what is
+        left of level 0's tracking (a few µm on a humanoid's feet at 10 ms steps).
+        Each correction evaluates level 0 at the new configuration and takes the
+        damped least-norm step back to that prediction in the free unknowns (locks,
+        prescriptions and couplings hold), within the hard bounds (a QP when one is
+        met), integrated on the manifold; one leaves an error of the order of the
+        first's square. 0, the default, makes none; 1 is the choice for legged
+        robots (on G1 and Go1, the feet's error after a step falls from 2–9 µm to
+        1e-11 m, for one more kinematics pass and a small solve per step). An
+        integer from 0 to :data:`~chester_qp.control.top_level.MAX_CORRECTIONS`,
+        for the QP modes, with chester_qp's own tasks in level 0 (``dls``, the
+        report's controller, makes none, as it ignores ``residual_damping``; so does
+        a controller whose level 0 has no curved task: its value is exactly the
+        step's prediction).
     solver_settings
         Extra keyword arguments for the backend.
     outside_limits
@@ -153,6 +173,7 @@ class Controller:
         sv_tolerance: float = 1e-9,
         singular_threshold: float | Sequence[float] | None = None,
         residual_damping: float = 0.0,
+        top_level_corrections: int = 0,
         solver_settings: Mapping[str, object] | None = None,
         outside_limits: str = "raise",
     ) -> None:
@@ -192,6 +213,7 @@ class Controller:
         self.reach_tolerance = as_number(reach_tolerance, "reach_tolerance", minimum=0.0)
         self.sv_tolerance = as_number(sv_tolerance, "sv_tolerance", minimum=0.0)
         self.residual_damping = as_number(residual_damping, "residual_damping", minimum=0.0)
+        self.top_level_corrections = _corrections(top_level_corrections)
         gamma = as_number(dls_damping, "dls_damping", minimum=0.0)
         self.reduction = Reduction(robot, constraints, enforce_limits=self.mode != "dls")
         check_tasks_can_move(self.tasks, self.task_names, robot, self.reduction)
@@ -219,7 +241,20 @@ class Controller:
                 self.level_weights,
                 self.residual_damping,
             )
-            self._stepper = QPStepper(self.reduction, self._stack, kinematics, qp, report)
+            corrector = None
+            if self.top_level_corrections:
+                corrector = TopLevelCorrector(
+                    self.levels[0],
+                    robot.mj_model,
+                    self.reduction,
+                    kinematics,
+                    backends(),  # its own: a backend's workspace stays level 0's
+                    float(self.damping[0]),
+                    self.top_level_corrections,
+                )
+            self._stepper = QPStepper(
+                self.reduction, self._stack, kinematics, qp, report, corrector
+            )
         self._input = StepInput(robot, self.tasks)
         self._stepping = threading.Lock()
         # The policies, as the step reads them.
@@ -274,6 +309,8 @@ class Controller:
         for k, level in enumerate(self.levels):
             lines.append(f"  level {k}: " + ", ".join(repr(t) for t in level))
         lines.append(f"  free joints: {self.free_joints}")
+        if self.top_level_corrections and self.mode != "dls":
+            lines.append(f"  level 0 corrected {self.top_level_corrections}× after each step")
         return "\n".join(lines)
 
     # -- one step --------------------------------------------------------------------
@@ -345,3 +382,18 @@ class Controller:
             infeasible=problem,
             details=lambda: held,
         )
+
+
+def _corrections(value: object) -> int:
+    """``top_level_corrections`` checked: an integer from 0 to
+    :data:`~.top_level.MAX_CORRECTIONS`."""
+    if (
+        isinstance(value, (bool, np.bool_))
+        or not isinstance(value, (int, np.integer))
+        or not 0 <= int(value) <= MAX_CORRECTIONS
+    ):
+        raise InvalidInputError(
+            f"top_level_corrections must be an integer from 0 to {MAX_CORRECTIONS} (0: none, "
+            f"1: one Gauss–Newton correction of level 0 per step); got {value!r}"
+        )
+    return int(value)

@@ -30,6 +30,7 @@ from .kinematics import KinematicsUpdate
 from .records import DeferredDetails, FigureLayout, StepDetails, StepInfo, StepRows
 from .reduction import Reduction
 from .stack import TaskStack
+from .top_level import TopLevelCorrector
 from .wanted_change import WantedChange
 
 __all__ = ["HardBlock", "QPSettings", "QPStepper", "TaskBounds", "TaskReport"]
@@ -248,6 +249,8 @@ class QPStepper:
         The mode, backends and numbers.
     report
         What the step's record says of the tasks.
+    corrector
+        The corrections of level 0 after every step (:mod:`~.top_level`), if any.
     """
 
     def __init__(
@@ -257,6 +260,7 @@ class QPStepper:
         kinematics: KinematicsUpdate,
         settings: QPSettings,
         report: TaskReport,
+        corrector: TopLevelCorrector | None = None,
     ) -> None:
         self.reduction, self.stack, self.kinematics = reduction, stack, kinematics
         self.settings, self.report = settings, report
@@ -271,6 +275,10 @@ class QPStepper:
         # Whether a step's record names some hard constraint's rows (collision
         # avoidance's pairs): without one, a step gathers no blocks.
         self._labelled = any(hasattr(c, "step_row_labels") for c in reduction.per_step)
+        # Without a curved task in level 0 its value is the step's prediction:
+        # nothing to correct, and nothing to pay for.
+        self._corrector = corrector if corrector is not None and corrector.active else None
+        self._level0 = stack.level_slices[0]
 
     def step(self, q: np.ndarray, dq_fixed: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         """One step from ``q`` with the fixed joints' change ``dq_fixed``."""
@@ -295,16 +303,26 @@ class QPStepper:
         result = self._solve(M, b, C, lower, upper, bounds)
         t3 = time.perf_counter()
         dq, q_next = self.reduction.finish(q, known, result.y)
+        timings = {
+            "kinematics": t1 - t0,
+            "assembly": t2 - t1,
+            "solve": t3 - t2,
+            "qp": sum(result.solve_times),
+        }
+        correction = None
+        if self._corrector is not None:
+            # The record's rows and residuals stay the QP step's (its linear account);
+            # the correction says what it did apart.
+            top = self._level0
+            q_next, correction, timings["correction"] = self._corrector(
+                q_next, dq, A[top], E[top], dt
+            )
         q_seen = q_next.copy()  # q_next is the caller's: the details keep their own
         info = StepInfo(
             mode=self.settings.mode,
             solver=self.settings.solver,
-            timings={
-                "kinematics": t1 - t0,
-                "assembly": t2 - t1,
-                "solve": t3 - t2,
-                "qp": sum(result.solve_times),
-            },
+            timings=timings,
+            top_level_correction=correction,
             freedom=result.freedom,
             fallback_solver=result.fallback_used,
             unsolved_levels=result.unsolved,

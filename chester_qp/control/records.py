@@ -21,11 +21,14 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from .linalg import condition_numbers, stacked_condition_numbers
+
+if TYPE_CHECKING:
+    from .top_level import TopLevelCorrection
 
 __all__ = ["DeferredDetails", "FigureLayout", "StepDetails", "StepInfo", "StepRows"]
 
@@ -205,6 +208,10 @@ class StepInfo:
     unsolved_levels
         Levels below the first whose QP no backend solved: they kept the step of the
         levels above (always feasible), and got nothing of their own.
+    top_level_correction
+        What the Gauss–Newton corrections of level 0 after the step did (the
+        controller's ``top_level_corrections``; None without them). The residuals
+        and rows of the record are the QP step's, before them.
     task_residuals
         ``{task: ‖J Δq − r‖}``: how much of its wanted change the step could not give.
     out_of_reach
@@ -239,6 +246,7 @@ class StepInfo:
     fallback_solver: str | None = None
     infeasible: str | None = None
     unsolved_levels: list[int] = field(default_factory=list)
+    top_level_correction: TopLevelCorrection | None = None
     details: Callable[[], StepDetails] | None = field(default=None, repr=False, compare=False)
 
     @cached_property

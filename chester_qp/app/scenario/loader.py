@@ -61,6 +61,7 @@ _MODELS = {"chester": Chester}
 _CONTROLLER_KEYS = (
     "mode", "solver", "damping", "level_weights", "dls_damping", "reach_tolerance",
     "singular_threshold", "on_infeasible", "fallback_solvers", "residual_damping",
+    "top_level_corrections",
 )  # fmt: skip
 
 _TABLES = (

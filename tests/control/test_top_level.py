@@ -1,0 +1,197 @@
+"""The top level's corrections after a QP step (``top_level_corrections``): level 0
+held to second order on a floating-base robot, the lower levels, the hard bounds and
+the fixed joints as they were, and the option checked."""
+
+from pathlib import Path
+
+import mink
+import numpy as np
+import pytest
+
+import chester_qp as cq
+from chester_qp.control.top_level import MAX_CORRECTIONS, TopLevelCorrection
+
+MODEL = Path(__file__).parent / "models" / "floating_quadruped.xml"
+FEET = ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
+DT = 0.01
+STEPS = 60
+
+
+@pytest.fixture(scope="module")
+def quadruped():
+    return cq.Robot(MODEL)
+
+
+def _sway(p0, t):
+    """The trunk's goal: 3 cm side to side at 1 Hz, rising 5 cm/s (within reach over
+    the run), and its velocity."""
+    w = 2 * np.pi
+    position = p0 + [0.0, 0.03 * np.sin(w * t), 0.05 * t]
+    velocity = np.array([0.0, 0.03 * w * np.cos(w * t), 0.05])
+    return position, velocity
+
+
+def _run(robot, corrections, constraints=(), mode="hqp", steps=STEPS, trunk_goal=_sway):
+    """Feet held at gain 100/s (the whole error corrected each step), the trunk's pose
+    below, the start posture last; returns per step the feet's largest distance from
+    their goals, the trunk's distance from its goal, the configurations and records."""
+    q = robot.q_keyframe("stand")
+    feet = [cq.PointTask(f, gain=100.0, name=f) for f in FEET]
+    goals = [robot.frame_position(q, f) for f in FEET]
+    for task, goal in zip(feet, goals):
+        task.set_target(goal)
+    p0, r0 = robot.frame_pose(q, "trunk")
+    trunk = cq.FrameTask("trunk", gain=10.0)
+    hinges = {j: float(q[robot.joint_index(j)]) for j in robot.joint_names if "_joint" in j}
+    posture = cq.PostureTask(hinges, gain=2.0, cost=1e-2)
+    ctrl = cq.Controller(
+        robot,
+        [feet, [trunk], [posture]],
+        [cq.JointLimits(), *constraints],
+        mode=mode,
+        top_level_corrections=corrections,
+    )
+    feet_error, trunk_error, qs, infos = [], [], [], []
+    for k in range(1, steps + 1):
+        # The goal at the step's start, its velocity at the step's end.
+        position, velocity = trunk_goal(p0, (k - 1) * DT)[0], trunk_goal(p0, k * DT)[1]
+        trunk.set_target(position, r0, velocity=velocity)
+        q, info = ctrl.step(q, DT)
+        feet_error.append(
+            max(np.linalg.norm(robot.frame_position(q, f) - g) for f, g in zip(FEET, goals))
+        )
+        trunk_error.append(
+            np.linalg.norm(robot.frame_position(q, "trunk") - trunk_goal(p0, k * DT)[0])
+        )
+        qs.append(q.copy())
+        infos.append(info)
+    return np.array(feet_error), np.array(trunk_error), qs, infos
+
+
+def test_one_correction_holds_the_feet_ten_times_closer(quadruped):
+    plain, trunk_plain, _, infos_plain = _run(quadruped, 0)
+    held, trunk_held, qs, infos = _run(quadruped, 1)
+    # Without corrections the feet end each step off by the step's curvature error
+    # (about 1e-5 m here); the linear residual is far below it.
+    assert plain.max() > 1e-6
+    assert held.max() <= plain.max() / 10
+    assert held.max() <= 1e-9  # the order of the first error's square
+    assert infos_plain[-1].top_level_correction is None
+    record = infos[-1].top_level_correction
+    assert isinstance(record, TopLevelCorrection)
+    assert len(record.errors) == len(record.sizes) == 1
+    assert 0 < record.sizes[0] < 1e-4 and not record.unsolved
+    assert "correction" in infos[-1].timings
+    # A least-norm correction moves the lower levels by about its own size at every
+    # step (the trunk by up to 0.9 × the feet's uncorrected error here), which the
+    # trunk's gain takes back at 10 % a step: its tracking (0.45 mm off its moving
+    # goal at most) changes by no more than ten times the feet's uncorrected error.
+    assert trunk_plain.max() > 30 * plain.max()
+    np.testing.assert_allclose(trunk_held, trunk_plain, rtol=0, atol=10 * plain.max())
+    for q in qs:
+        assert np.all(np.isfinite(q))
+        assert np.all(q >= quadruped.lower - 1e-9) and np.all(q <= quadruped.upper + 1e-9)
+
+
+def test_two_corrections_square_the_error(quadruped):
+    _, _, _, infos = _run(quadruped, 2, steps=10)
+    for info in infos[1:]:
+        first, second = info.top_level_correction.errors
+        # Gauss–Newton: the second starts from about the first's square (relative to
+        # the rows' scale, 1 here), far below the first.
+        assert second <= max(first**2 * 1e3, 1e-14)
+        assert second < first
+
+
+@pytest.mark.filterwarnings("ignore:task 'posture'")  # its row on the prescribed hip
+def test_fixed_joints_and_couplings_hold(quadruped):
+    """A locked ball joint stays bit for bit, a prescribed hinge at its value, a
+    coupling of two hips exact, with the feet still ten times closer."""
+    lock = cq.JointLock(["tail_ball"])
+    prescribed = cq.Prescribed(["RL_hip_joint"])
+    prescribed.set_values([0.0])  # where it starts: the feet stay within reach
+    coupling = cq.Coupling({"FR_hip_joint": 1.0, "FL_hip_joint": 1.0}, 0.0)
+    constraints = [lock, prescribed, coupling]
+    plain, *_ = _run(quadruped, 0, constraints)
+    held, _, qs, _ = _run(quadruped, 1, constraints)
+    assert held.max() <= plain.max() / 10
+    start = quadruped.q_keyframe("stand")
+    tail = quadruped.joint_qpos("tail_ball")
+    rl = quadruped.joint_index("RL_hip_joint")
+    fr, fl = quadruped.joint_index("FR_hip_joint"), quadruped.joint_index("FL_hip_joint")
+    for q in qs:
+        np.testing.assert_array_equal(q[tail], start[tail])
+        assert q[rl] == 0.0
+        assert abs(q[fr] + q[fl]) <= 1e-15
+    quaternion = qs[-1][quadruped.joint_qpos("root")][3:]
+    assert abs(np.linalg.norm(quaternion) - 1.0) <= 1e-12
+
+
+def _crouch(p0, t):
+    """The trunk's goal: down at 0.5 m/s, past what the knees' limit allows."""
+    return p0 + [0.0, 0.0, -0.5 * t], np.array([0.0, 0.0, -0.5])
+
+
+def test_the_corrections_keep_the_joint_limits(quadruped):
+    """The trunk pushed down until the knees reach their limit: corrections that
+    would cross it are solved within it, and every step ends within the limits."""
+    held, _, qs, infos = _run(quadruped, 1, steps=80, trunk_goal=_crouch)
+    assert any(info.active for info in infos)  # the knees reach their limit
+    assert any(info.top_level_correction.bounded for info in infos)  # and a correction meets it
+    for q in qs:
+        assert np.all(q >= quadruped.lower - 1e-12) and np.all(q <= quadruped.upper + 1e-12)
+    plain, *_ = _run(quadruped, 0, steps=80, trunk_goal=_crouch)
+    assert held.max() <= plain.max() / 10
+
+
+def test_speed_limits_bound_the_whole_step(quadruped):
+    """With speed limits, the step and its correction together stay within them."""
+    speed = {j: 1.5 for j in quadruped.joint_names if "_joint" in j}
+    _, _, qs, _ = _run(quadruped, 1, [cq.VelocityLimits(speed)], steps=30, trunk_goal=_crouch)
+    previous = quadruped.q_keyframe("stand")
+    index = [quadruped.joint_index(j) for j in speed]
+    for q in qs:
+        assert np.abs(q[index] - previous[index]).max() <= 1.5 * DT + 1e-12
+        previous = q
+
+
+def test_weighted_mode_is_corrected_too(quadruped):
+    plain, *_ = _run(quadruped, 0, mode="weighted", steps=20)
+    held, *_ = _run(quadruped, 1, mode="weighted", steps=20)
+    assert held.max() < plain.max()
+
+
+@pytest.mark.parametrize("value", [-1, MAX_CORRECTIONS + 1, 1.5, True, "1", None])
+def test_bad_counts_are_refused_by_name(quadruped, value):
+    with pytest.raises(cq.InvalidInputError, match="top_level_corrections"):
+        cq.Controller(quadruped, [[cq.PointTask("FR_foot")]], top_level_corrections=value)
+
+
+def test_a_mink_task_in_level_0_is_refused(quadruped):
+    task = mink.FrameTask("trunk", "body", position_cost=1.0, orientation_cost=1.0)
+    with pytest.raises(cq.TaskDefinitionError, match="top_level_corrections"):
+        cq.Controller(quadruped, [[task]], top_level_corrections=1)
+    cq.Controller(quadruped, [[task]])  # without corrections, as before
+
+
+def test_linear_level_0_and_dls_make_none(robot):
+    posture = cq.PostureTask({"front_right_leg": 0.3}, gain=5.0)
+    ctrl = cq.Controller(robot, [[posture]], top_level_corrections=1)
+    _, info = ctrl.step(robot.q_neutral(), DT)
+    assert info.top_level_correction is None  # a linear level: nothing to correct
+    toe = cq.PointTask("front_right_toe_link", gain=20.0)
+    toe.set_target(robot.frame_position(robot.q_neutral(), "front_right_toe_link"))
+    dls = cq.Controller(robot, [[toe]], mode="dls", top_level_corrections=1)
+    _, info = dls.step(robot.q_neutral(), DT)
+    assert info.top_level_correction is None
+    assert "corrected" not in dls.describe()
+    qp = cq.Controller(robot, [[toe]], top_level_corrections=2)
+    assert "level 0 corrected 2×" in qp.describe()
+
+
+def test_a_scenario_file_sets_it(tmp_path):
+    scenario = cq.load_scenario("skate", overrides={"controller.top_level_corrections": 1})
+    ctrl, _ = scenario.build_controller()
+    assert ctrl.top_level_corrections == 1
+    with pytest.raises(cq.ScenarioError, match="top_level_corrections"):
+        cq.load_scenario("skate", overrides={"controller.top_level_corrections": -2})
