@@ -13,16 +13,19 @@ The task stacks are the examples' (``examples/quadruped_go1.py``,
 - arm: the end effector's full pose on a figure eight (level 0), the start posture
   (level 1).
 
-hqp corrects level 0 once after every step (``top_level_corrections=1``, as the
-examples do; its time and its error are of that one configuration); weighted does
-not (its step is mink's). mink solves the same weighted problem
-(``mink.solve_ik``): a point is a ``mink.FrameTask`` with orientation cost 0, a pose
-a ``mink.FrameTask``, the centre of mass a ``mink.ComTask`` with cost 0 on z, the
-posture a ``mink.PostureTask``; every cost is the level's weight in chester_qp's
-weighted mode, the gains are the fractions ``λ Δt`` with the feedforward velocity as
-a target shifted by ``v_d/λ``, the damping is chester_qp's level-0 damping, and the
-joint limits a ``mink.ConfigurationLimit`` of gain 1 (``q + Δq`` within the limits,
-as ``cq.JointLimits``).
+On Go1 and G1, hqp corrects level 0 once after every step
+(``top_level_corrections=1``, as their examples do; its time and its error are of
+that one configuration); weighted does not (its step is mink's), nor does the arm
+(whose level-0 error is its lag behind a moving goal).
+
+mink solves the same weighted problem (``mink.solve_ik``): a point is a
+``mink.FrameTask`` with orientation cost 0, a pose a ``mink.FrameTask``, the centre
+of mass a ``mink.ComTask`` with cost 0 on z, the posture a ``mink.PostureTask``;
+every cost is the level's weight in chester_qp's weighted mode, the gains are the
+fractions ``λ Δt`` with the feedforward velocity as a target shifted by ``v_d/λ``,
+the damping is chester_qp's level-0 damping, and the joint limits a
+``mink.ConfigurationLimit`` of gain 1 (``q + Δq`` within the limits, as
+``cq.JointLimits``).
 
 Every contender runs its own closed loop from the same start over the same goals;
 the contenders take turns within every repeat. A step's time covers setting its
@@ -66,9 +69,11 @@ SCRIPT = "robots"
 SHARED = ROOT.parent / "shared" / "robots"
 DT = 0.01
 GOALS = {"hqp": 0.5, "weighted": 0.3}
-# Gauss–Newton corrections of level 0 after every step, per mode (the examples'):
-# hqp's long steps leave level 0 its second-order error, which one correction removes.
-TOP_LEVEL_CORRECTIONS = {"hqp": 1, "weighted": 0}
+# Gauss–Newton corrections of level 0 after every hqp step, per robot, as its example
+# makes them: the legged robots' long hqp steps leave their feet the step's
+# second-order error, which one correction removes; the arm's level-0 error is its lag
+# behind a moving goal, which a correction does not change.
+TOP_LEVEL_CORRECTIONS = {"Go1": 1, "G1": 1, "arm": 0}
 # The clock a step is timed with: wall time, or this process's CPU time (--clock cpu),
 # which a loaded machine's waiting for a core does not inflate.
 CLOCKS = {"wall": time.perf_counter_ns, "cpu": time.process_time_ns}
@@ -175,7 +180,7 @@ CASES = [
 class Chester:
     """chester_qp's controller on a stack."""
 
-    def __init__(self, robot: cq.Robot, specs: list[Spec], mode: str) -> None:
+    def __init__(self, robot: cq.Robot, specs: list[Spec], mode: str, corrections: int = 0) -> None:
         self.name = f"{mode} + daqp"
         self.robot, self.specs = robot, specs
         levels: list[list[object]] = [[] for _ in range(max(s.level for s in specs) + 1)]
@@ -191,15 +196,13 @@ class Chester:
                 task = cq.PostureTask(s.targets, gain=s.gain, cost=1e-2)
             levels[s.level].append(task)
             self.tasks.append(task)
-        # hqp as the examples run it: level 0 corrected once after every step (its
-        # time is in the table with its error).
         self.ctrl = cq.Controller(
             robot,
             levels,
             [cq.JointLimits()],
             mode=mode,
             solver="daqp",
-            top_level_corrections=TOP_LEVEL_CORRECTIONS[mode],
+            top_level_corrections=corrections,
         )
 
     def step(self, q: np.ndarray, goals: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
@@ -333,7 +336,9 @@ def main() -> None:
     for name, source, path, floating, build in models:
         robot = _robots.load_robot(path, floating)
         q0, specs = build(robot)
-        hqp, weighted = Chester(robot, specs, "hqp"), Chester(robot, specs, "weighted")
+        # hqp as the examples run it (its time is in the table with its error).
+        hqp = Chester(robot, specs, "hqp", TOP_LEVEL_CORRECTIONS[name])
+        weighted = Chester(robot, specs, "weighted")
         peer = Mink(robot, specs, weighted.ctrl.level_weights, float(weighted.ctrl.damping[0]))
         contenders = [hqp, weighted, peer]
         results = {c.name: Result() for c in contenders}

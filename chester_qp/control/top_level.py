@@ -157,9 +157,13 @@ class TopLevelCorrector:
         #: Whether a correction can do anything: without a curved task, level 0's
         #: value is exactly the step's prediction.
         self.active = bool(curved[self.rows].any())
-        nv = model.nv
+        nv, ny = model.nv, reduction.unknowns
         self._zero = np.zeros(nv)  # the fixed joints' change: they are where the step put them
+        # A correction's own arrays, kept from step to step (none reaches the record).
         self._A, self._r, self._E = np.zeros((rows, nv)), np.empty(rows), np.empty(rows)
+        held = np.arange(rows)[self.rows].size
+        self._ones = np.ones(held)
+        self._H, self._g = np.empty((ny, ny)), np.empty(ny)
         bounds = reduction.bounds
         self._speed = bounds.joints.speed[bounds.bounded] if bounds.speed_bounded else None
         # The rows' costs, and the cost arrays they were made of: a task's cost setter
@@ -264,9 +268,8 @@ class TopLevelCorrector:
     ) -> tuple[np.ndarray, bool]:
         """``(y, bounded)``: the damped least-squares correction, or the QP's when
         that one breaks a bound."""
-        ny = M.shape[1]
-        H, g, y = np.empty((ny, ny)), np.empty(ny), np.empty(ny)
-        normal_equations(M, b, np.ones(b.size), self.damping, H, g)
+        H, g, y = self._H, self._g, np.empty(M.shape[1])
+        normal_equations(M, b, self._ones, self.damping, H, g)
         if C is None:
             if free_minimiser(H, g, _NO_ROWS, _NO_VALUES, _NO_VALUES, y):
                 return y, False
