@@ -134,7 +134,10 @@ class Controller:
         met), integrated on the manifold; one leaves an error of the order of the
         first's square. 0, the default, makes none; 1 is the choice for legged
         robots (on G1 and Go1, the feet's error after a step falls from 2–9 µm to
-        1e-11 m, for one more kinematics pass and a small solve per step). An
+        1e-11 m; a correction is one more kinematics pass, level 0's rows and a small
+        solve, about a quarter of their hqp step). The lower levels move by about
+        the correction's size (µm: the hands and the trunk of these robots, 0.03–0.16
+        mm behind their moving goals, end 3–5 % further off, RMS). An
         integer from 0 to :data:`~chester_qp.control.top_level.MAX_CORRECTIONS`,
         for the QP modes, with chester_qp's own tasks in level 0 (``dls``, the
         report's controller, makes none, as it ignores ``residual_damping``; so does

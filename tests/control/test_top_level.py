@@ -2,11 +2,13 @@
 held to second order on a floating-base robot, the lower levels, the hard bounds and
 the fixed joints as they were, and the option checked."""
 
+import warnings
 from pathlib import Path
 
 import mink
 import numpy as np
 import pytest
+from conftest import EXAMPLE_ROBOTS, needs_example_robot_data
 
 import chester_qp as cq
 from chester_qp.control.top_level import MAX_CORRECTIONS, TopLevelCorrection
@@ -15,6 +17,13 @@ MODEL = Path(__file__).parent / "models" / "floating_quadruped.xml"
 FEET = ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
 DT = 0.01
 STEPS = 60
+G1 = "g1_description/urdf/g1_29dof_rev_1_0.urdf"
+G1_BENT = {
+    "hip_pitch_joint": -0.3,
+    "knee_joint": 0.6,
+    "ankle_pitch_joint": -0.3,
+    "elbow_joint": 0.8,
+}
 
 
 @pytest.fixture(scope="module")
@@ -195,3 +204,79 @@ def test_a_scenario_file_sets_it(tmp_path):
     assert ctrl.top_level_corrections == 1
     with pytest.raises(cq.ScenarioError, match="top_level_corrections"):
         cq.load_scenario("skate", overrides={"controller.top_level_corrections": -2})
+
+
+@needs_example_robot_data
+def test_a_humanoid_holds_its_feet_to_1e_10_m():
+    """example-robot-data's G1 (29 joints and a free base): both feet held in full
+    pose at 100/s, the hands on 5 cm circles below them, the start posture last. hqp's
+    steps leave the feet a few µm off; one correction leaves them 1e-10 m off."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # meshes MuJoCo cannot read
+        robot = cq.Robot(EXAMPLE_ROBOTS / G1, floating_base=True)
+    q0 = robot.q_neutral()
+    q0[robot.joint_qpos(robot.joint_names[0])[2]] = 0.76
+    for joint, value in G1_BENT.items():
+        for name in robot.joint_names:
+            if name.endswith(joint):
+                q0[robot.joint_index(name)] = value
+    feet = ["left_ankle_roll_link", "right_ankle_roll_link"]
+    hands = ["left_rubber_hand", "right_rubber_hand"]
+    poses = [robot.frame_pose(q0, f) for f in feet]
+    starts = [robot.frame_position(q0, h) for h in hands]
+
+    def run(corrections):
+        foot_tasks = [cq.FrameTask(f, gain=100.0, name=f) for f in feet]
+        for task, (p, r) in zip(foot_tasks, poses):
+            task.set_target(p, r)
+        hand_tasks = [cq.PointTask(h, gain=20.0, name=h) for h in hands]
+        hinges = {
+            j: float(q0[robot.joint_index(j)])
+            for j in robot.joint_names
+            if robot.joint_type(j) != "free"
+        }
+        posture = cq.PostureTask(hinges, gain=2.0, cost=1e-2)
+        ctrl = cq.Controller(
+            robot,
+            [foot_tasks, hand_tasks, [posture]],
+            [cq.JointLimits()],
+            top_level_corrections=corrections,
+        )
+        q, feet_error, hand_error = q0.copy(), [], []
+        w = np.pi  # rad/s
+        for k in range(1, 41):
+            for task, h0 in zip(hand_tasks, starts):
+                t, s, c = (k - 1) * DT, np.sin(w * k * DT), np.cos(w * k * DT)
+                goal = h0 + 0.05 * np.array([0.0, np.sin(w * t), np.cos(w * t) - 1.0])
+                task.set_target(goal, 0.05 * w * np.array([0.0, c, -s]))
+            q, _ = ctrl.step(q, DT)
+            assert np.all(np.isfinite(q))
+            assert np.all(q >= robot.lower - 1e-9) and np.all(q <= robot.upper + 1e-9)
+            at = [robot.frame_position(q, f) for f in feet]
+            feet_error.append(max(np.linalg.norm(a - p) for a, (p, _) in zip(at, poses)))
+            goals = [h0 + 0.05 * np.array([0.0, s, c - 1.0]) for h0 in starts]
+            at = [robot.frame_position(q, h) for h in hands]
+            hand_error.append(max(np.linalg.norm(a - g) for a, g in zip(at, goals)))
+        return np.array(feet_error), np.array(hand_error)
+
+    plain, hands_plain = run(0)
+    held, hands_held = run(1)
+    assert plain.max() > 1e-6
+    assert held.max() <= plain.max() / 10 and held.max() <= 1e-10
+    # The hands (0.1-0.2 mm behind their moving goals) change by less than twice the
+    # feet's uncorrected error.
+    assert hands_plain.max() > 10 * plain.max()
+    np.testing.assert_allclose(hands_held, hands_plain, rtol=0, atol=2 * plain.max())
+
+
+def test_goals_out_of_reach_at_a_singularity_stay_smooth():
+    """The reach scenario (the toes at level 0 go out of reach as the legs straighten,
+    with the file's residual damping): with a correction per step the joints stay as
+    slow as without it (below 10 rad/s, within 10 %), and the toes as far off."""
+    scenario = cq.load_scenario("reach")
+    rolls = [scenario.run(duration=6.0, top_level_corrections=n) for n in (0, 1)]
+    speeds = [np.abs(np.diff(roll.q, axis=0)).max() / DT for roll in rolls]
+    assert speeds[1] < 10.0 and speeds[1] <= 1.1 * speeds[0]
+    for name, plain in rolls[0].task_error.items():
+        held = rolls[1].task_error[name]
+        assert np.sqrt(np.mean(held**2)) <= np.sqrt(np.mean(plain**2)) + 1e-4  # m
