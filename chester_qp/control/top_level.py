@@ -162,6 +162,7 @@ class TopLevelCorrector:
         # A correction's own arrays, kept from step to step (none reaches the record).
         self._A, self._r, self._E = np.zeros((rows, nv)), np.empty(rows), np.empty(rows)
         held = np.arange(rows)[self.rows].size
+        self._all_rows = held == rows  # every row held: no row to pick out
         self._ones = np.ones(held)
         self._H, self._g = np.empty((ny, ny)), np.empty(ny)
         bounds = reduction.bounds
@@ -208,7 +209,7 @@ class TopLevelCorrector:
         start = time.perf_counter()
         cost = self._row_costs()
         target = cost * E0 + A0 @ dq  # the value the step predicted for level 0
-        moved = dq.copy()  # the step's change so far, for speed limits
+        moved = dq.copy() if self._speed is not None else dq  # the change so far
         q = q_next
         errors: list[float] = []
         sizes: list[float] = []
@@ -219,11 +220,14 @@ class TopLevelCorrector:
             A.fill(0.0)  # every task type writes only the entries of its rows it uses
             self.stack.evaluate_into(self.kinematics.configuration, dt, True, A, r, E)
             d = cost * E - target
-            d[self.linear_rows] = 0.0
-            d = d[self.rows]
+            if self.linear_rows.size:
+                d[self.linear_rows] = 0.0
+            held = A
+            if not self._all_rows:
+                d, held = d[self.rows], A[self.rows]
             errors.append(math.sqrt(d @ d))
             known, M, b, (C, lower, upper) = self.reduction.reduce(
-                A[self.rows], -d, q, self._zero, dt, self.kinematics.configuration
+                held, -d, q, self._zero, dt, self.kinematics.configuration
             )
             if self._speed is not None and lower is not None and upper is not None:
                 self._bound_speed(moved, known, dt, lower, upper)
@@ -234,7 +238,8 @@ class TopLevelCorrector:
                 break
             bounded = bounded or met
             delta, q = self.reduction.finish(q, known, y)
-            moved += delta
+            if self._speed is not None:
+                moved += delta
             sizes.append(math.sqrt(delta @ delta))
         record = TopLevelCorrection(tuple(errors), tuple(sizes), bounded, unsolved)
         return q, record, time.perf_counter() - start

@@ -40,7 +40,7 @@ def _sway(p0, t):
     return position, velocity
 
 
-def _run(robot, corrections, constraints=(), mode="hqp", steps=STEPS, trunk_goal=_sway):
+def _run(robot, corrections, constraints=(), mode="hqp", steps=STEPS, trunk_goal=_sway, level0=()):
     """Feet held at gain 100/s (the whole error corrected each step), the trunk's pose
     below, the start posture last; returns per step the feet's largest distance from
     their goals, the trunk's distance from its goal, the configurations and records."""
@@ -55,7 +55,7 @@ def _run(robot, corrections, constraints=(), mode="hqp", steps=STEPS, trunk_goal
     posture = cq.PostureTask(hinges, gain=2.0, cost=1e-2)
     ctrl = cq.Controller(
         robot,
-        [feet, [trunk], [posture]],
+        [[*feet, *level0], [trunk], [posture]],
         [cq.JointLimits(), *constraints],
         mode=mode,
         top_level_corrections=corrections,
@@ -280,3 +280,26 @@ def test_goals_out_of_reach_at_a_singularity_stay_smooth():
     for name, plain in rolls[0].task_error.items():
         held = rolls[1].task_error[name]
         assert np.sqrt(np.mean(held**2)) <= np.sqrt(np.mean(plain**2)) + 1e-4  # m
+
+
+def test_linear_and_bounding_tasks_in_level_0(quadruped):
+    """Level 0 with the feet, a posture of the ball-jointed tail (linear rows: nothing
+    to correct, their value held) and a task that only bounds the trunk's height
+    (not corrected): the feet still ten times closer, the tail where it was."""
+
+    def level0():
+        q = quadruped.q_keyframe("stand")
+        tail_ball = {"tail_ball": q[quadruped.joint_qpos("tail_ball")]}
+        tail = cq.PostureTask(tail_ball, gain=5.0, name="tail")
+        floor = cq.PointTask("imu", axes="z", gain=10.0, name="trunk_height")
+        floor.set_bounds(lower=0.1, track=False)  # 15 cm below where it stays
+        return [tail, floor]
+
+    plain, *_ = _run(quadruped, 0, level0=level0())
+    held, _, qs, infos = _run(quadruped, 1, level0=level0())
+    assert held.max() <= plain.max() / 10
+    tail = quadruped.joint_qpos("tail_ball")
+    start = quadruped.q_keyframe("stand")[tail]
+    for q in qs:
+        np.testing.assert_allclose(q[tail], start, rtol=0, atol=1e-12)
+    assert all(info.top_level_correction.errors[0] > 0 for info in infos)
