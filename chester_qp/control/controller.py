@@ -132,12 +132,13 @@ class Controller:
         damped least-norm step back to that prediction in the free unknowns (locks,
         prescriptions and couplings hold), within the hard bounds (a QP when one is
         met), integrated on the manifold; one leaves an error of the order of the
-        first's square. 0, the default, makes none; 1 is the choice for legged
-        robots (on G1 and Go1, the feet's error after a step falls from 2–9 µm to
-        1e-11 m; a correction is one more kinematics pass, level 0's rows and a small
-        solve, about a quarter of their hqp step). The lower levels move by about
-        the correction's size (µm: the hands and the trunk of these robots, 0.03–0.16
-        mm behind their moving goals, end 3–5 % further off, RMS). An
+        first's square. 0, the default, makes none; 1 is enough where level 0 must
+        hold to the µm, as legged robots' feet do (on G1 and Go1 the feet's error
+        after a step falls from 2–9 µm to 1e-11 m). A correction costs one more
+        kinematics pass, level 0's rows, a small solve and the integration (on G1
+        and Go1 the hqp step takes a third to a half longer), and moves the lower
+        levels by about its own size (µm: the hands and the trunk of these robots,
+        0.03–0.16 mm behind their moving goals, end 3–5 % further off, RMS). An
         integer from 0 to :data:`~chester_qp.control.top_level.MAX_CORRECTIONS`,
         for the QP modes, with chester_qp's own tasks in level 0 (``dls``, the
         report's controller, makes none, as it ignores ``residual_damping``; so does
