@@ -52,6 +52,7 @@ import mujoco
 import numpy as np
 
 from ..errors import SolverError, TaskDefinitionError
+from ..jit import kernel
 from ..kernels import free_minimiser, normal_equations
 from ..solvers import QPBackend
 from ..tasks import Task
@@ -68,6 +69,69 @@ MAX_CORRECTIONS = 10
 
 _NO_ROWS = np.zeros((0, 0))  # the bounds of a correction without inequalities
 _NO_VALUES = np.zeros(0)
+
+
+@kernel
+def predicted_values(cost, E, A, dq, out):
+    r"""Level 0's cost-weighted values as a step of ``dq`` predicts them, from its
+    rows' errors ``E``, costs ``cost`` and rows ``A`` at the step's start:
+    :math:`t = W e + A \Delta q` (NumPy: ``cost * E + A @ dq``), into ``out``."""
+    for i in range(E.size):
+        s = cost[i] * E[i]
+        for j in range(dq.size):
+            s += A[i, j] * dq[j]
+        out[i] = s
+
+
+@kernel
+def curvature_error(cost, E, target, curved, out):
+    r"""The curvature error :math:`d = W e - t` on the curved rows, 0 on the others
+    (NumPy: ``np.where(curved, cost * E - target, 0.0)``), into ``out``; returns
+    :math:`\|d\|^2`."""
+    total = 0.0
+    for i in range(E.size):
+        v = cost[i] * E[i] - target[i] if curved[i] else 0.0
+        out[i] = v
+        total += v * v
+    return total
+
+
+@kernel
+def least_norm_correction(M, d, damping, C, lower, upper, G, w, y):
+    r"""The damped least-norm correction :math:`y = -M^T (M M^T + \varepsilon I)^{-1} d`
+    (which is :math:`-(M^T M + \varepsilon I)^{-1} M^T d`, the minimiser of
+    :math:`\tfrac12\|M y + d\|^2 + \tfrac12 \varepsilon \|y\|^2`, solved in the
+    rows' space, an m × m system for m rows, which is for fewer rows than unknowns, as
+    a legged robot's level 0 has: with more, :math:`M M^T` lacks rank and the normal
+    equations are the better conditioned), into ``y``, and whether
+    it meets :math:`l \le C y \le h`. ``G`` ``(m, m)`` and ``w`` ``(m,)`` are
+    scratch. ``False`` also when :math:`M M^T + \varepsilon I` is not positive
+    definite (``y`` is then undefined). NumPy:
+    ``y = -M.T @ np.linalg.solve(M @ M.T + eps * np.eye(m), d)``."""
+    m, n = M.shape
+    for i in range(m):
+        for j in range(i, m):
+            s = 0.0
+            for k in range(n):
+                s += M[i, k] * M[j, k]
+            G[i, j] = s
+            G[j, i] = s
+        G[i, i] += damping
+    # free_minimiser gives -G⁻¹ d, with no bounds to meet in the rows' space.
+    if not free_minimiser(G, d, C[:0, :m], lower[:0], upper[:0], w):
+        return False
+    for k in range(n):
+        s = 0.0
+        for i in range(m):
+            s += M[i, k] * w[i]
+        y[k] = s
+    for i in range(C.shape[0]):
+        s = 0.0
+        for k in range(n):
+            s += C[i, k] * y[k]
+        if not (lower[i] <= s <= upper[i]):
+            return False
+    return True
 
 
 class TopLevelCorrection(NamedTuple):
@@ -153,18 +217,18 @@ class TopLevelCorrector:
         curved = np.zeros(rows, dtype=bool)
         for task, block in zip(self.tasks, self.stack.task_slices):
             curved[block] = not getattr(task, "linear", False)
-        self.linear_rows = np.flatnonzero(~curved)
+        self.curved = curved
         #: Whether a correction can do anything: without a curved task, level 0's
         #: value is exactly the step's prediction.
         self.active = bool(curved[self.rows].any())
-        nv, ny = model.nv, reduction.unknowns
+        nv = model.nv
         self._zero = np.zeros(nv)  # the fixed joints' change: they are where the step put them
         # A correction's own arrays, kept from step to step (none reaches the record).
         self._A, self._r, self._E = np.zeros((rows, nv)), np.empty(rows), np.empty(rows)
+        self._target, self._d = np.empty(rows), np.empty(rows)
         held = np.arange(rows)[self.rows].size
         self._all_rows = held == rows  # every row held: no row to pick out
-        self._ones = np.ones(held)
-        self._H, self._g = np.empty((ny, ny)), np.empty(ny)
+        self._G, self._w = np.empty((held, held)), np.empty(held)
         bounds = reduction.bounds
         self._speed = bounds.joints.speed[bounds.bounded] if bounds.speed_bounded else None
         # The rows' costs, and the cost arrays they were made of: a task's cost setter
@@ -175,9 +239,14 @@ class TopLevelCorrector:
         """Every row's cost, as the tasks have them now."""
         given = [t.cost for t in self.tasks]
         kept = self._costs
-        if kept is None or any(a is not b for a, b in zip(kept[1], given)):
-            kept = self._costs = (np.concatenate(given), given)
-        return kept[0]
+        if kept is not None:
+            for old, new in zip(kept[1], given):
+                if old is not new:
+                    break
+            else:
+                return kept[0]
+        self._costs = (np.concatenate(given), given)
+        return self._costs[0]
 
     def __call__(
         self,
@@ -208,7 +277,8 @@ class TopLevelCorrector:
         """
         start = time.perf_counter()
         cost = self._row_costs()
-        target = cost * E0 + A0 @ dq  # the value the step predicted for level 0
+        target = self._target  # the value the step predicted for level 0
+        predicted_values(cost, E0, A0, dq, target)
         moved = dq.copy() if self._speed is not None else dq  # the change so far
         q = q_next
         errors: list[float] = []
@@ -219,13 +289,12 @@ class TopLevelCorrector:
             A, r, E = self._A, self._r, self._E
             A.fill(0.0)  # every task type writes only the entries of its rows it uses
             self.stack.evaluate_into(self.kinematics.configuration, dt, True, A, r, E)
-            d = cost * E - target
-            if self.linear_rows.size:
-                d[self.linear_rows] = 0.0
-            held = A
+            d, held = self._d, A
+            error = math.sqrt(curvature_error(cost, E, target, self.curved, d))
             if not self._all_rows:
                 d, held = d[self.rows], A[self.rows]
-            errors.append(math.sqrt(d @ d))
+                error = math.sqrt(d @ d)
+            errors.append(error)
             known, M, b, (C, lower, upper) = self.reduction.reduce(
                 held, -d, q, self._zero, dt, self.kinematics.configuration
             )
@@ -273,12 +342,20 @@ class TopLevelCorrector:
     ) -> tuple[np.ndarray, bool]:
         """``(y, bounded)``: the damped least-squares correction, or the QP's when
         that one breaks a bound."""
-        H, g, y = self._H, self._g, np.empty(M.shape[1])
-        normal_equations(M, b, self._ones, self.damping, H, g)
-        if C is None:
-            if free_minimiser(H, g, _NO_ROWS, _NO_VALUES, _NO_VALUES, y):
+        rows, ny = M.shape
+        y = np.empty(ny)
+        C_, lower_, upper_ = (
+            (_NO_ROWS, _NO_VALUES, _NO_VALUES)
+            if C is None or lower is None or upper is None
+            else (C, lower, upper)
+        )
+        if rows <= ny:
+            if least_norm_correction(M, -b, self.damping, C_, lower_, upper_, self._G, self._w, y):
                 return y, False
-        elif free_minimiser(H, g, C, lower, upper, y):
-            return y, False
+        else:
+            H, g = np.empty((ny, ny)), np.empty(ny)
+            normal_equations(M, b, np.ones(rows), self.damping, H, g)
+            if free_minimiser(H, g, C_, lower_, upper_, y):
+                return y, False
         result = solve_cascade([Level(M, b)], C, lower, upper, self.backends, [self.damping])
         return result.y, True

@@ -11,7 +11,13 @@ import pytest
 from conftest import EXAMPLE_ROBOTS, needs_example_robot_data
 
 import chester_qp as cq
-from chester_qp.control.top_level import MAX_CORRECTIONS, TopLevelCorrection
+from chester_qp.control.top_level import (
+    MAX_CORRECTIONS,
+    TopLevelCorrection,
+    curvature_error,
+    least_norm_correction,
+    predicted_values,
+)
 
 MODEL = Path(__file__).parent / "models" / "floating_quadruped.xml"
 FEET = ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
@@ -303,3 +309,66 @@ def test_linear_and_bounding_tasks_in_level_0(quadruped):
     for q in qs:
         np.testing.assert_allclose(q[tail], start, rtol=0, atol=1e-12)
     assert all(info.top_level_correction.errors[0] > 0 for info in infos)
+
+
+@pytest.mark.parametrize("rows", [3, 12])
+def test_the_correction_kernel_is_its_numpy_statement(rows):
+    """least_norm_correction against its docstring's NumPy, with fewer and as many
+    rows as unknowns (1e-12 relative), and its bound test both ways."""
+    rng = np.random.default_rng(rows)
+    n, eps = 12, 1e-6
+    M, d = rng.normal(size=(rows, n)), rng.normal(size=rows) * 1e-5
+    want = -M.T @ np.linalg.solve(M @ M.T + eps * np.eye(rows), d)
+    np.testing.assert_allclose(want, -np.linalg.solve(M.T @ M + eps * np.eye(n), M.T @ d))
+    C = rng.normal(size=(5, n))
+    Cy = C @ want
+    G, w, y = np.empty((rows, rows)), np.empty(rows), np.empty(n)
+    assert least_norm_correction(M, d, eps, C, Cy - 1e-9, Cy + 1e-9, G, w, y)
+    np.testing.assert_allclose(y, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+    upper = Cy.copy()
+    upper[2] -= 1e-6 * np.abs(Cy).max()  # one bound the correction would break
+    assert not least_norm_correction(M, d, eps, C, Cy - 1.0, upper, G, w, y)
+    none = np.zeros((0, n))
+    assert least_norm_correction(M, d, eps, none, np.zeros(0), np.zeros(0), G, w, y)
+
+
+def test_a_level_0_with_more_rows_than_unknowns(quadruped):
+    """The trunk and the tail locked, the feet held in full pose: 24 rows of level 0
+    on 12 free hinges, so level 0 cannot be met and each correction takes the
+    least-squares best of what the step predicted (the normal equations' path): the
+    second correction starts from no more than the first left."""
+    q = quadruped.q_keyframe("stand")
+    feet = [cq.FrameTask(f, gain=100.0, name=f) for f in FEET]
+    for task in feet:
+        task.set_target(*quadruped.frame_pose(q, task.frame))
+    knees = {f"{leg}_calf_joint": -1.2 for leg in ("FR", "FL", "RR", "RL")}
+    lock = cq.JointLock(["root", "tail_ball"])
+    ctrl = cq.Controller(
+        quadruped,
+        [feet, [cq.PostureTask(knees, gain=5.0)]],
+        [cq.JointLimits(), lock],
+        top_level_corrections=2,
+    )
+    assert ctrl.reduction.unknowns == 12 and sum(t.dim for t in feet) == 24
+    for _ in range(10):
+        q, info = ctrl.step(q, DT)
+        first, second = info.top_level_correction.errors
+        assert second <= first * (1 + 1e-9)
+        assert np.all(np.isfinite(q))
+
+
+def test_the_prediction_kernels_are_their_numpy_statements():
+    """predicted_values and curvature_error against their docstrings' NumPy (1e-15)."""
+    rng = np.random.default_rng(7)
+    rows, nv = 9, 14
+    cost, E = rng.uniform(0.0, 2.0, rows), rng.normal(size=rows)
+    A, dq = rng.normal(size=(rows, nv)), rng.normal(size=nv)
+    target = np.empty(rows)
+    predicted_values(cost, E, A, dq, target)
+    np.testing.assert_allclose(target, cost * E + A @ dq, rtol=1e-15, atol=1e-15)
+    curved = rng.random(rows) < 0.6
+    E_next, d = E + 0.01 * rng.normal(size=rows), np.empty(rows)
+    total = curvature_error(cost, E_next, target, curved, d)
+    want = np.where(curved, cost * E_next - target, 0.0)
+    np.testing.assert_allclose(d, want, rtol=1e-15, atol=1e-15)
+    assert total == pytest.approx(want @ want, rel=1e-14)
