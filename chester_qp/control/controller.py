@@ -135,8 +135,8 @@ class Controller:
         first's square. 0, the default, makes none; 1 is enough where level 0 must
         hold to the µm, as legged robots' feet do (on G1 and Go1 the feet's error
         after a step falls from 2–9 µm to 1e-11 m). A correction costs one more
-        kinematics pass, level 0's rows, a small solve and the integration (on G1
-        and Go1 the hqp step takes a third to a half longer), and moves the lower
+        kinematics pass, level 0's rows, a small solve and the integration (G1's
+        hqp step takes about 30 % longer, Go1's about 40 %), and moves the lower
         levels by about its own size (µm: the hands and the trunk of these robots,
         0.03–0.16 mm behind their moving goals, end 3–5 % further off, RMS). An
         integer from 0 to :data:`~chester_qp.control.top_level.MAX_CORRECTIONS`,
