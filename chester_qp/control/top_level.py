@@ -29,8 +29,11 @@ with :math:`M = A_0(q') Z` (the rows re-evaluated at :math:`q'`), :math:`\vareps
 level 0's damping, and the hard inequalities taken at :math:`q'` (joint limits, the
 constraints' own rows) except speed limits, which bound the whole step,
 :math:`|\Delta q + \delta| \le \dot q_{max} \Delta t`. Its unconstrained minimiser
-:math:`y = -(M^T M + \varepsilon_0 I)^{-1} M^T d` is taken when it meets every bound;
-else the QP is solved by the controller's backends. :math:`q' \oplus \delta` is then
+:math:`y = -(M^T M + \varepsilon_0 I)^{-1} M^T d` (solved as
+:math:`-M^T (M M^T + \varepsilon_0 I)^{-1} d` when level 0 has fewer rows than free
+unknowns) is taken when it meets every bound; else the QP is solved by the
+controller's backends, and a correction no backend solves ends the corrections (the
+step stands). :math:`q' \oplus \delta` is then
 integrated on the manifold (free and ball joints) with the equalities restored, as
 the step itself is (:meth:`~.reduction.Reduction.finish`). One correction leaves an
 error of the order of :math:`\|d\|^2`; every further one squares it again.
