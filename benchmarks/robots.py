@@ -13,10 +13,11 @@ The task stacks are the examples' (``examples/quadruped_go1.py``,
 - arm: the end effector's full pose on a figure eight (level 0), the start posture
   (level 1).
 
-On Go1 and G1, hqp corrects level 0 once after every step
-(``top_level_corrections=1``, as their examples do; its time and its error are of
-that one configuration); weighted does not (its step is mink's), nor does the arm
-(whose level-0 error is its lag behind a moving goal).
+On Go1 and G1, hqp runs twice: as it is, and correcting level 0 once after every
+step (``top_level_corrections=1``, as their examples do), each row's time and error of
+its one configuration: the correction trades time for the feet's second-order error.
+weighted is not corrected (its step is mink's), nor is the arm (whose level-0 error is
+its lag behind a moving goal).
 
 mink solves the same weighted problem (``mink.solve_ik``): a point is a
 ``mink.FrameTask`` with orientation cost 0, a pose a ``mink.FrameTask``, the centre
@@ -181,7 +182,7 @@ class Chester:
     """chester_qp's controller on a stack."""
 
     def __init__(self, robot: cq.Robot, specs: list[Spec], mode: str, corrections: int = 0) -> None:
-        self.name = f"{mode} + daqp"
+        self.name = f"{mode} + daqp" + (", level 0 corrected" if corrections else "")
         self.robot, self.specs = robot, specs
         levels: list[list[object]] = [[] for _ in range(max(s.level for s in specs) + 1)]
         self.tasks = []
@@ -336,11 +337,13 @@ def main() -> None:
     for name, source, path, floating, build in models:
         robot = _robots.load_robot(path, floating)
         q0, specs = build(robot)
-        # hqp as the examples run it (its time is in the table with its error).
-        hqp = Chester(robot, specs, "hqp", TOP_LEVEL_CORRECTIONS[name])
+        # hqp as it is, and as the examples run it (each row's time with its error).
+        hqp = [Chester(robot, specs, "hqp")]
+        if TOP_LEVEL_CORRECTIONS[name]:
+            hqp.append(Chester(robot, specs, "hqp", TOP_LEVEL_CORRECTIONS[name]))
         weighted = Chester(robot, specs, "weighted")
         peer = Mink(robot, specs, weighted.ctrl.level_weights, float(weighted.ctrl.damping[0]))
-        contenders = [hqp, weighted, peer]
+        contenders = [*hqp, weighted, peer]
         results = {c.name: Result() for c in contenders}
         with quiet_backends(), warnings.catch_warnings():
             warnings.simplefilter("ignore")
