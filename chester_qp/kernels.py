@@ -25,6 +25,8 @@ from .jit import kernel
 __all__ = [
     "all_within",
     "box_bounds",
+    "cholesky",
+    "cholesky_solve",
     "clamp_bounds",
     "coupled_change",
     "damped_pseudoinverse_step",
@@ -77,6 +79,12 @@ def _cholesky_solve(L, b, x):
         for k in range(i + 1, n):
             s -= L[k, i] * x[k]
         x[i] = s / L[i, i]
+
+
+# Public names of the two Cholesky kernels, for compiled code in other modules
+# (chester_qp.control.active_set).
+cholesky = _cholesky
+cholesky_solve = _cholesky_solve
 
 
 @kernel
