@@ -62,6 +62,7 @@ from ..kernels import (
     restrict_level,
 )
 from ..solvers import QPBackend
+from .active_set import dense_qp
 from .wanted_change import floor_weak_directions
 
 __all__ = [
@@ -165,15 +166,19 @@ def _solve_qp(
     """Solve with the first backend; on failure try the others in turn.
 
     An exact first backend (:attr:`~chester_qp.solvers.QPBackend.exact`) is not
-    called when the unconstrained minimiser meets every bound: that minimiser is its
-    answer (on real robots most levels of most steps have no active joint limit, and
-    one Cholesky solve costs a fraction of a QP solver's call)."""
+    called when the compiled dual active-set method
+    (:func:`~chester_qp.control.active_set.dense_qp`) solves the QP: its answer is the
+    unconstrained minimiser when that meets every bound, else a point that passed its
+    KKT check; either is the QP's unique minimiser, the backend's answer too. On real
+    robots most levels of most steps have no active bound and the others a few: a
+    Cholesky factorisation and a few small solves cost a fraction of a QP solver's
+    call. The backend is called when it reports a failure."""
     if backends[0].exact:
         free = np.empty(g.size)
         if C is None:
             if free_minimiser(H, g, _NO_ROWS, _NO_VALUES, _NO_VALUES, free):
                 return free, None
-        elif free_minimiser(H, g, C, lower, upper, free):
+        elif dense_qp(H, g, C, lower, upper, 0, free, np.empty(C.shape[0])) >= 0:
             return free, None
     failures = []
     for i, backend in enumerate(backends):

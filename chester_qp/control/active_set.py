@@ -1,0 +1,460 @@
+r"""An exact compiled solver of the small dense QPs of a control step.
+
+.. math:: \min_u \tfrac12 u^T H u + g^T u \quad\text{s.t.}\quad l \le C u \le h
+
+with :math:`H` symmetric positive definite and two-sided rows (a side may be infinite,
+:math:`l_i = h_i` makes an equality). Most levels of most steps are solved by the
+unconstrained minimiser :math:`u_0 = -H^{-1} g` (``kernels.free_minimiser``); this
+module solves the others without a QP backend's call, by the dual active-set method of
+Goldfarb & Idnani (1983), the method DAQP also follows.
+
+**Method.** A working set :math:`W` of rows held at one of their sides
+:math:`b_i \in \{l_i, h_i\}`, with signed multipliers :math:`\lambda_i`
+(:math:`\lambda_i \ge 0` at an upper side, :math:`\le 0` at a lower one, free for an
+equality), and a point that minimises the cost on :math:`C_W u = b_W`:
+
+.. math:: H u + g + C_W^T \lambda_W = 0, \qquad C_W u = b_W .
+
+With :math:`Y = H^{-1} C^T` (one Cholesky solve per row, when the row first enters) and
+:math:`S_W = C_W Y_W` (the working rows' Schur complement, factored by Cholesky),
+:math:`\lambda_W = S_W^{-1}(C_W u_0 - b_W)` and :math:`u = u_0 - Y_W \lambda_W`.
+Starting from :math:`W = \emptyset`, :math:`u = u_0`:
+
+1. Pick the most violated row :math:`p \notin W` (violation over the row's norm); none
+   violated by more than :data:`ADD_TOLERANCE`: done. Its side gives the sign
+   :math:`s = \pm 1` and the bound :math:`b_p`.
+2. Raise its multiplier, :math:`\lambda_p = s\,t`, keeping every working row at its
+   bound: :math:`u(t) = u - t d`, :math:`\lambda_W(t) = \lambda_W + t r` with
+   :math:`r = -s S_W^{-1} C_W y_p` and :math:`d = s\,y_p + Y_W r`; row :math:`p`
+   approaches its bound at the rate :math:`s\,c_p d`, the part of :math:`c_p` that the
+   working rows do not span (in :math:`H^{-1}`'s metric).
+3. The full step :math:`t_2 = s (c_p u - b_p) / (s\,c_p d)` puts row :math:`p` on its
+   bound; the partial step :math:`t_1 = \min_i -\lambda_i / r_i` over the working rows
+   whose multiplier would change sign (never an equality row). If :math:`t_2 \le t_1`,
+   take it and add :math:`p` to :math:`W`; else take :math:`t_1`, drop the row whose
+   multiplier reached 0, and go on raising :math:`\lambda_p` (step 2). A row that the
+   working rows span (:math:`s\,c_p d \approx 0`) only moves the multipliers; if none
+   can be dropped either, no point meets the rows: the problem is infeasible.
+
+The dual cost rises at every step, so no working set comes back and the method ends in
+at most a few passes over the rows; a cap on the steps still bounds it. At the end
+:math:`\lambda_W` and :math:`u` are solved once more from :math:`W` (not the running
+updates), and the answer is accepted only if it meets the **KKT conditions**, checked
+here (:func:`kkt_holds`): every row within :data:`FEASIBILITY_TOLERANCE` of its bounds,
+a positive multiplier only at an upper side and a negative one only at a lower side
+(sign and complementarity), and :math:`Hu + g + C^T\lambda = 0` to
+:data:`STATIONARITY_TOLERANCE`. :math:`H \succ 0` makes that point the QP's unique
+minimiser: any exact backend's answer, up to round-off. Anything else (``H`` not
+positive definite, non-finite input, an infeasible problem, the cap, working rows that
+are nearly dependent, the check failing) is reported as a failure, for the caller to ask
+a QP backend.
+
+Tolerances are relative to the scale of what they compare, floored at 1: a row's
+:math:`\max(1, |b_i|, \sum_j |C_{ij} u_j|)`, a stationarity component's
+:math:`\sum_k |H_{jk} u_k| + |g_j| + \sum_i |C_{ij} \lambda_i|`.
+
+Reference: D. Goldfarb and A. Idnani, "A numerically stable dual method for solving
+strictly convex quadratic programs", Mathematical Programming 27 (1983).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..jit import kernel
+from ..kernels import cholesky, cholesky_solve
+
+__all__ = [
+    "ADD_TOLERANCE",
+    "DEGENERATE",
+    "DEPENDENCE_TOLERANCE",
+    "FEASIBILITY_TOLERANCE",
+    "INFEASIBLE",
+    "ITERATION_CAP",
+    "KKT_UNMET",
+    "NOT_CONVEX",
+    "NOT_FINITE",
+    "REFINEMENTS",
+    "SIGN_TOLERANCE",
+    "STATIONARITY_TOLERANCE",
+    "dense_qp",
+    "kkt_holds",
+    "solve_dense_qp",
+]
+
+#: A row violated by more than this (relative to its scale) joins the working set:
+#: far below any backend's tolerance, above the round-off of a row held at its bound.
+ADD_TOLERANCE = 1e-12
+#: How far (relative) an accepted answer may lie outside a row's bounds; DAQP's
+#: ``primal_tol`` as chester_qp sets it.
+FEASIBILITY_TOLERANCE = 1e-10
+#: How far (relative) an accepted answer's gradient of the Lagrangian may be from 0.
+STATIONARITY_TOLERANCE = 1e-10
+#: A multiplier whose force :math:`|\lambda_i| \|c_i\|_\infty` is below this fraction
+#: of the largest force (of :math:`g` and of every row) counts as 0 in the sign check.
+SIGN_TOLERANCE = 1e-10
+#: A row whose remaining part :math:`s\,c_p d` is below this fraction of
+#: :math:`c_p H^{-1} c_p^T` is taken as spanned by the working rows.
+DEPENDENCE_TOLERANCE = 1e-12
+
+#: Refinement steps of the final point on the working rows (see dense_qp's end).
+REFINEMENTS = 2
+
+# Failures: a negative status of dense_qp (a success is the number of steps taken).
+#: ``H`` is not positive definite (its Cholesky factorisation failed).
+NOT_CONVEX = -1
+#: An input or an iterate is not finite.
+NOT_FINITE = -2
+#: No point meets the rows (a row with ``l > h``, or a violated row the working rows
+#: span with no multiplier to drop).
+INFEASIBLE = -3
+#: The cap on the steps was reached.
+ITERATION_CAP = -4
+#: The working rows' Schur complement is not numerically positive definite.
+DEGENERATE = -5
+#: The answer did not pass the KKT check.
+KKT_UNMET = -6
+
+
+@kernel
+def _row_value(C, i, u):
+    """``C[i] @ u`` and ``Σ_j |C[i, j] u[j]|`` (the scale of its round-off)."""
+    value = 0.0
+    size = 0.0
+    for j in range(u.size):
+        term = C[i, j] * u[j]
+        value += term
+        size += abs(term)
+    return value, size
+
+
+@kernel
+def _row_scale(size, bound):
+    """The scale of a row's tolerances: ``max(1, |bound|, size)`` (an infinite bound
+    is never compared, so it does not count)."""
+    scale = max(1.0, size)
+    if np.isfinite(bound):
+        scale = max(scale, abs(bound))
+    return scale
+
+
+@kernel
+def _dot(a, b):
+    s = 0.0
+    for j in range(a.size):
+        s += a[j] * b[j]
+    return s
+
+
+@kernel
+def _working_factor(C, Y, work, k):
+    """The lower Cholesky factor of :math:`S_W = C_W H^{-1} C_W^T`, ``(k, k)``, and
+    whether it exists."""
+    S = np.empty((k, k))
+    for a in range(k):
+        for b in range(a + 1):
+            S[a, b] = _dot(C[work[a]], Y[work[b]])
+    LS = np.empty((k, k))
+    return LS, cholesky(S, 0.0, LS)
+
+
+@kernel
+def kkt_holds(H, g, C, lower, upper, u, multipliers):
+    r"""Whether ``u`` and the signed ``multipliers`` (one per row of ``C``) meet the
+    KKT conditions of :math:`\min \tfrac12 u^T H u + g^T u` s.t. :math:`l \le C u \le h`
+    to this module's tolerances (relative to the scales stated in the module's
+    docstring):
+
+    - :math:`l_i - \tau s_i \le c_i u \le h_i + \tau s_i` (:data:`FEASIBILITY_TOLERANCE`);
+    - :math:`\lambda_i > 0` only where :math:`|c_i u - h_i| \le \tau s_i`,
+      :math:`\lambda_i < 0` only where :math:`|c_i u - l_i| \le \tau s_i` (sign and
+      complementarity; a multiplier whose force :math:`|\lambda_i| \|c_i\|_\infty` is
+      below :data:`SIGN_TOLERANCE` of the largest force, of :math:`g` or of a row,
+      counts as 0);
+    - :math:`|(H u + g + C^T \lambda)_j| \le \tau_s \sigma_j`
+      (:data:`STATIONARITY_TOLERANCE`);
+    - everything finite.
+    """
+    n = g.size
+    m = C.shape[0]
+    residual = np.empty(n)
+    scale = np.empty(n)
+    force = 0.0
+    for j in range(n):
+        if not (np.isfinite(u[j]) and np.isfinite(g[j])):
+            return False
+        force = max(force, abs(g[j]))
+        rj = g[j]
+        sj = abs(g[j])
+        for k in range(n):
+            term = H[j, k] * u[k]
+            rj += term
+            sj += abs(term)
+        residual[j] = rj
+        scale[j] = sj
+    values = np.empty(m)
+    sizes = np.empty(m)
+    forces = np.zeros(m)
+    for i in range(m):
+        value, size = _row_value(C, i, u)
+        if not (np.isfinite(value) and np.isfinite(multipliers[i])):
+            return False
+        values[i] = value
+        sizes[i] = size
+        if not (
+            lower[i] - FEASIBILITY_TOLERANCE * _row_scale(size, lower[i])
+            <= value
+            <= upper[i] + FEASIBILITY_TOLERANCE * _row_scale(size, upper[i])
+        ):
+            return False
+        lam = multipliers[i]
+        if lam == 0.0:
+            continue
+        largest = 0.0
+        for j in range(n):
+            term = C[i, j] * lam
+            residual[j] += term
+            scale[j] += abs(term)
+            largest = max(largest, abs(C[i, j]))
+        forces[i] = abs(lam) * largest
+        force = max(force, forces[i])
+    for j in range(n):
+        if not abs(residual[j]) <= STATIONARITY_TOLERANCE * scale[j]:
+            return False
+    for i in range(m):
+        if forces[i] <= SIGN_TOLERANCE * force:
+            continue
+        size = sizes[i]
+        if multipliers[i] > 0.0:
+            if not abs(values[i] - upper[i]) <= FEASIBILITY_TOLERANCE * _row_scale(size, upper[i]):
+                return False
+        elif not abs(values[i] - lower[i]) <= FEASIBILITY_TOLERANCE * _row_scale(size, lower[i]):
+            return False
+    return True
+
+
+@kernel
+def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
+    r"""The minimiser of :math:`\tfrac12 u^T H u + g^T u` s.t. :math:`l \le C u \le h`
+    by the dual active-set method (the module's docstring), into ``u``, with the
+    signed multipliers of the rows into ``multipliers`` (:math:`Hu + g + C^T\lambda =
+    0`; positive at an upper side, negative at a lower one, 0 off the working set).
+
+    Parameters
+    ----------
+    H, g
+        The cost, ``(n, n)`` symmetric positive definite and ``(n,)``.
+    C, lower, upper
+        The rows, ``(m, n)``, and their sides, ``(m,)`` (``∓inf`` for none).
+    max_iterations
+        Cap on the steps (one per row added or dropped); 0 or less:
+        :math:`3 (n + m) + 10`.
+    u, multipliers
+        Outputs, ``(n,)`` and ``(m,)``; undefined after a failure.
+
+    Returns
+    -------
+    int
+        The number of steps taken (≥ 0) when the answer passed :func:`kkt_holds`, else
+        a failure: :data:`NOT_CONVEX`, :data:`NOT_FINITE`, :data:`INFEASIBLE`,
+        :data:`ITERATION_CAP`, :data:`DEGENERATE` or :data:`KKT_UNMET`.
+    """
+    n = g.size
+    m = C.shape[0]
+    L = np.empty((n, n))
+    if not cholesky(H, 0.0, L):
+        return NOT_CONVEX
+    u0 = np.empty(n)
+    cholesky_solve(L, -g, u0)
+    for j in range(n):
+        if not np.isfinite(u0[j]):
+            return NOT_FINITE
+    for i in range(m):
+        if np.isnan(lower[i]) or np.isnan(upper[i]):
+            return NOT_FINITE
+        if lower[i] > upper[i] or lower[i] == np.inf or upper[i] == -np.inf:
+            return INFEASIBLE
+    norms = np.full(m, -1.0)  # a row's norm, once the row is violated
+    cap = max_iterations if max_iterations > 0 else 3 * (n + m) + 10
+
+    Y = np.empty((m, n))  # row i: H⁻¹ c_iᵀ, once row i has been picked
+    has_y = np.zeros(m, dtype=np.bool_)
+    work = np.empty(n, dtype=np.int64)  # the working rows (independent: at most n)
+    side = np.zeros(m)  # +1 held at its upper side, -1 at its lower side
+    lam = np.zeros(m)
+    r = np.empty(n)
+    d = np.empty(n)
+    s_p = np.empty(n)
+    in_work = np.zeros(m, dtype=np.bool_)
+    for j in range(n):
+        u[j] = u0[j]
+    k = 0
+    steps = 0
+    met = True  # whether u0 meets every row exactly
+    while True:
+        # 1. the most violated row off the working set
+        p = -1
+        sign = 0.0
+        worst = 0.0
+        for i in range(m):
+            if in_work[i]:
+                continue
+            value, size = _row_value(C, i, u)
+            if not np.isfinite(size):
+                return NOT_FINITE
+            if lower[i] <= value <= upper[i]:
+                continue
+            met = False
+            if value > upper[i] + ADD_TOLERANCE * _row_scale(size, upper[i]):
+                excess, direction = value - upper[i], 1.0
+            elif value < lower[i] - ADD_TOLERANCE * _row_scale(size, lower[i]):
+                excess, direction = lower[i] - value, -1.0
+            else:
+                continue
+            if norms[i] < 0.0:
+                norms[i] = max(np.sqrt(_dot(C[i], C[i])), 1e-300)
+            if excess / norms[i] > worst:
+                p, sign, worst = i, direction, excess / norms[i]
+        if p < 0:
+            break
+        if not has_y[p]:
+            cholesky_solve(L, C[p], Y[p])
+            has_y[p] = True
+        bound = upper[p] if sign > 0.0 else lower[p]
+        own = _dot(C[p], Y[p])  # c_p H⁻¹ c_pᵀ
+        # 2.-3. raise λ_p until row p is on its bound, dropping rows on the way
+        while True:
+            steps += 1
+            if steps > cap:
+                return ITERATION_CAP
+            if k > 0:
+                LS, ok = _working_factor(C, Y, work, k)
+                if not ok:
+                    return DEGENERATE
+                for a in range(k):
+                    s_p[a] = _dot(C[work[a]], Y[p])
+                cholesky_solve(LS, s_p[:k], r[:k])
+            for a in range(k):
+                r[a] *= -sign
+            for j in range(n):
+                dj = sign * Y[p, j]
+                for a in range(k):
+                    dj += r[a] * Y[work[a], j]
+                d[j] = dj
+            rate = sign * _dot(C[p], d)  # s c_p d ≥ 0
+            dependent = k == n or not rate > DEPENDENCE_TOLERANCE * own
+            t1 = np.inf
+            drop = -1
+            for a in range(k):
+                i = work[a]
+                if lower[i] == upper[i]:  # an equality keeps any sign
+                    continue
+                change = side[i] * r[a]
+                if change < 0.0:
+                    ratio = max(side[i] * lam[i], 0.0) / -change
+                    if ratio < t1:
+                        t1, drop = ratio, a
+            if dependent:
+                if drop < 0:
+                    return INFEASIBLE
+                t2 = np.inf
+            else:
+                t2 = max(sign * (_dot(C[p], u) - bound), 0.0) / rate
+            t = min(t1, t2)
+            if not np.isfinite(t):
+                return NOT_FINITE
+            if not dependent:
+                for j in range(n):
+                    u[j] -= t * d[j]
+            for a in range(k):
+                lam[work[a]] += t * r[a]
+            lam[p] += sign * t
+            if t2 <= t1:
+                work[k] = p
+                k += 1
+                side[p] = sign
+                in_work[p] = True
+                break
+            i = work[drop]
+            lam[i] = 0.0
+            in_work[i] = False
+            for a in range(drop, k - 1):
+                work[a] = work[a + 1]
+            k -= 1
+
+    if met:
+        # The free minimiser meets every row: a convex QP's minimiser, as it stands
+        # (kernels.free_minimiser's rule; no round-off of a working set to check).
+        for i in range(m):
+            multipliers[i] = 0.0
+        return 0
+    # The answer from the working set itself, not from the running updates.
+    for i in range(m):
+        multipliers[i] = 0.0
+    if k > 0:
+        LS, ok = _working_factor(C, Y, work, k)
+        if not ok:
+            return DEGENERATE
+        for a in range(k):
+            i = work[a]
+            bound = upper[i] if side[i] > 0.0 else lower[i]
+            s_p[a] = _dot(C[i], u0) - bound
+        cholesky_solve(LS, s_p[:k], r[:k])
+        for j in range(n):
+            uj = u0[j]
+            for a in range(k):
+                uj -= r[a] * Y[work[a], j]
+            u[j] = uj
+        for a in range(k):
+            multipliers[work[a]] = r[a]
+        # With an ill-conditioned H, u0 and Y_W λ_W are large and u their small
+        # difference: the working rows miss their bounds by ~ cond(H) ulps. Solving
+        # S_W δ = C_W u - b_W and moving along Y_W δ (a step that keeps u of the form
+        # u0 - Y_W λ) removes that miss; the correction is small, so its own round-off is.
+        for _ in range(REFINEMENTS):
+            for a in range(k):
+                i = work[a]
+                bound = upper[i] if side[i] > 0.0 else lower[i]
+                s_p[a] = _dot(C[i], u) - bound
+            cholesky_solve(LS, s_p[:k], r[:k])
+            for j in range(n):
+                for a in range(k):
+                    u[j] -= r[a] * Y[work[a], j]
+            for a in range(k):
+                multipliers[work[a]] += r[a]
+    if not kkt_holds(H, g, C, lower, upper, u, multipliers):
+        return KKT_UNMET
+    return steps
+
+
+def solve_dense_qp(
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray | None,
+    lower: np.ndarray | None,
+    upper: np.ndarray | None,
+    max_iterations: int = 0,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """The QP's minimiser and its rows' multipliers by :func:`dense_qp`, or ``None``
+    when it reports a failure.
+
+    Parameters
+    ----------
+    H, g
+        The cost, ``(n, n)`` symmetric positive definite and ``(n,)``, float64.
+    C, lower, upper
+        The rows ``(m, n)`` and their sides ``(m,)``, float64 (``None`` for none).
+    max_iterations
+        Cap on the steps; 0: :func:`dense_qp`'s default.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray) or None
+        ``u`` ``(n,)`` and the signed multipliers ``(m,)``.
+    """
+    if C is None or lower is None or upper is None:
+        C, lower, upper = np.zeros((0, g.size)), np.zeros(0), np.zeros(0)
+    u, multipliers = np.empty(g.size), np.empty(C.shape[0])
+    if dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers) < 0:
+        return None
+    return u, multipliers
