@@ -28,10 +28,16 @@ class QPBackend:
 
     #: The name failures are reported under.
     name = "backend"
-    #: Whether the backend's answer is the exact minimiser (an active-set solver on a
-    #: dense problem): then a problem whose unconstrained minimiser already meets every
-    #: bound is solved by the caller itself, with one Cholesky factorisation, since
-    #: that minimiser is the backend's answer too (a convex QP's optimum is unique).
+    #: Whether the backend's answer is the exact minimiser, to round-off (an
+    #: active-set solver on a dense problem: DAQP, as chester_qp calls it). The cascade
+    #: then solves a QP itself first, by the compiled dual active-set method of
+    #: :mod:`chester_qp.control.active_set` (the unconstrained minimiser when it meets
+    #: every bound, one Cholesky factorisation; else a few more small solves), and
+    #: keeps that answer when it passes its KKT check: the QP is strictly convex, so
+    #: that point is its unique minimiser, the backend's answer too. The backend is
+    #: called only for a QP that method reports it could not solve. A backend that
+    #: stops at a looser tolerance (OSQP, ProxQP, ...) leaves this ``False``: it is
+    #: given every QP, so its answers are its own.
     exact = False
 
     def solve(
