@@ -3,10 +3,11 @@ r"""An exact compiled solver of the small dense QPs of a control step.
 .. math:: \min_u \tfrac12 u^T H u + g^T u \quad\text{s.t.}\quad l \le C u \le h
 
 with :math:`H` symmetric positive definite and two-sided rows (a side may be infinite,
-:math:`l_i = h_i` makes an equality). Most levels of most steps are solved by the
-unconstrained minimiser :math:`u_0 = -H^{-1} g` (``kernels.free_minimiser``); this
-module solves the others without a QP backend's call, by the dual active-set method of
-Goldfarb & Idnani (1983), the method DAQP also follows.
+:math:`l_i = h_i` makes an equality), without a QP backend's call. Most levels of
+most steps are solved by the unconstrained minimiser :math:`u_0 = -H^{-1} g` (one
+Cholesky factorisation), accepted as it stands when it meets every row exactly, as
+``kernels.free_minimiser`` does; the others by the dual active-set method of Goldfarb
+& Idnani (1983), the method DAQP also follows.
 
 **Method.** A working set :math:`W` of rows held at one of their sides
 :math:`b_i \in \{l_i, h_i\}`, with signed multipliers :math:`\lambda_i`
@@ -49,9 +50,11 @@ positive definite, non-finite input, an infeasible problem, the cap, working row
 are nearly dependent, the check failing) is reported as a failure, for the caller to ask
 a QP backend.
 
-Tolerances are relative to the scale of what they compare, floored at 1: a row's
-:math:`\max(1, |b_i|, \sum_j |C_{ij} u_j|)`, a stationarity component's
-:math:`\sum_k |H_{jk} u_k| + |g_j| + \sum_i |C_{ij} \lambda_i|`.
+Tolerances are relative to the scale of what they compare: a row's
+:math:`s_i = \max(1, |b_i|, \sum_j |C_{ij} u_j|)`; for stationarity, the largest
+:math:`\sigma = \max_j \big(\sum_k |H_{jk} u_k| + |g_j| + \sum_i |C_{ij} \lambda_i|\big)`
+(a norm-wise test: a component whose own terms are tiny carries the round-off of the
+others, since :math:`u = u_0 - Y_W \lambda_W` is a difference of larger vectors).
 
 Reference: D. Goldfarb and A. Idnani, "A numerically stable dual method for solving
 strictly convex quadratic programs", Mathematical Programming 27 (1983).
@@ -171,7 +174,7 @@ def kkt_holds(H, g, C, lower, upper, u, multipliers):
       complementarity; a multiplier whose force :math:`|\lambda_i| \|c_i\|_\infty` is
       below :data:`SIGN_TOLERANCE` of the largest force, of :math:`g` or of a row,
       counts as 0);
-    - :math:`|(H u + g + C^T \lambda)_j| \le \tau_s \sigma_j`
+    - :math:`\|H u + g + C^T \lambda\|_\infty \le \tau_s \sigma`
       (:data:`STATIONARITY_TOLERANCE`);
     - everything finite.
     """
@@ -218,9 +221,13 @@ def kkt_holds(H, g, C, lower, upper, u, multipliers):
             largest = max(largest, abs(C[i, j]))
         forces[i] = abs(lam) * largest
         force = max(force, forces[i])
+    largest_residual = 0.0
+    largest_scale = 0.0
     for j in range(n):
-        if not abs(residual[j]) <= STATIONARITY_TOLERANCE * scale[j]:
-            return False
+        largest_residual = max(largest_residual, abs(residual[j]))
+        largest_scale = max(largest_scale, scale[j])
+    if not largest_residual <= STATIONARITY_TOLERANCE * largest_scale:
+        return False
     for i in range(m):
         if forces[i] <= SIGN_TOLERANCE * force:
             continue
@@ -250,7 +257,8 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
         Cap on the steps (one per row added or dropped); 0 or less:
         :math:`3 (n + m) + 10`.
     u, multipliers
-        Outputs, ``(n,)`` and ``(m,)``; undefined after a failure.
+        Outputs, ``(n,)`` and ``(m,)`` (or a ``(0,)`` array when the multipliers are
+        not wanted); undefined after a failure.
 
     Returns
     -------
@@ -264,19 +272,30 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
     L = np.empty((n, n))
     if not cholesky(H, 0.0, L):
         return NOT_CONVEX
-    u0 = np.empty(n)
-    cholesky_solve(L, -g, u0)
+    cholesky_solve(L, -g, u)  # the free minimiser u0
     for j in range(n):
-        if not np.isfinite(u0[j]):
+        if not np.isfinite(u[j]):
             return NOT_FINITE
     for i in range(m):
         if np.isnan(lower[i]) or np.isnan(upper[i]):
             return NOT_FINITE
         if lower[i] > upper[i] or lower[i] == np.inf or upper[i] == -np.inf:
             return INFEASIBLE
+    met = True
+    for i in range(m):
+        if not (lower[i] <= _dot(C[i], u) <= upper[i]):
+            met = False
+            break
+    if met:
+        # The free minimiser meets every row: a convex QP's minimiser, as it stands
+        # (kernels.free_minimiser's rule; no working set whose round-off to check).
+        for i in range(multipliers.size):
+            multipliers[i] = 0.0
+        return 0
+
+    u0 = u.copy()
     norms = np.full(m, -1.0)  # a row's norm, once the row is violated
     cap = max_iterations if max_iterations > 0 else 3 * (n + m) + 10
-
     Y = np.empty((m, n))  # row i: H⁻¹ c_iᵀ, once row i has been picked
     has_y = np.zeros(m, dtype=np.bool_)
     work = np.empty(n, dtype=np.int64)  # the working rows (independent: at most n)
@@ -286,11 +305,8 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
     d = np.empty(n)
     s_p = np.empty(n)
     in_work = np.zeros(m, dtype=np.bool_)
-    for j in range(n):
-        u[j] = u0[j]
     k = 0
     steps = 0
-    met = True  # whether u0 meets every row exactly
     while True:
         # 1. the most violated row off the working set
         p = -1
@@ -304,7 +320,6 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
                 return NOT_FINITE
             if lower[i] <= value <= upper[i]:
                 continue
-            met = False
             if value > upper[i] + ADD_TOLERANCE * _row_scale(size, upper[i]):
                 excess, direction = value - upper[i], 1.0
             elif value < lower[i] - ADD_TOLERANCE * _row_scale(size, lower[i]):
@@ -382,15 +397,9 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
                 work[a] = work[a + 1]
             k -= 1
 
-    if met:
-        # The free minimiser meets every row: a convex QP's minimiser, as it stands
-        # (kernels.free_minimiser's rule; no round-off of a working set to check).
-        for i in range(m):
-            multipliers[i] = 0.0
-        return 0
     # The answer from the working set itself, not from the running updates.
     for i in range(m):
-        multipliers[i] = 0.0
+        lam[i] = 0.0
     if k > 0:
         LS, ok = _working_factor(C, Y, work, k)
         if not ok:
@@ -406,7 +415,7 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
                 uj -= r[a] * Y[work[a], j]
             u[j] = uj
         for a in range(k):
-            multipliers[work[a]] = r[a]
+            lam[work[a]] = r[a]
         # With an ill-conditioned H, u0 and Y_W λ_W are large and u their small
         # difference: the working rows miss their bounds by ~ cond(H) ulps. Solving
         # S_W δ = C_W u - b_W and moving along Y_W δ (a step that keeps u of the form
@@ -421,8 +430,10 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
                 for a in range(k):
                     u[j] -= r[a] * Y[work[a], j]
             for a in range(k):
-                multipliers[work[a]] += r[a]
-    if not kkt_holds(H, g, C, lower, upper, u, multipliers):
+                lam[work[a]] += r[a]
+    for i in range(multipliers.size):
+        multipliers[i] = lam[i]
+    if not kkt_holds(H, g, C, lower, upper, u, lam):
         return KKT_UNMET
     return steps
 

@@ -178,7 +178,7 @@ def _solve_qp(
         if C is None:
             if free_minimiser(H, g, _NO_ROWS, _NO_VALUES, _NO_VALUES, free):
                 return free, None
-        elif dense_qp(H, g, C, lower, upper, 0, free, np.empty(C.shape[0])) >= 0:
+        elif dense_qp(H, g, C, lower, upper, 0, free, _NO_VALUES) >= 0:  # no multipliers
             return free, None
     failures = []
     for i, backend in enumerate(backends):

@@ -233,3 +233,12 @@ def test_a_backend_that_is_not_exact_is_always_asked():
     level = Level(np.eye(2), np.array([3.0, 3.0]))
     solve_cascade([level], np.eye(2), -np.ones(2), np.ones(2), [backend], [1e-6])
     assert backend.calls == 1
+
+
+def test_the_multipliers_may_be_left_out():
+    rng = np.random.default_rng(10)
+    H, g, C, lower, upper = random_problem(rng, n=6, m=10)
+    u, _ = solve_dense_qp(H, g, C, lower, upper)
+    alone = np.empty(6)
+    assert dense_qp(H, g, C, lower, upper, 0, alone, np.zeros(0)) >= 0
+    np.testing.assert_array_equal(alone, u)
