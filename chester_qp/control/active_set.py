@@ -121,14 +121,30 @@ KKT_UNMET = -6
 
 @kernel
 def _row_value(C, i, u):
-    """``C[i] @ u`` and ``Σ_j |C[i, j] u[j]|`` (the scale of its round-off)."""
-    value = 0.0
-    size = 0.0
-    for j in range(u.size):
-        term = C[i, j] * u[j]
-        value += term
-        size += abs(term)
-    return value, size
+    """``C[i] @ u`` and ``Σ_j |C[i, j] u[j]|`` (the scale of its round-off), in four
+    interleaved partial sums (a single running sum waits on each addition)."""
+    n = u.size
+    v0 = v1 = v2 = v3 = 0.0
+    s0 = s1 = s2 = s3 = 0.0
+    end = n - n % 4
+    for j in range(0, end, 4):
+        t0 = C[i, j] * u[j]
+        t1 = C[i, j + 1] * u[j + 1]
+        t2 = C[i, j + 2] * u[j + 2]
+        t3 = C[i, j + 3] * u[j + 3]
+        v0 += t0
+        v1 += t1
+        v2 += t2
+        v3 += t3
+        s0 += abs(t0)
+        s1 += abs(t1)
+        s2 += abs(t2)
+        s3 += abs(t3)
+    for j in range(end, n):
+        t0 = C[i, j] * u[j]
+        v0 += t0
+        s0 += abs(t0)
+    return (v0 + v1) + (v2 + v3), (s0 + s1) + (s2 + s3)
 
 
 @kernel
@@ -143,10 +159,18 @@ def _row_scale(size, bound):
 
 @kernel
 def _dot(a, b):
-    s = 0.0
-    for j in range(a.size):
-        s += a[j] * b[j]
-    return s
+    """``a @ b``, in four interleaved partial sums."""
+    n = a.size
+    s0 = s1 = s2 = s3 = 0.0
+    end = n - n % 4
+    for j in range(0, end, 4):
+        s0 += a[j] * b[j]
+        s1 += a[j + 1] * b[j + 1]
+        s2 += a[j + 2] * b[j + 2]
+        s3 += a[j + 3] * b[j + 3]
+    for j in range(end, n):
+        s0 += a[j] * b[j]
+    return (s0 + s1) + (s2 + s3)
 
 
 @kernel
@@ -187,14 +211,9 @@ def kkt_holds(H, g, C, lower, upper, u, multipliers):
         if not (np.isfinite(u[j]) and np.isfinite(g[j])):
             return False
         force = max(force, abs(g[j]))
-        rj = g[j]
-        sj = abs(g[j])
-        for k in range(n):
-            term = H[j, k] * u[k]
-            rj += term
-            sj += abs(term)
-        residual[j] = rj
-        scale[j] = sj
+        value, size = _row_value(H, j, u)
+        residual[j] = g[j] + value
+        scale[j] = abs(g[j]) + size
     values = np.empty(m)
     sizes = np.empty(m)
     forces = np.zeros(m)
@@ -283,7 +302,7 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
             return INFEASIBLE
     met = True
     for i in range(m):
-        if not (lower[i] <= _dot(C[i], u) <= upper[i]):
+        if not (lower[i] <= _row_value(C, i, u)[0] <= upper[i]):  # (no row views)
             met = False
             break
     if met:
