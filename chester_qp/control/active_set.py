@@ -37,10 +37,15 @@ Starting from :math:`W = \emptyset`, :math:`u = u_0`:
    working rows span (:math:`s\,c_p d \approx 0`) only moves the multipliers; if none
    can be dropped either, no point meets the rows: the problem is infeasible.
 
-The dual cost rises at every step, so no working set comes back and the method ends in
-at most a few passes over the rows; a cap on the steps still bounds it. At the end
-:math:`\lambda_W` and :math:`u` are solved once more from :math:`W` (not the running
-updates), and the answer is accepted only if it meets the **KKT conditions**, checked
+The dual cost never falls, and rises at every step that moves (:math:`t > 0`), so no
+working set comes back after such a step and the method ends after a few passes over
+the rows; a cap on the steps (:func:`dense_qp`) bounds the degenerate cases (ties at
+:math:`t = 0`). At the end :math:`\lambda_W` and :math:`u` are solved once more from
+:math:`W` (not the running updates) and refined on the working rows
+(:data:`REFINEMENTS` solves of :math:`S_W \delta = C_W u - b_W`, moving :math:`u` by
+:math:`-Y_W \delta`: with an ill-conditioned :math:`H`, :math:`u` is a small difference
+of large vectors and misses its bounds by :math:`\sim\operatorname{cond}(H)` ulps
+before). The answer is accepted only if it meets the **KKT conditions**, checked
 here (:func:`kkt_holds`): every row within :data:`FEASIBILITY_TOLERANCE` of its bounds,
 a positive multiplier only at an upper side and a negative one only at a lower side
 (sign and complementarity), and :math:`Hu + g + C^T\lambda = 0` to
