@@ -300,11 +300,6 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
     for j in range(n):
         if not np.isfinite(u[j]):
             return NOT_FINITE
-    for i in range(m):
-        if np.isnan(lower[i]) or np.isnan(upper[i]):
-            return NOT_FINITE
-        if lower[i] > upper[i] or lower[i] == np.inf or upper[i] == -np.inf:
-            return INFEASIBLE
     met = True
     for i in range(m):
         if not (lower[i] <= _row_value(C, i, u)[0] <= upper[i]):  # (no row views)
@@ -316,6 +311,12 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
         for i in range(multipliers.size):
             multipliers[i] = 0.0
         return 0
+    # Bounds no point meets (a NaN one meets none either, so none reached the return).
+    for i in range(m):
+        if np.isnan(lower[i]) or np.isnan(upper[i]):
+            return NOT_FINITE
+        if lower[i] > upper[i] or lower[i] == np.inf or upper[i] == -np.inf:
+            return INFEASIBLE
 
     u0 = u.copy()
     norms = np.full(m, -1.0)  # a row's norm, once the row is violated
