@@ -13,13 +13,13 @@ import numpy as np
 
 from ..jit import kernel
 from ..kernels import (
-    free_minimiser,
     hand_down,
     hand_down_rows,
     level_cost,
     restrict_level,
     row_space_minimiser,
 )
+from .active_set import dense_qp
 
 __all__ = ["cascade_levels", "cascade_stop", "cascade_stop_size", "keep_freedom"]
 
@@ -31,13 +31,14 @@ def cascade_levels(
 ):  # fmt: skip
     r"""The strict cascade's levels from ``first`` on, in one call, for levels without
     inequality rows: each level restricted to the freedom :math:`y + N u` left above
-    (:func:`restrict_level`), its cost (:func:`level_cost`), its QP solved by the
-    unconstrained minimiser where that meets the bounds (on the levels ``free``
-    marks: :func:`free_minimiser`, or :func:`row_space_minimiser` for a level with
-    fewer rows than freedom and no price from above), :math:`y \mathrel{+}= N u` (in
-    place), and its weak directions handed down (:func:`hand_down`,
-    :func:`hand_down_rows`), as :func:`chester_qp.control.hierarchy.solve_cascade`
-    does level by level.
+    (:func:`restrict_level`), its cost (:func:`level_cost`), its QP solved, on the levels
+    ``free`` marks (those whose first backend is exact), by the compiled dual
+    active-set method (:func:`~chester_qp.control.active_set.dense_qp`, which starts
+    from the unconstrained minimiser) or, for a level with fewer rows than freedom and
+    no price from above, first by that minimiser in the row space
+    (:func:`row_space_minimiser`), :math:`y \mathrel{+}= N u` (in place), and its
+    weak directions handed down (:func:`hand_down`, :func:`hand_down_rows`), as
+    :func:`chester_qp.control.hierarchy.solve_cascade` does level by level.
 
     Level :math:`k`'s rows are ``starts[k]:starts[k + 1]`` of ``M`` and ``b``. The
     freedom and price kept between levels (and calls) live in ``N_store`` and
@@ -47,14 +48,16 @@ def cascade_levels(
     starts.
 
     Returns the number of levels when every level was solved, else the first level
-    ``k`` whose QP the minimiser does not solve, with its pieces in ``stop`` (flat):
-    :math:`H`, :math:`g`, :math:`CN`, :math:`lo`, :math:`hi`, :math:`MN` and
-    :math:`G = (MN)^T MN`, one after the other (see :func:`cascade_stop`), for a
-    backend and the hand-down. (Arrays are passed in, not returned: handing a new
-    array back to Python costs more than most of a level's arithmetic.)
+    ``k`` whose QP is left to a backend (not exact, or the active-set method failed),
+    with its pieces in ``stop`` (flat): :math:`H`, :math:`g`, :math:`CN`,
+    :math:`lo`, :math:`hi`, :math:`MN` and :math:`G = (MN)^T MN`, one after the
+    other (see :func:`cascade_stop`), for a backend and the hand-down. (Arrays are
+    passed in, not returned: handing a new array back to Python costs more than most
+    of a level's arithmetic.)
     """
     levels = starts.size - 1
     ny = y.size
+    no_multipliers = np.zeros(0)
     for k in range(first, levels):
         identity = state[0] < 0
         dim = ny if identity else state[0]
@@ -81,7 +84,7 @@ def cascade_levels(
         if not (in_rows and row_space_minimiser(MN, r, damping[k], CN, lo, hi, u)):
             G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
             level_cost(MN, r, damping[k], penalty, G, H, g)
-            if in_rows or not (free[k] and free_minimiser(H, g, CN, lo, hi, u)):
+            if not (free[k] and dense_qp(H, g, CN, lo, hi, 0, u, no_multipliers) >= 0):
                 _keep_stop(H, g, CN, lo, hi, MN, G, stop)
                 return k
         if identity:

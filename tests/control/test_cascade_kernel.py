@@ -2,15 +2,17 @@
 
 import numpy as np
 
+from chester_qp.control.active_set import solve_dense_qp
 from chester_qp.control.cascade_kernel import cascade_levels, cascade_stop, cascade_stop_size
 
 EPS = 1e-6
 
 
-def test_the_call_stops_at_the_first_level_with_an_active_bound_and_leaves_its_qp():
-    # Level 0 (2 rows over 4 unknowns) meets its bounds; level 1 (4 rows) wants more
-    # than the bound on y₃ allows: the call stops there with level 1's QP in its
-    # freedom y = y₀ + N u, N the null space of level 0's rows.
+def test_the_call_stops_at_a_level_left_to_its_backend_and_leaves_its_qp():
+    # Level 0 (2 rows over 4 unknowns) meets its bounds; level 1 (4 rows), whose
+    # backend is not exact, wants more than the bound on y₃ allows: the call stops
+    # there with level 1's QP in its freedom y = y₀ + N u, N the null space of level
+    # 0's rows. (With an exact backend the call solves it: see the next test.)
     rng = np.random.default_rng(0)
     M0, b0 = rng.normal(size=(2, 4)), rng.normal(size=2) * 0.01
     M1, b1 = np.eye(4), np.array([0.0, 0.0, 0.0, 5.0])
@@ -24,7 +26,7 @@ def test_the_call_stops_at_the_first_level_with_an_active_bound_and_leaves_its_q
     damping, sigma0 = np.array([EPS, EPS]), np.sqrt([EPS, EPS])
     k = cascade_levels(
         M, b, starts, 0, y, state, N_store, P_store, C, lower, upper, damping, sigma0, 1e-9,
-        np.array([True, True]), freedom, stop,
+        np.array([True, False]), freedom, stop,
     )  # fmt: skip
     assert k == 1
     assert freedom.tolist() == [4, 2]
@@ -43,9 +45,20 @@ def test_the_call_stops_at_the_first_level_with_an_active_bound_and_leaves_its_q
     np.testing.assert_allclose(CN, C @ N, atol=1e-12)
     np.testing.assert_allclose(lo, np.minimum(lower - C @ y0, 0.0), atol=1e-12)
     np.testing.assert_allclose(hi, np.maximum(upper - C @ y0, 0.0), atol=1e-12)
-    # The unconstrained minimiser breaks a bound (why the call stopped).
+    # The unconstrained minimiser breaks a bound: an exact level solves the QP by the
+    # active-set method inside the call, to the QP's minimiser (a bound active).
     u = np.linalg.solve(H, -g)
     assert np.any(CN @ u > hi + 1e-9)
+    y_exact = np.zeros(4)
+    k = cascade_levels(
+        M, b, starts, 0, y_exact, np.array([-1, 0]), N_store, P_store, C, lower, upper,
+        damping, sigma0, 1e-9, np.array([True, True]), freedom, stop,
+    )  # fmt: skip
+    assert k == 2
+    solved = solve_dense_qp(H, g, CN, lo, hi)
+    assert solved is not None
+    np.testing.assert_allclose(y_exact, y0 + N @ solved[0], rtol=0, atol=1e-10)
+    assert np.max(C @ y_exact - upper) > -1e-9  # on the bound of y₃
 
 
 def test_a_level_marked_inexact_always_stops_the_call():
