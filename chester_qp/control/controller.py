@@ -223,8 +223,12 @@ class Controller:
         check_tasks_can_move(self.tasks, self.task_names, robot, self.reduction)
         self.configuration = mink.Configuration(robot.mj_model)
         self._stack = TaskStack(self.levels, robot.mj_model)
+        # mink's own tasks and per-step limits read what mink's update makes.
+        foreign = bool(self.reduction.per_step)
         kinematics = KinematicsUpdate(
-            self.configuration, self._stack.needs_com or bool(self.reduction.per_step)
+            self.configuration,
+            self._stack.needs_com or foreign,
+            self._stack.needs_constraints or foreign,
         )
         report = self._task_report()
         if self.mode == "dls":

@@ -12,10 +12,12 @@ __all__ = ["KinematicsUpdate"]
 class KinematicsUpdate:
     """Runs the forward kinematics a step reads.
 
-    What ``mink.Configuration.update`` does, without its wrapper when the model has no
-    equality constraints, and without ``mj_comPos`` unless something reads MuJoCo's
-    own Jacobians (mink's tasks and limits, frames on ball and free joints): the
-    compiled frame kinematics read the joints' axes and anchors only.
+    What ``mink.Configuration.update`` does, without ``mj_comPos`` unless something
+    reads MuJoCo's own Jacobians (mink's tasks and limits, frames on ball and free
+    joints), and without ``mj_makeConstraint`` unless the model has equality
+    constraints and something may read their rows (mink's tasks): the compiled frame
+    kinematics read the joints' axes and anchors only, and chester_qp holds a model's
+    couplings itself.
 
     Parameters
     ----------
@@ -23,12 +25,16 @@ class KinematicsUpdate:
         The configuration to update.
     needs_com
         Whether ``mj_comPos`` must run too.
+    needs_constraints
+        Whether the equality constraints' rows must be made too.
     """
 
-    def __init__(self, configuration: mink.Configuration, needs_com: bool) -> None:
+    def __init__(
+        self, configuration: mink.Configuration, needs_com: bool, needs_constraints: bool = True
+    ) -> None:
         self.configuration = configuration
         self.needs_com = needs_com
-        self._plain = configuration.model.neq == 0
+        self._plain = configuration.model.neq == 0 or not needs_constraints
 
     def __call__(self, q: np.ndarray) -> None:
         """Kinematics at ``q``."""

@@ -131,6 +131,12 @@ class TaskStack:
         ball and free joints), which need ``mj_comPos`` after the kinematics."""
         return self.frames.needs_com or any(group.needs_com for group in self.groups)
 
+    @property
+    def needs_constraints(self) -> bool:
+        """Whether an evaluation may read MuJoCo's rows of the model's equality
+        constraints (mink tasks), which ``mj_makeConstraint`` makes."""
+        return any(group.needs_constraints for group in self.groups)
+
     def evaluate(
         self, configuration: mink.Configuration, dt: float, weighted: bool = True
     ) -> tuple[np.ndarray, np.ndarray]:

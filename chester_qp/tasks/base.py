@@ -151,9 +151,13 @@ class TaskRows(ABC, Generic[TaskT]):
     needs_com
         Whether :meth:`evaluate` reads MuJoCo's own Jacobians, which need
         ``mj_comPos`` after the forward kinematics.
+    needs_constraints
+        Whether :meth:`evaluate` may read MuJoCo's constraint rows of the model's
+        equality constraints (``mj_makeConstraint``; mink's equality task does).
     """
 
     needs_com: ClassVar[bool] = False
+    needs_constraints: ClassVar[bool] = False
 
     def __init__(
         self,

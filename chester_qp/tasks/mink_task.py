@@ -49,6 +49,7 @@ class MinkTaskRows(TaskRows[mink.Task]):
     """mink tasks of a stack, each through mink's public residual."""
 
     needs_com = True
+    needs_constraints = True  # mink's EqualityConstraintTask reads MuJoCo's efc rows
 
     def __init__(
         self,
