@@ -261,23 +261,11 @@ def solve_cascade(
     threshold = np.sqrt(damping) if singular_threshold is None else singular_threshold
     ny = levels[0].M.shape[1] if levels else (C.shape[1] if C is not None else 0)
     if levels and curvature is None and not any(level.has_bounds for level in levels):
+        per_level = [backends] * len(levels) if level_backends is None else level_backends
         compiled = CompiledCascade(
-            [level.b.size for level in levels],
-            ny,
-            [backends] * len(levels) if level_backends is None else level_backends,
-            damping,
-            threshold,
-            sv_tolerance,
+            [level.b.size for level in levels], ny, per_level, damping, threshold, sv_tolerance
         )
-        result = compiled.solve(
-            np.concatenate([level.M for level in levels]),
-            np.concatenate([level.b for level in levels]),
-            C,
-            lower,
-            upper,
-        )
-        result.levels, result.stacked = levels, None
-        return result
+        return compiled.solve_levels(levels, C, lower, upper)
     y = np.zeros(ny)
     N: np.ndarray | None = None  # None stands for the identity (nothing fixed yet)
     penalty: np.ndarray | None = None  # lower levels' cost of using released directions
@@ -427,6 +415,20 @@ class CompiledCascade:
             stacked=(M, b, self.slices),
             bounds=[None] * count,
         )
+
+    def solve_levels(
+        self,
+        levels: Sequence[Level],
+        C: np.ndarray | None,
+        lower: np.ndarray | None,
+        upper: np.ndarray | None,
+    ) -> HierarchyResult:
+        """:meth:`solve` of levels given one by one (without inequality rows)."""
+        M = np.concatenate([level.M for level in levels])
+        b = np.concatenate([level.b for level in levels])
+        result = self.solve(M, b, C, lower, upper)
+        result.levels, result.stacked = levels, None
+        return result
 
     def _stopped_level(
         self,
