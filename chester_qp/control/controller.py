@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import mink
 import numpy as np
@@ -122,28 +122,17 @@ class Controller:
         step (on the skate, about 1.5–2 × the hqp step), so turn it on where goals go
         out of reach at a singularity, as the ``reach`` scenario does.
     top_level_corrections
-        How many Gauss–Newton corrections of level 0 alone follow every QP step (see
-        :mod:`~chester_qp.control.top_level`): a step is linear, so level 0's tasks
-        on curved rows (points, frames, the centre of mass) end it off their linear
-        prediction by its second-order term, which grows with the whole step; in
-        ``hqp``, where the lower levels are served in full, that term is what is
-        left of level 0's tracking (a few µm on a humanoid's feet at 10 ms steps).
-        Each correction evaluates level 0 at the new configuration and takes the
-        damped least-norm step back to that prediction in the free unknowns (locks,
-        prescriptions and couplings hold), within the hard bounds (a QP when one is
-        met), integrated on the manifold; one leaves an error of the order of the
-        first's square. 0, the default, makes none; 1 is enough where level 0 must
-        hold to the µm, as legged robots' feet do (on G1 and Go1 the feet's error
-        after a step falls from 2–9 µm to 1e-11 m). A correction costs one more
-        kinematics pass, level 0's rows, a small solve and the integration (G1's
-        hqp step takes about 30 % longer, Go1's about 40 %), and moves the lower
-        levels by about its own size (µm: the hands and the trunk of these robots,
-        0.03–0.16 mm behind their moving goals, end 3–5 % further off, RMS). An
-        integer from 0 to :data:`~chester_qp.control.top_level.MAX_CORRECTIONS`,
-        for the QP modes, with chester_qp's own tasks in level 0 (``dls``, the
-        report's controller, makes none, as it ignores ``residual_damping``; so does
-        a controller whose level 0 has no curved task: its value is exactly the
-        step's prediction).
+        How many Gauss–Newton corrections of level 0 alone follow every QP step
+        (:mod:`~chester_qp.control.top_level`, where the maths and the costs are): a
+        step is linear, so level 0's curved tasks (points, frames, the centre of mass)
+        end it off their linear prediction by its second-order term, which in ``hqp``
+        (the lower levels served in full, the step long) is what is left of level 0's
+        tracking: a few µm on a humanoid's feet at 10 ms steps, 1e-11 m after one
+        correction. A correction costs one more kinematics pass, level 0's rows, a
+        small solve and the integration (about 30–40 % of an hqp step on G1 and Go1)
+        and moves the lower levels by about its own size. An integer from 0 (the
+        default: none) to :data:`~chester_qp.control.top_level.MAX_CORRECTIONS`, with
+        chester_qp's own tasks in level 0; ``dls`` makes none.
     solver_settings
         Extra keyword arguments for the backend.
     outside_limits
@@ -236,33 +225,7 @@ class Controller:
                 robot, self.levels, self.reduction, self._stack, kinematics, report, gamma
             )
         else:
-            # Every level its own backends: those that keep a workspace (OSQP, ProxQP)
-            # then reuse, at every step, the one of their level's last problem.
-            qp = QPSettings(
-                self.mode,
-                self.solver,
-                first,
-                [first] + [backends() for _ in self.levels[1:]],
-                self.damping,
-                self.singular_threshold,
-                self.sv_tolerance,
-                self.level_weights,
-                self.residual_damping,
-            )
-            corrector = None
-            if self.top_level_corrections:
-                corrector = TopLevelCorrector(
-                    self.levels[0],
-                    robot.mj_model,
-                    self.reduction,
-                    kinematics,
-                    backends(),  # its own: a backend's workspace stays level 0's
-                    float(self.damping[0]),
-                    self.top_level_corrections,
-                )
-            self._stepper = QPStepper(
-                self.reduction, self._stack, kinematics, qp, report, corrector
-            )
+            self._stepper = _qp_stepper(self, kinematics, report, backends, first)
         self._input = StepInput(robot, self.tasks)
         self._stepping = threading.Lock()
         # The policies, as the step reads them.
@@ -405,3 +368,39 @@ def _corrections(value: object) -> int:
             f"1: one Gauss–Newton correction of level 0 per step); got {value!r}"
         )
     return int(value)
+
+
+def _qp_stepper(
+    controller: Controller,
+    kinematics: KinematicsUpdate,
+    report: TaskReport,
+    backends: Callable[[], list[QPBackend]],
+    first: list[QPBackend],
+) -> QPStepper:
+    """The stepper of the QP modes for a controller's settings: every level its own
+    backends (those that keep a workspace, OSQP and ProxQP, then reuse at every step
+    the one of their level's last problem), and level 0's corrector if it makes any."""
+    c = controller
+    qp = QPSettings(
+        c.mode,
+        c.solver,
+        first,
+        [first] + [backends() for _ in c.levels[1:]],
+        c.damping,
+        c.singular_threshold,
+        c.sv_tolerance,
+        c.level_weights,
+        c.residual_damping,
+    )
+    corrector = None
+    if c.top_level_corrections:
+        corrector = TopLevelCorrector(
+            c.levels[0],
+            c.robot.mj_model,
+            c.reduction,
+            kinematics,
+            backends(),  # its own: a backend's workspace stays level 0's
+            float(c.damping[0]),
+            c.top_level_corrections,
+        )
+    return QPStepper(c.reduction, c._stack, kinematics, qp, report, corrector)
