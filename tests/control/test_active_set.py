@@ -242,3 +242,49 @@ def test_the_multipliers_may_be_left_out():
     alone = np.empty(6)
     assert dense_qp(H, g, C, lower, upper, 0, alone, np.zeros(0)) >= 0
     np.testing.assert_array_equal(alone, u)
+
+
+def degenerate_problem(rng):
+    """A QP whose optimum is likely a point where more rows meet than there are
+    unknowns: rows through one point x0 (some duplicated, some equalities), pulled
+    past it by g."""
+    n = int(rng.integers(2, 8))
+    m = int(rng.integers(n, 3 * n + 2))
+    A = rng.normal(size=(n + 2, n))
+    H = A.T @ A + 1e-3 * np.eye(n)
+    C = rng.normal(size=(m, n))
+    duplicated = rng.integers(0, m, size=m // 3)
+    C[: duplicated.size] = C[duplicated]
+    x0 = rng.normal(size=n)
+    Cx = C @ x0
+    upper = Cx.copy()  # x0 is on every row's upper side
+    lower = np.where(rng.random(m) < 0.15, Cx, -np.inf)  # some rows equalities
+    g = -H @ (x0 + 10.0 * C.T @ rng.uniform(0, 1, m))  # the free minimiser beyond x0
+    return H, g, C, lower, upper
+
+
+def test_degenerate_problems_are_solved_exactly_or_reported():
+    """A success is the QP's minimiser even where rows are dependent at the optimum;
+    what it cannot solve it reports (then the backend answers)."""
+    rng = np.random.default_rng(11)
+    daqp = DaqpBackend()
+    solved = compared = crowded = 0
+    for _ in range(300):
+        H, g, C, lower, upper = degenerate_problem(rng)
+        result = solve_dense_qp(H, g, C, lower, upper)
+        if result is None:
+            continue
+        solved += 1
+        u, multipliers = result
+        crowded += np.sum(np.abs(C @ u - upper) < 1e-9) > g.size
+        assert_kkt(H, g, C, lower, upper, u, multipliers)
+        # Not quadprog: it refuses dependent equality rows and can cycle on such
+        # vertices (a call that never returned).
+        reference = daqp.solve(H, g, C, lower, upper)
+        if reference is not None:  # else the KKT conditions above are the proof
+            compared += 1
+            np.testing.assert_allclose(u, reference, rtol=0, atol=QP_TOL)
+    # Measured: all 300 solved (by DAQP too), 213 with more rows on their bound than
+    # unknowns. A few failures would be allowed (the backend answers them); many would
+    # mean the method no longer handles dependent rows.
+    assert solved >= 280 and compared >= 280 and crowded >= 150
