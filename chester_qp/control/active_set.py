@@ -294,9 +294,57 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
     n = g.size
     m = C.shape[0]
     L = np.empty((n, n))
+    start = _free_start(H, g, C, lower, upper, L, u)
+    if start <= 0:  # the free minimiser meets every row (0), or a failure
+        for i in range(multipliers.size):
+            multipliers[i] = 0.0
+        return start
+    u0 = u.copy()
+    norms = np.full(m, -1.0)  # a row's norm, once the row is violated
+    cap = max_iterations if max_iterations > 0 else 3 * (n + m) + 10
+    Y = np.empty((m, n))  # row i: H⁻¹ c_iᵀ, once row i has been picked
+    has_y = np.zeros(m, dtype=np.bool_)
+    work = np.empty(n, dtype=np.int64)  # the working rows (independent: at most n)
+    side = np.zeros(m)  # +1 held at its upper side, -1 at its lower side
+    lam = np.zeros(m)
+    in_work = np.zeros(m, dtype=np.bool_)
+    k = 0
+    steps = 0
+    while True:
+        p, sign = _most_violated(C, lower, upper, u, in_work, norms)
+        if p == NOT_FINITE:
+            return NOT_FINITE
+        if p < 0:
+            break
+        if not has_y[p]:
+            cholesky_solve(L, C[p], Y[p])
+            has_y[p] = True
+        k, steps = _raise_multiplier(
+            C, lower, upper, u, Y, work, side, lam, in_work, k, steps, cap, p, sign
+        )
+        if k < 0:  # a failure's code
+            return k
+    status = _working_set_answer(C, lower, upper, u0, Y, work, side, lam, k, u)
+    if status < 0:
+        return status
+    for i in range(multipliers.size):
+        multipliers[i] = lam[i]
+    if not kkt_holds(H, g, C, lower, upper, u, lam):
+        return KKT_UNMET
+    return steps
+
+
+@kernel
+def _free_start(H, g, C, lower, upper, L, u):
+    """The start: ``H``'s Cholesky factor into ``L`` and the free minimiser
+    :math:`u_0 = -H^{-1} g` into ``u``. Returns 0 when :math:`u_0` meets every row
+    (the QP's minimiser as it stands: ``kernels.free_minimiser``'s rule), 1 when the
+    method must go on, or a failure (``H`` not positive definite, a non-finite
+    :math:`u_0` or bound, bounds no point meets)."""
+    n, m = g.size, C.shape[0]
     if not cholesky(H, 0.0, L):
         return NOT_CONVEX
-    cholesky_solve(L, -g, u)  # the free minimiser u0
+    cholesky_solve(L, -g, u)
     for j in range(n):
         if not np.isfinite(u[j]):
             return NOT_FINITE
@@ -306,10 +354,6 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
             met = False
             break
     if met:
-        # The free minimiser meets every row: a convex QP's minimiser, as it stands
-        # (kernels.free_minimiser's rule; no working set whose round-off to check).
-        for i in range(multipliers.size):
-            multipliers[i] = 0.0
         return 0
     # Bounds no point meets (a NaN one meets none either, so none reached the return).
     for i in range(m):
@@ -317,150 +361,154 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
             return NOT_FINITE
         if lower[i] > upper[i] or lower[i] == np.inf or upper[i] == -np.inf:
             return INFEASIBLE
+    return 1
 
-    u0 = u.copy()
-    norms = np.full(m, -1.0)  # a row's norm, once the row is violated
-    cap = max_iterations if max_iterations > 0 else 3 * (n + m) + 10
-    Y = np.empty((m, n))  # row i: H⁻¹ c_iᵀ, once row i has been picked
-    has_y = np.zeros(m, dtype=np.bool_)
-    work = np.empty(n, dtype=np.int64)  # the working rows (independent: at most n)
-    side = np.zeros(m)  # +1 held at its upper side, -1 at its lower side
-    lam = np.zeros(m)
+
+@kernel
+def _most_violated(C, lower, upper, u, in_work, norms):
+    """Step 1: the row off the working set that ``u`` violates most (by more than
+    :data:`ADD_TOLERANCE` of its scale; violation over the row's norm, kept in
+    ``norms`` once computed) and its side, ``(p, ±1)``; ``(-1, 0)`` for none,
+    ``(NOT_FINITE, 0)`` for a non-finite row value."""
+    p = -1
+    sign = 0.0
+    worst = 0.0
+    for i in range(C.shape[0]):
+        if in_work[i]:
+            continue
+        value, size = _row_value(C, i, u)
+        if not np.isfinite(size):
+            return NOT_FINITE, 0.0
+        if lower[i] <= value <= upper[i]:
+            continue
+        if value > upper[i] + ADD_TOLERANCE * _row_scale(size, upper[i]):
+            excess, direction = value - upper[i], 1.0
+        elif value < lower[i] - ADD_TOLERANCE * _row_scale(size, lower[i]):
+            excess, direction = lower[i] - value, -1.0
+        else:
+            continue
+        if norms[i] < 0.0:
+            norms[i] = max(np.sqrt(_dot(C[i], C[i])), 1e-300)
+        if excess / norms[i] > worst:
+            p, sign, worst = i, direction, excess / norms[i]
+    return p, sign
+
+
+@kernel
+def _raise_multiplier(C, lower, upper, u, Y, work, side, lam, in_work, k, steps, cap, p, sign):
+    """Steps 2–3: raise row ``p``'s multiplier (side ``sign``) until it reaches its
+    bound, dropping on the way the working rows whose multiplier reaches 0; ``u``,
+    ``lam`` and the working set (``work[:k]``, ``side``, ``in_work``) in place.
+    Returns ``(k, steps)`` after it, or ``(failure, steps)``."""
+    n = u.size
     r = np.empty(n)
     d = np.empty(n)
     s_p = np.empty(n)
-    in_work = np.zeros(m, dtype=np.bool_)
-    k = 0
-    steps = 0
+    bound = upper[p] if sign > 0.0 else lower[p]
+    own = _dot(C[p], Y[p])  # c_p H⁻¹ c_pᵀ
     while True:
-        # 1. the most violated row off the working set
-        p = -1
-        sign = 0.0
-        worst = 0.0
-        for i in range(m):
-            if in_work[i]:
-                continue
-            value, size = _row_value(C, i, u)
-            if not np.isfinite(size):
-                return NOT_FINITE
-            if lower[i] <= value <= upper[i]:
-                continue
-            if value > upper[i] + ADD_TOLERANCE * _row_scale(size, upper[i]):
-                excess, direction = value - upper[i], 1.0
-            elif value < lower[i] - ADD_TOLERANCE * _row_scale(size, lower[i]):
-                excess, direction = lower[i] - value, -1.0
-            else:
-                continue
-            if norms[i] < 0.0:
-                norms[i] = max(np.sqrt(_dot(C[i], C[i])), 1e-300)
-            if excess / norms[i] > worst:
-                p, sign, worst = i, direction, excess / norms[i]
-        if p < 0:
-            break
-        if not has_y[p]:
-            cholesky_solve(L, C[p], Y[p])
-            has_y[p] = True
-        bound = upper[p] if sign > 0.0 else lower[p]
-        own = _dot(C[p], Y[p])  # c_p H⁻¹ c_pᵀ
-        # 2.-3. raise λ_p until row p is on its bound, dropping rows on the way
-        while True:
-            steps += 1
-            if steps > cap:
-                return ITERATION_CAP
-            if k > 0:
-                LS, ok = _working_factor(C, Y, work, k)
-                if not ok:
-                    return DEGENERATE
-                for a in range(k):
-                    s_p[a] = _dot(C[work[a]], Y[p])
-                cholesky_solve(LS, s_p[:k], r[:k])
+        steps += 1
+        if steps > cap:
+            return ITERATION_CAP, steps
+        if k > 0:
+            LS, ok = _working_factor(C, Y, work, k)
+            if not ok:
+                return DEGENERATE, steps
             for a in range(k):
-                r[a] *= -sign
+                s_p[a] = _dot(C[work[a]], Y[p])
+            cholesky_solve(LS, s_p[:k], r[:k])
+        for a in range(k):
+            r[a] *= -sign
+        for j in range(n):
+            dj = sign * Y[p, j]
+            for a in range(k):
+                dj += r[a] * Y[work[a], j]
+            d[j] = dj
+        rate = sign * _dot(C[p], d)  # s c_p d ≥ 0
+        dependent = k == n or not rate > DEPENDENCE_TOLERANCE * own
+        t1 = np.inf
+        drop = -1
+        for a in range(k):
+            i = work[a]
+            if lower[i] == upper[i]:  # an equality keeps any sign
+                continue
+            change = side[i] * r[a]
+            if change < 0.0:
+                ratio = max(side[i] * lam[i], 0.0) / -change
+                if ratio < t1:
+                    t1, drop = ratio, a
+        if dependent:
+            if drop < 0:
+                return INFEASIBLE, steps
+            t2 = np.inf
+        else:
+            t2 = max(sign * (_dot(C[p], u) - bound), 0.0) / rate
+        t = min(t1, t2)
+        if not np.isfinite(t):
+            return NOT_FINITE, steps
+        if not dependent:
             for j in range(n):
-                dj = sign * Y[p, j]
-                for a in range(k):
-                    dj += r[a] * Y[work[a], j]
-                d[j] = dj
-            rate = sign * _dot(C[p], d)  # s c_p d ≥ 0
-            dependent = k == n or not rate > DEPENDENCE_TOLERANCE * own
-            t1 = np.inf
-            drop = -1
-            for a in range(k):
-                i = work[a]
-                if lower[i] == upper[i]:  # an equality keeps any sign
-                    continue
-                change = side[i] * r[a]
-                if change < 0.0:
-                    ratio = max(side[i] * lam[i], 0.0) / -change
-                    if ratio < t1:
-                        t1, drop = ratio, a
-            if dependent:
-                if drop < 0:
-                    return INFEASIBLE
-                t2 = np.inf
-            else:
-                t2 = max(sign * (_dot(C[p], u) - bound), 0.0) / rate
-            t = min(t1, t2)
-            if not np.isfinite(t):
-                return NOT_FINITE
-            if not dependent:
-                for j in range(n):
-                    u[j] -= t * d[j]
-            for a in range(k):
-                lam[work[a]] += t * r[a]
-            lam[p] += sign * t
-            if t2 <= t1:
-                work[k] = p
-                k += 1
-                side[p] = sign
-                in_work[p] = True
-                break
-            i = work[drop]
-            lam[i] = 0.0
-            in_work[i] = False
-            for a in range(drop, k - 1):
-                work[a] = work[a + 1]
-            k -= 1
-
-    # The answer from the working set itself, not from the running updates.
-    for i in range(m):
+                u[j] -= t * d[j]
+        for a in range(k):
+            lam[work[a]] += t * r[a]
+        lam[p] += sign * t
+        if t2 <= t1:
+            work[k] = p
+            side[p] = sign
+            in_work[p] = True
+            return k + 1, steps
+        i = work[drop]
         lam[i] = 0.0
-    if k > 0:
-        LS, ok = _working_factor(C, Y, work, k)
-        if not ok:
-            return DEGENERATE
+        in_work[i] = False
+        for a in range(drop, k - 1):
+            work[a] = work[a + 1]
+        k -= 1
+
+
+@kernel
+def _working_set_answer(C, lower, upper, u0, Y, work, side, lam, k, u):
+    r"""The answer from the working set itself, not from the running updates:
+    :math:`\lambda_W = S_W^{-1}(C_W u_0 - b_W)`, :math:`u = u_0 - Y_W \lambda_W`,
+    then :data:`REFINEMENTS` refinements on the working rows; into ``u`` and ``lam``.
+    Returns 0, or :data:`DEGENERATE` for nearly dependent working rows."""
+    n = u.size
+    for i in range(lam.size):
+        lam[i] = 0.0
+    if k == 0:
+        return 0
+    r = np.empty(n)
+    s_p = np.empty(n)
+    LS, ok = _working_factor(C, Y, work, k)
+    if not ok:
+        return DEGENERATE
+    for a in range(k):
+        i = work[a]
+        bound = upper[i] if side[i] > 0.0 else lower[i]
+        s_p[a] = _dot(C[i], u0) - bound
+    cholesky_solve(LS, s_p[:k], r[:k])
+    for j in range(n):
+        uj = u0[j]
+        for a in range(k):
+            uj -= r[a] * Y[work[a], j]
+        u[j] = uj
+    for a in range(k):
+        lam[work[a]] = r[a]
+    # With an ill-conditioned H, u0 and Y_W λ_W are large and u their small
+    # difference: the working rows miss their bounds by ~ cond(H) ulps. Solving
+    # S_W δ = C_W u - b_W and moving along Y_W δ (a step that keeps u of the form
+    # u0 - Y_W λ) removes that miss; the correction is small, so its own round-off is.
+    for _ in range(REFINEMENTS):
         for a in range(k):
             i = work[a]
             bound = upper[i] if side[i] > 0.0 else lower[i]
-            s_p[a] = _dot(C[i], u0) - bound
+            s_p[a] = _dot(C[i], u) - bound
         cholesky_solve(LS, s_p[:k], r[:k])
         for j in range(n):
-            uj = u0[j]
             for a in range(k):
-                uj -= r[a] * Y[work[a], j]
-            u[j] = uj
+                u[j] -= r[a] * Y[work[a], j]
         for a in range(k):
-            lam[work[a]] = r[a]
-        # With an ill-conditioned H, u0 and Y_W λ_W are large and u their small
-        # difference: the working rows miss their bounds by ~ cond(H) ulps. Solving
-        # S_W δ = C_W u - b_W and moving along Y_W δ (a step that keeps u of the form
-        # u0 - Y_W λ) removes that miss; the correction is small, so its own round-off is.
-        for _ in range(REFINEMENTS):
-            for a in range(k):
-                i = work[a]
-                bound = upper[i] if side[i] > 0.0 else lower[i]
-                s_p[a] = _dot(C[i], u) - bound
-            cholesky_solve(LS, s_p[:k], r[:k])
-            for j in range(n):
-                for a in range(k):
-                    u[j] -= r[a] * Y[work[a], j]
-            for a in range(k):
-                lam[work[a]] += r[a]
-    for i in range(multipliers.size):
-        multipliers[i] = lam[i]
-    if not kkt_holds(H, g, C, lower, upper, u, lam):
-        return KKT_UNMET
-    return steps
+            lam[work[a]] += r[a]
+    return 0
 
 
 def solve_dense_qp(
