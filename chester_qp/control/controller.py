@@ -225,7 +225,7 @@ class Controller:
                 robot, self.levels, self.reduction, self._stack, kinematics, report, gamma
             )
         else:
-            self._stepper = _qp_stepper(self, kinematics, report, backends, first)
+            self._stepper = _qp_stepper(self, self._stack, kinematics, report, backends, first)
         self._input = StepInput(robot, self.tasks)
         self._stepping = threading.Lock()
         # The policies, as the step reads them.
@@ -372,6 +372,7 @@ def _corrections(value: object) -> int:
 
 def _qp_stepper(
     controller: Controller,
+    stack: TaskStack,
     kinematics: KinematicsUpdate,
     report: TaskReport,
     backends: Callable[[], list[QPBackend]],
@@ -403,4 +404,4 @@ def _qp_stepper(
             float(c.damping[0]),
             c.top_level_corrections,
         )
-    return QPStepper(c.reduction, c._stack, kinematics, qp, report, corrector)
+    return QPStepper(c.reduction, stack, kinematics, qp, report, corrector)
