@@ -536,3 +536,33 @@ class PointTargets:
         # New arrays, as set_target gives the task: a caller changing them in place
         # leaves the table alone.
         self._take(self.positions[position_sample].copy(), self.velocities[velocity_sample].copy())
+
+    @staticmethod
+    def together(targets: Sequence[PointTargets]) -> Callable[[int, int], None]:
+        """One call that does :meth:`set` of every one of ``targets`` for the same
+        samples (a run setting all its point tasks' targets at each step): the samples
+        are checked once against the shortest table, then each task takes its two
+        copies.
+
+        Returns
+        -------
+        callable
+            ``set_all(position_sample, velocity_sample)``; it raises
+            :class:`~chester_qp.InvalidInputError` for a sample outside
+            ``0 … samples − 1`` of the shortest table, before any task is set.
+        """
+        tables = [(t._take, t.positions, t.velocities) for t in targets]
+        n = min((t.samples for t in targets), default=0)
+        names = [t.task.name for t in targets]
+
+        def set_all(position_sample: int, velocity_sample: int) -> None:
+            if not (0 <= position_sample < n and 0 <= velocity_sample < n):
+                raise InvalidInputError(
+                    f"{', '.join(names)}: samples {position_sample}, {velocity_sample} of "
+                    f"targets known at {n} samples (0 … {n - 1})"
+                )
+            for take, positions, velocities in tables:
+                # New arrays, as set gives them.
+                take(positions[position_sample].copy(), velocities[velocity_sample].copy())
+
+        return set_all

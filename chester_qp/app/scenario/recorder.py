@@ -139,6 +139,12 @@ class Recorder:
         # The row whose poses wait for the controller's next kinematics (-1: none).
         self.waiting = -1
         self.controller_data = controller.configuration.data
+        # Views of the MuJoCo arrays read at every step, taken once (each attribute
+        # read of an MjData makes a new array object).
+        self.views = {
+            id(data): (data.qpos, data.xpos, data.xmat)
+            for data in (self.controller_data, self.data)
+        }
         ahead = goals or {}
         # Goals computed ahead (whole-run arrays) and those asked for step by step.
         self.goals_ahead = [ahead.get(spec.name) for spec in self.point_specs]
@@ -223,10 +229,14 @@ class Recorder:
         # kinematics of our own).
         if not self.point_specs:
             self.own_kinematics[k] = False
-        elif data is not self.data and data.qpos.tobytes() == self.q[i].tobytes():
-            self.xpos[k] = data.xpos
-            self.xmat[k] = data.xmat
-            self.own_kinematics[k] = False
+        elif data is not self.data:
+            qpos, xpos, xmat = self.views.get(id(data)) or (data.qpos, data.xpos, data.xmat)
+            if qpos.tobytes() == self.q[i].tobytes():
+                self.xpos[k] = xpos
+                self.xmat[k] = xmat
+                self.own_kinematics[k] = False
+            else:
+                self.own_kinematics[k] = True
         else:
             self.own_kinematics[k] = True
         self.waiting = -1
@@ -245,12 +255,13 @@ class Recorder:
             return
         rows = slice(start, end)
         if self.point_specs:
-            data = self.data
-            for k in np.flatnonzero(self.own_kinematics[:count]):
-                data.qpos[:] = self.q[start + k]
-                mujoco.mj_kinematics(self.model, data)
-                self.xpos[k] = data.xpos
-                self.xmat[k] = data.xmat
+            data, model, kinematics = self.data, self.model, mujoco.mj_kinematics
+            qpos, xpos, xmat = self.views[id(data)]
+            for k in np.flatnonzero(self.own_kinematics[:count]).tolist():
+                qpos[:] = self.q[start + k]
+                kinematics(model, data)
+                self.xpos[k] = xpos
+                self.xmat[k] = xmat
         for j, (spec, (frame, ref)) in enumerate(zip(self.point_specs, self.frames)):
             x, _ = self._world_pose(frame, count)
             x_ref, R_ref = self._world_pose(ref, count)

@@ -35,7 +35,8 @@ from ...constraints import CollisionAvoidance, Coupling, JointLimits, JointLock,
 from ...control.controller import Controller
 from ...errors import ScenarioError, UnknownNameError
 from ...model.robot import Robot
-from ...tasks import PointTask, Task
+from ...tasks import Task
+from ...tasks.point import PointTargets
 from ..clearance import Clearance
 from ..rollout import Rollout
 from .recorder import Recorder
@@ -324,15 +325,18 @@ class Scenario:
         # Every step's time, k·dt (k = 0 … steps): the goals and motions are computed
         # over it at once, before the loop (the same numbers as at each step).
         times = np.arange(steps + 1) * self.dt
-        targets, goals = _target_setters(scenario, times)
+        points, targets, goals = _target_setters(scenario, times)
         recorder = Recorder(scenario, controller, steps, goals)
         values = _motion_values(scenario, times) if prescribed is not None else None
+        set_values = None if prescribed is None else prescribed.set_values
         record, step, clock, dt = recorder.record, controller.step, time.perf_counter, self.dt
         q = self.q_start.copy()
         for k in range(1, steps + 1):
             t = k * dt
-            if prescribed is not None and values is not None:
-                prescribed.set_values(values(k, q))
+            if set_values is not None and values is not None:
+                set_values(values(k, q))
+            if points is not None:
+                points(k - 1, k)
             for set_target in targets:
                 set_target(k)
             start = clock()
@@ -365,23 +369,26 @@ def _motion_values(
     yaw_at = position.get(names[travel.yaw], -1)
     pitch_at = position.get(names[travel.pitch], -1)
     if yaw_at >= 0 and pitch_at >= 0:
-        # The heading turns with prescribed joints only: known for every step ahead.
-        headings = travel.directions(table[:, yaw_at], table[:, pitch_at])
+        # The heading turns with prescribed joints only: known for every step ahead,
+        # and so is the travel's displacement of each step, speed·dt·d(t_k) (the same
+        # products as Travel.translation's). What is left per step is the sum with
+        # the configuration, written into the step's row of one table.
         moved = np.array(travel.joints)
-        length = travel.speed * dt
-        wrap = None
+        steps_ahead = (travel.speed * dt) * travel.directions(table[:, yaw_at], table[:, pitch_at])
+        full = np.empty((len(times), len(order)))
+        full[:, :count] = table
+        wrap_at, at, to = -1, 0.0, 0.0
         if travel.wrap is not None:
             joint, at, to = travel.wrap
-            wrap = (count + travel.joints.index(joint), at, to)
+            wrap_at = count + travel.joints.index(joint)
+        add = np.add
 
         def ahead(k: int, q_previous: np.ndarray) -> np.ndarray:
-            out = np.empty(len(order))
-            out[:count] = table[k]
-            # Travel.translation's sums, element for element.
-            out[count:] = q_previous[moved] + length * headings[k]
-            if wrap is not None and out[wrap[0]] >= wrap[1]:
-                out[wrap[0]] = wrap[2]
-            return out
+            row = full[k]
+            add(q_previous[moved], steps_ahead[k], out=row[count:])
+            if wrap_at >= 0 and row[wrap_at] >= at:
+                row[wrap_at] = to
+            return row  # a row of the run's own table: the constraint takes a copy
 
         return ahead
 
@@ -399,22 +406,31 @@ def _motion_values(
 
 def _target_setters(
     scenario: Scenario, times: np.ndarray
-) -> tuple[list[Callable[[int], None]], dict[str, np.ndarray]]:
-    """What :meth:`Scenario.set_targets` calls at step ``k`` (from ``times[k - 1]`` to
-    ``times[k]``), one per task that moves, and the goals' positions over ``times`` by
-    point task. A point task with a goal takes its goal's position at ``times[k - 1]``
-    and velocity at ``times[k]`` (as :meth:`PointSpec.set_target`), from its goal
-    computed over ``times`` at once; every other task calls its own ``set_target``."""
+) -> tuple[Callable[[int, int], None] | None, list[Callable[[int], None]], dict[str, np.ndarray]]:
+    """What :meth:`Scenario.set_targets` does at step ``k`` (from ``times[k - 1]`` to
+    ``times[k]``), and the goals' positions over ``times`` by point task.
+
+    Returns
+    -------
+    tuple
+        ``points(k - 1, k)``, which sets every point task with a goal at once (its
+        goal's position at ``times[k - 1]`` and velocity at ``times[k]``, as
+        :meth:`PointSpec.set_target`, from its goal computed over ``times`` at once),
+        or None when there is none; ``setters``, each called as ``setter(k)``, one per
+        other task that moves (its own ``set_target``); and the goals' positions.
+    """
     setters: list[Callable[[int], None]] = []
     goals: dict[str, np.ndarray] = {}
+    tables: list[PointTargets] = []
     for spec in scenario.task_specs:
         if isinstance(spec, PointSpec) and spec.goal is not None:
             positions, velocities = spec.goal.over(times)
             goals[spec.name] = positions
-            setters.append(_point_setter(positions, velocities, spec.task))
+            tables.append(spec.task.targets_over(positions, velocities))
         elif not isinstance(spec, PostureSpec):
             setters.append(_spec_setter(spec, times))
-    return setters, goals
+    points = PointTargets.together(tables) if tables else None
+    return points, setters, goals
 
 
 def _spec_setter(spec: TaskSpec, times: np.ndarray) -> Callable[[int], None]:
@@ -422,20 +438,5 @@ def _spec_setter(spec: TaskSpec, times: np.ndarray) -> Callable[[int], None]:
 
     def set_target(k: int) -> None:
         spec.set_target(float(times[k - 1]), float(times[k]))
-
-    return set_target
-
-
-def _point_setter(
-    positions: np.ndarray, velocities: np.ndarray, task: PointTask
-) -> Callable[[int], None]:
-    """Sets ``task``'s target for step ``k`` from its goal's ``positions`` and
-    ``velocities`` over the run's times, as :meth:`~.task_specs.PointSpec.set_target`
-    does."""
-
-    targets = task.targets_over(positions, velocities)
-
-    def set_target(k: int) -> None:
-        targets.set(k - 1, k)
 
     return set_target

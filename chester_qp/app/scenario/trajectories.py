@@ -252,6 +252,9 @@ class PointGoal:
 
     def _shape_over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_shape` at every time, ``(len(times), 3)`` each."""
+        if type(self)._shape is PointGoal._shape:
+            # No shape (a held point): zeros at every time, without a call per time.
+            return np.zeros((len(times), 3)), np.zeros((len(times), 3))
         return _stacked([self._shape(float(t)) for t in times], len(times))
 
 
