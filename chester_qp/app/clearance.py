@@ -148,9 +148,10 @@ class Clearance:
         rows = self._measure(np.asarray(q, dtype=float)[None, :], data)
         return {key: float(values[0]) for key, values in rows.items()}
 
-    def over(self, qs: np.ndarray) -> dict[str, np.ndarray]:
-        """:meth:`at` for every row of ``qs``, as arrays."""
-        return self._measure(np.asarray(qs, dtype=float), None)
+    def over(self, qs: np.ndarray, data: mujoco.MjData | None = None) -> dict[str, np.ndarray]:
+        """:meth:`at` for every row of ``qs``, as arrays; ``data`` as :meth:`at`'s (a
+        caller that has one for the model spares making one)."""
+        return self._measure(np.asarray(qs, dtype=float), data)
 
     def _measure(self, qs: np.ndarray, data: mujoco.MjData | None) -> dict[str, np.ndarray]:
         """The smallest distance of every group of pairs at every row of ``qs``, each
@@ -167,11 +168,18 @@ class Clearance:
         m = self.robot.mj_model
         d = mujoco.MjData(m) if data is None else data
         count = len(qs)
+        # Every row's shapes posed once: their positions give the bounds, and with
+        # their axes they are all the distance queries read of the data (a row is
+        # measured by putting them back, not by posing it again).
         centres = np.empty((count, m.ngeom, 3))
-        for k, q in enumerate(qs):
-            d.qpos[:] = q
-            mujoco.mj_kinematics(m, d)
-            centres[k] = d.geom_xpos
+        axes = np.empty((count, m.ngeom, 9))
+        qpos, geom_xpos, geom_xmat = d.qpos, d.geom_xpos, d.geom_xmat  # views, read once
+        kinematics = mujoco.mj_kinematics
+        for k in range(count):
+            qpos[:] = qs[k]
+            kinematics(m, d)
+            centres[k] = geom_xpos
+            axes[k] = geom_xmat
         radius = m.geom_rbound
         plans = []
         out = {key: np.full(count, self.max_distance) for key in self.keys}
@@ -189,9 +197,10 @@ class Clearance:
         if not plans:
             return out
         distance, limit = mujoco.mj_geomDistance, self.max_distance
-        for k, q in enumerate(qs):
-            d.qpos[:] = q
-            mujoco.mj_kinematics(m, d)
+        for k in range(count):
+            qpos[:] = qs[k]  # the row's configuration, as its kinematics left it
+            geom_xpos[:] = centres[k]
+            geom_xmat[:] = axes[k]
             for values, a_list, b_list, order, low in plans:
                 best = limit
                 for j, bound_j in zip(order[k], low[k]):

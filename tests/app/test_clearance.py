@@ -168,3 +168,29 @@ def test_the_pairs_left_out_by_their_bounds_change_no_distance(robot):
             for key, pairs in groups.items()
         }
         assert checker.at(q) == every  # exactly
+
+
+def test_many_rows_at_once_are_each_row_measured_alone(robot):
+    """``over`` poses every row once and measures it from the shapes' poses it kept,
+    in a data of its own or the caller's: the numbers of each row posed by its own
+    kinematics and measured on every pair, exactly."""
+    checker = skate_clearance(robot)
+    m = robot.mj_model
+    d = mujoco.MjData(m)
+    groups = {"legs": checker.leg_pairs, "board": checker.board_pairs}
+    rng = np.random.default_rng(5)
+    low, high = np.maximum(robot.lower, -2.0), np.minimum(robot.upper, 2.0)
+    qs = rng.uniform(low, high, size=(30, 20))
+    expected = {key: np.empty(len(qs)) for key in groups}
+    for k, q in enumerate(qs):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        for key, pairs in groups.items():
+            expected[key][k] = min(
+                [checker.max_distance]
+                + [mujoco.mj_geomDistance(m, d, a, b, checker.max_distance, None) for a, b in pairs]
+            )
+    for given in (None, mujoco.MjData(m)):
+        measured = checker.over(qs, given)
+        for key, values in expected.items():
+            np.testing.assert_array_equal(measured[key], values, err_msg=key)

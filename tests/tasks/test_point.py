@@ -562,3 +562,39 @@ def test_targets_over_refuse_a_sample_they_do_not_have():
     for position, velocity in ((3, None), (-1, None), (0, 3)):
         with pytest.raises(cq.InvalidInputError, match=r"known at 3 samples \(0 … 2\)"):
             targets.set(position, velocity)
+
+
+def test_targets_set_together_are_those_each_table_sets(rng):
+    from chester_qp.tasks.point import PointTargets
+
+    axes = ["xyz", "xz", "y"]
+    alone = [PointTask("front_right_toe_link", axes=a) for a in axes]
+    grouped = [PointTask("front_right_toe_link", axes=a) for a in axes]
+    tables = [(rng.normal(size=(5, 3)), rng.normal(size=(5, 3))) for _ in axes]
+    singles = [t.targets_over(p, v) for t, (p, v) in zip(alone, tables)]
+    set_all = PointTargets.together([t.targets_over(p, v) for t, (p, v) in zip(grouped, tables)])
+    for k in range(1, 5):
+        for single in singles:
+            single.set(k - 1, k)
+        set_all(k - 1, k)
+        for a, b in zip(alone, grouped):
+            for x, y in zip(a.live_parameters(), b.live_parameters()):
+                assert np.asarray(x).tobytes() == np.asarray(y).tobytes()
+    # Each task's arrays are its own, as set gives them.
+    grouped[0].target_position[0] = 99.0
+    assert 99.0 not in tables[0][0]
+
+
+def test_targets_set_together_refuse_a_sample_of_the_shortest_table_before_any_is_set():
+    from chester_qp.tasks.point import PointTargets
+
+    long, short = PointTask("front_right_toe_link"), PointTask("front_left_toe_link")
+    set_all = PointTargets.together(
+        [long.targets_over(np.zeros((5, 3))), short.targets_over(np.ones((3, 3)))]
+    )
+    before = long.target_position
+    with pytest.raises(cq.InvalidInputError, match=r"known at 3 samples \(0 … 2\)"):
+        set_all(3, 3)
+    assert long.target_position is before  # untouched
+    set_all(2, 2)
+    np.testing.assert_array_equal(short.target_position, [1.0, 1.0, 1.0])

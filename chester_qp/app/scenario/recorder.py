@@ -341,7 +341,8 @@ class Recorder:
             every = int(scenario.summary_settings.get("clearance_every", 5))
             steps = np.arange(0, self.steps, max(1, every))
             rollout.clearance_steps = steps
-            rollout.clearance = scenario.clearance_checker.over(self.q[steps])
+            # The recorder's own data: its kinematics are done with.
+            rollout.clearance = scenario.clearance_checker.over(self.q[steps], self.data)
         return rollout
 
 

@@ -25,6 +25,7 @@ import numpy as np
 from ...errors import InvalidInputError
 
 __all__ = [
+    "MEMO_TIMES",
     "Constant",
     "Ellipse",
     "FigureEight",
@@ -37,6 +38,11 @@ __all__ = [
     "Sine",
     "SineSquared",
 ]
+
+
+#: The longest time grid whose goal tables :meth:`PointGoal.over` remembers (about
+#: 10 MB of them per goal).
+MEMO_TIMES = 200_000
 
 
 def _matvec(R: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -204,6 +210,7 @@ class PointGoal:
     def __init__(self, rotation: Rotation | None = None) -> None:
         self.rotation = rotation
         self._memo: tuple[float, tuple[np.ndarray, np.ndarray]] | None = None
+        self._memo_over: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]] | None = None
 
     def _base(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
@@ -234,17 +241,35 @@ class PointGoal:
         return position, velocity
 
     def over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(positions, velocities)``, each ``(len(times), 3)``, at every time: what
-        the call gives at each, bit for bit."""
+        """``(positions, velocities)``, each ``(len(times), 3)`` and read-only, at
+        every time: what the call gives at each, bit for bit.
+
+        The last times asked for are remembered, as the call remembers its last time:
+        a run asks for its goals over its time grid, and a relative goal for the goal
+        it follows over the same grid. A grid longer than :data:`MEMO_TIMES` is not
+        remembered (its tables would outlive the run)."""
         times = np.asarray(times, dtype=float)
+        memo = self._memo_over  # read once: another thread may replace it meanwhile
+        if memo is not None and memo[0].shape == times.shape and np.array_equal(memo[0], times):
+            return memo[1]
         if type(self).__call__ is not PointGoal.__call__:  # a goal of its own call
-            return _stacked([self(float(t)) for t in times], len(times))
-        b, db = self._base_over(times)
-        e, de = self._shape_over(times)
-        if self.rotation is None:
-            return b + e, db + de
-        R, dR = self.rotation.over(times)
-        return b + _matvec(R, e), db + _matvec(dR, e) + _matvec(R, de)
+            position, velocity = _stacked([self(float(t)) for t in times], len(times))
+        else:
+            b, db = self._base_over(times)
+            e, de = self._shape_over(times)
+            if self.rotation is None:
+                position, velocity = b + e, db + de
+            else:
+                R, dR = self.rotation.over(times)
+                position = b + _matvec(R, e)
+                velocity = db + _matvec(dR, e) + _matvec(R, de)
+        position.setflags(write=False)
+        velocity.setflags(write=False)
+        if times.size <= MEMO_TIMES:
+            kept = times.copy()  # the caller's array may change
+            kept.setflags(write=False)
+            self._memo_over = (kept, (position, velocity))
+        return position, velocity
 
     def _base_over(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_base` at every time, ``(len(times), 3)`` each."""

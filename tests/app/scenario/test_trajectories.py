@@ -129,3 +129,18 @@ def test_a_motion_over_many_times_is_its_call_at_each_bit_for_bit(motion):
         value, rate = motion(k * 0.01)
         assert values[k].tobytes() == np.float64(value).tobytes(), k
         assert rates[k].tobytes() == np.float64(rate).tobytes(), k
+
+
+@pytest.mark.parametrize("goal", _goals(), ids=lambda g: type(g).__name__)
+def test_a_goal_remembers_its_last_grid_and_only_that_one(goal):
+    times = np.arange(201) * 0.01
+    first = goal.over(times)
+    again = goal.over(np.arange(201) * 0.01)  # the same grid, another array
+    assert again[0] is first[0] and again[1] is first[1]
+    assert not first[0].flags.writeable and not first[1].flags.writeable
+    times += 0.005  # the caller's array changed in place: another grid
+    shifted = goal.over(times)
+    for k in (0, 77, 200):
+        position, velocity = goal(float(times[k]))
+        assert shifted[0][k].tobytes() == np.asarray(position, float).tobytes(), k
+        assert shifted[1][k].tobytes() == np.asarray(velocity, float).tobytes(), k
