@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import ChesterError, ScenarioError
+from ...model.robot import Robot
 from ..files import file_sha256, write_json
 from ..progress import ProgressBar
 from ..scenario import Scenario, load_scenario
@@ -33,8 +34,16 @@ from .store import RowStore, table
 
 __all__ = ["check_space", "plan", "run_jobs", "scenario_file", "sweep"]
 
-# Seconds between rewrites of results.parquet while rows come in.
+# Seconds between rewrites of results.parquet while rows come in, at least; and at
+# least this many times the last rewrite took, so that rewriting a growing table
+# takes at most a twentieth of the time of the process that hands out the rollouts
+# (on a machine whose every core runs a worker, that time is taken from them).
 _TABLE_EVERY = 2.0
+_TABLE_SHARE = 20.0
+
+#: The tables of a scenario file its robot is read from (``[scenario]`` names the
+#: model, ``[render]`` its floor): a swept key elsewhere leaves the robot as it is.
+ROBOT_TABLES = ("scenario", "render")
 
 
 def scenario_file(scenario: str | Path | Scenario) -> tuple[Path, dict[str, Any]]:
@@ -44,10 +53,17 @@ def scenario_file(scenario: str | Path | Scenario) -> tuple[Path, dict[str, Any]
     return resolve_scenario(scenario), {}
 
 
-def check_space(path: Path, base: Mapping[str, Any], space: Space) -> None:
+def check_space(
+    path: Path, base: Mapping[str, Any], space: Space, robot: Robot | None = None
+) -> None:
     """Load the scenario once per value of every key (a distribution's bounds, every
     grid value and choice), so that a wrong key or value is refused, naming it, before
     any rollout starts.
+
+    The loads of values outside the tables the robot is made of (:data:`ROBOT_TABLES`)
+    share the robot of the scenario with ``base`` alone (``robot``, if the caller has
+    it): everything else of the file is read and checked anew for each value, as a
+    run's load reads it.
 
     Raises
     ------
@@ -55,9 +71,13 @@ def check_space(path: Path, base: Mapping[str, Any], space: Space) -> None:
         The message names the key and the value.
     """
     for key, values in space.values_to_check().items():
+        top = key.split(".", 1)[0]
+        shared = top.isidentifier() and top not in ROBOT_TABLES
+        if shared and robot is None:
+            robot = load_scenario(path, overrides=dict(base)).robot
         for value in values:
             try:
-                load_scenario(path, overrides={**base, key: value})
+                load_scenario(path, robot if shared else None, overrides={**base, key: value})
             except ScenarioError as error:
                 raise ScenarioError(f"space {key} = {value!r}: {error}") from None
 
@@ -69,8 +89,9 @@ def plan(
 ) -> list[Job]:
     """The jobs of a sweep, one per distinct point, in the space's order (checked)."""
     path, base = scenario_file(scenario)
-    check_space(path, base, space)
-    load_scenario(path, overrides=base).steps(duration)  # a duration it cannot run
+    loaded = load_scenario(path, overrides=base)
+    check_space(path, base, space, loaded.robot)
+    loaded.steps(duration)  # a duration it cannot run
     digest, text = file_sha256(path), path.read_text("utf-8")
     duration = None if duration is None else float(duration)
     jobs: dict[str, Job] = {}
@@ -108,14 +129,17 @@ def run_jobs(
     failed = sum(1 for r in rows.values() if r.get("status") != "ok")
     lost: list[str] = []
 
-    def save_table() -> None:
+    def save_table() -> float:
+        """Rewrite the table; the seconds it took."""
+        start = time.perf_counter()
         store.write_table([rows[j.id] for j in jobs if j.id in rows], columns)
+        return time.perf_counter() - start
 
     bar = ProgressBar(label, delay=0.5, enabled=progress, eta=True)
     total, finished = len(jobs), len(rows)
     bar(finished, total)
     futures = {engine.submit(job): job for job in pending}
-    last_table = time.perf_counter()
+    last_table, table_wait = time.perf_counter(), _TABLE_EVERY
     try:
         for future in engine.finished(list(futures)):
             job = futures.pop(future)
@@ -130,8 +154,8 @@ def run_jobs(
             failed += row.get("status") != "ok"
             bar.note = f"{failed} failed" if failed else ""
             bar(finished, total)
-            if time.perf_counter() - last_table > _TABLE_EVERY:
-                save_table()
+            if time.perf_counter() - last_table > table_wait:
+                table_wait = max(_TABLE_EVERY, _TABLE_SHARE * save_table())
                 last_table = time.perf_counter()
     finally:
         engine.cancel(list(futures))

@@ -70,3 +70,29 @@ def test_bad_spaces_are_scenario_errors_naming_the_key(spec, samples, names):
         Space(spec, samples=samples)
     for name in names:
         assert name in str(error.value)
+
+
+def test_a_space_is_checked_on_one_robot_outside_the_tables_it_is_made_of(monkeypatch):
+    """Keys outside [scenario] and [render] leave the robot as it is: their values are
+    checked on the base scenario's robot; a key in those tables builds one per value,
+    and a wrong value there is still refused, naming it."""
+    from chester_qp.app.sweep.sweep import check_space, scenario_file
+
+    path, base = scenario_file("skate")
+    made = []
+    init = cq.Robot.__init__
+
+    def counted(self, *args, **kwargs):
+        made.append(1)
+        init(self, *args, **kwargs)
+
+    monkeypatch.setattr(cq.Robot, "__init__", counted)
+    check_space(path, base, Space({"tasks.*_toe.gain": [10.0, 20.0, 30.0]}))
+    assert len(made) == 1  # the base scenario's, shared by the three loads
+    with pytest.raises(cq.ScenarioError, match=r"space tasks.\*_toe.gain = -1"):
+        check_space(path, base, Space({"tasks.*_toe.gain": [-1.0]}))
+    made.clear()
+    check_space(path, base, Space({"render.floor_height": [-0.2, -0.1]}))
+    assert len(made) == 2  # one per value: the floor is part of the model
+    with pytest.raises(cq.ScenarioError, match=r"space scenario.model = 'nothing.urdf'"):
+        check_space(path, base, Space({"scenario.model": ["nothing.urdf"]}))
