@@ -198,7 +198,6 @@ class Clearance:
             return out
         distance, limit = mujoco.mj_geomDistance, self.max_distance
         for k in range(count):
-            qpos[:] = qs[k]  # the row's configuration, as its kinematics left it
             geom_xpos[:] = centres[k]
             geom_xmat[:] = axes[k]
             for values, a_list, b_list, order, low in plans:
