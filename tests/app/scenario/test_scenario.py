@@ -75,6 +75,35 @@ def test_travel_moves_along_the_heading_and_wraps(skate, robot):
 # ---- runs --------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("mode", ["hqp", "dls"])
+def test_a_runs_prescribed_values_are_those_asked_for_step_by_step(mode, monkeypatch):
+    """A run computes the motions and the travel's displacements over its time grid
+    before its first step: each step's values are still those prescribed_values gives
+    from the configuration the step starts at, bit for bit, wraps included."""
+    skate = cq.load_scenario("skate", overrides={"travel.wrap.at": -2.95})  # wraps at 0.1 s
+    seen = []
+    set_values = cq.Prescribed.set_values
+
+    def kept(self, values):
+        seen.append(np.array(values, dtype=float))
+        set_values(self, values)
+
+    monkeypatch.setattr(cq.Prescribed, "set_values", kept)
+    rollout = skate.run(duration=0.5, mode=mode, clearance=False)
+    monkeypatch.undo()
+    assert len(seen) == rollout.steps == 50
+    q, wraps = skate.q_start, 0
+    horiz = skate.prescribed_joints.index("world_horiz")
+    for k in range(rollout.steps):
+        expected = skate.prescribed_values((k + 1) * skate.dt, q)
+        assert seen[k].tobytes() == expected.tobytes(), k
+        wraps += expected[horiz] == -3.0
+        q = rollout.q[k]
+    assert wraps >= 4  # the travel jumped back several times
+
+
+
+
 @pytest.mark.parametrize("name", ["crouch", "skate"])
 @pytest.mark.parametrize("mode", ["hqp", "weighted", "dls"])
 def test_scenarios_run_in_every_mode_with_finite_figures(name, mode):
