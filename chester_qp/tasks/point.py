@@ -538,11 +538,22 @@ class PointTargets:
         self._take(self.positions[position_sample].copy(), self.velocities[velocity_sample].copy())
 
     @staticmethod
-    def together(targets: Sequence[PointTargets]) -> Callable[[int, int], None]:
+    def together(
+        targets: Sequence[PointTargets], copies: bool = True
+    ) -> Callable[[int, int], None]:
         """One call that does :meth:`set` of every one of ``targets`` for the same
         samples (a run setting all its point tasks' targets at each step): the samples
-        are checked once against the shortest table, then each task takes its two
-        copies.
+        are checked once against the shortest table.
+
+        Parameters
+        ----------
+        targets
+            The tables, each of its own task.
+        copies
+            Give each task copies of the rows, as :meth:`set` does. ``False`` gives
+            the rows themselves (views of the tables): for a caller that owns the
+            tables and the tasks and changes neither target in place (a run, whose
+            tasks and tables are its own), two copies less per task and call.
 
         Returns
         -------
@@ -555,14 +566,25 @@ class PointTargets:
         n = min((t.samples for t in targets), default=0)
         names = [t.task.name for t in targets]
 
+        def refuse(position_sample: int, velocity_sample: int) -> InvalidInputError:
+            return InvalidInputError(
+                f"{', '.join(names)}: samples {position_sample}, {velocity_sample} of "
+                f"targets known at {n} samples (0 … {n - 1})"
+            )
+
         def set_all(position_sample: int, velocity_sample: int) -> None:
             if not (0 <= position_sample < n and 0 <= velocity_sample < n):
-                raise InvalidInputError(
-                    f"{', '.join(names)}: samples {position_sample}, {velocity_sample} of "
-                    f"targets known at {n} samples (0 … {n - 1})"
-                )
+                raise refuse(position_sample, velocity_sample)
             for take, positions, velocities in tables:
                 # New arrays, as set gives them.
                 take(positions[position_sample].copy(), velocities[velocity_sample].copy())
 
+        def set_rows(position_sample: int, velocity_sample: int) -> None:
+            if not (0 <= position_sample < n and 0 <= velocity_sample < n):
+                raise refuse(position_sample, velocity_sample)
+            for take, positions, velocities in tables:
+                take(positions[position_sample], velocities[velocity_sample])
+
+        if not copies:
+            return set_rows
         return set_all

@@ -598,3 +598,21 @@ def test_targets_set_together_refuse_a_sample_of_the_shortest_table_before_any_i
     assert long.target_position is before  # untouched
     set_all(2, 2)
     np.testing.assert_array_equal(short.target_position, [1.0, 1.0, 1.0])
+
+
+def test_targets_set_together_without_copies_give_the_tables_rows(rng):
+    from chester_qp.tasks.point import PointTargets
+
+    copied, viewed = PointTask("front_right_toe_link"), PointTask("front_right_toe_link")
+    positions, velocities = rng.normal(size=(4, 3)), rng.normal(size=(4, 3))
+    by_copy = PointTargets.together([copied.targets_over(positions, velocities)])
+    table = viewed.targets_over(positions, velocities)
+    by_row = PointTargets.together([table], copies=False)
+    by_copy(1, 2)
+    by_row(1, 2)
+    for a, b in zip(copied.live_parameters(), viewed.live_parameters()):
+        assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
+    assert np.shares_memory(viewed.target_position, table.positions)
+    assert not np.shares_memory(copied.target_position, table.positions)
+    with pytest.raises(cq.InvalidInputError, match=r"known at 4 samples"):
+        by_row(0, 4)

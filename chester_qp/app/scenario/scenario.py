@@ -429,7 +429,8 @@ def _target_setters(
             tables.append(spec.task.targets_over(positions, velocities))
         elif not isinstance(spec, PostureSpec):
             setters.append(_spec_setter(spec, times))
-    points = PointTargets.together(tables) if tables else None
+    # The run's own tables and tasks, which nothing changes in place: rows, not copies.
+    points = PointTargets.together(tables, copies=False) if tables else None
     return points, setters, goals
 
 

@@ -102,8 +102,6 @@ def test_a_runs_prescribed_values_are_those_asked_for_step_by_step(mode, monkeyp
     assert wraps >= 4  # the travel jumped back several times
 
 
-
-
 @pytest.mark.parametrize("name", ["crouch", "skate"])
 @pytest.mark.parametrize("mode", ["hqp", "weighted", "dls"])
 def test_scenarios_run_in_every_mode_with_finite_figures(name, mode):
