@@ -33,6 +33,8 @@ _UNDER_TOL = 1e-6  # m
 # How far a pair's bound (centres' distance less bounding radii) may err by round-off:
 # a pair is left out only when its bound exceeds the smallest distance by more.
 _BOUND_SLACK = 1e-9  # m
+# Pairs of a row taken from its bound-sorted arrays at a time while it is measured.
+_PAIRS_AT_ONCE = 8
 
 
 class Clearance:
@@ -193,7 +195,7 @@ class Clearance:
             bound[:, (radius[a] == 0) | (radius[b] == 0)] = -np.inf
             order = np.argsort(bound, axis=1, kind="stable")
             low = np.take_along_axis(bound, order, axis=1) - _BOUND_SLACK
-            plans.append((out[key], a.tolist(), b.tolist(), order.tolist(), low.tolist()))
+            plans.append((out[key], a.tolist(), b.tolist(), order, low))
         if not plans:
             return out
         distance, limit = mujoco.mj_geomDistance, self.max_distance
@@ -201,11 +203,21 @@ class Clearance:
             geom_xpos[:] = centres[k]
             geom_xmat[:] = axes[k]
             for values, a_list, b_list, order, low in plans:
-                best = limit
-                for j, bound_j in zip(order[k], low[k]):
-                    if bound_j >= best:
-                        break
-                    best = min(best, distance(m, d, a_list[j], b_list[j], limit, None))
+                best, start, size = limit, 0, len(a_list)
+                # The row's pairs nearest bound first, a few at a time: a row is
+                # settled after a handful of its pairs, so only those become numbers.
+                while start < size:
+                    stop = start + _PAIRS_AT_ONCE
+                    for j, bound_j in zip(
+                        order[k, start:stop].tolist(), low[k, start:stop].tolist()
+                    ):
+                        if bound_j >= best:
+                            break
+                        best = min(best, distance(m, d, a_list[j], b_list[j], limit, None))
+                    else:
+                        start = stop
+                        continue
+                    break
                 values[k] = best
         return out
 
