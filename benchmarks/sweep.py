@@ -6,9 +6,11 @@ Three measurements, each in the same run so that they share the machine's load:
    time per step against the controller's own step time (the sum of the rollout's
    ``step_time``) over ``--repeats`` runs: median and spread of the ratio.
 2. **Workers**: rollouts per second of a sweep of ``--scaling`` rollouts on 1 and on 2
-   worker processes (each sweep's wall time includes starting its workers), the
-   speed-up, and the machine's own speed-up for plain Python loops in 1 and 2
-   processes, measured between the sweeps: the ceiling the sweep's is read against.
+   worker processes (each sweep's wall time includes checking its space and forking
+   its workers; the worker server they fork from is started once before, and timed
+   on a row of its own), the speed-up, and the machine's own speed-up for plain
+   Python loops in 1 and 2 processes, measured between the sweeps: the ceiling the
+   sweep's is read against.
 3. **The grid**: ``--grid`` rollouts of the skate (``--duration`` s each): in
    ``hqp`` a grid over λ (the toe gains), λs (the elbow-down gain) and level 0's
    damping, in ``dls`` over λ, λs and γ, on ``--workers`` processes; its wall time.
@@ -185,12 +187,22 @@ def scaling(count: int, duration: float, repeats: int, folder: Path) -> list[lis
     grid = {"tasks.*_toe.gain": list(np.linspace(10.0, 40.0, count))}
     rates: dict[int, list[float]] = {1: [], 2: []}
     machine: list[float] = []
+    # The worker server (chester_qp imported, kernels loaded) starts with a process's
+    # first sweep and serves every later one: started here, untimed by the sweeps, so
+    # that the first of them (1 worker) does not pay it alone.
+    start = time.perf_counter()
+    _timed_sweep(scenario, {"tasks.*_toe.gain": [10.0, 20.0]}, 2 * scenario.dt, 1,
+                 folder / "server")  # fmt: skip
+    server = time.perf_counter() - start
     for _ in range(repeats):
         for workers in (1, 2):  # taking turns, so that both see the same load
             wall, done, _ = _timed_sweep(scenario, grid, duration, workers, folder / "scaling")
             rates[workers].append(done / wall)
         machine.append(_machine_speedup())
-    rows: list[list[object]] = []
+    rows: list[list[object]] = [
+        ["starting the worker server and a first sweep of 2 two-step rollouts (once per "
+         "process, not in the rates below)", f"{server:.1f} s", "", "", ""]
+    ]  # fmt: skip
     for workers, values in rates.items():
         median = float(np.median(values))
         spread = 100 * (max(values) - min(values)) / median
