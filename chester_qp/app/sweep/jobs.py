@@ -19,14 +19,34 @@ import traceback
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..files import atomic_path
 
-__all__ = ["Job", "failed_row", "flatten", "run_job"]
+if TYPE_CHECKING:  # not at unpickling: a worker imports the model when it runs a job
+    from ...model.robot import Robot
+
+__all__ = ["ROBOT_TABLES", "Job", "failed_row", "flatten", "keeps_robot", "run_job"]
 
 #: The columns every row has besides its swept keys and its summary.
 ROW_COLUMNS = ("id", "seed", "status", "error", "wall_s")
+
+#: The tables of a scenario file its robot is read from (``[scenario]`` names the
+#: model, ``[render]`` its floor): an override elsewhere leaves the robot as it is.
+ROBOT_TABLES = ("scenario", "render")
+
+# The robot of the last rollout this process ran, and what it was made of (the
+# scenario file's hash and its overrides of ROBOT_TABLES): the rollouts of a sweep
+# share their model, which a worker then builds once, not once per rollout. Robots
+# are shared by the runs of a scenario anyway (none changes one).
+_last_robot: dict[str, tuple[str, Robot]] = {}
+
+
+def keeps_robot(key: str) -> bool:
+    """Whether an override of the dotted ``key`` leaves the scenario's robot as it is
+    (it is outside :data:`ROBOT_TABLES`, and no pattern could reach them)."""
+    top = key.split(".", 1)[0]
+    return top.isidentifier() and top not in ROBOT_TABLES
 
 
 def flatten(summary: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -112,7 +132,14 @@ def run_job(job: Job) -> dict[str, Any]:
     start = time.perf_counter()
     row = _settings_row(job)
     try:
-        scenario = load_scenario(_scenario_path(job), overrides=job.overrides)
+        made_of = json.dumps(
+            [job.scenario_sha256, {k: v for k, v in job.overrides.items() if not keeps_robot(k)}],
+            sort_keys=True,
+        )
+        last = _last_robot.get("last")  # read once: a worker's threads share it
+        robot = last[1] if last is not None and last[0] == made_of else None
+        scenario = load_scenario(_scenario_path(job), robot, overrides=job.overrides)
+        _last_robot["last"] = (made_of, scenario.robot)
         rollout = scenario.run(duration=job.duration)
         figures = flatten(rollout.summary())
     except Exception as error:  # a failing rollout is a row; the sweep goes on

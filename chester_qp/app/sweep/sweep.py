@@ -28,7 +28,7 @@ from ..progress import ProgressBar
 from ..scenario import Scenario, load_scenario
 from ..scenario.loader import resolve_scenario
 from .engines import Engine, make_engine
-from .jobs import ROW_COLUMNS, Job
+from .jobs import ROW_COLUMNS, Job, keeps_robot
 from .space import Space
 from .store import RowStore, table
 
@@ -40,10 +40,6 @@ __all__ = ["check_space", "plan", "run_jobs", "scenario_file", "sweep"]
 # (on a machine whose every core runs a worker, that time is taken from them).
 _TABLE_EVERY = 2.0
 _TABLE_SHARE = 20.0
-
-#: The tables of a scenario file its robot is read from (``[scenario]`` names the
-#: model, ``[render]`` its floor): a swept key elsewhere leaves the robot as it is.
-ROBOT_TABLES = ("scenario", "render")
 
 
 def scenario_file(scenario: str | Path | Scenario) -> tuple[Path, dict[str, Any]]:
@@ -60,10 +56,10 @@ def check_space(
     grid value and choice), so that a wrong key or value is refused, naming it, before
     any rollout starts.
 
-    The loads of values outside the tables the robot is made of (:data:`ROBOT_TABLES`)
-    share the robot of the scenario with ``base`` alone (``robot``, if the caller has
-    it): everything else of the file is read and checked anew for each value, as a
-    run's load reads it.
+    The loads of values outside the tables the robot is made of
+    (:data:`~chester_qp.app.sweep.jobs.ROBOT_TABLES`) share the robot of the scenario
+    with ``base`` alone (``robot``, if the caller has it): everything else of the file
+    is read and checked anew for each value, as a run's load reads it.
 
     Raises
     ------
@@ -71,8 +67,7 @@ def check_space(
         The message names the key and the value.
     """
     for key, values in space.values_to_check().items():
-        top = key.split(".", 1)[0]
-        shared = top.isidentifier() and top not in ROBOT_TABLES
+        shared = keeps_robot(key)
         if shared and robot is None:
             robot = load_scenario(path, overrides=dict(base)).robot
         for value in values:

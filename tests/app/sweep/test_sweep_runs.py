@@ -203,3 +203,42 @@ def test_a_worker_without_the_scenario_file_runs_the_text_the_job_carries(tmp_pa
     assert here["status"] == elsewhere["status"] == missing["status"] == "ok"
     for key in ("tracking.right.rms_mm.all", "toes.front_left_toe.max_mm"):
         assert here[key] == elsewhere[key] == missing[key]
+
+
+def test_a_workers_rollouts_of_one_model_share_its_robot_and_give_their_own_rows(monkeypatch):
+    """A worker keeps the robot of its last rollout for the next one made of the same
+    file and robot tables; an override of those tables builds its own robot; either
+    way a row is the direct run's."""
+    from chester_qp.app.sweep import Space
+    from chester_qp.app.sweep.jobs import run_job
+    from chester_qp.app.sweep.sweep import plan
+
+    made = []
+    init = cq.Robot.__init__
+
+    def counted(self, *args, **kwargs):
+        made.append(1)
+        init(self, *args, **kwargs)
+
+    space = Space({"tasks.*_toe.gain": [12.0, 24.0], "render.floor_height": [-0.2, -0.1]})
+    jobs = plan("skate", space, duration=0.05)
+    monkeypatch.setattr(cq.Robot, "__init__", counted)
+    built = []
+    for job in jobs:  # gains 12 (floors -0.2, -0.1), then 24 (floors -0.2, -0.1)
+        before = len(made)
+        row = run_job(job)
+        built.append(len(made) - before)
+        monkeypatch.setattr(cq.Robot, "__init__", init)
+        direct = flatten(cq.load_scenario("skate", overrides=job.overrides).run(0.05).summary())
+        monkeypatch.setattr(cq.Robot, "__init__", counted)
+        assert row["status"] == "ok", row["error"]
+        for key in (k for k in direct if k not in TIMINGS):
+            assert _same(direct[key], row[key]), (job.overrides, key)
+    # Each job's floor differs from the one before it (the grid's order: gain 12 on
+    # both floors, then gain 24 on both): each builds its own robot.
+    assert built[1:] == [1, 1, 1]
+    same_floor = [j for j in jobs if j.overrides["render.floor_height"] == -0.2]
+    made.clear()
+    for job in same_floor:
+        run_job(job)
+    assert len(made) == 1  # the first of them builds it, the second keeps it
