@@ -262,9 +262,16 @@ class Recorder:
                 kinematics(model, data)
                 self.xpos[k] = xpos
                 self.xmat[k] = xmat
+        # Tasks measured from one frame (the skate's toes, all relative to one body)
+        # share its poses: the same products once (a frame is known by its numbers,
+        # signs of zeros included).
+        poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         for j, (spec, (frame, ref)) in enumerate(zip(self.point_specs, self.frames)):
             x, _ = self._world_pose(frame, count)
-            x_ref, R_ref = self._world_pose(ref, count)
+            known = poses.get(repr(ref))
+            if known is None:
+                known = poses[repr(ref)] = self._world_pose(ref, count)
+            x_ref, R_ref = known
             # The same products, element for element, as PointTask.position's.
             position = np.matvec(R_ref.transpose(0, 2, 1), x - x_ref)
             axes = spec.task.axis_indices
