@@ -267,7 +267,7 @@ class Recorder:
         # signs of zeros included).
         poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         for j, (spec, (frame, ref)) in enumerate(zip(self.point_specs, self.frames)):
-            x, _ = self._world_pose(frame, count)
+            x = self._world_origin(frame, count)  # the frame's axes are not needed
             known = poses.get(repr(ref))
             if known is None:
                 known = poses[repr(ref)] = self._world_pose(ref, count)
@@ -297,13 +297,19 @@ class Recorder:
         couplings = reduction.couplings
         return np.matmul(couplings.C, q[..., None])[..., 0] - couplings.value
 
+    def _world_origin(self, frame: FramePoint, count: int) -> np.ndarray:
+        """The ``(count, 3)`` world origins of ``frame`` at the first ``count`` poses of
+        the batch, as :func:`~chester_qp.model.frames.world_pose` gives each."""
+        k = frame.body
+        R_body = self.xmat[:count, k].reshape(count, 3, 3)
+        return self.xpos[:count, k] + np.matmul(R_body, np.asarray(frame.offset))
+
     def _world_pose(self, frame: FramePoint, count: int) -> tuple[np.ndarray, np.ndarray]:
         """:func:`~chester_qp.model.frames.world_pose` of ``frame`` at the first
         ``count`` poses of the batch: ``(count, 3)`` origins and ``(count, 3, 3)`` axes."""
-        k = frame.body
-        R_body = self.xmat[:count, k].reshape(count, 3, 3)
-        x = self.xpos[:count, k] + np.matmul(R_body, np.asarray(frame.offset))
-        return x, np.matmul(R_body, np.reshape(frame.rotation, (3, 3)))
+        R_body = self.xmat[:count, frame.body].reshape(count, 3, 3)
+        axes = np.matmul(R_body, np.reshape(frame.rotation, (3, 3)))
+        return self._world_origin(frame, count), axes
 
     def finish(self, clearance: bool) -> Rollout:
         """The :class:`~chester_qp.Rollout` of the steps recorded.
