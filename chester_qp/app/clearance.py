@@ -33,6 +33,8 @@ _UNDER_TOL = 1e-6  # m
 # How far a pair's bound (centres' distance less bounding radii) may err by round-off:
 # a pair is left out only when its bound exceeds the smallest distance by more.
 _BOUND_SLACK = 1e-9  # m
+# Pairs of a row taken from its bound-sorted arrays at a time while it is measured.
+_PAIRS_AT_ONCE = 8
 
 
 class Clearance:
@@ -148,9 +150,10 @@ class Clearance:
         rows = self._measure(np.asarray(q, dtype=float)[None, :], data)
         return {key: float(values[0]) for key, values in rows.items()}
 
-    def over(self, qs: np.ndarray) -> dict[str, np.ndarray]:
-        """:meth:`at` for every row of ``qs``, as arrays."""
-        return self._measure(np.asarray(qs, dtype=float), None)
+    def over(self, qs: np.ndarray, data: mujoco.MjData | None = None) -> dict[str, np.ndarray]:
+        """:meth:`at` for every row of ``qs``, as arrays; ``data`` as :meth:`at`'s (a
+        caller that has one for the model spares making one)."""
+        return self._measure(np.asarray(qs, dtype=float), data)
 
     def _measure(self, qs: np.ndarray, data: mujoco.MjData | None) -> dict[str, np.ndarray]:
         """The smallest distance of every group of pairs at every row of ``qs``, each
@@ -167,11 +170,18 @@ class Clearance:
         m = self.robot.mj_model
         d = mujoco.MjData(m) if data is None else data
         count = len(qs)
+        # Every row's shapes posed once: their positions give the bounds, and with
+        # their axes they are all the distance queries read of the data (a row is
+        # measured by putting them back, not by posing it again).
         centres = np.empty((count, m.ngeom, 3))
-        for k, q in enumerate(qs):
-            d.qpos[:] = q
-            mujoco.mj_kinematics(m, d)
-            centres[k] = d.geom_xpos
+        axes = np.empty((count, m.ngeom, 9))
+        qpos, geom_xpos, geom_xmat = d.qpos, d.geom_xpos, d.geom_xmat  # views, read once
+        kinematics = mujoco.mj_kinematics
+        for k in range(count):
+            qpos[:] = qs[k]
+            kinematics(m, d)
+            centres[k] = geom_xpos
+            axes[k] = geom_xmat
         radius = m.geom_rbound
         plans = []
         out = {key: np.full(count, self.max_distance) for key in self.keys}
@@ -185,19 +195,29 @@ class Clearance:
             bound[:, (radius[a] == 0) | (radius[b] == 0)] = -np.inf
             order = np.argsort(bound, axis=1, kind="stable")
             low = np.take_along_axis(bound, order, axis=1) - _BOUND_SLACK
-            plans.append((out[key], a.tolist(), b.tolist(), order.tolist(), low.tolist()))
+            plans.append((out[key], a.tolist(), b.tolist(), order, low))
         if not plans:
             return out
         distance, limit = mujoco.mj_geomDistance, self.max_distance
-        for k, q in enumerate(qs):
-            d.qpos[:] = q
-            mujoco.mj_kinematics(m, d)
+        for k in range(count):
+            geom_xpos[:] = centres[k]
+            geom_xmat[:] = axes[k]
             for values, a_list, b_list, order, low in plans:
-                best = limit
-                for j, bound_j in zip(order[k], low[k]):
-                    if bound_j >= best:
-                        break
-                    best = min(best, distance(m, d, a_list[j], b_list[j], limit, None))
+                best, start, size = limit, 0, len(a_list)
+                # The row's pairs nearest bound first, a few at a time: a row is
+                # settled after a handful of its pairs, so only those become numbers.
+                while start < size:
+                    stop = start + _PAIRS_AT_ONCE
+                    for j, bound_j in zip(
+                        order[k, start:stop].tolist(), low[k, start:stop].tolist()
+                    ):
+                        if bound_j >= best:
+                            break
+                        best = min(best, distance(m, d, a_list[j], b_list[j], limit, None))
+                    else:
+                        start = stop
+                        continue
+                    break
                 values[k] = best
         return out
 

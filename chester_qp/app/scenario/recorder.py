@@ -139,6 +139,12 @@ class Recorder:
         # The row whose poses wait for the controller's next kinematics (-1: none).
         self.waiting = -1
         self.controller_data = controller.configuration.data
+        # Views of the MuJoCo arrays read at every step, taken once (each attribute
+        # read of an MjData makes a new array object).
+        self.views = {
+            id(data): (data.qpos, data.xpos, data.xmat)
+            for data in (self.controller_data, self.data)
+        }
         ahead = goals or {}
         # Goals computed ahead (whole-run arrays) and those asked for step by step.
         self.goals_ahead = [ahead.get(spec.name) for spec in self.point_specs]
@@ -223,10 +229,14 @@ class Recorder:
         # kinematics of our own).
         if not self.point_specs:
             self.own_kinematics[k] = False
-        elif data is not self.data and data.qpos.tobytes() == self.q[i].tobytes():
-            self.xpos[k] = data.xpos
-            self.xmat[k] = data.xmat
-            self.own_kinematics[k] = False
+        elif data is not self.data:
+            qpos, xpos, xmat = self.views.get(id(data)) or (data.qpos, data.xpos, data.xmat)
+            if qpos.tobytes() == self.q[i].tobytes():
+                self.xpos[k] = xpos
+                self.xmat[k] = xmat
+                self.own_kinematics[k] = False
+            else:
+                self.own_kinematics[k] = True
         else:
             self.own_kinematics[k] = True
         self.waiting = -1
@@ -245,15 +255,23 @@ class Recorder:
             return
         rows = slice(start, end)
         if self.point_specs:
-            data = self.data
-            for k in np.flatnonzero(self.own_kinematics[:count]):
-                data.qpos[:] = self.q[start + k]
-                mujoco.mj_kinematics(self.model, data)
-                self.xpos[k] = data.xpos
-                self.xmat[k] = data.xmat
+            data, model, kinematics = self.data, self.model, mujoco.mj_kinematics
+            qpos, xpos, xmat = self.views[id(data)]
+            for k in np.flatnonzero(self.own_kinematics[:count]).tolist():
+                qpos[:] = self.q[start + k]
+                kinematics(model, data)
+                self.xpos[k] = xpos
+                self.xmat[k] = xmat
+        # Tasks measured from one frame (the skate's toes, all relative to one body)
+        # share its poses: the same products once (a frame is known by its numbers,
+        # signs of zeros included).
+        poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         for j, (spec, (frame, ref)) in enumerate(zip(self.point_specs, self.frames)):
-            x, _ = self._world_pose(frame, count)
-            x_ref, R_ref = self._world_pose(ref, count)
+            x = self._world_origin(frame, count)  # the frame's axes are not needed
+            known = poses.get(repr(ref))
+            if known is None:
+                known = poses[repr(ref)] = self._world_pose(ref, count)
+            x_ref, R_ref = known
             # The same products, element for element, as PointTask.position's.
             position = np.matvec(R_ref.transpose(0, 2, 1), x - x_ref)
             axes = spec.task.axis_indices
@@ -279,13 +297,19 @@ class Recorder:
         couplings = reduction.couplings
         return np.matmul(couplings.C, q[..., None])[..., 0] - couplings.value
 
+    def _world_origin(self, frame: FramePoint, count: int) -> np.ndarray:
+        """The ``(count, 3)`` world origins of ``frame`` at the first ``count`` poses of
+        the batch, as :func:`~chester_qp.model.frames.world_pose` gives each."""
+        k = frame.body
+        R_body = self.xmat[:count, k].reshape(count, 3, 3)
+        return self.xpos[:count, k] + np.matmul(R_body, np.asarray(frame.offset))
+
     def _world_pose(self, frame: FramePoint, count: int) -> tuple[np.ndarray, np.ndarray]:
         """:func:`~chester_qp.model.frames.world_pose` of ``frame`` at the first
         ``count`` poses of the batch: ``(count, 3)`` origins and ``(count, 3, 3)`` axes."""
-        k = frame.body
-        R_body = self.xmat[:count, k].reshape(count, 3, 3)
-        x = self.xpos[:count, k] + np.matmul(R_body, np.asarray(frame.offset))
-        return x, np.matmul(R_body, np.reshape(frame.rotation, (3, 3)))
+        R_body = self.xmat[:count, frame.body].reshape(count, 3, 3)
+        axes = np.matmul(R_body, np.reshape(frame.rotation, (3, 3)))
+        return self._world_origin(frame, count), axes
 
     def finish(self, clearance: bool) -> Rollout:
         """The :class:`~chester_qp.Rollout` of the steps recorded.
@@ -330,7 +354,8 @@ class Recorder:
             every = int(scenario.summary_settings.get("clearance_every", 5))
             steps = np.arange(0, self.steps, max(1, every))
             rollout.clearance_steps = steps
-            rollout.clearance = scenario.clearance_checker.over(self.q[steps])
+            # The recorder's own data: its kinematics are done with.
+            rollout.clearance = scenario.clearance_checker.over(self.q[steps], self.data)
         return rollout
 
 
