@@ -36,6 +36,7 @@ __all__ = [
     "hand_down_rows",
     "integrate_and_couple",
     "level_cost",
+    "meets_rows",
     "normal_equations",
     "prescribe",
     "reduce_rows",
@@ -571,6 +572,20 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
 
 
 @kernel
+def meets_rows(C, lower, upper, u):
+    r"""Whether :math:`l \le C u \le h`, row by row (``C`` with no rows: yes; a NaN
+    anywhere: no)."""
+    n = u.size
+    for i in range(C.shape[0]):
+        s = 0.0
+        for j in range(n):
+            s += C[i, j] * u[j]
+        if not (lower[i] <= s <= upper[i]):
+            return False
+    return True
+
+
+@kernel
 def free_minimiser(H, g, C, lower, upper, u):
     r"""The unconstrained minimiser of :math:`\tfrac12 u^T H u + g^T u`,
     :math:`u = -H^{-1} g` (a Cholesky factorisation), into ``u``, and whether it
@@ -586,13 +601,7 @@ def free_minimiser(H, g, C, lower, upper, u):
     for i in range(n):
         if not np.isfinite(u[i]):
             return False
-    for i in range(C.shape[0]):
-        s = 0.0
-        for j in range(n):
-            s += C[i, j] * u[j]
-        if not (lower[i] <= s <= upper[i]):
-            return False
-    return True
+    return meets_rows(C, lower, upper, u)
 
 
 @kernel
@@ -626,13 +635,7 @@ def row_space_minimiser(MN, r, damping, C, lower, upper, u):
     for c in range(dim):
         if not np.isfinite(u[c]):
             return False
-    for i in range(C.shape[0]):
-        s = 0.0
-        for j in range(dim):
-            s += C[i, j] * u[j]
-        if not (lower[i] <= s <= upper[i]):
-            return False
-    return True
+    return meets_rows(C, lower, upper, u)
 
 
 @kernel

@@ -305,3 +305,16 @@ def test_row_space_minimiser_is_the_free_minimiser(gen, rows):
     bad = MN.copy()
     bad[0, 0] = np.nan
     assert not kernels.row_space_minimiser(bad, r, eps, C[:0], lower[:0], upper[:0], u)
+
+
+def test_meets_rows_checks_every_row_and_refuses_nan(gen):
+    C, u = gen.normal(size=(3, 4)), gen.normal(size=4)
+    Cu = C @ u
+    assert kernels.meets_rows(C, Cu - 1e-9, Cu + 1e-9, u)
+    assert kernels.meets_rows(C[:0], np.zeros(0), np.zeros(0), u)  # no rows: met
+    upper = Cu + 1e-9
+    upper[2] = Cu[2] - 1e-6  # the last row broken
+    assert not kernels.meets_rows(C, Cu - 1e-9, upper, u)
+    u_nan = u.copy()
+    u_nan[1] = np.nan
+    assert not kernels.meets_rows(C, np.full(3, -np.inf), np.full(3, np.inf), u_nan)

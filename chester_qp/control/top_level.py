@@ -56,7 +56,7 @@ import numpy as np
 
 from ..errors import SolverError, TaskDefinitionError
 from ..jit import kernel
-from ..kernels import free_minimiser, normal_equations
+from ..kernels import free_minimiser, meets_rows, normal_equations
 from ..solvers import QPBackend
 from ..tasks import Task
 from .hierarchy import Level, solve_cascade
@@ -128,13 +128,7 @@ def least_norm_correction(M, d, damping, C, lower, upper, G, w, y):
         for i in range(m):
             s += M[i, k] * w[i]
         y[k] = s
-    for i in range(C.shape[0]):
-        s = 0.0
-        for k in range(n):
-            s += C[i, k] * y[k]
-        if not (lower[i] <= s <= upper[i]):
-            return False
-    return True
+    return meets_rows(C, lower, upper, y)
 
 
 class TopLevelCorrection(NamedTuple):
