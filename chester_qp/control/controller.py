@@ -129,7 +129,7 @@ class Controller:
         (the lower levels served in full, the step long) is what is left of level 0's
         tracking: a few µm on a humanoid's feet at 10 ms steps, 1e-11 m after one
         correction. A correction costs one more kinematics pass, level 0's rows, a
-        small solve and the integration (about 30–40 % of an hqp step on G1 and Go1)
+        small solve and the integration (30–45 % of an hqp step on G1 and Go1)
         and moves the lower levels by about its own size. An integer from 0 (the
         default: none) to :data:`~chester_qp.control.top_level.MAX_CORRECTIONS`, with
         chester_qp's own tasks in level 0; ``dls`` makes none.
