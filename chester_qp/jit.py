@@ -33,12 +33,23 @@ setting loads a cache from a read-only folder: pointing ``NUMBA_CACHE_DIR`` at a
 writable temporary folder when the package is read-only would work, but would compile
 every kernel again in every new process (the first step about 35 s instead of 0.3 s),
 since the cache filled at install time is not there.
+
+**Freshness.** numba keys a cached kernel on its own source file only, but a kernel
+compiles in the kernels it calls from other modules (the cascade's call compiles in
+``kernels.hand_down``): after an edit of ``kernels.py`` alone, a caller's cache in
+another file would still load the old code. So every locator of chester_qp's kernels
+here stamps a cache with the contents of all the package's modules that define
+kernels (:func:`package_stamp`): an edit of any of them makes every kernel compile
+again, once.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, TypeVar
 
 from numba import njit
@@ -57,7 +68,72 @@ def _caching(name: str) -> Any:
     return getattr(caching, name, None) or getattr(caching, "_" + name)
 
 
-class ReadOnlyCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):
+def package_stamp(root: str = _PACKAGE) -> bytes:
+    """A digest of the contents of every module under ``root`` that defines kernels
+    (by path, in order): what a kernel's cache is valid for, since a kernel compiles
+    in the kernels it calls, wherever they are. Modules are read again only when
+    their size or modification time changes."""
+    files = sorted(Path(root).rglob("*.py"))
+    stats = tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) for f in files)
+    return _digest(root, stats)
+
+
+@functools.lru_cache(maxsize=4)
+def _digest(root: str, stats: tuple[tuple[str, int, int], ...]) -> bytes:
+    digest = hashlib.sha256()
+    for path, _, _ in stats:
+        source = Path(path).read_bytes()
+        if b"@kernel" in source:  # a module without kernels changes no compiled code
+            digest.update(str(Path(path).relative_to(root)).encode())
+            digest.update(source)
+    return digest.digest()
+
+
+@functools.lru_cache(maxsize=1)
+def _process_stamp() -> bytes:
+    """:func:`package_stamp` of this package, once per process (every kernel's cache
+    asks for it). A module edited while a process runs is compiled from what the
+    process imported, under the stamp it started with: a later process sees a new
+    stamp and compiles again."""
+    return package_stamp()
+
+
+class PackageStamp:
+    """A locator mixin: a cache is fresh for the package's whole source
+    (:func:`package_stamp`), not for its function's file alone, and only chester_qp's
+    own functions are located (others keep numba's behaviour)."""
+
+    def get_source_stamp(self) -> bytes:
+        return _process_stamp()
+
+    @classmethod
+    def from_function(cls, py_func: Any, py_file: str) -> Any:
+        if not os.path.abspath(py_file).startswith(_PACKAGE):
+            return None
+        return super().from_function(py_func, py_file)  # type: ignore[misc]
+
+
+_USER_PROVIDED: Any = _caching("UserProvidedCacheLocator")
+_IN_TREE: Any = _caching("InTreeCacheLocator")
+_USER_WIDE: Any = _caching("UserWideCacheLocator")
+
+
+class PackageUserProvidedLocator(PackageStamp, _USER_PROVIDED):
+    """numba's ``NUMBA_CACHE_DIR`` locator, stamped with the package's source."""
+
+
+class PackageInTreeLocator(PackageStamp, _IN_TREE):
+    """numba's ``__pycache__`` locator, stamped with the package's source."""
+
+
+class PackageUserWideLocator(PackageStamp, _USER_WIDE):
+    """numba's user-wide locator (``~/.cache/numba``), stamped with the package's
+    source."""
+
+
+class ReadOnlyCacheLocator(
+    PackageStamp, caching._SourceFileBackedLocatorMixin, caching._CacheLocator
+):
     """numba's in-tree cache (the ``__pycache__`` folder beside the module, where
     numba's ``InTreeCacheLocator`` puts it) of chester_qp's own modules, accepted when
     it can be read but not written.
@@ -80,12 +156,6 @@ class ReadOnlyCacheLocator(caching._SourceFileBackedLocatorMixin, caching._Cache
         if not os.access(self._cache_path, os.R_OK | os.X_OK):
             raise OSError(f"cannot read the kernel cache {self._cache_path}")
 
-    @classmethod
-    def from_function(cls, py_func: Any, py_file: str) -> Any:
-        if not os.path.abspath(py_file).startswith(_PACKAGE):
-            return None  # another package's functions keep numba's behaviour
-        return super().from_function(py_func, py_file)
-
 
 class LoadOnlyCache(caching.FunctionCache):
     """numba's per-function disk cache, for loading only: what is compiled is kept in
@@ -95,8 +165,14 @@ class LoadOnlyCache(caching.FunctionCache):
         pass
 
 
-# The locators numba tries for a cached function, in order; this one comes last.
+# The locators numba tries for a cached function, in order: chester_qp's own first
+# (numba's three, stamped with the package's source), the read-only one last.
 _LOCATORS = _caching("CacheImpl")._locator_classes
+for _at, _locator in enumerate(
+    (PackageUserProvidedLocator, PackageInTreeLocator, PackageUserWideLocator)
+):
+    if _locator not in _LOCATORS:
+        _LOCATORS.insert(_at, _locator)
 if ReadOnlyCacheLocator not in _LOCATORS:
     _LOCATORS.append(ReadOnlyCacheLocator)
 
