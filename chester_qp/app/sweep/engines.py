@@ -231,10 +231,21 @@ class ProcessEngine:
             if ahead is not None and self._inner:
                 return  # wait for the pool to empty, then run the suspect alone
             outer = ahead if ahead is not None else self._queue[0]
-            self._queue.remove(outer)
             job = self._jobs[outer]
+            try:
+                inner = self._pool.submit(_run_noted, self._target, job)
+            except BrokenProcessPool:
+                # A worker died since the last wait: the jobs the pool holds finish
+                # with that error, and the next wait recovers them and this one. A
+                # pool that holds none is replaced here.
+                if self._inner:
+                    return
+                self._pool.shutdown(wait=True)
+                self._pool = self._new_pool()
+                continue
+            self._queue.remove(outer)
             self._started[job.id] = time.perf_counter()
-            self._inner[self._pool.submit(_run_noted, self._target, job)] = outer
+            self._inner[inner] = outer
 
     def finished(self, futures: Iterable[Future]) -> Iterator[Future]:
         """The futures as they finish; a rollout whose worker died finishes with a

@@ -78,3 +78,29 @@ def test_a_worker_death_that_cannot_be_told_apart_fails_the_rollout_after_it_rep
     assert f"{DEATHS_ALLOWED} times" in dead["error"]
     # A rollout running beside it when its worker died is run again, not failed.
     assert all(r["status"] == "ok" for r in by_gain.values()), by_gain
+
+
+def test_a_pool_found_broken_when_a_job_is_given_to_it_is_replaced(tmp_path):
+    # A worker can die between the engine's wait and its next submit: the pool then
+    # refuses the job at once (BrokenProcessPool from submit). With no job of its own
+    # running, the engine replaces the pool and the job still runs.
+    from concurrent.futures.process import BrokenProcessPool
+
+    jobs = plan("skate", Space({KEY: [20.0]}), duration=DURATION)
+    engine = ProcessEngine(1)
+    broken_pool = engine._pool
+    refused = []
+
+    def refuse(*args, **kwargs):
+        refused.append(args)
+        raise BrokenProcessPool("a child process terminated abruptly")
+
+    broken_pool.submit = refuse
+    try:
+        rows = run_jobs(
+            jobs, RowStore(tmp_path), engine, ["id", KEY, *ROW_COLUMNS[1:]], progress=False
+        )
+    finally:
+        engine.close()
+    assert len(refused) == 1 and engine._pool is not broken_pool
+    assert [r["status"] for r in rows] == ["ok"], rows
