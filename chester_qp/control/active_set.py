@@ -466,6 +466,16 @@ def _raise_multiplier(C, lower, upper, u, Y, work, side, lam, in_work, k, steps,
 
 
 @kernel
+def _working_misses(C, lower, upper, side, work, k, u, out):
+    """How far ``u`` misses each working row's bound, :math:`C_W u - b_W`, into
+    ``out[:k]``."""
+    for a in range(k):
+        i = work[a]
+        bound = upper[i] if side[i] > 0.0 else lower[i]
+        out[a] = _dot(C[i], u) - bound
+
+
+@kernel
 def _working_set_answer(C, lower, upper, u0, Y, work, side, lam, k, u):
     r"""The answer from the working set itself, not from the running updates:
     :math:`\lambda_W = S_W^{-1}(C_W u_0 - b_W)`, :math:`u = u_0 - Y_W \lambda_W`,
@@ -481,10 +491,7 @@ def _working_set_answer(C, lower, upper, u0, Y, work, side, lam, k, u):
     LS, ok = _working_factor(C, Y, work, k)
     if not ok:
         return DEGENERATE
-    for a in range(k):
-        i = work[a]
-        bound = upper[i] if side[i] > 0.0 else lower[i]
-        s_p[a] = _dot(C[i], u0) - bound
+    _working_misses(C, lower, upper, side, work, k, u0, s_p)
     cholesky_solve(LS, s_p[:k], r[:k])
     for j in range(n):
         uj = u0[j]
@@ -498,10 +505,7 @@ def _working_set_answer(C, lower, upper, u0, Y, work, side, lam, k, u):
     # S_W δ = C_W u - b_W and moving along Y_W δ (a step that keeps u of the form
     # u0 - Y_W λ) removes that miss; the correction is small, so its own round-off is.
     for _ in range(REFINEMENTS):
-        for a in range(k):
-            i = work[a]
-            bound = upper[i] if side[i] > 0.0 else lower[i]
-            s_p[a] = _dot(C[i], u) - bound
+        _working_misses(C, lower, upper, side, work, k, u, s_p)
         cholesky_solve(LS, s_p[:k], r[:k])
         for j in range(n):
             for a in range(k):

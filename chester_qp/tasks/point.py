@@ -477,7 +477,8 @@ class PointTargets:
         take: Callable[[np.ndarray, np.ndarray], None],
     ) -> None:
         self.task = task
-        self._take = take
+        #: The task's way of taking a checked target (its own setter's last step).
+        self.take = take
         self.positions = self._table(positions, "target positions")
         self.samples = self.positions.shape[0]
         if velocities is None:
@@ -535,7 +536,7 @@ class PointTargets:
             )
         # New arrays, as set_target gives the task: a caller changing them in place
         # leaves the table alone.
-        self._take(self.positions[position_sample].copy(), self.velocities[velocity_sample].copy())
+        self.take(self.positions[position_sample].copy(), self.velocities[velocity_sample].copy())
 
     @staticmethod
     def together(
@@ -562,7 +563,7 @@ class PointTargets:
             :class:`~chester_qp.InvalidInputError` for a sample outside
             ``0 … samples − 1`` of the shortest table, before any task is set.
         """
-        tables = [(t._take, t.positions, t.velocities) for t in targets]
+        tables = [(t.take, t.positions, t.velocities) for t in targets]
         n = min((t.samples for t in targets), default=0)
         names = [t.task.name for t in targets]
 
