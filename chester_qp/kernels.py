@@ -165,11 +165,25 @@ def damped_pseudoinverse_step(J, rhs, qdot_s, gamma2, qdot):
     undefined) when :math:`J J^T + \gamma^2 I` is not positive definite (only at
     :math:`\gamma = 0` with a singular :math:`J`).
     """
+    # By loops: the report's J is a dozen rows and columns, where BLAS's fixed cost
+    # per call (numba's @) is most of the work.
     m, n = J.shape
+    G = np.empty((m, m))
+    residual = np.empty(m)
+    for i in range(m):
+        s = rhs[i]
+        for c in range(n):
+            s -= J[i, c] * qdot_s[c]
+        residual[i] = s
+        for k in range(i + 1):
+            s = 0.0
+            for c in range(n):
+                s += J[i, c] * J[k, c]
+            G[i, k] = s
+            G[k, i] = s
     L = np.empty((m, m))
-    if not _cholesky(J @ J.T, -gamma2, L):
+    if not _cholesky(G, -gamma2, L):
         return False
-    residual = rhs - J @ qdot_s
     x = np.empty(m)
     _cholesky_solve(L, residual, x)
     for c in range(n):
@@ -306,11 +320,17 @@ def integrate_and_couple(q, columns, qdot, dt, C, value, dependent, C_pinv):
     whether the result is finite."""
     for i in range(columns.size):
         q[columns[i]] += dt * qdot[i]
-    if C.shape[0] > 0:
-        residual = C @ q - value
+    couplings = C.shape[0]
+    if couplings > 0:
+        residual = np.empty(couplings)
+        for i in range(couplings):  # C q − v by a loop: a few short rows
+            s = 0.0
+            for j in range(q.size):
+                s += C[i, j] * q[j]
+            residual[i] = s - value[i]
         for k in range(dependent.size):
             s = 0.0
-            for i in range(C.shape[0]):
+            for i in range(couplings):
                 s += C_pinv[k, i] * residual[i]
             q[dependent[k]] -= s
     for j in range(q.size):

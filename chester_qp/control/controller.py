@@ -336,13 +336,20 @@ class Controller:
             if self._hold:
                 return q.copy(), self._held_info(message, start)
             raise InfeasibleStep(message, involved)
+        if self._targeted:
+            self._check_targets()
+        q_next, info = self._stepper.step(q, dq_fixed, dt)
+        info.timings["total"] = time.perf_counter() - start
+        return q_next, info
+
+    def _check_targets(self) -> None:
         for name, task in self._targeted:
             reason = task.missing_target()
             if reason is not None:
                 raise TaskDefinitionError(f"task {name!r}: {reason}")
-        q_next, info = self._stepper.step(q, dq_fixed, dt)
-        info.timings["total"] = time.perf_counter() - start
-        return q_next, info
+        # Every target is set, and a target once set stays set (Task.missing_target):
+        # later steps need not ask again.
+        self._targeted = []
 
     def _held_info(self, problem: str, start: float) -> StepInfo:
         held = StepDetails(level_residuals=np.full(len(self.levels), np.nan))

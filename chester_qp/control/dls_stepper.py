@@ -45,7 +45,7 @@ from ..model.robot import Robot
 from ..tasks import Task
 from .kinematics import KinematicsUpdate
 from .qp_stepper import TaskReport
-from .records import DeferredDetails, StepDetails, StepInfo, StepRows
+from .records import StepDetails, StepInfo, StepRows
 from .reduction import Reduction
 from .stack import TaskStack
 
@@ -187,10 +187,10 @@ class DLSStepper:
         # What a step's record derives its task figures from: J, q̇ and the wanted
         # change, where step_parts lays them out in report_step's array.
         m, n = self._rows.size, self._cols.size
-        self._layout = report.block_layout(self.names, self._blocks)
-        self._J_at, self._J_shape = slice(0, m * n), (m, n)
-        self._rhs_at = slice(m * n, m * n + m)
-        self._qdot_at = slice(m * n + m + n, m * n + m + 2 * n)
+        self.layout = report.block_layout(self.names, self._blocks)
+        self.J_at, self.J_shape = slice(0, m * n), (m, n)
+        self.rhs_at = slice(m * n, m * n + m)
+        self.qdot_at = slice(m * n + m + n, m * n + m + 2 * n)
         # Every posture row selects one joint: where its q̇_s goes among the columns.
         position = {int(j): i for i, j in enumerate(self._cols)}
         posture_rows = stack.level_slices[1] if self._postures else slice(0, 0)
@@ -290,18 +290,11 @@ class DLSStepper:
         if status != STEPPED:
             self._unusual(status, q_next, out, dt)
         t2 = time.perf_counter()
-        rows = StepRows(
-            out[self._J_at].reshape(self._J_shape),
-            out[self._qdot_at],
-            out[self._rhs_at],
-            self._layout,
-            dt,
-        )
         info = StepInfo(
             mode="dls",
             solver="dls",
             timings={"kinematics": t1 - t0, "assembly": 0.0, "solve": t2 - t1},
-            details=DeferredDetails(lambda: self._details(out, dt), rows),
+            details=_ReportRecord(self, out, dt),
         )
         return q_next, info
 
@@ -336,6 +329,28 @@ class DLSStepper:
             out_of_reach={n: v for n, v in zip(self.names, residual) if v > tolerance},
             active=self.reduction.bounds.active(q_next) if limited else [],
             condition_blocks=(list(self.names), blocks),
+        )
+
+
+class _ReportRecord:
+    """A dls step's details and rows, worked out from :func:`report_step`'s array
+    when read (a step whose record nobody reads pays for neither)."""
+
+    __slots__ = ("dt", "out", "stepper")
+
+    def __init__(self, stepper: DLSStepper, out: np.ndarray, dt: float) -> None:
+        self.stepper, self.out, self.dt = stepper, out, dt
+
+    def __call__(self) -> StepDetails:
+        return self.stepper._details(self.out, self.dt)
+
+    @property
+    def rows(self) -> StepRows:
+        """The step's :class:`~chester_qp.control.records.StepRows`: ``J`` over the
+        chains' columns, ``q̇`` and the wanted change, views of the step's array."""
+        s, out = self.stepper, self.out
+        return StepRows(
+            out[s.J_at].reshape(s.J_shape), out[s.qdot_at], out[s.rhs_at], s.layout, self.dt
         )
 
 

@@ -417,7 +417,10 @@ class Task(mink.Task):
         """The target's velocity :math:`v_d` on the task's rows."""
 
     def missing_target(self) -> str | None:
-        """Why the task cannot be evaluated yet (no target set), or ``None``."""
+        """Why the task cannot be evaluated yet (no target set), or ``None``.
+
+        A task that has answered ``None`` must keep answering it (a target, once set,
+        is never unset): a controller stops asking once all its tasks have targets."""
         return None
 
     @abstractmethod
