@@ -337,19 +337,10 @@ class Controller:
                 return q.copy(), self._held_info(message, start)
             raise InfeasibleStep(message, involved)
         if self._targeted:
-            self._check_targets()
+            self._targeted = _still_untargeted(self._targeted)
         q_next, info = self._stepper.step(q, dq_fixed, dt)
         info.timings["total"] = time.perf_counter() - start
         return q_next, info
-
-    def _check_targets(self) -> None:
-        for name, task in self._targeted:
-            reason = task.missing_target()
-            if reason is not None:
-                raise TaskDefinitionError(f"task {name!r}: {reason}")
-        # Every target is set, and a target once set stays set (Task.missing_target):
-        # later steps need not ask again.
-        self._targeted = []
 
     def _held_info(self, problem: str, start: float) -> StepInfo:
         held = StepDetails(level_residuals=np.full(len(self.levels), np.nan))
@@ -360,6 +351,17 @@ class Controller:
             infeasible=problem,
             details=lambda: held,
         )
+
+
+def _still_untargeted(targeted: list[tuple[str, Task]]) -> list[tuple[str, Task]]:
+    """The tasks still to be asked for a target at the next step: none, since a target
+    once set stays set (:meth:`~chester_qp.tasks.Task.missing_target`); raises for the
+    first task without one."""
+    for name, task in targeted:
+        reason = task.missing_target()
+        if reason is not None:
+            raise TaskDefinitionError(f"task {name!r}: {reason}")
+    return []
 
 
 def _corrections(value: object) -> int:

@@ -311,7 +311,8 @@ class DLSStepper:
                 return
         raise InvalidInputError("the dls step produced a non-finite configuration")
 
-    def _details(self, out: np.ndarray, dt: float) -> StepDetails:
+    def details(self, out: np.ndarray, dt: float) -> StepDetails:
+        """The :class:`StepDetails` of a step from :func:`report_step`'s array ``out``."""
         J, rhs, qdot_s, qdot, q_next = step_parts(out, self._rows.size, self._cols.size)
         misfit, posture_misfit = J @ qdot - rhs, qdot - qdot_s
         # How far each damped step falls short of its wanted change.
@@ -342,7 +343,7 @@ class _ReportRecord:
         self.stepper, self.out, self.dt = stepper, out, dt
 
     def __call__(self) -> StepDetails:
-        return self.stepper._details(self.out, self.dt)
+        return self.stepper.details(self.out, self.dt)
 
     @property
     def rows(self) -> StepRows:

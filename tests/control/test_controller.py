@@ -353,6 +353,23 @@ def test_a_target_never_set_is_named(robot, toe):
         controller.step(bent_configuration(robot), DT)
 
 
+@pytest.mark.parametrize("mode", ["hqp", "weighted"])  # dls: the same Controller._step
+def test_targets_are_asked_for_until_all_are_set(robot, toe, mode, monkeypatch):
+    unset = PointTask("rear_right_toe_link", relative_to="world_yaw_d", gain=20.0)
+    controller = Controller(robot, [[toe, unset]], mode=mode)
+    q = bent_configuration(robot)
+    for _ in range(2):  # still missing at the second step: still named
+        with pytest.raises(cq.TaskDefinitionError, match=r"'rear_right_toe'.*set_target"):
+            controller.step(q, DT)
+    unset.set_target(robot.frame_position(q, unset.frame, unset.relative_to))
+    asked = []
+    monkeypatch.setattr(unset, "missing_target", lambda: asked.append(1))
+    for _ in range(3):
+        q, _ = controller.step(q, DT)
+    # Asked at the first step with every target set, never after: a target stays set.
+    assert asked == [1]
+
+
 def test_prescribed_without_values(robot, toe):
     controller = Controller(robot, [[toe]], [Prescribed(["base_vert"])])
     with pytest.raises(cq.InvalidInputError, match=r"Prescribed\(\['base_vert'\]\).*set_values"):
