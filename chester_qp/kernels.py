@@ -50,8 +50,10 @@ __all__ = [
 
 @kernel
 def _cholesky(G, shift, L):
-    r"""The lower Cholesky factor of :math:`G - \text{shift}\,I` into ``L`` (its lower
-    triangle); ``False`` when that matrix is not positive definite (or has a NaN).
+    r"""The lower Cholesky factor of :math:`G - \text{shift}\,I` (read from ``G``'s
+    lower triangle) into ``L``'s lower triangle, and its transpose into ``L``'s upper
+    triangle (``L`` is then symmetric: :func:`_cholesky_solve` reads both triangles
+    along rows); ``False`` when that matrix is not positive definite (or has a NaN).
     By hand: numba's ``np.linalg.cholesky`` raises instead of reporting."""
     n = G.shape[0]
     for i in range(n):
@@ -65,24 +67,32 @@ def _cholesky(G, shift, L):
                 L[i, i] = np.sqrt(s)
             else:
                 L[i, j] = s / L[j, j]
+                L[j, i] = L[i, j]
     return True
 
 
 @kernel
 def _cholesky_solve(L, b, x):
-    r""":math:`x = (L L^T)^{-1} b` into ``x``, by the two triangular solves
-    (:math:`L z = b`, then :math:`L^T x = z`, in place)."""
+    r""":math:`x = (L L^T)^{-1} b` into ``x`` (which may be ``b``), by the two
+    triangular solves :math:`L z = b`, then :math:`L^T x = z`, in place. Both run
+    along rows of ``L`` (contiguous memory): :math:`L z = b` column by column of
+    :math:`L` as its rows in the upper triangle, which :func:`_cholesky` fills with
+    :math:`L^T`, and :math:`L^T x = z` row by row of :math:`L`. Each unknown, once
+    found, is taken out of the others' right-hand sides at once (a loop without a
+    running sum, which the compiler vectorises), not summed up when its row comes."""
     n = b.size
-    for i in range(n):  # L z = b
-        s = b[i]
+    for i in range(n):
+        x[i] = b[i]
+    for k in range(n):  # L z = b: column k of L is row k of its mirror Lᵀ
+        zk = x[k] / L[k, k]
+        x[k] = zk
+        for i in range(k + 1, n):
+            x[i] -= L[k, i] * zk
+    for i in range(n - 1, -1, -1):  # Lᵀ x = z: row i of L
+        xi = x[i] / L[i, i]
+        x[i] = xi
         for k in range(i):
-            s -= L[i, k] * x[k]
-        x[i] = s / L[i, i]
-    for i in range(n - 1, -1, -1):  # Lᵀ x = z
-        s = x[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
+            x[k] -= L[i, k] * xi
 
 
 # Public names of the two Cholesky kernels, for compiled code in other modules
@@ -117,26 +127,50 @@ def reduce_rows(A, r, known, Z, M, b):
 
 
 @kernel
+def _gram_upper(M, b, weights, G, g):
+    r"""The upper triangle of :math:`G = M^T W^2 M` and :math:`g = -M^T W^2 b`, with
+    :math:`W` the diagonal of ``weights`` (``(0,)``: :math:`W = I`); ``G``'s lower
+    triangle is left as it was.
+
+    Row by row of ``M``, each entry summed over the rows in order, as the column by
+    column sums would be. A task's row is zero on the dofs that do not move it (a
+    posture row has one non-zero, a foot's a few on a floating base): each row's
+    non-zeros are gathered first, and only their products are formed, about
+    :math:`\tfrac12 \mathrm{nnz}^2` per row instead of :math:`\tfrac12 n^2`. A NaN
+    is not a zero: it still reaches the diagonal through its own term."""
+    rows, n = M.shape
+    for i in range(n):
+        g[i] = 0.0
+        for j in range(i, n):
+            G[i, j] = 0.0
+    weighted = weights.size > 0
+    index = np.empty(n, dtype=np.int64)
+    value = np.empty(n)
+    for k in range(rows):
+        count = 0
+        for i in range(n):
+            a = M[k, i]
+            if a != 0.0:
+                index[count] = i
+                value[count] = a
+                count += 1
+        w2 = weights[k] * weights[k] if weighted else 1.0
+        bk = b[k]
+        for p in range(count):
+            i = index[p]
+            a = w2 * value[p] if weighted else value[p]
+            g[i] -= a * bk
+            for t in range(p, count):
+                G[i, index[t]] += a * value[t]
+
+
+@kernel
 def normal_equations(M, b, weights, damping, H, g):
     r"""The weighted least-squares QP's cost :math:`\tfrac12 y^T H y + g^T y`:
     :math:`H = M^T W^2 M + \varepsilon I`, :math:`g = -M^T W^2 b` with :math:`W` the
-    diagonal of ``weights``."""
-    rows, ny = M.shape
-    H[:, :] = 0.0
-    g[:] = 0.0
-    # Row by row of M (contiguous memory), each entry summed over the rows in order
-    # as the column-by-column sums would be. A task's row is zero on the dofs that do
-    # not move it (a posture row has one non-zero): a zero term adds nothing and is
-    # skipped; a NaN still reaches the diagonal through its own term.
-    for k in range(rows):
-        w2 = weights[k] * weights[k]
-        for i in range(ny):
-            a = w2 * M[k, i]
-            if a == 0.0:
-                continue
-            g[i] -= a * b[k]
-            for j in range(i, ny):
-                H[i, j] += a * M[k, j]
+    diagonal of ``weights`` (:func:`_gram_upper`, mirrored)."""
+    ny = M.shape[1]
+    _gram_upper(M, b, weights, H, g)
     for i in range(ny):
         H[i, i] += damping
         for j in range(i + 1, ny):
@@ -272,19 +306,10 @@ def clamp_bounds(lower, upper, big, lo, hi):
 def level_cost(MN, r, damping, penalty, G, H, g):
     r"""A priority level's QP cost in its freedom :math:`u`: :math:`G = (MN)^T MN`,
     :math:`H = G + P + \varepsilon I` and :math:`g = -(MN)^T r`, with :math:`P` the
-    hand-over penalty of the levels above (``penalty`` of shape ``(0, 0)`` for none)."""
-    rows, dim = MN.shape
-    G[:, :] = 0.0
-    g[:] = 0.0
-    # Row by row, zero terms skipped, as in normal_equations.
-    for k in range(rows):
-        for i in range(dim):
-            a = MN[k, i]
-            if a == 0.0:
-                continue
-            g[i] -= a * r[k]
-            for j in range(i, dim):
-                G[i, j] += a * MN[k, j]
+    hand-over penalty of the levels above (``penalty`` of shape ``(0, 0)`` for none).
+    :math:`G` as :func:`normal_equations`' (:func:`_gram_upper`, unweighted)."""
+    dim = MN.shape[1]
+    _gram_upper(MN, r, np.zeros(0), G, g)
     has_penalty = penalty.shape[0] > 0
     for i in range(dim):
         for j in range(i, dim):

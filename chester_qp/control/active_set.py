@@ -85,9 +85,11 @@ __all__ = [
     "REFINEMENTS",
     "SIGN_TOLERANCE",
     "STATIONARITY_TOLERANCE",
+    "WorkingSet",
     "dense_qp",
     "kkt_holds",
     "solve_dense_qp",
+    "warm_dense_qp",
 ]
 
 #: A row violated by more than this (relative to its scale) joins the working set:
@@ -291,13 +293,50 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
         a failure: :data:`NOT_CONVEX`, :data:`NOT_FINITE`, :data:`INFEASIBLE`,
         :data:`ITERATION_CAP`, :data:`DEGENERATE` or :data:`KKT_UNMET`.
     """
+    return warm_dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers, np.zeros(0))
+
+
+@kernel
+def warm_dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers, working):
+    r""":func:`dense_qp` started from a guess of the working set, ``working``: the
+    side every row was held at (``+1`` upper, ``-1`` lower, ``0`` free) in the last
+    answer of a QP with the same rows (a control step's previous one, where the same
+    joint stays on its limit step after step), overwritten with this answer's (all 0
+    after a failure, or when the free minimiser meets every row). A ``working`` of
+    another size than ``C``'s rows (``(0,)``) starts from the empty set.
+
+    The guess is taken as far as it is a valid start of the method (the module's
+    docstring): its rows' :math:`Y` and :math:`S_W` are formed and
+    :math:`\lambda_W = S_W^{-1}(C_W u_0 - b_W)` solved; a row whose multiplier has the
+    wrong sign for its side is dropped and the rest solved again, until every sign is
+    right (or nothing is left). Then :math:`u = u_0 - Y_W \lambda_W` minimises the
+    cost on the kept rows with dual-feasible multipliers, which is what the method
+    keeps at every step, and it goes on from there: most steps then find no row
+    violated and end at once. Rows that the working set no longer needs are dropped on
+    the way, as in a cold start; the answer is the same unique minimiser, and it is
+    accepted only after the same KKT check. Arguments and return as :func:`dense_qp`.
+    """
+    status = _solve_from(H, g, C, lower, upper, max_iterations, u, multipliers, working)
+    if status < 0 and working.size == C.shape[0]:
+        for i in range(working.size):
+            working[i] = 0.0
+    return status
+
+
+@kernel
+def _solve_from(H, g, C, lower, upper, max_iterations, u, multipliers, working):
+    """:func:`warm_dense_qp`'s work; ``working`` is written on success only."""
     n = g.size
     m = C.shape[0]
+    warm = working.size == m
     L = np.empty((n, n))
     start = _free_start(H, g, C, lower, upper, L, u)
     if start <= 0:  # the free minimiser meets every row (0), or a failure
         for i in range(multipliers.size):
             multipliers[i] = 0.0
+        if warm:
+            for i in range(m):
+                working[i] = 0.0
         return start
     u0 = u.copy()
     norms = np.full(m, -1.0)  # a row's norm, once the row is violated
@@ -309,6 +348,8 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
     lam = np.zeros(m)
     in_work = np.zeros(m, dtype=np.bool_)
     k = 0
+    if warm:
+        k = _warm_start(C, lower, upper, L, u0, Y, has_y, work, side, lam, in_work, working, u)
     steps = 0
     while True:
         p, sign = _most_violated(C, lower, upper, u, in_work, norms)
@@ -331,7 +372,68 @@ def dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers):
         multipliers[i] = lam[i]
     if not kkt_holds(H, g, C, lower, upper, u, lam):
         return KKT_UNMET
+    if warm:
+        for i in range(m):
+            working[i] = 0.0
+        for a in range(k):
+            working[work[a]] = side[work[a]]
     return steps
+
+
+@kernel
+def _warm_start(C, lower, upper, L, u0, Y, has_y, work, side, lam, in_work, working, u):
+    r"""The start of :func:`warm_dense_qp` from the guess ``working``: the rows it
+    holds at a finite side (at most ``n``), less those whose multiplier
+    :math:`\lambda_W = S_W^{-1}(C_W u_0 - b_W)` has the wrong sign, into the working
+    set (``work``, ``side``, ``in_work``, ``lam``) and :math:`u = u_0 - Y_W \lambda_W`
+    into ``u``. Returns the number of rows kept (0, with ``u`` left at :math:`u_0`,
+    when their Schur complement is not positive definite)."""
+    n = u0.size
+    k = 0
+    for i in range(C.shape[0]):
+        s = working[i]
+        if s == 0.0 or k == n:
+            continue
+        bound = upper[i] if s > 0.0 else lower[i]
+        if not np.isfinite(bound):
+            continue
+        work[k] = i
+        side[i] = 1.0 if s > 0.0 else -1.0
+        k += 1
+    if k == 0:
+        return 0
+    for a in range(k):
+        i = work[a]
+        cholesky_solve(L, C[i], Y[i])
+        has_y[i] = True
+    r = np.empty(k)
+    miss = np.empty(k)
+    while k > 0:
+        LS, ok = _working_factor(C, Y, work, k)
+        if not ok:
+            return 0
+        _working_misses(C, lower, upper, side, work, k, u0, miss)
+        cholesky_solve(LS, miss[:k], r[:k])
+        kept = 0
+        for a in range(k):
+            i = work[a]
+            # An equality keeps any sign; a side's multiplier must push u onto it.
+            if lower[i] == upper[i] or side[i] * r[a] >= 0.0:
+                work[kept] = i
+                r[kept] = r[a]
+                kept += 1
+        if kept == k:
+            break
+        k = kept
+    for a in range(k):
+        lam[work[a]] = r[a]
+        in_work[work[a]] = True
+    for j in range(n):
+        uj = u0[j]
+        for a in range(k):
+            uj -= r[a] * Y[work[a], j]
+        u[j] = uj
+    return k
 
 
 @kernel
@@ -546,3 +648,20 @@ def solve_dense_qp(
     if dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers) < 0:
         return None
     return u, multipliers
+
+
+class WorkingSet:
+    """The sides a QP's rows were held at in its last answer (``+1`` upper, ``-1``
+    lower, ``0`` free), kept from one control step to the next for
+    :func:`warm_dense_qp`: a QP whose rows keep their meaning from step to step (the
+    joint limits) starts from them."""
+
+    def __init__(self) -> None:
+        self._sides = np.zeros(0)
+
+    def sides(self, rows: int) -> np.ndarray:
+        """The kept sides of a QP with ``rows`` rows (all 0, a cold start, when the
+        last QP had another number of rows), for :func:`warm_dense_qp` to update."""
+        if self._sides.size != rows:
+            self._sides = np.zeros(rows)
+        return self._sides

@@ -19,7 +19,7 @@ from ..kernels import (
     restrict_level,
     row_space_minimiser,
 )
-from .active_set import dense_qp
+from .active_set import warm_dense_qp
 
 __all__ = ["cascade_levels", "cascade_stop", "cascade_stop_size", "keep_freedom"]
 
@@ -27,7 +27,7 @@ __all__ = ["cascade_levels", "cascade_stop", "cascade_stop_size", "keep_freedom"
 @kernel
 def cascade_levels(
     M, b, starts, first, y, state, N_store, P_store, C, lower, upper, damping, sigma0,
-    sv_tolerance, free, freedom, stop,
+    sv_tolerance, free, freedom, stop, working,
 ):  # fmt: skip
     r"""The strict cascade's levels from ``first`` on, in one call, for levels without
     inequality rows: each level restricted to the freedom :math:`y + N u` left above
@@ -51,7 +51,11 @@ def cascade_levels(
     ``k`` whose QP is left to a backend (not exact, or the active-set method failed),
     with its pieces in ``stop`` (flat): :math:`H`, :math:`g`, :math:`CN`,
     :math:`lo`, :math:`hi`, :math:`MN` and :math:`G = (MN)^T MN`, one after the
-    other (see :func:`cascade_stop`), for a backend and the hand-down. (Arrays are
+    other (see :func:`cascade_stop`), for a backend and the hand-down.
+    ``working[k]`` keeps the sides level :math:`k`'s hard rows were held at in its
+    last answer, the start of its next one
+    (:func:`~chester_qp.control.active_set.warm_dense_qp`; all 0 after a level
+    solved without an active bound). (Arrays are
     passed in, not returned: handing a new array back to Python costs more than most
     of a level's arithmetic.)
     """
@@ -81,10 +85,15 @@ def cascade_levels(
         # unless a bound is active.
         in_rows = free[k] and priced == 0 and rows < dim
         G = np.empty((0, 0))
-        if not (in_rows and row_space_minimiser(MN, r, damping[k], CN, lo, hi, u)):
+        if in_rows and row_space_minimiser(MN, r, damping[k], CN, lo, hi, u):
+            working[k, :] = 0.0  # no active bound: the next start is the empty set
+        else:
             G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
             level_cost(MN, r, damping[k], penalty, G, H, g)
-            if not (free[k] and dense_qp(H, g, CN, lo, hi, 0, u, no_multipliers) >= 0):
+            solved = free[k] and (
+                warm_dense_qp(H, g, CN, lo, hi, 0, u, no_multipliers, working[k]) >= 0
+            )
+            if not solved:
                 _keep_stop(H, g, CN, lo, hi, MN, G, stop)
                 return k
         if identity:

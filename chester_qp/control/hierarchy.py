@@ -63,7 +63,7 @@ from ..kernels import (
     restrict_level,
 )
 from ..solvers import QPBackend
-from .active_set import dense_qp
+from .active_set import WorkingSet, dense_qp, warm_dense_qp
 from .cascade_kernel import cascade_levels, cascade_stop, cascade_stop_size, keep_freedom
 from .wanted_change import floor_weak_directions
 
@@ -165,6 +165,7 @@ def _solve_qp(
     C: np.ndarray | None,
     lower: np.ndarray | None,
     upper: np.ndarray | None,
+    working: WorkingSet | None = None,
 ) -> tuple[np.ndarray, str | None]:
     """Solve with the first backend; on failure try the others in turn.
 
@@ -175,11 +176,18 @@ def _solve_qp(
     KKT check; either is the QP's unique minimiser, the backend's answer too. On real
     robots most levels of most steps have no active bound and the others a few: a
     Cholesky factorisation and a few small solves cost a fraction of a QP solver's
-    call. The backend is called when it reports a failure."""
+    call. The backend is called when it reports a failure. ``working`` keeps the
+    rows held at a bound from one call to the next
+    (:func:`~chester_qp.control.active_set.warm_dense_qp`), for a QP whose rows keep
+    their meaning from step to step."""
     if backends[0].exact:
         free = np.empty(g.size)
         if C is None:
             if free_minimiser(H, g, _NO_ROWS, _NO_VALUES, _NO_VALUES, free):
+                return free, None
+        elif working is not None:
+            sides = working.sides(C.shape[0])
+            if warm_dense_qp(H, g, C, lower, upper, 0, free, _NO_VALUES, sides) >= 0:
                 return free, None
         elif dense_qp(H, g, C, lower, upper, 0, free, _NO_VALUES) >= 0:  # no multipliers
             return free, None
@@ -355,6 +363,7 @@ class CompiledCascade:
         self._no_rows = np.zeros((0, unknowns))
         self._stores = np.empty(0), np.empty(0)
         self._stop = np.empty(0)
+        self._working = np.zeros((self.count, 0))
 
     def solve(
         self,
@@ -376,6 +385,7 @@ class CompiledCascade:
         ny, count = self.unknowns, self.count
         C_, lo, hi = (self._no_rows, _NO_VALUES, _NO_VALUES) if C is None else (C, lower, upper)
         N_store, P_store, stop = self._buffers(C_.shape[0])
+        working = self._working_sides(C_.shape[0])
         y = np.zeros(ny)
         state = np.array([-1, 0])
         freedom = np.full(count, -1, dtype=np.int64)
@@ -389,6 +399,7 @@ class CompiledCascade:
                 k = cascade_levels(
                     M, b, self.starts, first, y, state, N_store, P_store, C_, lo, hi,
                     self.damping, self.threshold, self.sv_tolerance, self.free, freedom, stop,
+                    working,
                 )  # fmt: skip
             except np.linalg.LinAlgError as error:
                 raise _weak_directions_error(int(np.max(freedom)), error) from None
@@ -464,6 +475,14 @@ class CompiledCascade:
             )  # fmt: skip
             keep_freedom(N, penalty, state, N_store, P_store)
         return solved, used
+
+    def _working_sides(self, hard_rows: int) -> np.ndarray:
+        """Every level's rows held at a bound in its last answer (``(levels,
+        hard_rows)``), the start of its next QP; all 0 (cold starts) when the number
+        of hard inequalities changed."""
+        if self._working.shape[1] != hard_rows:
+            self._working = np.zeros((self.count, hard_rows))
+        return self._working
 
     def _buffers(self, hard_rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The stores of the freedom and price, and the stopped level's pieces, grown
@@ -679,6 +698,7 @@ def solve_weighted_rows(
     damping: float,
     bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Sequence[slice]] | None = None,
     curvature: Sequence[tuple[np.ndarray, float]] = (),
+    working: WorkingSet | None = None,
 ) -> HierarchyResult:
     r"""Weighted priorities: one QP over all levels, stacked in ``M`` and ``b``.
 
@@ -713,6 +733,9 @@ def solve_weighted_rows(
         The curved tasks, ``(their rows in M, c_t)``: the Hessian is at least ``c_t``
         along the directions the task's weighted rows move weakly (see
         :func:`~.wanted_change.floor_weak_directions`).
+    working
+        The rows the last step's QP held at a bound, its start for this one
+        (:func:`~.active_set.warm_dense_qp`; ``None``: a cold start), updated.
 
     Returns
     -------
@@ -735,7 +758,7 @@ def solve_weighted_rows(
         H, g, C, lower, upper = _weighted_slacks(H, g, C, lower, upper, G, lo, hi, weights)
         per_level = [(G[s], lo[s], hi[s]) if s.stop > s.start else None for s in slices]
     start = time.perf_counter()
-    z, fallback = _solve_qp(backends, 0, H, g, C, lower, upper)
+    z, fallback = _solve_qp(backends, 0, H, g, C, lower, upper, working)
     elapsed = time.perf_counter() - start
     return HierarchyResult(
         z[:ny],

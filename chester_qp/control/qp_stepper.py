@@ -19,6 +19,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..errors import InvalidInputError
+from .active_set import WorkingSet
 from .hierarchy import (
     CompiledCascade,
     HierarchyResult,
@@ -273,6 +274,8 @@ class QPStepper:
         # serves every step.
         self._errors = None if stack.has_bounds else np.zeros(stack.rows)
         self._wanted = WantedChange(stack, settings.residual_damping)
+        # The weighted QP's rows held at a bound, the next step's start.
+        self._working = WorkingSet()
         # Whether a step's record names some hard constraint's rows (collision
         # avoidance's pairs): without one, a step gathers no blocks.
         self._labelled = any(hasattr(c, "step_row_labels") for c in reduction.per_step)
@@ -401,6 +404,7 @@ class QPStepper:
             s.backends,
             self._weighted_damping,
             curvature=self._wanted.weighted_curvature(M, b, self._row_weights),
+            working=self._working,
         )
 
     def _cascade(
@@ -474,4 +478,5 @@ class QPStepper:
                 [slice(int(a), int(z)) for a, z in pairwise(counts)],
             ),
             self._wanted.weighted_curvature(M[every], b[every], self._row_weights[every], every),
+            self._working,
         )

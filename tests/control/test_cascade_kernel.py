@@ -26,7 +26,7 @@ def test_the_call_stops_at_a_level_left_to_its_backend_and_leaves_its_qp():
     damping, sigma0 = np.array([EPS, EPS]), np.sqrt([EPS, EPS])
     k = cascade_levels(
         M, b, starts, 0, y, state, N_store, P_store, C, lower, upper, damping, sigma0, 1e-9,
-        np.array([True, False]), freedom, stop,
+        np.array([True, False]), freedom, stop, np.zeros((2, 4)),
     )  # fmt: skip
     assert k == 1
     assert freedom.tolist() == [4, 2]
@@ -53,6 +53,7 @@ def test_the_call_stops_at_a_level_left_to_its_backend_and_leaves_its_qp():
     k = cascade_levels(
         M, b, starts, 0, y_exact, np.array([-1, 0]), N_store, P_store, C, lower, upper,
         damping, sigma0, 1e-9, np.array([True, True]), freedom, stop,
+        np.zeros((2, 4)),
     )  # fmt: skip
     assert k == 2
     solved = solve_dense_qp(H, g, CN, lo, hi)
@@ -67,7 +68,7 @@ def test_a_level_marked_inexact_always_stops_the_call():
     k = cascade_levels(
         M, b, np.array([0, 3]), 0, np.zeros(3), np.array([-1, 0]), np.empty(9), np.empty(9),
         np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.array([EPS]), np.array([1e-3]), 1e-9,
-        np.array([False]), np.full(1, -1), stop,
+        np.array([False]), np.full(1, -1), stop, np.zeros((1, 0)),
     )  # fmt: skip
     assert k == 0
     H, g, *_ = cascade_stop(stop, 3, 0, 3)
