@@ -136,7 +136,8 @@ def _gram_upper(M, b, weights, G, g):
     column sums would be. A task's row is zero on the dofs that do not move it (a
     posture row has one non-zero, a foot's a few on a floating base): each row's
     non-zeros are gathered first, and only their products are formed, about
-    :math:`\tfrac12 \mathrm{nnz}^2` per row instead of :math:`\tfrac12 n^2`. A NaN
+    :math:`\tfrac12 \mathrm{nnz}^2` per row instead of :math:`\tfrac12 n^2` (a row
+    more than half full is swept whole instead, along ``G``'s rows). A NaN
     is not a zero: it still reaches the diagonal through its own term."""
     rows, n = M.shape
     for i in range(n):
@@ -156,12 +157,20 @@ def _gram_upper(M, b, weights, G, g):
                 count += 1
         w2 = weights[k] * weights[k] if weighted else 1.0
         bk = b[k]
+        dense = 2 * count > n
         for p in range(count):
             i = index[p]
             a = w2 * value[p] if weighted else value[p]
             g[i] -= a * bk
-            for t in range(p, count):
-                G[i, index[t]] += a * value[t]
+            if dense:
+                # A mostly full row (a level's rows in the freedom left above it): the
+                # contiguous sweep of G's row, which the compiler vectorises, beats
+                # scattered writes; its extra terms are zeros, so the sums are the same.
+                for j in range(i, n):
+                    G[i, j] += a * M[k, j]
+            else:
+                for t in range(p, count):
+                    G[i, index[t]] += a * value[t]
 
 
 @kernel

@@ -33,6 +33,22 @@ def test_normal_equations(gen):
     np.testing.assert_allclose(g, -M.T @ W2 @ b, rtol=0, atol=TOL)
 
 
+def test_normal_equations_of_sparse_rows(gen):
+    # Rows with a few non-zeros (a posture's one, a foot's few) take the gathered
+    # path, rows more than half full the whole-row sweep; a NaN reaches H.
+    M = gen.normal(size=(9, 8)) * (gen.random((9, 8)) < 0.3)
+    M[0] = gen.normal(size=8)  # one full row
+    b, w = gen.normal(size=9), gen.uniform(0.01, 1, 9)
+    H, g = np.full((8, 8), np.nan), np.full(8, np.nan)
+    kernels.normal_equations(M, b, w, 1e-3, H, g)
+    W2 = np.diag(w**2)
+    np.testing.assert_allclose(H, M.T @ W2 @ M + 1e-3 * np.eye(8), rtol=0, atol=TOL)
+    np.testing.assert_allclose(g, -M.T @ W2 @ b, rtol=0, atol=TOL)
+    M[3, 2] = np.nan
+    kernels.normal_equations(M, b, w, 1e-3, H, g)
+    assert np.isnan(H[2, 2]) and np.isnan(g[2])
+
+
 @pytest.mark.parametrize("with_penalty", [False, True])
 def test_level_cost(gen, with_penalty):
     MN, r = gen.normal(size=(6, 4)), gen.normal(size=6)

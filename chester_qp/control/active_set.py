@@ -329,6 +329,13 @@ def _solve_from(H, g, C, lower, upper, max_iterations, u, multipliers, working):
     n = g.size
     m = C.shape[0]
     warm = working.size == m
+    if warm:
+        # The last answer's joints on their limits, tried before anything else.
+        lam = np.empty(m)
+        if _held_boxes(H, g, C, lower, upper, working, u, lam):
+            for i in range(multipliers.size):
+                multipliers[i] = lam[i]
+            return 0
     L = np.empty((n, n))
     start = _free_start(H, g, C, lower, upper, L, u)
     if start <= 0:  # the free minimiser meets every row (0), or a failure
@@ -378,6 +385,73 @@ def _solve_from(H, g, C, lower, upper, max_iterations, u, multipliers, working):
         for a in range(k):
             working[work[a]] = side[work[a]]
     return steps
+
+
+@kernel
+def _held_boxes(H, g, C, lower, upper, working, u, lam):
+    r"""The QP's answer guessed from ``working`` when every row it holds is a box
+    (one non-zero, :math:`c_i u_j = b_i`, each on its own unknown: a joint limit),
+    into ``u`` and ``lam``, and whether it passed :func:`kkt_holds`.
+
+    With the unknowns :math:`X` those rows fix, :math:`u_X = b / c`, the rest solve
+    the cost's stationarity on their own, :math:`H_{FF} u_F = -(g_F + H_{FX} u_X)`
+    (one Cholesky factorisation of the free block, no :math:`H^{-1}` rows), and each
+    held row's multiplier is what its unknown's stationarity leaves,
+    :math:`\lambda_i = -(H u + g)_j / c_i`. If the guess is right (the same joints on
+    the same limits as last step), that point meets the KKT conditions and is the
+    QP's unique minimiser; if not, ``False``, and the method runs as without it."""
+    n, m = g.size, C.shape[0]
+    fixed = np.zeros(n, dtype=np.bool_)
+    column = np.full(m, -1)
+    held = 0
+    for i in range(m):
+        lam[i] = 0.0
+        if working[i] == 0.0:
+            continue
+        j = -1
+        for c in range(n):
+            if C[i, c] != 0.0:
+                if j >= 0:
+                    return False  # not a box
+                j = c
+        bound = upper[i] if working[i] > 0.0 else lower[i]
+        if j < 0 or fixed[j] or not np.isfinite(bound):
+            return False
+        fixed[j] = True
+        column[i] = j
+        u[j] = bound / C[i, j]
+        held += 1
+    if held == 0:
+        return False
+    free = np.empty(n - held, dtype=np.int64)
+    f = 0
+    for j in range(n):
+        if not fixed[j]:
+            free[f] = j
+            f += 1
+    HFF = np.empty((f, f))
+    rhs = np.empty(f)
+    for a in range(f):
+        i = free[a]
+        s = -g[i]
+        for j in range(n):
+            if fixed[j]:
+                s -= H[i, j] * u[j]
+        rhs[a] = s
+        for c in range(a + 1):
+            HFF[a, c] = H[i, free[c]]
+    L = np.empty((f, f))
+    if not cholesky(HFF, 0.0, L):
+        return False
+    x = np.empty(f)
+    cholesky_solve(L, rhs, x)
+    for a in range(f):
+        u[free[a]] = x[a]
+    for i in range(m):
+        j = column[i]
+        if j >= 0:
+            lam[i] = -(_row_value(H, j, u)[0] + g[j]) / C[i, j]
+    return kkt_holds(H, g, C, lower, upper, u, lam)
 
 
 @kernel

@@ -288,3 +288,64 @@ def test_degenerate_problems_are_solved_exactly_or_reported():
     # unknowns. A few failures would be allowed (the backend answers them); many would
     # mean the method no longer handles dependent rows.
     assert solved >= 280 and compared >= 280 and crowded >= 150
+
+
+def box_sequence(rng, n=8, steps=40):
+    """A drifting QP with box rows (joint limits, one non-zero each, scaled) and a few
+    general rows: the free minimiser walks past some limits and back, step by step,
+    as a control loop's QPs do."""
+    A = rng.normal(size=(n + 2, n))
+    H = A.T @ A + 1e-3 * np.eye(n)
+    scale = rng.uniform(0.5, 2.0, n)
+    C = np.vstack([np.diag(scale), rng.normal(size=(2, n))])
+    lower = np.concatenate([-0.4 * scale, [-2.0, -2.0]])
+    upper = np.concatenate([0.4 * scale, [2.0, 2.0]])
+    g0, drift = 2.0 * rng.normal(size=n), rng.normal(size=n)
+    for t in range(steps):
+        yield H, -H @ (g0 * np.sin(0.2 * t) + 0.3 * drift * t / steps), C, lower, upper
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_warm_start_finds_the_cold_start_answer(seed):
+    """From the last answer's working set (right, stale, or on the wrong side after a
+    jump) the answer is the cold start's to round-off, its own KKT check passed, and
+    the kept sides are those of the rows it holds."""
+    rng = np.random.default_rng(1200 + seed)
+    sides = np.zeros(0)
+    held = warm_at_once = 0
+    for H, g, C, lower, upper in box_sequence(rng):
+        cold = solve_dense_qp(H, g, C, lower, upper)
+        assert cold is not None
+        if sides.size != len(C):
+            sides = np.zeros(len(C))
+        guess = sides.copy()
+        u, multipliers = np.empty(g.size), np.empty(len(C))
+        steps = active_set.warm_dense_qp(H, g, C, lower, upper, 0, u, multipliers, sides)
+        assert steps >= 0
+        warm_at_once += steps == 0 and np.any(guess != 0) and np.array_equal(guess, sides)
+        np.testing.assert_allclose(u, cold[0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(multipliers, cold[1], rtol=0, atol=1e-9)
+        assert_kkt(H, g, C, lower, upper, u, multipliers)
+        active = sides != 0
+        held += active.sum()
+        np.testing.assert_allclose(
+            (C @ u)[active], np.where(sides > 0, upper, lower)[active], rtol=0, atol=1e-9
+        )
+    assert held > 0 and warm_at_once > 5  # limits were held, and guessed right
+
+
+def test_a_wrong_guess_is_dropped_and_a_failure_clears_the_guess():
+    rng = np.random.default_rng(13)
+    H, g, C, lower, upper = random_problem(rng, n=6, m=10)
+    cold = solve_dense_qp(H, g, C, lower, upper)
+    assert cold is not None
+    for guess in (np.ones(10), -np.ones(10), rng.choice([-1.0, 0.0, 1.0], size=10)):
+        sides, u = guess.copy(), np.empty(6)
+        assert active_set.warm_dense_qp(H, g, C, lower, upper, 0, u, np.zeros(0), sides) >= 0
+        np.testing.assert_allclose(u, cold[0], rtol=0, atol=1e-10)
+    sides = np.ones(2)
+    lower, upper = np.array([1.0, 0.0]), np.array([0.0, 1.0])  # row 0: no point meets it
+    failed = active_set.warm_dense_qp(np.eye(2), np.ones(2), np.eye(2), lower, upper, 0,
+                                      np.empty(2), np.zeros(0), sides)  # fmt: skip
+    assert failed == active_set.INFEASIBLE
+    np.testing.assert_array_equal(sides, 0.0)
