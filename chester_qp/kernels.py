@@ -126,51 +126,71 @@ def reduce_rows(A, r, known, Z, M, b):
                 M[i, c] += a * Z[j, c]
 
 
+# What a Gram matrix costs, in ns, as measured on the 2-core x86-64 machine that runs
+# chester_qp's benchmarks: a compiled loop's multiply-add (~3 ns: these loops are too
+# short for the compiler's vector code), and BLAS's (numpy's ``@``): a fixed ~3 µs a
+# call, then ~0.1 ns a multiply-add. A level's rows in the freedom left above it are
+# full (a humanoid's 37 posture rows over 23 directions: 31 µs by loops, 5 µs by
+# BLAS); a stack's rows over the robot's dofs are mostly zeros (G1's 57 rows over 43
+# dofs, 9 % non-zero: 13 µs by loops over the non-zeros, 12 µs by BLAS over all).
+_LOOP_NS = 3.0
+_BLAS_CALL_NS = 3000.0
+_BLAS_NS = 0.1
+
+
 @kernel
 def _gram_upper(M, b, weights, G, g):
     r"""The upper triangle of :math:`G = M^T W^2 M` and :math:`g = -M^T W^2 b`, with
     :math:`W` the diagonal of ``weights`` (``(0,)``: :math:`W = I`); ``G``'s lower
-    triangle is left as it was.
+    triangle is left undefined.
 
-    Row by row of ``M``, each entry summed over the rows in order, as the column by
-    column sums would be. A task's row is zero on the dofs that do not move it (a
-    posture row has one non-zero, a foot's a few on a floating base): each row's
-    non-zeros are gathered first, and only their products are formed, about
-    :math:`\tfrac12 \mathrm{nnz}^2` per row instead of :math:`\tfrac12 n^2` (a row
-    more than half full is swept whole instead, along ``G``'s rows). A NaN
-    is not a zero: it still reaches the diagonal through its own term."""
+    A task's row is zero on the dofs that do not move it (a posture row has one
+    non-zero, a foot's a few on a floating base): each row's non-zeros are gathered
+    first, and either only their products are formed (about
+    :math:`\tfrac12 \mathrm{nnz}^2` per row), row by row of ``M``, each entry summed
+    over the rows in order as the column by column sums would be, or, when that
+    costs more (:data:`_LOOP_NS` against :data:`_BLAS_CALL_NS`, :data:`_BLAS_NS`),
+    :math:`(WM)^T (WM)` by BLAS. A NaN is not a zero: it still reaches the diagonal
+    through its own term."""
     rows, n = M.shape
+    index = np.empty((rows, n), dtype=np.int64)
+    count = np.empty(rows, dtype=np.int64)
+    products = 0
+    for k in range(rows):
+        c = 0
+        for i in range(n):
+            if M[k, i] != 0.0:
+                index[k, c] = i
+                c += 1
+        count[k] = c
+        products += c * (c + 1) // 2
+    weighted = weights.size > 0
+    if _LOOP_NS * products > _BLAS_CALL_NS + _BLAS_NS * rows * n * n:
+        A = np.empty((rows, n))
+        Ab = np.empty(rows)
+        for k in range(rows):
+            w = weights[k] if weighted else 1.0
+            for i in range(n):
+                A[k, i] = w * M[k, i]
+            Ab[k] = w * b[k]
+        G[:, :] = A.T @ A
+        g[:] = -(A.T @ Ab)
+        return
     for i in range(n):
         g[i] = 0.0
         for j in range(i, n):
             G[i, j] = 0.0
-    weighted = weights.size > 0
-    index = np.empty(n, dtype=np.int64)
-    value = np.empty(n)
     for k in range(rows):
-        count = 0
-        for i in range(n):
-            a = M[k, i]
-            if a != 0.0:
-                index[count] = i
-                value[count] = a
-                count += 1
         w2 = weights[k] * weights[k] if weighted else 1.0
         bk = b[k]
-        dense = 2 * count > n
-        for p in range(count):
-            i = index[p]
-            a = w2 * value[p] if weighted else value[p]
+        c = count[k]
+        for p in range(c):
+            i = index[k, p]
+            a = w2 * M[k, i]
             g[i] -= a * bk
-            if dense:
-                # A mostly full row (a level's rows in the freedom left above it): the
-                # contiguous sweep of G's row, which the compiler vectorises, beats
-                # scattered writes; its extra terms are zeros, so the sums are the same.
-                for j in range(i, n):
-                    G[i, j] += a * M[k, j]
-            else:
-                for t in range(p, count):
-                    G[i, index[t]] += a * value[t]
+            for t in range(p, c):
+                j = index[k, t]
+                G[i, j] += a * M[k, j]
 
 
 @kernel

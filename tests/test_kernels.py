@@ -49,6 +49,19 @@ def test_normal_equations_of_sparse_rows(gen):
     assert np.isnan(H[2, 2]) and np.isnan(g[2])
 
 
+@pytest.mark.parametrize("shape", [(6, 4), (40, 20)])
+def test_level_cost_by_loops_and_by_blas(gen, shape):
+    # (6, 4): loops over the non-zeros; (40, 20), full: BLAS (kernels._gram_upper).
+    MN, r = gen.normal(size=shape), gen.normal(size=shape[0])
+    dim = shape[1]
+    G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
+    kernels.level_cost(MN, r, 0.5, np.zeros((0, 0)), G, H, g)
+    np.testing.assert_allclose(G, MN.T @ MN, rtol=0, atol=TOL * shape[0])
+    np.testing.assert_allclose(H, MN.T @ MN + 0.5 * np.eye(dim), rtol=0, atol=TOL * shape[0])
+    np.testing.assert_allclose(g, -MN.T @ r, rtol=0, atol=TOL * shape[0])
+    np.testing.assert_array_equal(G, G.T)
+
+
 @pytest.mark.parametrize("with_penalty", [False, True])
 def test_level_cost(gen, with_penalty):
     MN, r = gen.normal(size=(6, 4)), gen.normal(size=6)
