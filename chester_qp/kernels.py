@@ -126,16 +126,40 @@ def reduce_rows(A, r, known, Z, M, b):
                 M[i, c] += a * Z[j, c]
 
 
-# What a Gram matrix costs, in ns, as measured on the 2-core x86-64 machine that runs
-# chester_qp's benchmarks: a compiled loop's multiply-add (~3 ns: these loops are too
-# short for the compiler's vector code), and BLAS's (numpy's ``@``): a fixed ~3 µs a
-# call, then ~0.1 ns a multiply-add. A level's rows in the freedom left above it are
-# full (a humanoid's 37 posture rows over 23 directions: 31 µs by loops, 5 µs by
-# BLAS); a stack's rows over the robot's dofs are mostly zeros (G1's 57 rows over 43
-# dofs, 9 % non-zero: 13 µs by loops over the non-zeros, 12 µs by BLAS over all).
+# What a matrix product (a Gram matrix, a product in the hand-down) costs, in ns, as
+# measured on the 2-core x86-64 machine that runs chester_qp's benchmarks: a compiled
+# loop's multiply-add (~3 ns: these loops are too short for the compiler's vector
+# code), and BLAS's (numpy's ``@``): a fixed ~3 µs a call, then ~0.1 ns a multiply-add.
+# A level's rows in the freedom left above it are full (a humanoid's 37 posture rows
+# over 23 directions: 31 µs by loops, 5 µs by BLAS); a stack's rows over the robot's
+# dofs are mostly zeros (G1's 57 rows over 43 dofs, 9 % non-zero: 13 µs by loops over
+# the non-zeros, 12 µs by BLAS over all); a level of 2 rows' products in the hand-down
+# are a few hundred multiply-adds, well under one BLAS call.
 _LOOP_NS = 3.0
 _BLAS_CALL_NS = 3000.0
 _BLAS_NS = 0.1
+
+
+@kernel
+def _product(A, B):
+    r""":math:`A B`, by BLAS (numpy's ``@``) or, for a product of fewer
+    multiply-adds than one BLAS call's fixed cost is worth (:data:`_LOOP_NS`,
+    :data:`_BLAS_CALL_NS`, :data:`_BLAS_NS`: under about a thousand, a level of a few
+    rows), by a loop along ``B``'s rows that skips ``A``'s zeros."""
+    m, inner = A.shape
+    n = B.shape[1]
+    work = m * inner * n
+    if _LOOP_NS * work > _BLAS_CALL_NS + _BLAS_NS * work:
+        return A @ B
+    out = np.zeros((m, n))
+    for i in range(m):
+        for p in range(inner):
+            a = A[i, p]
+            if a == 0.0:
+                continue
+            for j in range(n):
+                out[i, j] += a * B[p, j]
+    return out
 
 
 @kernel
@@ -428,7 +452,7 @@ def _new_penalty(W, penalty, price):
             return np.zeros((0, 0))
         P = np.zeros((count, count))
     else:
-        P = W.T @ penalty @ W
+        P = _product(_product(W.T, penalty), W)
     for c in range(count):
         P[c, c] += price[c]
     return P
@@ -524,7 +548,7 @@ def _reflectors(B, R):
     # Q = H_0 H_1 … H_{m-1} = I - Vᵀ T V: two matrix products instead of m rank-one
     # updates wherever Q is applied.
     T = np.zeros((m, m))
-    Y = V @ V.T
+    Y = _product(V, V.T)
     for j in range(m):
         T[j, j] = tau[j]
         for k in range(j):
@@ -574,7 +598,7 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
     rows, dim = MN.shape
     R = np.empty((rows, rows))
     V, T = _reflectors(MN, R)
-    K = R @ R.T
+    K = _product(R, R.T)
     sigma0_2 = sigma0 * sigma0
     relative = max(max(sv_tolerance, 1e-8) ** 2, 1e-13) * np.trace(K)
     sigma2 = np.zeros(rows)
@@ -602,7 +626,7 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
     # W, the directions handed down in this level's freedom, is needed as it is only
     # for the identity (it is then the new N) or to carry a price from above.
     explicit = identity or penalty.shape[0] > 0 or weak.size > 0
-    TV = T @ V
+    TV = _product(T, V)
     TV_free = np.ascontiguousarray(TV[:, rows:])
     W = np.zeros((dim, count))
     if explicit:
