@@ -177,6 +177,24 @@ def _gram_upper(M, b, weights, G, g):
     :math:`(WM)^T (WM)` by BLAS. A NaN is not a zero: it still reaches the diagonal
     through its own term."""
     rows, n = M.shape
+    weighted = weights.size > 0
+    if _LOOP_NS * rows * n * (n + 1) // 2 <= _BLAS_CALL_NS:
+        # Small enough that even full rows cost less by loops than one BLAS call: no
+        # gathering (an arm's 15 rows over 9 dofs), each row's zeros skipped as met.
+        for i in range(n):
+            g[i] = 0.0
+            for j in range(i, n):
+                G[i, j] = 0.0
+        for k in range(rows):
+            w2 = weights[k] * weights[k] if weighted else 1.0
+            for i in range(n):
+                a = w2 * M[k, i]
+                if a == 0.0:
+                    continue
+                g[i] -= a * b[k]
+                for j in range(i, n):
+                    G[i, j] += a * M[k, j]
+        return
     index = np.empty((rows, n), dtype=np.int64)
     count = np.empty(rows, dtype=np.int64)
     products = 0
@@ -188,7 +206,6 @@ def _gram_upper(M, b, weights, G, g):
                 c += 1
         count[k] = c
         products += c * (c + 1) // 2
-    weighted = weights.size > 0
     if _LOOP_NS * products > _BLAS_CALL_NS + _BLAS_NS * rows * n * n:
         A = np.empty((rows, n))
         Ab = np.empty(rows)

@@ -329,7 +329,7 @@ def _solve_from(H, g, C, lower, upper, max_iterations, u, multipliers, working):
     n = g.size
     m = C.shape[0]
     warm = working.size == m
-    if warm:
+    if warm and _holds_any(working):
         # The last answer's joints on their limits, tried before anything else.
         lam = np.empty(m)
         if _held_boxes(H, g, C, lower, upper, working, u, lam):
@@ -355,7 +355,7 @@ def _solve_from(H, g, C, lower, upper, max_iterations, u, multipliers, working):
     lam = np.zeros(m)
     in_work = np.zeros(m, dtype=np.bool_)
     k = 0
-    if warm:
+    if warm and _holds_any(working):
         k = _warm_start(C, lower, upper, L, u0, Y, has_y, work, side, lam, in_work, working, u)
     steps = 0
     while True:
@@ -385,6 +385,16 @@ def _solve_from(H, g, C, lower, upper, max_iterations, u, multipliers, working):
         for a in range(k):
             working[work[a]] = side[work[a]]
     return steps
+
+
+@kernel
+def _holds_any(working):
+    """Whether a guess of the working set holds a row (most steps' guess is empty:
+    nothing to set up for it)."""
+    for i in range(working.size):
+        if working[i] != 0.0:
+            return True
+    return False
 
 
 @kernel
