@@ -8,6 +8,8 @@ import qpsolvers
 import scipy.linalg
 
 import chester_qp as cq
+from chester_qp.control import hierarchy
+from chester_qp.control.active_set import WorkingSet
 from chester_qp.control.hierarchy import Level, solve_cascade, solve_weighted_rows
 from chester_qp.solvers import DaqpBackend, QPBackend, make_backend
 
@@ -519,3 +521,51 @@ def test_a_non_finite_level_in_the_compiled_cascade_names_its_level():
     with pytest.raises(cq.SolverError) as caught:
         solve_cascade(levels, None, None, None, daqp(), [1e-6] * 3)
     assert caught.value.level == 1
+
+
+# -- starts from the last step's working set ---------------------------------------------
+
+
+def _drifting(rng, steps=25):
+    """A drifting two-level stack under box bounds, its wanted values walking past the
+    bounds and back as a controller's do step after step."""
+    n = 7
+    M0, M1 = well_conditioned(rng, 3, n), np.eye(n)
+    b0, b1, drift = rng.normal(size=3) * 0.1, rng.normal(size=n), rng.normal(size=n)
+    C, lower, upper = np.eye(n), -0.3 * np.ones(n), 0.3 * np.ones(n)
+    for t in range(steps):
+        wave = np.sin(0.3 * t)
+        yield [(M0, b0 * wave), (M1, b1 * wave + 0.5 * drift * t / steps)], C, lower, upper
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_compiled_cascade_kept_from_step_to_step_takes_cold_steps(seed):
+    # One CompiledCascade over a sequence of steps (each level starting from its last
+    # answer's working set) against the level-by-level loop started cold every step.
+    rng = np.random.default_rng(1300 + seed)
+    compiled = hierarchy.CompiledCascade([3, 7], 7, [daqp()] * 2, [1e-6] * 2, [1e-3] * 2, 1e-9)
+    active = 0
+    for levels, C, lower, upper in _drifting(rng):
+        warm = compiled.solve_levels([Level(M, b) for M, b in levels], C, lower, upper)
+        cold, _ = _loop_and_compiled(levels, C, lower, upper, [1e-6] * 2, daqp())
+        np.testing.assert_allclose(warm.y, cold.y, rtol=0, atol=1e-11)
+        active += np.sum(np.abs(np.abs(warm.y) - 0.3) < 1e-12)
+    assert active > 10  # bounds were held, step after step
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_weighted_qp_kept_from_step_to_step_takes_cold_steps(seed):
+    rng = np.random.default_rng(1400 + seed)
+    working = WorkingSet()
+    active = 0
+    for levels, C, lower, upper in _drifting(rng):
+        M = np.vstack([M for M, _ in levels])
+        b = np.concatenate([b for _, b in levels])
+        weights = np.repeat([1.0, 0.1], [3, 7])
+        slices = [slice(0, 3), slice(3, 10)]
+        args = (M, b, weights, slices, C, lower, upper, daqp(), 1e-6)
+        warm = solve_weighted_rows(*args, working=working)
+        cold = solve_weighted_rows(*args)
+        np.testing.assert_allclose(warm.y, cold.y, rtol=0, atol=1e-11)
+        active += np.sum(working.sides(7) != 0)
+    assert active > 10
