@@ -50,8 +50,10 @@ __all__ = [
 
 @kernel
 def _cholesky(G, shift, L):
-    r"""The lower Cholesky factor of :math:`G - \text{shift}\,I` into ``L`` (its lower
-    triangle); ``False`` when that matrix is not positive definite (or has a NaN).
+    r"""The lower Cholesky factor of :math:`G - \text{shift}\,I` (read from ``G``'s
+    lower triangle) into ``L``'s lower triangle, and its transpose into ``L``'s upper
+    triangle (``L`` is then symmetric: :func:`_cholesky_solve` reads both triangles
+    along rows); ``False`` when that matrix is not positive definite (or has a NaN).
     By hand: numba's ``np.linalg.cholesky`` raises instead of reporting."""
     n = G.shape[0]
     for i in range(n):
@@ -65,24 +67,32 @@ def _cholesky(G, shift, L):
                 L[i, i] = np.sqrt(s)
             else:
                 L[i, j] = s / L[j, j]
+                L[j, i] = L[i, j]
     return True
 
 
 @kernel
 def _cholesky_solve(L, b, x):
-    r""":math:`x = (L L^T)^{-1} b` into ``x``, by the two triangular solves
-    (:math:`L z = b`, then :math:`L^T x = z`, in place)."""
+    r""":math:`x = (L L^T)^{-1} b` into ``x`` (which may be ``b``), by the two
+    triangular solves :math:`L z = b`, then :math:`L^T x = z`, in place. Both run
+    along rows of ``L`` (contiguous memory): :math:`L z = b` column by column of
+    :math:`L` as its rows in the upper triangle, which :func:`_cholesky` fills with
+    :math:`L^T`, and :math:`L^T x = z` row by row of :math:`L`. Each unknown, once
+    found, is taken out of the others' right-hand sides at once (a loop without a
+    running sum, which the compiler vectorises), not summed up when its row comes."""
     n = b.size
-    for i in range(n):  # L z = b
-        s = b[i]
+    for i in range(n):
+        x[i] = b[i]
+    for k in range(n):  # L z = b: column k of L is row k of its mirror Lᵀ
+        zk = x[k] / L[k, k]
+        x[k] = zk
+        for i in range(k + 1, n):
+            x[i] -= L[k, i] * zk
+    for i in range(n - 1, -1, -1):  # Lᵀ x = z: row i of L
+        xi = x[i] / L[i, i]
+        x[i] = xi
         for k in range(i):
-            s -= L[i, k] * x[k]
-        x[i] = s / L[i, i]
-    for i in range(n - 1, -1, -1):  # Lᵀ x = z
-        s = x[i]
-        for k in range(i + 1, n):
-            s -= L[k, i] * x[k]
-        x[i] = s / L[i, i]
+            x[k] -= L[i, k] * xi
 
 
 # Public names of the two Cholesky kernels, for compiled code in other modules
@@ -116,27 +126,121 @@ def reduce_rows(A, r, known, Z, M, b):
                 M[i, c] += a * Z[j, c]
 
 
+# What a matrix product (a Gram matrix, a product in the hand-down) costs, in ns, as
+# measured on the 2-core x86-64 machine that runs chester_qp's benchmarks: a compiled
+# loop's multiply-add (~3 ns: these loops are too short for the compiler's vector
+# code), and BLAS's (numpy's ``@``): a fixed ~3 µs a call, then ~0.1 ns a multiply-add.
+# A level's rows in the freedom left above it are full (a humanoid's 37 posture rows
+# over 23 directions: 31 µs by loops, 5 µs by BLAS); a stack's rows over the robot's
+# dofs are mostly zeros (G1's 57 rows over 43 dofs, 9 % non-zero: 13 µs by loops over
+# the non-zeros, 12 µs by BLAS over all); a level of 2 rows' products in the hand-down
+# are a few hundred multiply-adds, well under one BLAS call.
+_LOOP_NS = 3.0
+_BLAS_CALL_NS = 3000.0
+_BLAS_NS = 0.1
+
+
+@kernel
+def _product(A, B):
+    r""":math:`A B`, by BLAS (numpy's ``@``) or, for a product of fewer
+    multiply-adds than one BLAS call's fixed cost is worth (:data:`_LOOP_NS`,
+    :data:`_BLAS_CALL_NS`, :data:`_BLAS_NS`: under about a thousand, a level of a few
+    rows), by a loop along ``B``'s rows that skips ``A``'s zeros."""
+    m, inner = A.shape
+    n = B.shape[1]
+    work = m * inner * n
+    if _LOOP_NS * work > _BLAS_CALL_NS + _BLAS_NS * work:
+        return A @ B
+    out = np.zeros((m, n))
+    for i in range(m):
+        for p in range(inner):
+            a = A[i, p]
+            if a == 0.0:
+                continue
+            for j in range(n):
+                out[i, j] += a * B[p, j]
+    return out
+
+
+@kernel
+def _gram_upper(M, b, weights, G, g):
+    r"""The upper triangle of :math:`G = M^T W^2 M` and :math:`g = -M^T W^2 b`, with
+    :math:`W` the diagonal of ``weights`` (``(0,)``: :math:`W = I`); ``G``'s lower
+    triangle is left undefined.
+
+    A task's row is zero on the dofs that do not move it (a posture row has one
+    non-zero, a foot's a few on a floating base): each row's non-zeros are gathered
+    first, and either only their products are formed (about
+    :math:`\tfrac12 \mathrm{nnz}^2` per row), row by row of ``M``, each entry summed
+    over the rows in order as the column by column sums would be, or, when that
+    costs more (:data:`_LOOP_NS` against :data:`_BLAS_CALL_NS`, :data:`_BLAS_NS`),
+    :math:`(WM)^T (WM)` by BLAS. A NaN is not a zero: it still reaches the diagonal
+    through its own term."""
+    rows, n = M.shape
+    weighted = weights.size > 0
+    if _LOOP_NS * rows * n * (n + 1) // 2 <= _BLAS_CALL_NS:
+        # Small enough that even full rows cost less by loops than one BLAS call: no
+        # gathering (an arm's 15 rows over 9 dofs), each row's zeros skipped as met.
+        for i in range(n):
+            g[i] = 0.0
+            for j in range(i, n):
+                G[i, j] = 0.0
+        for k in range(rows):
+            w2 = weights[k] * weights[k] if weighted else 1.0
+            for i in range(n):
+                a = w2 * M[k, i]
+                if a == 0.0:
+                    continue
+                g[i] -= a * b[k]
+                for j in range(i, n):
+                    G[i, j] += a * M[k, j]
+        return
+    index = np.empty((rows, n), dtype=np.int64)
+    count = np.empty(rows, dtype=np.int64)
+    products = 0
+    for k in range(rows):
+        c = 0
+        for i in range(n):
+            if M[k, i] != 0.0:
+                index[k, c] = i
+                c += 1
+        count[k] = c
+        products += c * (c + 1) // 2
+    if _LOOP_NS * products > _BLAS_CALL_NS + _BLAS_NS * rows * n * n:
+        A = np.empty((rows, n))
+        Ab = np.empty(rows)
+        for k in range(rows):
+            w = weights[k] if weighted else 1.0
+            for i in range(n):
+                A[k, i] = w * M[k, i]
+            Ab[k] = w * b[k]
+        G[:, :] = A.T @ A
+        g[:] = -(A.T @ Ab)
+        return
+    for i in range(n):
+        g[i] = 0.0
+        for j in range(i, n):
+            G[i, j] = 0.0
+    for k in range(rows):
+        w2 = weights[k] * weights[k] if weighted else 1.0
+        bk = b[k]
+        c = count[k]
+        for p in range(c):
+            i = index[k, p]
+            a = w2 * M[k, i]
+            g[i] -= a * bk
+            for t in range(p, c):
+                j = index[k, t]
+                G[i, j] += a * M[k, j]
+
+
 @kernel
 def normal_equations(M, b, weights, damping, H, g):
     r"""The weighted least-squares QP's cost :math:`\tfrac12 y^T H y + g^T y`:
     :math:`H = M^T W^2 M + \varepsilon I`, :math:`g = -M^T W^2 b` with :math:`W` the
-    diagonal of ``weights``."""
-    rows, ny = M.shape
-    H[:, :] = 0.0
-    g[:] = 0.0
-    # Row by row of M (contiguous memory), each entry summed over the rows in order
-    # as the column-by-column sums would be. A task's row is zero on the dofs that do
-    # not move it (a posture row has one non-zero): a zero term adds nothing and is
-    # skipped; a NaN still reaches the diagonal through its own term.
-    for k in range(rows):
-        w2 = weights[k] * weights[k]
-        for i in range(ny):
-            a = w2 * M[k, i]
-            if a == 0.0:
-                continue
-            g[i] -= a * b[k]
-            for j in range(i, ny):
-                H[i, j] += a * M[k, j]
+    diagonal of ``weights`` (:func:`_gram_upper`, mirrored)."""
+    ny = M.shape[1]
+    _gram_upper(M, b, weights, H, g)
     for i in range(ny):
         H[i, i] += damping
         for j in range(i + 1, ny):
@@ -286,19 +390,10 @@ def clamp_bounds(lower, upper, big, lo, hi):
 def level_cost(MN, r, damping, penalty, G, H, g):
     r"""A priority level's QP cost in its freedom :math:`u`: :math:`G = (MN)^T MN`,
     :math:`H = G + P + \varepsilon I` and :math:`g = -(MN)^T r`, with :math:`P` the
-    hand-over penalty of the levels above (``penalty`` of shape ``(0, 0)`` for none)."""
-    rows, dim = MN.shape
-    G[:, :] = 0.0
-    g[:] = 0.0
-    # Row by row, zero terms skipped, as in normal_equations.
-    for k in range(rows):
-        for i in range(dim):
-            a = MN[k, i]
-            if a == 0.0:
-                continue
-            g[i] -= a * r[k]
-            for j in range(i, dim):
-                G[i, j] += a * MN[k, j]
+    hand-over penalty of the levels above (``penalty`` of shape ``(0, 0)`` for none).
+    :math:`G` as :func:`normal_equations`' (:func:`_gram_upper`, unweighted)."""
+    dim = MN.shape[1]
+    _gram_upper(MN, r, np.zeros(0), G, g)
     has_penalty = penalty.shape[0] > 0
     for i in range(dim):
         for j in range(i, dim):
@@ -394,7 +489,7 @@ def _new_penalty(W, penalty, price):
             return np.zeros((0, 0))
         P = np.zeros((count, count))
     else:
-        P = W.T @ penalty @ W
+        P = _product(_product(W.T, penalty), W)
     for c in range(count):
         P[c, c] += price[c]
     return P
@@ -490,7 +585,7 @@ def _reflectors(B, R):
     # Q = H_0 H_1 … H_{m-1} = I - Vᵀ T V: two matrix products instead of m rank-one
     # updates wherever Q is applied.
     T = np.zeros((m, m))
-    Y = V @ V.T
+    Y = _product(V, V.T)
     for j in range(m):
         T[j, j] = tau[j]
         for k in range(j):
@@ -540,7 +635,7 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
     rows, dim = MN.shape
     R = np.empty((rows, rows))
     V, T = _reflectors(MN, R)
-    K = R @ R.T
+    K = _product(R, R.T)
     sigma0_2 = sigma0 * sigma0
     relative = max(max(sv_tolerance, 1e-8) ** 2, 1e-13) * np.trace(K)
     sigma2 = np.zeros(rows)
@@ -568,7 +663,7 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
     # W, the directions handed down in this level's freedom, is needed as it is only
     # for the identity (it is then the new N) or to carry a price from above.
     explicit = identity or penalty.shape[0] > 0 or weak.size > 0
-    TV = T @ V
+    TV = _product(T, V)
     TV_free = np.ascontiguousarray(TV[:, rows:])
     W = np.zeros((dim, count))
     if explicit:
