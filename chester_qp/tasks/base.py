@@ -233,6 +233,9 @@ class Task(mink.Task):
     selects_joints: ClassVar[bool] = False
     reports_condition: ClassVar[bool] = False
     linear: ClassVar[bool] = False
+    #: How many times a cost was given to any task: what was built from the costs
+    #: (a step record's layout) is current while this number has not changed.
+    costs_set: ClassVar[int] = 0
     name: str
     dt: float | None = None
 
@@ -245,9 +248,9 @@ class Task(mink.Task):
             )
         self.name = name
         self._dim = dim
-        # (o, v_d, W, λ) as the rows read them, once a subclass keeps its target here
-        # (see live_parameters); None: read afresh from the properties.
-        self._live: tuple[np.ndarray, np.ndarray, np.ndarray, float] | None = None
+        # What the rows read, its targets then (W, λ), once a subclass keeps its target
+        # here (see live_parameters and keep_live); None: read afresh from the properties.
+        self._live: tuple[Any, ...] | None = None
         super().__init__(cost=self._checked_cost(cost))
         self.gain = gain
         self._own: tuple[mujoco.MjModel, FrameRequests, TaskRows] | None = None
@@ -370,7 +373,7 @@ class Task(mink.Task):
         self._gain = gain
         live = getattr(self, "_live", None)  # none before Task.__init__ has set it
         if live is not None:
-            self._live = (live[0], live[1], live[2], gain)
+            self._live = (*live[:-1], gain)
 
     @property
     def cost(self) -> np.ndarray:
@@ -380,17 +383,21 @@ class Task(mink.Task):
     @cost.setter
     def cost(self, value: float | Sequence[float] | np.ndarray) -> None:
         self._cost = self._checked_cost(value)
+        # Every layout built from the costs (a step record's) is stale from now on.
+        Task.costs_set += 1
         live = getattr(self, "_live", None)  # none before Task.__init__ has set it
         if live is not None:
-            self._live = (live[0], live[1], self._cost, live[3])
+            self._live = (*live[:-2], self._cost, live[-1])
 
-    def live_parameters(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    def live_parameters(self) -> tuple[Any, ...]:
         r"""What the task's rows read at every step, ``(o, v_d, W, λ)``: its
-        :meth:`value_offset`, ``target_velocity``, ``cost`` and ``gain``.
+        :meth:`value_offset`, ``target_velocity``, ``cost`` and ``gain`` (a task type
+        whose rows read more of its target, as :class:`~chester_qp.FrameTask`, keeps
+        its own targets before ``W`` and ``λ``, see :meth:`keep_live`).
 
         One call per task and step where a stack's kernel takes them: a task type whose
-        setters give every new target to :meth:`keep_live_target` returns the tuple
-        they keep; any other reads the four afresh."""
+        setters give every new target to :meth:`keep_live_target` (or :meth:`keep_live`)
+        returns the tuple they keep; any other reads the four afresh."""
         live = self._live
         if live is None:
             return (self.value_offset(), self.target_velocity, self.cost, self.gain)
@@ -402,6 +409,13 @@ class Task(mink.Task):
         setters keep the rest). A task type that calls this must call it whenever
         either changes: from then on its live parameters are the ones kept here."""
         self._live = (offset, velocity, self._cost, self._gain)
+
+    def keep_live(self, *targets: Any) -> None:
+        """Keep ``targets`` as what the task's rows read before its cost and gain:
+        :meth:`live_parameters` is then ``(*targets, W, λ)`` (the gain's and the cost's
+        setters keep the last two). For a task type whose rows read other targets than
+        :meth:`keep_live_target`'s two; it must call this whenever one changes."""
+        self._live = (*targets, self._cost, self._gain)
 
     def _checked_cost(self, value: float | Sequence[float] | np.ndarray) -> np.ndarray:
         return as_numbers(value, self._dim, f"{self.label}: cost", TaskDefinitionError, minimum=0.0)

@@ -23,7 +23,9 @@ from ..errors import TaskDefinitionError
 from ..model.frames import FrameRequests, robot_mass, subtree_bodies
 from ..model.robot import Robot
 from .base import Task
-from .point import _STILL, AxisRows, _float_vector, axes_of, axis_values, target_on_axes
+from .point import FLOAT64, STILL, AxisRows, axes_of, axis_values, target_on_axes
+
+_NDARRAY = np.ndarray
 
 __all__ = ["ComRows", "ComTask"]
 
@@ -65,6 +67,9 @@ class ComTask(Task):
         super().__init__(name, len(axes), gain, cost)
         self._target_position: np.ndarray | None = None
         self._target_velocity = np.zeros(len(axes))
+        # Every new target is kept as the rows read it (live_parameters), as a point
+        # task's: one tuple per task and step for the stack's kernel.
+        self.keep_live_target(np.zeros(len(axes)), self._target_velocity)
         self._bodies: tuple[mujoco.MjModel, np.ndarray] | None = None
 
     # -- targets ---------------------------------------------------------------------
@@ -77,16 +82,28 @@ class ComTask(Task):
         """Set the goal :math:`c_d` and its velocity :math:`v_d` (feedforward), in the
         world: each on the task's axes or as a full ``(3,)`` vector; ``velocity=None``
         means a still target."""
-        if _float_vector(position) and (
-            velocity is None or (_float_vector(velocity) and velocity.size > 0)
-        ):
-            # Float vectors: one compiled pass (as PointTask.set_target); anything
-            # else, or a bad value, takes the general path, which names the problem.
-            p, v = np.empty(self.dim), np.empty(self.dim)
-            if target_on_axes(position, _STILL if velocity is None else velocity,
-                              self.axis_indices, p, v):  # fmt: skip
-                self._target_position, self._target_velocity = p, v
-                return
+        # Float vectors: one compiled pass (as PointTask.set_target, whose test of the
+        # types this inlines too); anything else, or a bad value, takes the general
+        # path, which names the problem.
+        if type(position) is _NDARRAY and position.dtype is FLOAT64 and position.ndim == 1:
+            if velocity is None:
+                given = STILL
+            elif (
+                type(velocity) is _NDARRAY
+                and velocity.dtype is FLOAT64
+                and velocity.ndim == 1
+                and velocity.size
+            ):
+                given = velocity
+            else:
+                given = None
+            if given is not None:
+                n = self._dim
+                p, v = np.empty(n), np.empty(n)
+                if target_on_axes(position, given, self.axis_indices, p, v):
+                    self._target_position, self._target_velocity = p, v
+                    self.keep_live_target(p, v)
+                    return
         p = axis_values(position, self.axis_indices, self.axes, f"{self.name}: target position")
         v = (
             np.zeros(self.dim)
@@ -96,6 +113,7 @@ class ComTask(Task):
             )
         )
         self._target_position, self._target_velocity = p, v
+        self.keep_live_target(p, v)
 
     def set_target_from_configuration(self, configuration: mink.Configuration) -> None:
         """Set the target to the centre of mass at the configuration, still."""

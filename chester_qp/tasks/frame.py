@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TypeGuard
+from operator import methodcaller
 
 import mink
 import mujoco
@@ -52,12 +52,13 @@ from ..jit import kernel
 from ..model.frames import FramePoint, FrameRequests, moving_dofs, resolve_frame, world_pose
 from ..model.robot import Robot
 from .base import Task, TaskRows
-from .point import _FLOAT, _STILL, _float_vector, axes_of, axis_values, target_on_axes
+from .point import FLOAT64, STILL, TARGET_BOUND, axes_of, axis_values, target_on_axes
 
 __all__ = [
     "FrameRows",
     "FrameTask",
     "frame_rows",
+    "frame_target",
     "is_rotation",
     "orientation_maps",
     "orientation_row",
@@ -70,8 +71,8 @@ __all__ = [
 UNIT = 1e-9  # how far from a rotation (orthonormal, det 1) or a unit quaternion a target may be
 _SMALL_SIN = 1e-6  # below it, θ/sin θ by its series (exact to round-off)
 _SMALL_ANGLE = 1e-2  # below it, the coefficient of [e]×² in Jr⁻¹ by its series
-_XYZ = np.arange(3, dtype=np.int64)
-_UNUSED = np.empty(3)  # the velocity slot of target_on_axes, for a vector without one
+_NDARRAY = np.ndarray
+_LIVE = methodcaller("live_parameters")  # every task's (p_d, R_d, v_d, ω_d, W, λ)
 
 
 @kernel
@@ -145,7 +146,7 @@ def right_jacobian_inverse(e, out):
 
 
 @kernel
-def orientation_maps(pose, layout, rotations, errors, maps):
+def orientation_maps(pose, layout, parameters, errors, maps):
     r"""Every oriented frame task's orientation error and its map to the rows: for task
     :math:`k` on frame :math:`f`, ``errors[k]`` :math:`= e_R = \log(R_d^T R_f)` and
     ``maps[k]`` :math:`= M = J_r^{-1}(e_R)\,R_f^T`; tasks without orientation rows
@@ -157,8 +158,9 @@ def orientation_maps(pose, layout, rotations, errors, maps):
         The frames' ``[R | p]`` ``(n, 3, 4)``.
     layout
         ``(T, 2)`` ints: every task's frame index, and 1 if it has orientation rows.
-    rotations
-        Tuple of every task's :math:`R_d` ``(3, 3)``.
+    parameters
+        Tuple of every task's ``(p_d, R_d, v_d, ω_d, c, λ)`` (see :func:`frame_rows`),
+        of which :math:`R_d` ``(3, 3)`` is read.
     errors, maps
         ``(T, 3)`` and ``(T, 3, 3)``, written.
     """
@@ -168,7 +170,7 @@ def orientation_maps(pose, layout, rotations, errors, maps):
         if layout[k, 1] == 0:
             continue
         f = layout[k, 0]
-        target = rotations[k]
+        target = parameters[k][1]
         for a in range(3):  # R_dᵀ R
             for b in range(3):
                 s = 0.0
@@ -212,22 +214,7 @@ def orientation_row(jacobian, f, error, map_row, w, cost, gain, dt, A, r, E, row
 
 
 @kernel
-def frame_rows(
-    pose,
-    jacobian,
-    layout,
-    rows,
-    positions,
-    rotations,
-    velocities,
-    angular_velocities,
-    costs,
-    gains,
-    dt,
-    A,
-    r,
-    E,
-):
+def frame_rows(pose, jacobian, layout, rows, parameters, weighted, dt, A, r, E):
     r"""The stack's rows of frame tasks: every task's orientation error and map
     (:func:`orientation_maps`), then each row, a position row (:func:`position_row`)
     or an orientation row (:func:`orientation_row`).
@@ -243,11 +230,12 @@ def frame_rows(
         ``(R, 6)`` ints: task ``k``, kind (0 position, 1 orientation), axis ``a``,
         index in the task's position target (position rows), index in the task's
         costs, the row of the stack.
-    positions, rotations, velocities, angular_velocities
-        Tuples of every task's :math:`p_d` (on its axes), :math:`R_d` ``(3, 3)``,
-        :math:`v_d` (on its axes) and :math:`\omega_d` ``(3,)``.
-    costs, gains
-        Tuples of every task's costs (one per row) and gain.
+    parameters
+        Tuple of every task's ``(p_d, R_d, v_d, ω_d, c, λ)``: :math:`p_d` and
+        :math:`v_d` on its axes, :math:`R_d` ``(3, 3)``, :math:`\omega_d` ``(3,)``, its
+        costs (one per row) and gain (:meth:`~chester_qp.tasks.Task.live_parameters`).
+    weighted
+        Whether the rows are weighted by the costs (1 otherwise).
     dt
         The step.
     A, r, E
@@ -256,7 +244,7 @@ def frame_rows(
     tasks = layout.shape[0]
     errors = np.zeros((tasks, 3))
     maps = np.zeros((tasks, 3, 3))
-    orientation_maps(pose, layout, rotations, errors, maps)
+    orientation_maps(pose, layout, parameters, errors, maps)
     for m in range(rows.shape[0]):
         k, kind, a, local, slot, row = (
             rows[m, 0],
@@ -267,13 +255,42 @@ def frame_rows(
             rows[m, 5],
         )
         f = layout[k, 0]
-        c = costs[k][slot]
+        position, _, velocity, w, cost, gain = parameters[k]
+        c = cost[slot] if weighted else 1.0
         if kind == 0:
-            target, velocity = positions[k][local], velocities[k][local]
-            position_row(pose, jacobian, f, a, target, velocity, c, gains[k], dt, A, r, E, row)
+            target, speed = position[local], velocity[local]
+            position_row(pose, jacobian, f, a, target, speed, c, gain, dt, A, r, E, row)
         else:
-            w = angular_velocities[k]
-            orientation_row(jacobian, f, errors[k, a], maps[k, a], w, c, gains[k], dt, A, r, E, row)
+            orientation_row(jacobian, f, errors[k, a], maps[k, a], w, c, gain, dt, A, r, E, row)
+
+
+@kernel
+def frame_target(position, velocity, orientation, angular_velocity, axes, p, v, R, w):
+    r"""A frame task's target, checked and converted in one pass: :math:`p_d` and
+    :math:`v_d` on the task's ``axes`` (as :func:`~chester_qp.tasks.point.target_on_axes`,
+    ``velocity`` of size 0 for a still target), :math:`R_d` = ``orientation`` (a
+    rotation to :data:`UNIT`, :func:`is_rotation`) and :math:`\omega_d` =
+    ``angular_velocity`` (3 values within ±1e150, or size 0: still) into ``p``, ``v``,
+    ``R`` and ``w``. Returns ``False`` when a size does not fit or a value is not
+    finite, out of bounds or not a rotation; the outputs are then undefined."""
+    if not target_on_axes(position, velocity, axes, p, v):
+        return False
+    if angular_velocity.size == 0:
+        w[:] = 0.0
+    elif angular_velocity.size == 3:
+        for i in range(3):
+            value = angular_velocity[i]
+            if not abs(value) <= TARGET_BOUND:  # NaN fails too
+                return False
+            w[i] = value
+    else:
+        return False
+    if not is_rotation(orientation, UNIT):
+        return False
+    for a in range(3):
+        for b in range(3):
+            R[a, b] = orientation[a, b]
+    return True
 
 
 @kernel
@@ -291,11 +308,6 @@ def is_rotation(R, tolerance):
         + R[0, 2] * (R[1, 0] * R[2, 1] - R[1, 1] * R[2, 0])
     )
     return abs(det - 1.0) <= tolerance
-
-
-def _rotation_matrix(value: object) -> TypeGuard[np.ndarray]:
-    """Whether ``value`` is a 3×3 float64 NumPy array (what the compiled check takes)."""
-    return type(value) is np.ndarray and value.dtype == _FLOAT and value.shape == (3, 3)
 
 
 def rotation_target(value: object, what: str) -> np.ndarray:
@@ -442,7 +454,21 @@ class FrameTask(Task):
         self._target_rotation: np.ndarray | None = None if n_orientation else np.eye(3)
         self._target_velocity = np.zeros(n_position)
         self._target_angular_velocity = np.zeros(3)
+        # Every new target is kept as the rows read it (live_parameters): one tuple per
+        # task and step for the stack's kernel. Until both parts are set the task is
+        # not evaluated (missing_target), so zeros stand for the ones not set yet.
+        self._keep_live()
         self._frames: tuple[mujoco.MjModel, FramePoint, FramePoint] | None = None
+
+    def _keep_live(self) -> None:
+        """Keep the targets as the rows read them, ``(p_d, R_d, v_d, ω_d)``."""
+        p, R = self._target_position, self._target_rotation
+        self.keep_live(
+            np.zeros(self.axis_indices.size) if p is None else p,
+            np.eye(3) if R is None else R,
+            self._target_velocity,
+            self._target_angular_velocity,
+        )
 
     # -- targets ---------------------------------------------------------------------
 
@@ -511,6 +537,7 @@ class FrameTask(Task):
             self._target_position, self._target_velocity = p, v
         if orientation is not None:
             self._target_rotation, self._target_angular_velocity = R, w
+        self._keep_live()
 
     def _set_from_arrays(
         self, position: object, orientation: object, velocity: object, angular_velocity: object
@@ -518,26 +545,42 @@ class FrameTask(Task):
         """The common call, a position and a rotation matrix with their velocities as
         float arrays, checked and set in compiled passes; ``False`` (nothing set) for
         anything else or any value :meth:`set_target`'s general path must name."""
-        if not (_float_vector(position) and _rotation_matrix(orientation)):
-            return False
-        if not (velocity is None or (_float_vector(velocity) and velocity.size > 0)):
-            return False
-        if not (angular_velocity is None or _float_vector(angular_velocity)):
-            return False
-        n = self.axis_indices.size
-        p, v = np.empty(n), np.empty(n)
-        still = _STILL if velocity is None else velocity
-        if not target_on_axes(position, still, self.axis_indices, p, v):
-            return False
-        w = np.zeros(3) if angular_velocity is None else np.empty(3)
-        if angular_velocity is not None and not target_on_axes(
-            angular_velocity, _STILL, _XYZ, w, _UNUSED
+        # The types' tests inline float vectors' (point.float_vector) and a 3×3 float
+        # matrix's: this runs for every frame task at every step.
+        if not (
+            type(position) is _NDARRAY
+            and position.dtype is FLOAT64
+            and position.ndim == 1
+            and type(orientation) is _NDARRAY
+            and orientation.dtype is FLOAT64
+            and orientation.shape == (3, 3)
         ):
             return False
-        if not is_rotation(orientation, UNIT):
+        if velocity is None:
+            velocity = STILL
+        elif not (
+            type(velocity) is _NDARRAY
+            and velocity.dtype is FLOAT64
+            and velocity.ndim == 1
+            and velocity.size
+        ):
+            return False
+        if angular_velocity is None:
+            angular_velocity = STILL
+        elif not (
+            type(angular_velocity) is _NDARRAY
+            and angular_velocity.dtype is FLOAT64
+            and angular_velocity.ndim == 1
+        ):
+            return False
+        n = self.axis_indices.size
+        p, v, R, w = np.empty(n), np.empty(n), np.empty((3, 3)), np.empty(3)
+        if not frame_target(position, velocity, orientation, angular_velocity,
+                            self.axis_indices, p, v, R, w):  # fmt: skip
             return False
         self._target_position, self._target_velocity = p, v
-        self._target_rotation, self._target_angular_velocity = orientation.copy(), w
+        self._target_rotation, self._target_angular_velocity = R, w
+        self.keep_live(p, R, v, w)
         return True
 
     def set_target_from_configuration(self, configuration: mink.Configuration) -> None:
@@ -651,24 +694,19 @@ class FrameRows(TaskRows[FrameTask]):
             for local, axis in enumerate(task.orientation_indices):
                 rows.append((k, 1, axis, 0, n + local, start + n + local))
         self._rows = np.array(rows, dtype=np.int64).reshape(-1, 6)
-        self._unit_costs = tuple(np.ones(task.dim) for task in tasks)
 
     def evaluate(self, configuration, frames, dt, weighted, A, r, E) -> None:
         """The frame tasks' rows (see :class:`TaskRows`)."""
         # Targets, gains and costs are read at every step: a user may retune a task
-        # live. (set_target and the properties checked them when they were set.)
-        tasks = self.tasks
+        # live. (set_target and the properties checked them when they were set, and
+        # keep them as one tuple per task.)
         frame_rows(
             frames.pose,
             frames.jacobian,
             self._layout,
             self._rows,
-            tuple([t.target_position for t in tasks]),
-            tuple([t.target_rotation for t in tasks]),
-            tuple([t.target_velocity for t in tasks]),
-            tuple([t.target_angular_velocity for t in tasks]),
-            tuple([t.cost for t in tasks]) if weighted else self._unit_costs,
-            tuple([t.gain for t in tasks]),
+            tuple(map(_LIVE, self.tasks)),
+            weighted,
             dt,
             A,
             r,

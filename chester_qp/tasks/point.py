@@ -15,6 +15,7 @@ one pass.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from operator import methodcaller
 from typing import TypeGuard, TypeVar
 
 import mink
@@ -28,6 +29,8 @@ from ..model.robot import Robot
 from .base import Task, TaskRows
 
 __all__ = [
+    "FLOAT64",
+    "STILL",
     "TARGET_BOUND",
     "AxisRows",
     "PointRows",
@@ -35,6 +38,7 @@ __all__ = [
     "PointTask",
     "axes_of",
     "axis_values",
+    "float_vector",
     "point_rows",
     "target_on_axes",
 ]
@@ -42,8 +46,14 @@ __all__ = [
 _AXES = "xyz"
 # The tasks AxisRows serves: chester_qp tasks with axis_indices, targets and velocities.
 AxisTaskT = TypeVar("AxisTaskT", bound=Task)
-_FLOAT = np.dtype(float)
-_STILL = np.zeros(0)  # no velocity given: a still target
+#: The dtype the setters' compiled paths take (float64; the builtin descriptor, which
+#: NumPy's float arrays share, so that a check of it is one identity test).
+FLOAT64 = np.dtype(float)
+#: The velocity the target kernels take for none given: a still target.
+STILL = np.zeros(0)
+_NDARRAY = np.ndarray
+# Every task's live parameters, read in one pass per stack and step.
+_LIVE = methodcaller("live_parameters")
 TARGET_BOUND = 1e150  # far above any position; squares of the values stay finite
 
 
@@ -119,9 +129,10 @@ def target_on_axes(position, velocity, rows, p, v):
     return _take_axes(velocity, rows, v)
 
 
-def _float_vector(value: object) -> TypeGuard[np.ndarray]:
-    """Whether ``value`` is a 1-D float64 NumPy array (what the compiled path takes)."""
-    return type(value) is np.ndarray and value.dtype == _FLOAT and value.ndim == 1
+def float_vector(value: object) -> TypeGuard[np.ndarray]:
+    """Whether ``value`` is a 1-D float64 NumPy array (what the compiled paths take;
+    the setters inline this test, a call less per target)."""
+    return type(value) is _NDARRAY and value.dtype is FLOAT64 and value.ndim == 1
 
 
 def axes_of(axes: object, what: str, allow_empty: bool = False) -> np.ndarray:
@@ -268,17 +279,29 @@ class PointTask(Task):
         Both are given either on the task's axes only or as full ``(3,)`` vectors, of
         which the task's axes are taken. ``velocity=None`` means a still target.
         """
-        if _float_vector(position) and (
-            velocity is None or (_float_vector(velocity) and velocity.size > 0)
-        ):
-            # The common call, from float vectors: one compiled pass. Anything else, or
-            # a bad value, takes the general path below, which names the problem.
-            p, v = np.empty(self.dim), np.empty(self.dim)
-            still = _STILL if velocity is None else velocity
-            if target_on_axes(position, still, self.axis_indices, p, v):
-                self._target_position, self._target_velocity = p, v
-                self.keep_live_target(p, v)
-                return
+        # The common call, from float vectors: checked and converted in one compiled
+        # pass. Anything else, or a bad value, takes the general path below, which
+        # names the problem. (float_vector, inlined: this runs for every task at every
+        # step.)
+        if type(position) is _NDARRAY and position.dtype is FLOAT64 and position.ndim == 1:
+            if velocity is None:
+                given = STILL
+            elif (
+                type(velocity) is _NDARRAY
+                and velocity.dtype is FLOAT64
+                and velocity.ndim == 1
+                and velocity.size
+            ):
+                given = velocity
+            else:
+                given = None
+            if given is not None:
+                n = self._dim
+                p, v = np.empty(n), np.empty(n)
+                if target_on_axes(position, given, self.axis_indices, p, v):
+                    self._target_position, self._target_velocity = p, v
+                    self.keep_live_target(p, v)
+                    return
         # Every task's arrays are alike (new, writable, contiguous float64): the stack's
         # kernel takes them together.
         p = self._finite_on_axes(position, "target position")
@@ -443,7 +466,7 @@ class AxisRows(TaskRows[AxisTaskT]):
             frames.positions,
             frames.jacobians,
             self.row_map,
-            tuple([t.live_parameters() for t in self.tasks]),
+            tuple(map(_LIVE, self.tasks)),
             weighted,
             dt,
             A,

@@ -17,6 +17,7 @@ from chester_qp.control.stack import TaskStack
 from chester_qp.tasks.frame import (
     FrameRows,
     frame_rows,
+    frame_target,
     is_rotation,
     right_jacobian_inverse,
     rotation_target,
@@ -350,8 +351,8 @@ def test_frame_rows_kernel(rng):
         ]
     )
     A, r, E = np.full((6, nv), 7.0), np.full(6, 7.0), np.full(6, 7.0)
-    frame_rows(pose, jacobian, layout, rows, positions, rotations, velocities, angular,
-               costs, gains, DT, A, r, E)  # fmt: skip
+    parameters = tuple(zip(positions, rotations, velocities, angular, costs, gains))
+    frame_rows(pose, jacobian, layout, rows, parameters, True, DT, A, r, E)
     R = pose[1, :, :3]
     e_R = Rotation.from_matrix(rotations[0].T @ R).as_rotvec()
     M = np.empty((3, 3))
@@ -621,6 +622,52 @@ def test_float_array_targets_set_what_lists_set_as_new_arrays():
     np.testing.assert_array_equal(fast.target_position, [0.1, 0.3])
     R[0, 0], w[1] = 5.0, 7.0
     assert fast.target_rotation[0, 0] != 5.0 and fast.target_angular_velocity[1] == 2.0
+
+
+def test_frame_target_kernel_refuses_what_the_general_path_refuses():
+    R = Rotation.from_rotvec([0.3, 0.2, -0.1]).as_matrix()
+    axes = np.array([0, 2])
+    p, v, out, w = np.empty(2), np.empty(2), np.empty((3, 3)), np.empty(3)
+    position, still = np.array([0.1, 0.2, 0.3]), np.zeros(0)
+    assert frame_target(position, still, R, still, axes, p, v, out, w)
+    np.testing.assert_array_equal(p, [0.1, 0.3])
+    np.testing.assert_array_equal(v, [0.0, 0.0])
+    np.testing.assert_array_equal(out, R)
+    np.testing.assert_array_equal(w, np.zeros(3))
+    assert frame_target(position, np.array([1.0, 2.0]), R, np.array([1.0, 2.0, 3.0]), axes,
+                        p, v, out, w)  # fmt: skip
+    np.testing.assert_array_equal(v, [1.0, 2.0])
+    np.testing.assert_array_equal(w, [1.0, 2.0, 3.0])
+    bad = [
+        (np.array([np.nan, 0.0, 0.0]), still, R, still),
+        (position, np.ones(4), R, still),
+        (position, still, R, np.array([0.0, 1e151, 0.0])),
+        (position, still, R, np.ones(2)),
+        (position, still, R * (1 + 1e-6), still),
+        (position, still, np.diag([1.0, 1.0, -1.0]), still),
+    ]
+    for given in bad:
+        assert not frame_target(*given, axes, p, v, out, w)
+        task = cq.FrameTask("toe", axes="xz")
+        velocity = None if given[1].size == 0 else given[1]
+        angular = None if given[3].size == 0 else given[3]
+        with pytest.raises(cq.InvalidInputError, match="toe: target"):
+            task.set_target(given[0], given[2], velocity=velocity, angular_velocity=angular)
+        assert task.target_position is None  # a refused call sets nothing
+
+
+def test_the_rows_read_the_targets_gain_and_cost_last_set():
+    task = cq.FrameTask("toe", axes="xz", gain=3.0)
+    R = Rotation.from_rotvec([0.1, 0.0, 0.2]).as_matrix()
+    for given in (np.array([0.1, 0.2, 0.3]), [0.1, 0.2, 0.3]):  # compiled and general paths
+        task.set_target(given, R, velocity=np.array([1.0, 2.0]))
+        live = task.live_parameters()
+        kept = (task.target_position, task.target_rotation, task.target_velocity,
+                task.target_angular_velocity, task.cost)  # fmt: skip
+        assert all(a is b for a, b in zip(live, kept)) and live[5] == 3.0
+    task.gain, task.cost = 5.0, 2.0
+    live = task.live_parameters()
+    assert live[5] == 5.0 and live[4] is task.cost and live[0] is task.target_position
 
 
 def test_is_rotation_holds_orthonormality_and_determinant_to_the_tolerance():
