@@ -61,6 +61,8 @@ class TaskStack:
             for kind, members in by_type.items()
         ]
         self.frames.build()
+        # The one pass of frame kinematics of every step (None: no task reads frames).
+        self._batch = self.frames.batch
         self._lay_out_bounds(levels)
 
     def _lay_out_bounds(self, levels: Sequence[Sequence[mink.Task]]) -> None:
@@ -219,6 +221,7 @@ class TaskStack:
         r, E
             ``(rows,)``: get every row's wanted change and error.
         """
-        self.frames.evaluate(configuration.data)
+        if self._batch is not None:
+            self._batch.evaluate(configuration.data)
         for group in self.groups:
             group.evaluate(configuration, self.frames, dt, weighted, A, r, E)

@@ -619,7 +619,15 @@ class FrameBatch:
             ).reshape(-1, 5)
             self._com_position = self.pose[com, :, 3]
             self._com_jacobian = self.jacobian[com, :3]
+            # The model's arrays, read once (views of its buffers: a mass the user
+            # changes in place is seen).
+            self._masses = model.body_mass
+            self._parents = model.body_parentid
         self.compiled = True
+        # The MjData arrays the kernels read, for the last data evaluated: MuJoCo's
+        # bindings make a new array object at every attribute read, and an MjData's
+        # buffers never move.
+        self._read: tuple[mujoco.MjData | None, tuple[np.ndarray, ...]] = (None, ())
         self._jacp = np.zeros((3, nv))
         self._jacr = np.zeros((3, nv))
         self._jacp_ref = np.zeros((3, nv))
@@ -635,32 +643,29 @@ class FrameBatch:
         """
         if not self.compiled:
             self._evaluate_by_mujoco(data)
-        else:
-            relative_frames(
-                data.xpos,
-                data.xmat,
-                data.xanchor,
-                data.xaxis,
-                self._layout,
-                self._placements,
-                self._pairs,
-                self.pose,
-                self.jacobian,
+            return self.positions, self.jacobians
+        seen, arrays = self._read
+        if seen is not data:
+            arrays = (data.xpos, data.xmat, data.xanchor, data.xaxis, data.xipos)
+            self._read = (data, arrays)
+        xpos, xmat, xanchor, xaxis, xipos = arrays
+        relative_frames(
+            xpos, xmat, xanchor, xaxis, self._layout, self._placements, self._pairs,
+            self.pose, self.jacobian,
+        )  # fmt: skip
+        if self.com is not None:
+            subtree_com(
+                xipos,
+                xmat,
+                xanchor,
+                xaxis,
+                self._masses,
+                self._parents,
+                self._members,
+                self._com_dofs,
+                self._com_position,
+                self._com_jacobian,
             )
-            if self.com is not None:
-                m = self.model
-                subtree_com(
-                    data.xipos,
-                    data.xmat,
-                    data.xanchor,
-                    data.xaxis,
-                    m.body_mass,
-                    m.body_parentid,
-                    self._members,
-                    self._com_dofs,
-                    self._com_position,
-                    self._com_jacobian,
-                )
         return self.positions, self.jacobians
 
     def _evaluate_by_mujoco(self, data: mujoco.MjData) -> None:

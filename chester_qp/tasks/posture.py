@@ -255,10 +255,17 @@ class PostureRows(TaskRows[PostureTask]):
             )
             for task, start in zip(tasks, self.starts)
         ]
+        # The last data's qpos: MuJoCo's bindings make a new array object at every
+        # attribute read, and an MjData's buffers never move.
+        self._qpos: tuple[mujoco.MjData | None, np.ndarray] = (None, np.zeros(0))
 
     def evaluate(self, configuration, frames, dt, weighted, A, r, E) -> None:
         """The posture tasks' rows (see :class:`TaskRows`)."""
-        qpos = configuration.data.qpos
+        data = configuration.data
+        seen, qpos = self._qpos
+        if seen is not data:
+            qpos = data.qpos
+            self._qpos = (data, qpos)
         for task, rows, coordinates, dofs, ones, on_manifold in self._layout:
             if on_manifold:
                 _manifold_rows(
