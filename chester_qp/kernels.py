@@ -239,12 +239,14 @@ def step_change(known, Z, y, dq):
 def restore_and_clip(q, q_next, locked, clip, clip_lower, clip_upper):
     r"""``q_next`` with the coordinates ``locked`` restored exactly from ``q`` and the
     coordinates ``clip`` clipped into ``[clip_lower, clip_upper]`` (a solver's
-    round-off past a limit), in place."""
+    round-off past a limit), in place. Returns :func:`squares_finite` of the result
+    (the step's check that it is finite, in the same pass)."""
     for i in range(locked.size):
         q_next[locked[i]] = q[locked[i]]
     for i in range(clip.size):
         j = clip[i]
         q_next[j] = min(max(q_next[j], clip_lower[i]), clip_upper[i])
+    return squares_finite(q_next)
 
 
 @kernel
@@ -252,11 +254,11 @@ def finish_step(q, known, Z, y, locked, clip, clip_lower, clip_upper, dq, q_next
     r""":math:`\Delta q = x_k + Z y` and :math:`q^+ = q + \Delta q`, with the locked
     joints restored exactly and the joints ``clip`` clipped into their limits (solver
     round-off): :func:`step_change` and :func:`restore_and_clip` for a robot whose
-    coordinates are its dofs."""
+    coordinates are its dofs. Returns :func:`squares_finite` of :math:`q^+`."""
     step_change(known, Z, y, dq)
     for j in range(q.size):
         q_next[j] = q[j] + dq[j]
-    restore_and_clip(q, q_next, locked, clip, clip_lower, clip_upper)
+    return restore_and_clip(q, q_next, locked, clip, clip_lower, clip_upper)
 
 
 @kernel

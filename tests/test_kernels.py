@@ -119,13 +119,30 @@ def test_finish_step(gen):
     locked, clip = np.array([0]), np.array([2, 3])
     lower, upper = np.array([-0.1, -10.0]), np.array([0.1, 10.0])
     dq, q_next = np.empty(5), np.empty(5)
-    kernels.finish_step(q, known, Z, y, locked, clip, lower, upper, dq, q_next)
+    assert kernels.finish_step(q, known, Z, y, locked, clip, lower, upper, dq, q_next)
     np.testing.assert_allclose(dq, known + Z @ y, rtol=0, atol=TOL)
     expected = q + known + Z @ y
     expected[0] = q[0]
     expected[clip] = np.clip(expected[clip], lower, upper)
     np.testing.assert_allclose(q_next, expected, rtol=0, atol=TOL)
     assert q_next[0] == q[0]
+    # It answers whether q⁺ is finite (its squares' sum, as squares_finite): a NaN or a
+    # value beyond 1e154 in an unclipped coordinate is not.
+    for bad in (np.nan, 1e155):
+        far = y.copy()
+        far[0] = bad
+        assert not kernels.finish_step(q, known, Z, far, locked, clip, lower, upper, dq, q_next)
+
+
+def test_restore_and_clip_answers_whether_the_result_is_finite(gen):
+    q = gen.normal(size=4)
+    q_next = q + 0.5
+    assert kernels.restore_and_clip(q, q_next, np.array([1]), np.array([2]), np.array([-0.1]),
+                                    np.array([0.1]))  # fmt: skip
+    assert q_next[1] == q[1] and q_next[2] == min(max(q[2] + 0.5, -0.1), 0.1)
+    q_next[3] = np.inf
+    assert not kernels.restore_and_clip(q, q_next, np.zeros(0, dtype=int), np.array([2]),
+                                        np.array([-0.1]), np.array([0.1]))  # fmt: skip
 
 
 @pytest.mark.parametrize("gamma", [0.1, 1e-3])

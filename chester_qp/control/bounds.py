@@ -133,6 +133,16 @@ class Bounds:
         clippable = ~fixed & ~coupled & dofs.scalar
         clip = np.flatnonzero(clippable) if joints.limited else np.zeros(0, dtype=int)
         self.clip = (clip, lo[clip], hi[clip])
+        #: ``(bounded, lower, upper, C)`` when a step's inequalities are the free
+        #: joints' position bounds alone (no speed bounds, no per-step constraint's
+        #: rows, some bounded joint): :meth:`inequalities` is then
+        #: ``(C, lower - s, upper - s)`` with ``s = (q + x_k)[bounded]``, which a
+        #: caller may compute in its own kernel (``box_bounds``); ``None`` otherwise.
+        self.box_only = (
+            (self.bounded, self._lower_b, self._upper_b, self.C_bounds)
+            if not self.per_step and not self.speed_bounded and self.bounded.size
+            else None
+        )
 
     def speed_step(self, dt: float) -> np.ndarray | None:
         """How far each free joint may move in a step of ``dt`` (``None`` without speed

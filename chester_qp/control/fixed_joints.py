@@ -75,16 +75,23 @@ class FixedJoints:
         self._bounded = [(lower[idx], upper[idx]) for _, _, idx in self.prescriptions]
         self._speed = speed
         self._speed_bounded = bool(np.isfinite(speed).any())
+        # Without prescriptions the fixed joints' change is zero at every step: one
+        # array serves them all (a step only reads it).
+        self._no_change = np.zeros(self.nv) if not self.prescriptions else None
 
     def change(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, Problem | None]:
         """``Δq`` of the fixed joints (zero elsewhere), and why it is infeasible, if so;
-        ``q`` given per dof (:meth:`~chester_qp.model.dofs.Dofs.values`).
+        ``q`` given per dof (:meth:`~chester_qp.model.dofs.Dofs.values`). Without
+        prescriptions it is the same array of zeros at every step: read it, do not
+        write it.
 
         Raises
         ------
         InvalidInputError
             A prescription without values.
         """
+        if self._no_change is not None:
+            return self._no_change, None
         dq = np.zeros(self.nv)
         problem = None
         for (c, names, idx), (lower, upper) in zip(self.prescriptions, self._bounded):

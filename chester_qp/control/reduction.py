@@ -27,7 +27,9 @@ import numpy as np
 
 from ..constraints import Constraint, MinkLimit
 from ..errors import ConstraintConflictError, InvalidInputError
+from ..jit import kernel
 from ..kernels import (
+    box_bounds,
     finish_step,
     reduce_rows,
     restore_and_clip,
@@ -40,7 +42,17 @@ from .bounds import Bounds, Inequalities, JointBounds
 from .couplings import Couplings
 from .fixed_joints import FixedJoints, Problem
 
-__all__ = ["Reduction", "as_constraints"]
+__all__ = ["Reduction", "as_constraints", "reduce_and_bound"]
+
+
+@kernel
+def reduce_and_bound(A, r, known, Z, q, bounded, lower, upper, M, b, lo, hi):
+    r""":func:`~chester_qp.kernels.reduce_rows` and the joints' position bounds
+    (:func:`~chester_qp.kernels.box_bounds`) in one call, for a step whose only
+    inequalities those are: :math:`M = A Z`, :math:`b = r - A x_k` and
+    :math:`l - s_b \le C y \le h - s_b` with :math:`s = q + x_k`."""
+    reduce_rows(A, r, known, Z, M, b)
+    box_bounds(q, known, bounded, lower, upper, lo, hi)
 
 
 def as_constraints(constraints: Sequence[object]) -> list[Constraint]:
@@ -132,6 +144,13 @@ class Reduction:
         self._couplings_checked = self.couplings.count > 0 and (
             self._speed_bounded or self.couplings.fixed_reach_checked
         )
+        # Without per-step constraints or speed bounds a step's inequalities are the
+        # joints' position bounds alone, computed with the rows in one kernel.
+        self._box = self.bounds.box_only
+        self._prescribed = bool(self._prescribed_at)
+        # The last start's q and its per-dof values, for the reduction of the same step
+        # (the same array, not changed in between): not taken twice.
+        self._started: tuple[np.ndarray | None, np.ndarray] = (None, np.zeros(0))
 
     # -- what it is ------------------------------------------------------------------
 
@@ -177,6 +196,8 @@ class Reduction:
         if checked is not q:  # clipped
             q = checked
             at = q if self._identity else self.dofs.values(q)
+        if not self._identity:
+            self._started = (q, at)
         dq_fixed, problem = self.fixed.change(at, dt)
         if relax:
             problem = None
@@ -201,9 +222,21 @@ class Reduction:
         r"""The step's problem in the free unknowns: ``(known, M, b, (C, l, h))``,
         :math:`x_k`, :math:`M = A Z`, :math:`b = r - A x_k` and the inequalities
         :math:`l \le C y \le h` (``None``s for none; see :class:`~.bounds.Bounds`)."""
-        at = q if self._identity else self.dofs.values(q)
+        if self._identity:
+            at = q
+        else:  # the values the step's start took of this q, or q's own
+            started, at = self._started
+            if started is not q:
+                at = self.dofs.values(q)
         known = self.couplings.known_change(at, dq_fixed)
         M, b = np.empty((r.size, self._unknowns)), np.empty(r.size)
+        box = self._box
+        if box is not None:
+            bounded, lower_b, upper_b, C = box
+            lower, upper = np.empty(bounded.size), np.empty(bounded.size)
+            reduce_and_bound(A, r, known, self.Z_full, at, bounded, lower_b, upper_b, M, b,
+                             lower, upper)  # fmt: skip
+            return known, M, b, (C, lower, upper)
         reduce_rows(A, r, known, self.Z_full, M, b)
         return known, M, b, self.bounds.inequalities(at, known, dt, configuration)
 
@@ -215,16 +248,22 @@ class Reduction:
         # Uncoupled free joints may sit a round-off past a limit; clipping them cannot
         # break an equality.
         clip, lower, upper = self.bounds.clip
-        if self.dofs.identity:  # q + Δq, in one kernel
+        if self._identity:  # q + Δq, in one kernel
             dq, q_next = np.empty(q.size), np.empty(q.size)
-            finish_step(q, known, self.Z_full, y, self.fixed.locked, clip, lower, upper, dq, q_next)
+            finite = finish_step(
+                q, known, self.Z_full, y, self.fixed.locked, clip, lower, upper, dq, q_next
+            )
         else:  # on the manifold; the locked joints' coordinates restored exactly
             dq = np.empty(self.dofs.nv)
             step_change(known, self.Z_full, y, dq)
             q_next = self.dofs.integrate(q, dq)
-            restore_and_clip(q, q_next, self._locked_coordinates, self._clip_at, lower, upper)
-        for c, at in self._prescribed_at:
-            q_next[at] = c.values
-        if not squares_finite(q_next):
+            finite = restore_and_clip(
+                q, q_next, self._locked_coordinates, self._clip_at, lower, upper
+            )
+        if self._prescribed:
+            for c, at in self._prescribed_at:
+                q_next[at] = c.values
+            finite = squares_finite(q_next)
+        if not finite:
             raise InvalidInputError("the step produced a non-finite configuration")
         return dq, q_next
