@@ -19,6 +19,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from ..errors import InvalidInputError
+from ..tasks import Task
 from .hierarchy import (
     CompiledCascade,
     HierarchyResult,
@@ -72,8 +73,9 @@ class TaskReport:
     reach_tolerance: float
     condition_tasks: list[int]
     condition_columns: list[np.ndarray]
-    # Per stack (by id): its layout, and the cost objects it was built for.
-    _layouts: dict[int, tuple[FigureLayout, list[object]]] = field(
+    # Per stack (by id): its layout, and the count of costs set it was built after
+    # (Task.costs_set).
+    _layouts: dict[int, tuple[FigureLayout, int]] = field(
         default_factory=dict, init=False, repr=False, compare=False
     )
 
@@ -84,15 +86,15 @@ class TaskReport:
 
     def layout(self, stack: TaskStack) -> FigureLayout:
         """Where the figures :meth:`details` gives lie in ``stack``'s rows (built once,
-        and again whenever a task reporting a condition number is given a new cost:
-        the cost arrays are compared by identity, as a task's cost setter makes a new
-        one, so the check at every step is one attribute read per task)."""
-        tasks = [stack.tasks[i] for i in self.condition_tasks]
-        given = [getattr(t, "cost", None) for t in tasks]
+        and again after a task is given a new cost: the tasks reporting a condition
+        number are chester_qp's, whose cost setter counts every cost set in
+        :attr:`Task.costs_set`, so the check at every step is one comparison)."""
         kept = self._layouts.get(id(stack))
-        if kept is not None and all(a is b for a, b in zip(kept[1], given)):
+        if kept is not None and kept[1] == Task.costs_set:
             return kept[0]
-        costs = [np.asarray(1.0 if c is None else c, dtype=float) for c in given]
+        built_after = Task.costs_set
+        tasks = [stack.tasks[i] for i in self.condition_tasks]
+        costs = [np.asarray(getattr(t, "cost", 1.0), dtype=float) for t in tasks]
         rows: list[np.ndarray | slice] = []
         divisors: list[np.ndarray | None] = []
         for i, cost in zip(self.condition_tasks, costs):
@@ -118,7 +120,7 @@ class TaskReport:
             condition_columns=tuple(self.condition_columns),
             condition_divisors=tuple(divisors),
         )
-        self._layouts[id(stack)] = (layout, given)
+        self._layouts[id(stack)] = (layout, built_after)
         return layout
 
     def block_layout(self, names: list[str], blocks: list[tuple[slice, slice]]) -> FigureLayout:
@@ -127,7 +129,7 @@ class TaskReport:
         key = -1  # no stack's id: the one layout of a dls controller's blocks
         kept = self._layouts.get(key)
         if kept is None:
-            kept = (FigureLayout.of_blocks(names, blocks, self.reach_tolerance), [])
+            kept = (FigureLayout.of_blocks(names, blocks, self.reach_tolerance), 0)
             self._layouts[key] = kept
         return kept[0]
 
@@ -272,6 +274,7 @@ class QPStepper:
         # The rows' errors are read by the bounded tasks only: without them, one array
         # serves every step.
         self._errors = None if stack.has_bounds else np.zeros(stack.rows)
+        self._has_bounds = stack.has_bounds
         self._wanted = WantedChange(stack, settings.residual_damping)
         # Whether a step's record names some hard constraint's rows (collision
         # avoidance's pairs): without one, a step gathers no blocks.
@@ -311,7 +314,7 @@ class QPStepper:
         )
         labelled = self._labelled and C is not None
         hard = _hard_blocks(self.reduction.bounds.step_blocks) if labelled else []
-        bounds = self._task_bounds(M, b, r, E, dt) if self.stack.has_bounds else None
+        bounds = self._task_bounds(M, b, r, E, dt) if self._has_bounds else None
         t2 = time.perf_counter()
         result = self._solve(M, b, C, lower, upper, bounds)
         t3 = time.perf_counter()
