@@ -46,12 +46,37 @@ __all__ = ["Reduction", "as_constraints", "reduce_and_bound"]
 
 
 @kernel
-def reduce_and_bound(A, r, known, Z, q, bounded, lower, upper, M, b, lo, hi):
+def reduce_and_bound(A, r, known, Z, selected, q, bounded, lower, upper, M, b, lo, hi):
     r""":func:`~chester_qp.kernels.reduce_rows` and the joints' position bounds
     (:func:`~chester_qp.kernels.box_bounds`) in one call, for a step whose only
     inequalities those are: :math:`M = A Z`, :math:`b = r - A x_k` and
-    :math:`l - s_b \le C y \le h - s_b` with :math:`s = q + x_k`."""
-    reduce_rows(A, r, known, Z, M, b)
+    :math:`l - s_b \le C y \le h - s_b` with :math:`s = q + x_k`.
+
+    ``selected`` (size ``ny``, or 0 for a general ``Z``) says that ``Z`` only selects
+    columns, :math:`Z_{j,c} = [j = \text{selected}_c]` (no couplings): then
+    :math:`M_{i,c} = A_{i,\text{selected}_c}`, read instead of summed, the same
+    numbers (a sum of one product by 1 and of zeros; a zero entry gives ``+0.0``, as
+    the sum does)."""
+    if selected.size == 0:
+        reduce_rows(A, r, known, Z, M, b)
+    else:
+        rows, nv = A.shape
+        ny = selected.size
+        for i in range(rows):
+            s = r[i]
+            finite = True
+            for j in range(nv):
+                a = A[i, j]
+                s -= a * known[j]
+                finite = finite and a - a == 0.0  # not inf, not NaN
+            b[i] = s
+            if finite:
+                for c in range(ny):
+                    a = A[i, selected[c]]
+                    M[i, c] = a if a != 0.0 else 0.0
+                continue
+            # A non-finite entry times Z's zeros is NaN: the row as reduce_rows sums it.
+            reduce_rows(A[i : i + 1], r[i : i + 1], known, Z, M[i : i + 1], b[i : i + 1])
     box_bounds(q, known, bounded, lower, upper, lo, hi)
 
 
@@ -75,6 +100,15 @@ def as_constraints(constraints: Sequence[object]) -> list[Constraint]:
             raise ConstraintConflictError(f"{c.name} is given twice")
         checked.append(c)
     return checked
+
+
+def _selected_columns(Z: np.ndarray) -> np.ndarray:
+    """The row of the one 1 of every column of ``Z`` when ``Z`` only selects rows (every
+    column a unit vector, every other entry 0); an empty array otherwise."""
+    ones = Z == 1.0
+    if Z.shape[1] == 0 or not (np.all(ones.sum(axis=0) == 1) and np.all(ones | (Z == 0.0))):
+        return np.zeros(0, dtype=np.int64)
+    return np.argmax(ones, axis=0).astype(np.int64)
 
 
 class Reduction:
@@ -147,6 +181,9 @@ class Reduction:
         # Without per-step constraints or speed bounds a step's inequalities are the
         # joints' position bounds alone, computed with the rows in one kernel.
         self._box = self.bounds.box_only
+        # Without couplings Z only selects the free joints' columns: M = A Z is then
+        # read from A (reduce_and_bound), not multiplied out.
+        self._selected = _selected_columns(self.Z_full)
         self._prescribed = bool(self._prescribed_at)
         # The last start's q and its per-dof values, for the reduction of the same step
         # (the same array, not changed in between): not taken twice.
@@ -234,8 +271,8 @@ class Reduction:
         if box is not None:
             bounded, lower_b, upper_b, C = box
             lower, upper = np.empty(bounded.size), np.empty(bounded.size)
-            reduce_and_bound(A, r, known, self.Z_full, at, bounded, lower_b, upper_b, M, b,
-                             lower, upper)  # fmt: skip
+            reduce_and_bound(A, r, known, self.Z_full, self._selected, at, bounded, lower_b,
+                             upper_b, M, b, lower, upper)  # fmt: skip
             return known, M, b, (C, lower, upper)
         reduce_rows(A, r, known, self.Z_full, M, b)
         return known, M, b, self.bounds.inequalities(at, known, dt, configuration)
