@@ -72,6 +72,7 @@ __all__ = [
     "FrameRequests",
     "frame_names",
     "frame_table",
+    "frames_and_com",
     "joint_chain",
     "moving_dofs",
     "relative_frames",
@@ -505,6 +506,18 @@ def subtree_com(xipos, xmat, xanchor, xaxis, body_mass, parents, members, dofs, 
             jac[2, dof] = m * az / total
 
 
+@kernel
+def frames_and_com(
+    xpos, xmat, xanchor, xaxis, xipos, layout, placements, pairs, pose, jacobian,
+    body_mass, parents, members, dofs, com, jac,
+):  # fmt: skip
+    """:func:`relative_frames` and :func:`subtree_com` (arguments as theirs) in one
+    call, for a batch that holds the centre of mass too: a compiled call costs per
+    call and per argument, and the two share four."""
+    relative_frames(xpos, xmat, xanchor, xaxis, layout, placements, pairs, pose, jacobian)
+    subtree_com(xipos, xmat, xanchor, xaxis, body_mass, parents, members, dofs, com, jac)
+
+
 def subtree_bodies(model: mujoco.MjModel, root: int = ROOT) -> list[int]:
     """The bodies of the tree of ``root`` (by default body 1: the robot whose centre of
     mass :meth:`FrameRequests.add_com` gives), ``root`` first."""
@@ -649,23 +662,17 @@ class FrameBatch:
             arrays = (data.xpos, data.xmat, data.xanchor, data.xaxis, data.xipos)
             self._read = (data, arrays)
         xpos, xmat, xanchor, xaxis, xipos = arrays
-        relative_frames(
-            xpos, xmat, xanchor, xaxis, self._layout, self._placements, self._pairs,
-            self.pose, self.jacobian,
-        )  # fmt: skip
-        if self.com is not None:
-            subtree_com(
-                xipos,
-                xmat,
-                xanchor,
-                xaxis,
-                self._masses,
-                self._parents,
-                self._members,
-                self._com_dofs,
-                self._com_position,
-                self._com_jacobian,
-            )
+        if self.com is None:
+            relative_frames(
+                xpos, xmat, xanchor, xaxis, self._layout, self._placements, self._pairs,
+                self.pose, self.jacobian,
+            )  # fmt: skip
+        else:
+            frames_and_com(
+                xpos, xmat, xanchor, xaxis, xipos, self._layout, self._placements,
+                self._pairs, self.pose, self.jacobian, self._masses, self._parents,
+                self._members, self._com_dofs, self._com_position, self._com_jacobian,
+            )  # fmt: skip
         return self.positions, self.jacobians
 
     def _evaluate_by_mujoco(self, data: mujoco.MjData) -> None:
