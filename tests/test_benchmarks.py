@@ -150,3 +150,18 @@ def test_interleaved_takes_turns_and_gives_each_revision_its_ratio(capsys):
     assert header[0] == "revision" and first[0] == "a" and second[0] == "b"
     assert first[3] == "1.00"  # the first revision against itself
     assert math.isfinite(float(second[3]))
+
+
+def test_interleaved_robots_prints_every_contender_and_mink(capsys):
+    from chester_qp.model.resources import registry_robots
+
+    if registry_robots() is None:
+        pytest.skip("the arm's URDF comes from example-robot-data, which is not installed")
+    interleaved = _module("interleaved_robots")
+    medians = interleaved.main(
+        ["arm", "urdf", "weighted", str(ROOT), "--turns", "2", "--steps", "5"]
+    )
+    header, *rows = _tables(capsys.readouterr().out)[0]
+    assert header[0] == "arm urdf" and "× mink" in header
+    assert [row[0] for row in rows] == [f"{ROOT.name} weighted", "mink + daqp"]
+    assert medians.shape == (2, 2) and all(math.isfinite(v) and v > 0 for v in medians.ravel())
