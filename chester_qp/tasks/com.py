@@ -23,9 +23,7 @@ from ..errors import TaskDefinitionError
 from ..model.frames import FrameRequests, robot_mass, subtree_bodies
 from ..model.robot import Robot
 from .base import Task
-from .point import FLOAT64, STILL, AxisRows, axes_of, axis_values, target_on_axes
-
-_NDARRAY = np.ndarray
+from .point import AxisRows, axes_of, axis_values, compiled_target
 
 __all__ = ["ComRows", "ComTask"]
 
@@ -82,28 +80,13 @@ class ComTask(Task):
         """Set the goal :math:`c_d` and its velocity :math:`v_d` (feedforward), in the
         world: each on the task's axes or as a full ``(3,)`` vector; ``velocity=None``
         means a still target."""
-        # Float vectors: one compiled pass (as PointTask.set_target, whose test of the
-        # types this inlines too); anything else, or a bad value, takes the general
-        # path, which names the problem.
-        if type(position) is _NDARRAY and position.dtype is FLOAT64 and position.ndim == 1:
-            if velocity is None:
-                given = STILL
-            elif (
-                type(velocity) is _NDARRAY
-                and velocity.dtype is FLOAT64
-                and velocity.ndim == 1
-                and velocity.size
-            ):
-                given = velocity
-            else:
-                given = None
-            if given is not None:
-                n = self._dim
-                p, v = np.empty(n), np.empty(n)
-                if target_on_axes(position, given, self.axis_indices, p, v):
-                    self._target_position, self._target_velocity = p, v
-                    self.keep_live_target(p, v)
-                    return
+        # Float vectors: one compiled pass (as PointTask.set_target); anything else, or
+        # a bad value, takes the general path, which names the problem.
+        fast = compiled_target(position, velocity, self.axis_indices)
+        if fast is not None:
+            self._target_position, self._target_velocity = fast
+            self.keep_live_target(*fast)
+            return
         p = axis_values(position, self.axis_indices, self.axes, f"{self.name}: target position")
         v = (
             np.zeros(self.dim)

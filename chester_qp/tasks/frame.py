@@ -52,7 +52,7 @@ from ..jit import kernel
 from ..model.frames import FramePoint, FrameRequests, moving_dofs, resolve_frame, world_pose
 from ..model.robot import Robot
 from .base import Task, TaskRows
-from .point import FLOAT64, STILL, TARGET_BOUND, axes_of, axis_values, target_on_axes
+from .point import FLOAT64, STILL, TARGET_BOUND, axes_of, axis_values, float_vector, target_on_axes
 
 __all__ = [
     "FrameRows",
@@ -543,14 +543,11 @@ class FrameTask(Task):
         self, position: object, orientation: object, velocity: object, angular_velocity: object
     ) -> bool:
         """The common call, a position and a rotation matrix with their velocities as
-        float arrays, checked and set in compiled passes; ``False`` (nothing set) for
-        anything else or any value :meth:`set_target`'s general path must name."""
-        # The types' tests inline float vectors' (point.float_vector) and a 3×3 float
-        # matrix's: this runs for every frame task at every step.
+        float arrays, checked and converted in one compiled pass (:func:`frame_target`);
+        ``False`` (nothing set) for anything else or any value :meth:`set_target`'s
+        general path must name."""
         if not (
-            type(position) is _NDARRAY
-            and position.dtype is FLOAT64
-            and position.ndim == 1
+            float_vector(position)
             and type(orientation) is _NDARRAY
             and orientation.dtype is FLOAT64
             and orientation.shape == (3, 3)
@@ -558,20 +555,11 @@ class FrameTask(Task):
             return False
         if velocity is None:
             velocity = STILL
-        elif not (
-            type(velocity) is _NDARRAY
-            and velocity.dtype is FLOAT64
-            and velocity.ndim == 1
-            and velocity.size
-        ):
+        elif not (float_vector(velocity) and velocity.size):
             return False
         if angular_velocity is None:
             angular_velocity = STILL
-        elif not (
-            type(angular_velocity) is _NDARRAY
-            and angular_velocity.dtype is FLOAT64
-            and angular_velocity.ndim == 1
-        ):
+        elif not float_vector(angular_velocity):
             return False
         n = self.axis_indices.size
         p, v, R, w = np.empty(n), np.empty(n), np.empty((3, 3)), np.empty(3)

@@ -38,6 +38,7 @@ __all__ = [
     "PointTask",
     "axes_of",
     "axis_values",
+    "compiled_target",
     "float_vector",
     "point_rows",
     "target_on_axes",
@@ -130,9 +131,27 @@ def target_on_axes(position, velocity, rows, p, v):
 
 
 def float_vector(value: object) -> TypeGuard[np.ndarray]:
-    """Whether ``value`` is a 1-D float64 NumPy array (what the compiled paths take;
-    the setters inline this test, a call less per target)."""
+    """Whether ``value`` is a 1-D float64 NumPy array (what the compiled paths take)."""
     return type(value) is _NDARRAY and value.dtype is FLOAT64 and value.ndim == 1
+
+
+def compiled_target(
+    position: object, velocity: object, axis_indices: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """A point's target and its velocity on ``axis_indices`` as new arrays, from float
+    vectors in one compiled pass (:func:`target_on_axes`); ``None`` for anything else
+    (other types, an empty velocity) or a value the setters' general path must name."""
+    if not float_vector(position):
+        return None
+    if velocity is None:
+        velocity = STILL
+    elif not (float_vector(velocity) and velocity.size):
+        return None
+    n = axis_indices.size
+    p, v = np.empty(n), np.empty(n)
+    if not target_on_axes(position, velocity, axis_indices, p, v):
+        return None
+    return p, v
 
 
 def axes_of(axes: object, what: str, allow_empty: bool = False) -> np.ndarray:
@@ -281,27 +300,12 @@ class PointTask(Task):
         """
         # The common call, from float vectors: checked and converted in one compiled
         # pass. Anything else, or a bad value, takes the general path below, which
-        # names the problem. (float_vector, inlined: this runs for every task at every
-        # step.)
-        if type(position) is _NDARRAY and position.dtype is FLOAT64 and position.ndim == 1:
-            if velocity is None:
-                given = STILL
-            elif (
-                type(velocity) is _NDARRAY
-                and velocity.dtype is FLOAT64
-                and velocity.ndim == 1
-                and velocity.size
-            ):
-                given = velocity
-            else:
-                given = None
-            if given is not None:
-                n = self._dim
-                p, v = np.empty(n), np.empty(n)
-                if target_on_axes(position, given, self.axis_indices, p, v):
-                    self._target_position, self._target_velocity = p, v
-                    self.keep_live_target(p, v)
-                    return
+        # names the problem.
+        fast = compiled_target(position, velocity, self.axis_indices)
+        if fast is not None:
+            self._target_position, self._target_velocity = fast
+            self.keep_live_target(*fast)
+            return
         # Every task's arrays are alike (new, writable, contiguous float64): the stack's
         # kernel takes them together.
         p = self._finite_on_axes(position, "target position")
