@@ -27,7 +27,9 @@ import numpy as np
 
 from ..constraints import Constraint, MinkLimit
 from ..errors import ConstraintConflictError, InvalidInputError
+from ..jit import kernel
 from ..kernels import (
+    box_bounds,
     finish_step,
     reduce_rows,
     restore_and_clip,
@@ -40,7 +42,42 @@ from .bounds import Bounds, Inequalities, JointBounds
 from .couplings import Couplings
 from .fixed_joints import FixedJoints, Problem
 
-__all__ = ["Reduction", "as_constraints"]
+__all__ = ["Reduction", "as_constraints", "reduce_and_bound"]
+
+
+@kernel
+def reduce_and_bound(A, r, known, Z, selected, q, bounded, lower, upper, M, b, lo, hi):
+    r""":func:`~chester_qp.kernels.reduce_rows` and the joints' position bounds
+    (:func:`~chester_qp.kernels.box_bounds`) in one call, for a step whose only
+    inequalities those are: :math:`M = A Z`, :math:`b = r - A x_k` and
+    :math:`l - s_b \le C y \le h - s_b` with :math:`s = q + x_k`.
+
+    ``selected`` (size ``ny``, or 0 for a general ``Z``) says that ``Z`` only selects
+    columns, :math:`Z_{j,c} = [j = \text{selected}_c]` (no couplings): then
+    :math:`M_{i,c} = A_{i,\text{selected}_c}`, read instead of summed, the same
+    numbers (a sum of one product by 1 and of zeros; a zero entry gives ``+0.0``, as
+    the sum does)."""
+    if selected.size == 0:
+        reduce_rows(A, r, known, Z, M, b)
+    else:
+        rows, nv = A.shape
+        ny = selected.size
+        for i in range(rows):
+            s = r[i]
+            finite = True
+            for j in range(nv):
+                a = A[i, j]
+                s -= a * known[j]
+                finite = finite and a - a == 0.0  # not inf, not NaN
+            b[i] = s
+            if finite:
+                for c in range(ny):
+                    a = A[i, selected[c]]
+                    M[i, c] = a if a != 0.0 else 0.0
+                continue
+            # A non-finite entry times Z's zeros is NaN: the row as reduce_rows sums it.
+            reduce_rows(A[i : i + 1], r[i : i + 1], known, Z, M[i : i + 1], b[i : i + 1])
+    box_bounds(q, known, bounded, lower, upper, lo, hi)
 
 
 def as_constraints(constraints: Sequence[object]) -> list[Constraint]:
@@ -63,6 +100,15 @@ def as_constraints(constraints: Sequence[object]) -> list[Constraint]:
             raise ConstraintConflictError(f"{c.name} is given twice")
         checked.append(c)
     return checked
+
+
+def _selected_columns(Z: np.ndarray) -> np.ndarray:
+    """The row of the one 1 of every column of ``Z`` when ``Z`` only selects rows (every
+    column a unit vector, every other entry 0); an empty array otherwise."""
+    ones = Z == 1.0
+    if Z.shape[1] == 0 or not (np.all(ones.sum(axis=0) == 1) and np.all(ones | (Z == 0.0))):
+        return np.zeros(0, dtype=np.int64)
+    return np.argmax(ones, axis=0).astype(np.int64)
 
 
 class Reduction:
@@ -132,6 +178,16 @@ class Reduction:
         self._couplings_checked = self.couplings.count > 0 and (
             self._speed_bounded or self.couplings.fixed_reach_checked
         )
+        # Without per-step constraints or speed bounds a step's inequalities are the
+        # joints' position bounds alone, computed with the rows in one kernel.
+        self._box = self.bounds.box_only
+        # Without couplings Z only selects the free joints' columns: M = A Z is then
+        # read from A (reduce_and_bound), not multiplied out.
+        self._selected = _selected_columns(self.Z_full)
+        self._prescribed = bool(self._prescribed_at)
+        # The last start's q and its per-dof values, for the reduction of the same step
+        # (the same array, not changed in between): not taken twice.
+        self._started: tuple[np.ndarray | None, np.ndarray] = (None, np.zeros(0))
 
     # -- what it is ------------------------------------------------------------------
 
@@ -177,6 +233,8 @@ class Reduction:
         if checked is not q:  # clipped
             q = checked
             at = q if self._identity else self.dofs.values(q)
+        if not self._identity:
+            self._started = (q, at)
         dq_fixed, problem = self.fixed.change(at, dt)
         if relax:
             problem = None
@@ -201,9 +259,21 @@ class Reduction:
         r"""The step's problem in the free unknowns: ``(known, M, b, (C, l, h))``,
         :math:`x_k`, :math:`M = A Z`, :math:`b = r - A x_k` and the inequalities
         :math:`l \le C y \le h` (``None``s for none; see :class:`~.bounds.Bounds`)."""
-        at = q if self._identity else self.dofs.values(q)
+        if self._identity:
+            at = q
+        else:  # the values the step's start took of this q, or q's own
+            started, at = self._started
+            if started is not q:
+                at = self.dofs.values(q)
         known = self.couplings.known_change(at, dq_fixed)
         M, b = np.empty((r.size, self._unknowns)), np.empty(r.size)
+        box = self._box
+        if box is not None:
+            bounded, lower_b, upper_b, C = box
+            lower, upper = np.empty(bounded.size), np.empty(bounded.size)
+            reduce_and_bound(A, r, known, self.Z_full, self._selected, at, bounded, lower_b,
+                             upper_b, M, b, lower, upper)  # fmt: skip
+            return known, M, b, (C, lower, upper)
         reduce_rows(A, r, known, self.Z_full, M, b)
         return known, M, b, self.bounds.inequalities(at, known, dt, configuration)
 
@@ -215,16 +285,22 @@ class Reduction:
         # Uncoupled free joints may sit a round-off past a limit; clipping them cannot
         # break an equality.
         clip, lower, upper = self.bounds.clip
-        if self.dofs.identity:  # q + Δq, in one kernel
+        if self._identity:  # q + Δq, in one kernel
             dq, q_next = np.empty(q.size), np.empty(q.size)
-            finish_step(q, known, self.Z_full, y, self.fixed.locked, clip, lower, upper, dq, q_next)
+            finite = finish_step(
+                q, known, self.Z_full, y, self.fixed.locked, clip, lower, upper, dq, q_next
+            )
         else:  # on the manifold; the locked joints' coordinates restored exactly
             dq = np.empty(self.dofs.nv)
             step_change(known, self.Z_full, y, dq)
             q_next = self.dofs.integrate(q, dq)
-            restore_and_clip(q, q_next, self._locked_coordinates, self._clip_at, lower, upper)
-        for c, at in self._prescribed_at:
-            q_next[at] = c.values
-        if not squares_finite(q_next):
+            finite = restore_and_clip(
+                q, q_next, self._locked_coordinates, self._clip_at, lower, upper
+            )
+        if self._prescribed:
+            for c, at in self._prescribed_at:
+                q_next[at] = c.values
+            finite = squares_finite(q_next)
+        if not finite:
             raise InvalidInputError("the step produced a non-finite configuration")
         return dq, q_next

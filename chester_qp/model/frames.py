@@ -72,6 +72,7 @@ __all__ = [
     "FrameRequests",
     "frame_names",
     "frame_table",
+    "frames_and_com",
     "joint_chain",
     "moving_dofs",
     "relative_frames",
@@ -505,6 +506,18 @@ def subtree_com(xipos, xmat, xanchor, xaxis, body_mass, parents, members, dofs, 
             jac[2, dof] = m * az / total
 
 
+@kernel
+def frames_and_com(
+    xpos, xmat, xanchor, xaxis, xipos, layout, placements, pairs, pose, jacobian,
+    body_mass, parents, members, dofs, com, jac,
+):  # fmt: skip
+    """:func:`relative_frames` and :func:`subtree_com` (arguments as theirs) in one
+    call, for a batch that holds the centre of mass too: a compiled call costs per
+    call and per argument, and the two share four."""
+    relative_frames(xpos, xmat, xanchor, xaxis, layout, placements, pairs, pose, jacobian)
+    subtree_com(xipos, xmat, xanchor, xaxis, body_mass, parents, members, dofs, com, jac)
+
+
 def subtree_bodies(model: mujoco.MjModel, root: int = ROOT) -> list[int]:
     """The bodies of the tree of ``root`` (by default body 1: the robot whose centre of
     mass :meth:`FrameRequests.add_com` gives), ``root`` first."""
@@ -619,7 +632,15 @@ class FrameBatch:
             ).reshape(-1, 5)
             self._com_position = self.pose[com, :, 3]
             self._com_jacobian = self.jacobian[com, :3]
+            # The model's arrays, read once (views of its buffers: a mass the user
+            # changes in place is seen).
+            self._masses = model.body_mass
+            self._parents = model.body_parentid
         self.compiled = True
+        # The MjData arrays the kernels read, for the last data evaluated: MuJoCo's
+        # bindings make a new array object at every attribute read, and an MjData's
+        # buffers never move.
+        self._read: tuple[mujoco.MjData | None, tuple[np.ndarray, ...]] = (None, ())
         self._jacp = np.zeros((3, nv))
         self._jacr = np.zeros((3, nv))
         self._jacp_ref = np.zeros((3, nv))
@@ -635,32 +656,23 @@ class FrameBatch:
         """
         if not self.compiled:
             self._evaluate_by_mujoco(data)
-        else:
+            return self.positions, self.jacobians
+        seen, arrays = self._read
+        if seen is not data:
+            arrays = (data.xpos, data.xmat, data.xanchor, data.xaxis, data.xipos)
+            self._read = (data, arrays)
+        xpos, xmat, xanchor, xaxis, xipos = arrays
+        if self.com is None:
             relative_frames(
-                data.xpos,
-                data.xmat,
-                data.xanchor,
-                data.xaxis,
-                self._layout,
-                self._placements,
-                self._pairs,
-                self.pose,
-                self.jacobian,
-            )
-            if self.com is not None:
-                m = self.model
-                subtree_com(
-                    data.xipos,
-                    data.xmat,
-                    data.xanchor,
-                    data.xaxis,
-                    m.body_mass,
-                    m.body_parentid,
-                    self._members,
-                    self._com_dofs,
-                    self._com_position,
-                    self._com_jacobian,
-                )
+                xpos, xmat, xanchor, xaxis, self._layout, self._placements, self._pairs,
+                self.pose, self.jacobian,
+            )  # fmt: skip
+        else:
+            frames_and_com(
+                xpos, xmat, xanchor, xaxis, xipos, self._layout, self._placements,
+                self._pairs, self.pose, self.jacobian, self._masses, self._parents,
+                self._members, self._com_dofs, self._com_position, self._com_jacobian,
+            )  # fmt: skip
         return self.positions, self.jacobians
 
     def _evaluate_by_mujoco(self, data: mujoco.MjData) -> None:
