@@ -96,6 +96,47 @@ def bound_vector(value: ArrayLike | None, size: int, what: str, infinite: float)
     return array
 
 
+def checked_bounds(
+    lower: ArrayLike | None, upper: ArrayLike | None, size: int, label: str
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """``(lower, upper, bounded)``: a task's bounds as ``size`` floats each (``∓inf``
+    where none), and whether any is finite.
+
+    Raises
+    ------
+    InvalidInputError
+        Bounds of the wrong size, NaN, a lower bound above an upper one, or a bound
+        that can never hold (a lower bound of +inf, an upper one of -inf).
+    """
+    lo = bound_vector(lower, size, f"{label}: lower", -np.inf)
+    hi = bound_vector(upper, size, f"{label}: upper", np.inf)
+    bad = np.flatnonzero(lo > hi)
+    if bad.size:
+        raise InvalidInputError(
+            f"{label}: lower bound above upper bound on rows {bad.tolist()} "
+            f"({lo[bad].tolist()} > {hi[bad].tolist()})"
+        )
+    if (lo == np.inf).any() or (hi == -np.inf).any():
+        raise InvalidInputError(
+            f"{label}: a lower bound of +inf or an upper bound of -inf can never hold"
+        )
+    return lo, hi, bool(np.isfinite(lo).any() or np.isfinite(hi).any())
+
+
+def rate_bounds(
+    value: np.ndarray, lower: np.ndarray, upper: np.ndarray, rate: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    r""":math:`\rho\,(l - v)` and :math:`\rho\,(h - v)` per row (see
+    :meth:`Task.bound_rows`), infinite where the bound or the value is."""
+    with np.errstate(invalid="ignore"):
+        lo = rate * (lower - value)
+        hi = rate * (upper - value)
+    # ∞ − ∞ (a far row with an upper bound) and 0 · ∞ (no gain or cost) are no bound.
+    lo[~np.isfinite(lower) | ~np.isfinite(value)] = -np.inf
+    hi[~np.isfinite(upper) | ~np.isfinite(value)] = np.inf
+    return lo, hi
+
+
 class ModelNames:
     """Resolves frame and joint names against a MuJoCo model, once per model.
 
@@ -282,19 +323,7 @@ class Task(mink.Task):
         InvalidInputError
             Bounds of the wrong size, NaN, or a lower bound above an upper one.
         """
-        lo = bound_vector(lower, self.dim, f"{self.label}: lower", -np.inf)
-        hi = bound_vector(upper, self.dim, f"{self.label}: upper", np.inf)
-        bad = np.flatnonzero(lo > hi)
-        if bad.size:
-            raise InvalidInputError(
-                f"{self.label}: lower bound above upper bound on rows {bad.tolist()} "
-                f"({lo[bad].tolist()} > {hi[bad].tolist()})"
-            )
-        if (lo == np.inf).any() or (hi == -np.inf).any():
-            raise InvalidInputError(
-                f"{self.label}: a lower bound of +inf or an upper bound of -inf can never hold"
-            )
-        bounded = bool(np.isfinite(lo).any() or np.isfinite(hi).any())
+        lo, hi, bounded = checked_bounds(lower, upper, self.dim, self.label)
         if bounded and self.gain == 0.0:
             raise TaskDefinitionError(_NO_RATE.format(self.label))
         if track is not None and not isinstance(track, bool):
@@ -342,14 +371,7 @@ class Task(mink.Task):
         step), gives an infinite bound on the row.
         """
         value = value_error + self.value_offset()
-        rate = cost * (dt * self.gain)
-        with np.errstate(invalid="ignore"):
-            lo = rate * (self.lower - value)
-            hi = rate * (self.upper - value)
-        # ∞ − ∞ (a far row with an upper bound) and 0 · ∞ (no gain or cost) are no bound.
-        lo[~np.isfinite(self.lower) | ~np.isfinite(value)] = -np.inf
-        hi[~np.isfinite(self.upper) | ~np.isfinite(value)] = np.inf
-        return lo, hi
+        return rate_bounds(value, self.lower, self.upper, cost * (dt * self.gain))
 
     # -- parameters ------------------------------------------------------------------
 
