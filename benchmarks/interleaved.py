@@ -68,15 +68,22 @@ def measure(trees: list[Path], mode: str, turns: int, steps: int) -> np.ndarray:
         )
         for tree in trees
     ]
+    return take_turns(processes, turns)
+
+
+def take_turns(processes: list[subprocess.Popen], turns: int) -> np.ndarray:
+    """``(len(processes), turns)``: each process's answer (one JSON number per line)
+    to ``go``, once it has said ``ready``, asked in turn ``turns`` times, the order
+    reversed every turn; the processes are closed at the end."""
     try:
         for process in processes:
             assert process.stdout is not None
             while process.stdout.readline().strip() != "ready":
                 if process.poll() is not None:
-                    raise RuntimeError(f"a revision's process ended (exit {process.returncode})")
-        medians = np.zeros((len(trees), turns))
+                    raise RuntimeError(f"a measured process ended (exit {process.returncode})")
+        medians = np.zeros((len(processes), turns))
         for turn in range(turns):
-            order = range(len(trees)) if turn % 2 == 0 else reversed(range(len(trees)))
+            order = range(len(processes)) if turn % 2 == 0 else reversed(range(len(processes)))
             for i in order:
                 process = processes[i]
                 assert process.stdin is not None and process.stdout is not None

@@ -18,13 +18,17 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+
+try:
+    from .interleaved import take_turns
+except ImportError:  # run as a script
+    from interleaved import take_turns
 
 #: One contender's process: its tree's robots.py builds the robot, the stack and the
 #: contender; a warm pass, then one timed pass of the loop per "go".
@@ -75,27 +79,7 @@ def measure(jobs: list[tuple[Path, str]], robot: str, model: str, turns: int, st
         )
         for tree, mode in jobs
     ]
-    try:
-        for process in processes:
-            assert process.stdout is not None
-            while process.stdout.readline().strip() != "ready":
-                if process.poll() is not None:
-                    raise RuntimeError(f"a contender's process ended (exit {process.returncode})")
-        medians = np.zeros((len(jobs), turns))
-        for turn in range(turns):
-            order = range(len(jobs)) if turn % 2 == 0 else reversed(range(len(jobs)))
-            for i in order:
-                process = processes[i]
-                assert process.stdin is not None and process.stdout is not None
-                process.stdin.write("go\n")
-                process.stdin.flush()
-                medians[i, turn] = json.loads(process.stdout.readline())
-        return medians
-    finally:
-        for process in processes:
-            if process.stdin is not None:
-                process.stdin.close()
-            process.wait()
+    return take_turns(processes, turns)
 
 
 def table(labels: list[str], medians: np.ndarray, title: str) -> str:
