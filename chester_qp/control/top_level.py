@@ -228,21 +228,18 @@ class TopLevelCorrector:
         self._G, self._w = np.empty((held, held)), np.empty(held)
         bounds = reduction.bounds
         self._speed = bounds.joints.speed[bounds.bounded] if bounds.speed_bounded else None
-        # The rows' costs, and the cost arrays they were made of: a task's cost setter
-        # makes a new array, so comparing them by identity finds a retuned task.
-        self._costs: tuple[np.ndarray, list[np.ndarray]] | None = None
+        # The rows' costs, and the count of costs set they were made after
+        # (Task.costs_set: every cost setter counts, so a retuned task is found by one
+        # comparison).
+        self._costs: tuple[np.ndarray, int] | None = None
 
     def _row_costs(self) -> np.ndarray:
         """Every row's cost, as the tasks have them now."""
-        given = [t.cost for t in self.tasks]
         kept = self._costs
-        if kept is not None:
-            for old, new in zip(kept[1], given):
-                if old is not new:
-                    break
-            else:
-                return kept[0]
-        self._costs = (np.concatenate(given), given)
+        if kept is not None and kept[1] == Task.costs_set:
+            return kept[0]
+        made_after = Task.costs_set
+        self._costs = (np.concatenate([t.cost for t in self.tasks]), made_after)
         return self._costs[0]
 
     def __call__(

@@ -372,3 +372,36 @@ def test_the_prediction_kernels_are_their_numpy_statements():
     want = np.where(curved, cost * E_next - target, 0.0)
     np.testing.assert_allclose(d, want, rtol=1e-15, atol=1e-15)
     assert total == pytest.approx(want @ want, rel=1e-14)
+
+
+def test_a_retuned_level_zero_cost_is_corrected_with(quadruped):
+    """A foot's cost set between steps is the cost the next correction weighs its rows
+    by: its curvature error and the step then match, to round-off, those of a
+    controller built with it (a stale cost would weigh the step's prediction and the
+    new value differently: the error then differs by far more than round-off)."""
+
+    def controller(cost):
+        q = quadruped.q_keyframe("stand")
+        feet = [cq.PointTask(f, gain=100.0, name=f) for f in FEET]
+        for task in feet:
+            task.set_target(quadruped.frame_position(q, task.frame))
+        # A foot 1 mm from its goal: level 0 moves it, so its rows' weights matter.
+        feet[0].set_target(quadruped.frame_position(q, feet[0].frame) + [0.0, 0.0, 1e-3])
+        trunk = cq.FrameTask("trunk", gain=10.0)
+        p0, r0 = quadruped.frame_pose(q, "trunk")
+        trunk.set_target(p0 + [0.0, 0.0, 0.02], r0)
+        feet[0].cost = cost
+        ctrl = cq.Controller(quadruped, [feet, [trunk]], [cq.JointLimits()],
+                             top_level_corrections=1)  # fmt: skip
+        return ctrl, feet, q
+
+    retuned, feet, q = controller(1.0)
+    q1, _ = retuned.step(q, DT)  # the corrector's costs are built at this step
+    feet[0].cost = 3.0
+    q2, info = retuned.step(q1, DT)
+    fresh, _, _ = controller(3.0)
+    expected, fresh_info = fresh.step(q1, DT)
+    assert info.top_level_correction.errors[0] == pytest.approx(
+        fresh_info.top_level_correction.errors[0], rel=1e-9
+    )
+    np.testing.assert_allclose(q2, expected, rtol=0, atol=1e-12)
