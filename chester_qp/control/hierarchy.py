@@ -364,6 +364,10 @@ class CompiledCascade:
         self._stores = np.empty(0), np.empty(0)
         self._stop = np.empty(0)
         self._working = np.zeros((self.count, 0))
+        self._hard_rows = -1  # the stores are sized at the first solve (_resize)
+        self._state = np.zeros(2, dtype=np.int64)
+        self._freedom = np.full(self.count, -1, dtype=np.int64)
+        self._no_bounds = (None,) * self.count  # no level of a compiled cascade has any
 
     def solve(
         self,
@@ -384,11 +388,18 @@ class CompiledCascade:
         """
         ny, count = self.unknowns, self.count
         C_, lo, hi = (self._no_rows, _NO_VALUES, _NO_VALUES) if C is None else (C, lower, upper)
-        N_store, P_store, stop = self._buffers(C_.shape[0])
-        working = self._working_sides(C_.shape[0])
+        hard_rows = C_.shape[0]
+        if hard_rows != self._hard_rows:  # a collision avoidance's rows vary
+            self._resize(hard_rows)
+        N_store, P_store, stop = self._stores[0], self._stores[1], self._stop
+        working = self._working
         y = np.zeros(ny)
-        state = np.array([-1, 0])
-        freedom = np.full(count, -1, dtype=np.int64)
+        # The call's state and the levels' freedom, kept from step to step (the call
+        # writes both; their start is set here): two new arrays a step cost more than
+        # the rest of this method.
+        state, freedom = self._state, self._freedom
+        state[0], state[1] = -1, 0
+        freedom.fill(-1)
         times = [0.0] * count
         unsolved: list[int] = []
         fallback = None
@@ -404,14 +415,15 @@ class CompiledCascade:
             except np.linalg.LinAlgError as error:
                 raise _weak_directions_error(int(np.max(freedom)), error) from None
             elapsed = time.perf_counter() - start
+            share = elapsed / max(k - first, 1)
             for level in range(first, k):
-                times[level] = elapsed / (k - first)
+                times[level] = share
             if k == count:
                 break
             first = k + 1
             start = time.perf_counter()
             solved, used = self._stopped_level(
-                k, y, state, N_store, P_store, stop, C_.shape[0], C is not None
+                k, y, state, N_store, P_store, stop, hard_rows, C is not None
             )
             times[k] = time.perf_counter() - start
             fallback = fallback or used
@@ -424,7 +436,7 @@ class CompiledCascade:
             fallback,
             unsolved,
             stacked=(M, b, self.slices),
-            bounds=[None] * count,
+            bounds=self._no_bounds,
         )
 
     def solve_levels(
@@ -476,24 +488,19 @@ class CompiledCascade:
             keep_freedom(N, penalty, state, N_store, P_store)
         return solved, used
 
-    def _working_sides(self, hard_rows: int) -> np.ndarray:
-        """Every level's rows held at a bound in its last answer (``(levels,
-        hard_rows)``), the start of its next QP; all 0 (cold starts) when the number
-        of hard inequalities changed."""
-        if self._working.shape[1] != hard_rows:
-            self._working = np.zeros((self.count, hard_rows))
-        return self._working
-
-    def _buffers(self, hard_rows: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The stores of the freedom and price, and the stopped level's pieces, grown
-        to this step's number of hard inequalities (a collision avoidance's rows vary)."""
+    def _resize(self, hard_rows: int) -> None:
+        """The stores of the freedom and price, the stopped level's pieces and every
+        level's working set (the rows held at a bound in its last answer, the start of
+        its next QP) for this step's number of hard inequalities: the working sets
+        start cold (all 0) when that number changed."""
         ny = self.unknowns
         size = cascade_stop_size(ny, hard_rows, self._most_rows)
         if self._stop.size < size:
             self._stop = np.empty(size)
         if self._stores[0].size < ny * ny:
             self._stores = np.empty(ny * ny), np.empty(ny * ny)
-        return self._stores[0], self._stores[1], self._stop
+        self._working = np.zeros((self.count, hard_rows))
+        self._hard_rows = hard_rows
 
 
 def _slack_rows(
