@@ -160,14 +160,9 @@ def robot_case(name: str, model: str, mode: str) -> tuple[cq.Controller, np.ndar
     q = q0.copy()
     for k in range(WARM_STEPS):
         q = contender.step(q, plan[k])
-    # The targets of the next step stay set: every timed step is that one.
-    for s, task, (p, v) in zip(specs, contender.tasks, plan[WARM_STEPS]):
-        if s.kind == "point":
-            task.set_target(p, v)
-        elif s.kind == "frame":
-            task.set_target(p, s.rotation, velocity=v)
-        elif s.kind == "com":
-            task.set_target(p[:2], v[:2])
+    # One more step sets its targets, which stay set: every timed step is that one,
+    # from the configuration before it.
+    contender.step(q, plan[WARM_STEPS])
     return contender.ctrl, q, robots.DT
 
 

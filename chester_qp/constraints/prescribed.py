@@ -2,12 +2,12 @@ r"""Joints moved to given values at every step, exactly: :math:`q_S + \Delta q_S
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
 from ..errors import InvalidInputError, holds_bool_or_text
+from ..kernels import squares_finite
 from ..model.robot import Robot
 from .base import JointSet, scalar_dof
 
@@ -31,6 +31,7 @@ class Prescribed(JointSet):
     def __init__(self, joints: Iterable[str]) -> None:
         super().__init__(joints, "Prescribed")
         self._values: np.ndarray | None = None
+        self._shape = (len(self.joints),)
 
     @property
     def values(self) -> np.ndarray | None:
@@ -46,9 +47,11 @@ class Prescribed(JointSet):
         """The values the joints take at the end of the next step."""
         if type(values) is np.ndarray and values.dtype == _FLOAT:
             # The common call (a float vector, as a run gives at every step): its copy
-            # and one finiteness test, then the same checks as any other input.
+            # and one compiled finiteness test (a NumPy dot product goes through BLAS,
+            # whose fixed cost is most of a short vector's), then the same checks as any
+            # other input.
             array = values.copy()
-            if array.shape == (len(self.joints),) and math.isfinite(array @ array):
+            if array.shape == self._shape and squares_finite(array):
                 self._values = array
                 return
         if isinstance(values, Mapping):
@@ -67,7 +70,7 @@ class Prescribed(JointSet):
             array = np.array(values, dtype=float)
         except (TypeError, ValueError):
             array = np.full(len(self.joints) + 1, np.nan)
-        if array.shape != (len(self.joints),) or not math.isfinite(array @ array):
+        if array.shape != self._shape or not squares_finite(array):
             raise InvalidInputError(
                 f"Prescribed.set_values: need {len(self.joints)} finite values for "
                 f"{self.joints}, got {values!r}"
