@@ -94,7 +94,13 @@ def test_prescribed_values_must_match_the_joints():
     with pytest.raises(cq.InvalidInputError, match="2 finite values"):
         a.set_values([0.0, 1.0, 2.0])
     # Float arrays (a run's own calls) take the same checks.
-    for bad in (np.array([0.0, math.nan]), np.array([0.0, 1.0, 2.0]), np.zeros((2, 2))):
+    for bad in (
+        np.array([0.0, math.nan]),
+        np.array([0.0, -math.inf]),
+        np.array([0.0, 1e200]),  # its square overflows
+        np.array([0.0, 1.0, 2.0]),
+        np.zeros((2, 2)),
+    ):
         with pytest.raises(cq.InvalidInputError, match="2 finite values"):
             a.set_values(bad)
 
