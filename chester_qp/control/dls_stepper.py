@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import cast
 
 import mink
@@ -45,11 +46,11 @@ from ..model.robot import Robot
 from ..tasks import Task
 from .kinematics import KinematicsUpdate
 from .qp_stepper import TaskReport
-from .records import StepDetails, StepInfo, StepRows
+from .records import FigureLayout, StepDetails, StepInfo, StepRows
 from .reduction import Reduction
 from .stack import TaskStack
 
-__all__ = ["DLSStepper", "report_step", "step_parts"]
+__all__ = ["DLSStepper", "PackedRows", "report_step", "step_parts"]
 
 # What report_step did, besides the step itself.
 STEPPED, NOT_FINITE, SINGULAR, DIVERGED = 0, 1, 2, 3
@@ -187,10 +188,13 @@ class DLSStepper:
         # What a step's record derives its task figures from: J, q̇ and the wanted
         # change, where step_parts lays them out in report_step's array.
         m, n = self._rows.size, self._cols.size
-        self.layout = report.block_layout(self.names, self._blocks)
-        self.J_at, self.J_shape = slice(0, m * n), (m, n)
-        self.rhs_at = slice(m * n, m * n + m)
-        self.qdot_at = slice(m * n + m + n, m * n + m + 2 * n)
+        self.packing = PackedRows(
+            layout=report.block_layout(self.names, self._blocks),
+            J_at=slice(0, m * n),
+            J_shape=(m, n),
+            x_at=slice(m * n + m + n, m * n + m + 2 * n),
+            r_at=slice(m * n, m * n + m),
+        )
         # Every posture row selects one joint: where its q̇_s goes among the columns.
         position = {int(j): i for i, j in enumerate(self._cols)}
         posture_rows = stack.level_slices[1] if self._postures else slice(0, 0)
@@ -335,7 +339,13 @@ class DLSStepper:
 
 class _ReportRecord:
     """A dls step's details and rows, worked out from :func:`report_step`'s array
-    when read (a step whose record nobody reads pays for neither)."""
+    when read (a step whose record nobody reads pays for neither).
+
+    A recorder of many steps may keep ``out`` itself (a new array each step, which
+    nothing writes once the step has returned) with :attr:`packing`, which says
+    where the rows lie in it, and unpack a whole batch of them at once
+    (:meth:`PackedRows.unpack`); ``dt`` is the scale of the step's residuals.
+    """
 
     __slots__ = ("dt", "out", "stepper")
 
@@ -346,13 +356,55 @@ class _ReportRecord:
         return self.stepper.details(self.out, self.dt)
 
     @property
+    def packing(self) -> PackedRows:
+        """Where the step's rows lie in :attr:`out` (the same for every step of the
+        stepper)."""
+        return self.stepper.packing
+
+    @property
     def rows(self) -> StepRows:
         """The step's :class:`~chester_qp.control.records.StepRows`: ``J`` over the
         chains' columns, ``q̇`` and the wanted change, views of the step's array."""
-        s, out = self.stepper, self.out
+        return self.stepper.packing.rows(self.out, self.dt)
+
+
+@dataclass(frozen=True)
+class PackedRows:
+    """Where a dls step's rows lie in :func:`report_step`'s array (see
+    :func:`step_parts`): ``J`` (row by row), the change ``x`` (``q̇``) and the wanted
+    change ``r`` (``rhs``), so that the misfit is ``J x − r``.
+
+    Attributes
+    ----------
+    layout
+        Where each task lies in the rows.
+    J_at, J_shape
+        ``J``'s elements in the array, and its shape ``(rows, columns)``.
+    x_at, r_at
+        The change's and the wanted change's elements in the array.
+    """
+
+    layout: FigureLayout
+    J_at: slice
+    J_shape: tuple[int, int]
+    x_at: slice
+    r_at: slice
+
+    def rows(self, out: np.ndarray, scale: float) -> StepRows:
+        """One step's :class:`~chester_qp.control.records.StepRows`, views of its
+        array ``out``."""
         return StepRows(
-            out[s.J_at].reshape(s.J_shape), out[s.qdot_at], out[s.rhs_at], s.layout, self.dt
-        )
+            out[self.J_at].reshape(self.J_shape), out[self.x_at], out[self.r_at], self.layout,
+            scale,
+        )  # fmt: skip
+
+    def unpack(self, outs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(J, x, r)`` of many steps' arrays stacked ``(steps, size)``: ``(steps,
+        rows, columns)``, ``(steps, columns)`` and ``(steps, rows)``, each a contiguous
+        copy, laid out as each step's own views (:meth:`rows`) are, so that products
+        of them sum in the same order."""
+        J = np.ascontiguousarray(outs[:, self.J_at]).reshape(len(outs), *self.J_shape)
+        return J, np.ascontiguousarray(outs[:, self.x_at]), np.ascontiguousarray(outs[:, self.r_at])
 
 
 def _check_levels(levels: Sequence[Sequence[mink.Task]]) -> None:

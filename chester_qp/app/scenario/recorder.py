@@ -27,7 +27,7 @@ targets), else they are asked for step by step.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import mink
 import mujoco
@@ -198,6 +198,11 @@ class Recorder:
             for other in self.other_specs:
                 error = other.error(self.configuration, t)
                 self.task_error[other.name][i] = float(np.linalg.norm(error))
+        details: Any = info.details  # a dls record's: its array, where its rows lie
+        packing = getattr(details, "packing", None)
+        if packing is not None:  # the step's rows in one array of its own: kept whole
+            self.row_figures.keep_packed(i, details.out, packing, details.dt)
+            return
         step_rows = info.rows
         if step_rows is not None:
             self.row_figures.keep(i, step_rows)

@@ -7,12 +7,18 @@ turns a batch of them into figures at once
 (:class:`~chester_qp.control.records.FigureLayout`): the same products as each step's
 own, so the same numbers as :attr:`~chester_qp.StepInfo.task_residuals` and
 :attr:`~chester_qp.StepInfo.condition` give step by step.
+
+A step whose rows lie in one array of its own (the ``dls`` mode's,
+:class:`~chester_qp.control.dls_stepper.PackedRows`) is kept as that array, with no
+copy: the batch's rows are unpacked from the arrays stacked, when its figures are
+computed (one copy of each per batch instead of four per step).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ...control.dls_stepper import PackedRows
 from ...control.records import FigureLayout, StepRows
 
 __all__ = ["RowFigures"]
@@ -47,12 +53,19 @@ class RowFigures:
         self.layout: FigureLayout | None = None
         self.J = self.x = self.r = self.scale = np.zeros(0)
         self.rows: list[int] = []  # the record's rows of the steps kept, in order
+        # Steps kept as their own arrays (packed), with where their rows lie, and
+        # their residuals' scales.
+        self.packing: PackedRows | None = None
+        self.arrays: list[np.ndarray] = []
+        self.scales: list[float] = []
 
     def keep(self, i: int, rows: StepRows) -> None:
         """Copy row ``i``'s step rows; a full batch's figures are then computed."""
         J = rows.J
-        if rows.layout is not self.layout or J.shape != self.J.shape[1:]:
+        other = rows.layout is not self.layout or J.shape != self.J.shape[1:]
+        if other or self.packing is not None:
             self.compute()  # the rows kept so far have the old layout
+            self.packing = None
             size = self.size
             self.layout = rows.layout
             # Each matrix in the memory order of the step's own (a product's order
@@ -73,16 +86,47 @@ class RowFigures:
         if k + 1 == self.size:
             self.compute()
 
+    def keep_packed(self, i: int, array: np.ndarray, packing: PackedRows, scale: float) -> None:
+        """Keep row ``i``'s step as its own ``array`` (not copied: nothing writes it
+        once its step has returned), whose rows lie where ``packing`` says; a full
+        batch's figures are then computed."""
+        if packing is not self.packing:
+            self.compute()  # the rows kept so far are laid out otherwise
+            self.packing, self.layout = packing, packing.layout
+        self.arrays.append(array)
+        self.scales.append(scale)
+        self.rows.append(i)
+        if len(self.rows) == self.size:
+            self.compute()
+
     def compute(self) -> None:
         """Write the residuals, reach and condition numbers of the rows kept."""
         count, layout = len(self.rows), self.layout
         if count == 0 or layout is None:
             return
-        index = np.array(self.rows)
-        J, x = self.J[:count], self.x[:count]
+        if self.packing is not None:
+            J, x, r = self.packing.unpack(np.array(self.arrays))
+            scale = np.array(self.scales)
+            self.arrays, self.scales = [], []
+        else:
+            J, x, r, scale = self.J[:count], self.x[:count], self.r[:count], self.scale[:count]
+        self._write(np.array(self.rows), layout, J, x, r, scale)
+        self.rows = []
+
+    def _write(
+        self,
+        index: np.ndarray,
+        layout: FigureLayout,
+        J: np.ndarray,
+        x: np.ndarray,
+        r: np.ndarray,
+        scale: np.ndarray,
+    ) -> None:
+        """The figures of the steps whose rows are stacked in ``J``, ``x``, ``r`` and
+        ``scale``, written at the record's rows ``index``."""
         # The same products as the step's own A @ dq - r (one matmul per matrix).
-        misfit = np.matmul(J, x[..., None])[..., 0] - self.r[:count]
-        residuals = layout.residuals(misfit, self.scale[:count])
+        misfit = np.matmul(J, x[..., None])[..., 0] - r
+        residuals = layout.residuals(misfit, scale)
         far = layout.out_of_reach(residuals)
         for j, name in enumerate(layout.names):
             if name in self.task_residual:
@@ -94,4 +138,3 @@ class RowFigures:
         for j, name in enumerate(layout.condition_names):
             if name in self.condition:
                 self.condition[name][index] = condition[:, j]
-        self.rows = []
