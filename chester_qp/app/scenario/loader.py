@@ -24,6 +24,7 @@ anything else, a path in particular, is refused rather than changed. A task's na
 
 from __future__ import annotations
 
+import copy
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -51,7 +52,7 @@ from .tables import Table
 from .task_specs import TaskSpec, read_collision_constraints, read_tasks
 from .travel import read_travel
 
-__all__ = ["list_scenarios", "load_scenario", "resolve_scenario"]
+__all__ = ["ScenarioSource", "list_scenarios", "load_scenario", "resolve_scenario"]
 
 # The robots a scenario's [scenario] model may name (besides a model file).
 _MODELS = {"chester": Chester}
@@ -109,7 +110,48 @@ def load_scenario(
         a table the file does not have; the message then lists the overrides.
     """
     path = resolve_scenario(name_or_path)
-    data = _parse(path)
+    return _load(path, _parse(path), robot, overrides)
+
+
+class ScenarioSource:
+    """A scenario file, read and parsed once, for any number of loads of it.
+
+    Many loads of one file with different overrides (a sweep checking the values of
+    its space) parse it once: each load reads its own copy of the parsed table, as
+    :func:`load_scenario` reads the file's, so it validates exactly what a load of
+    the file does.
+
+    Parameters
+    ----------
+    name_or_path
+        A name in ``tasks/`` (``"skate"``) or the path of a ``.toml`` file.
+
+    Raises
+    ------
+    ScenarioError
+        No such scenario, or malformed TOML (with its line).
+    """
+
+    def __init__(self, name_or_path: str | Path) -> None:
+        #: The scenario's file.
+        self.path = resolve_scenario(name_or_path)
+        self._data = _parse(self.path)
+
+    def load(
+        self, robot: Robot | None = None, overrides: Mapping[str, Any] | None = None
+    ) -> Scenario:
+        """The scenario, as :func:`load_scenario` gives it (the same parameters, the
+        same errors)."""
+        # With overrides, the load reads the overridden copy apply_overrides makes.
+        data = self._data if overrides else copy.deepcopy(self._data)
+        return _load(self.path, data, robot, overrides)
+
+
+def _load(
+    path: Path, data: dict[str, Any], robot: Robot | None, overrides: Mapping[str, Any] | None
+) -> Scenario:
+    """The scenario of a parsed file (read as it is without ``overrides``, else a
+    copy with them applied)."""
     if not overrides:
         return _read(path, data, robot, {})
     given = dict(overrides)

@@ -18,6 +18,7 @@ import time
 import traceback
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -26,7 +27,10 @@ from ..files import atomic_path
 if TYPE_CHECKING:  # not at unpickling: a worker imports the model when it runs a job
     from ...model.robot import Robot
 
-__all__ = ["ROBOT_TABLES", "Job", "failed_row", "flatten", "keeps_robot", "run_job"]
+__all__ = [
+    "ROBOT_TABLES", "Job", "failed_row", "flatten", "keeps_robot", "known_robot",
+    "remember_robot", "run_job",
+]  # fmt: skip
 
 #: The columns every row has besides its swept keys and its summary.
 ROW_COLUMNS = ("id", "seed", "status", "error", "wall_s")
@@ -35,10 +39,12 @@ ROW_COLUMNS = ("id", "seed", "status", "error", "wall_s")
 #: model, ``[render]`` its floor): an override elsewhere leaves the robot as it is.
 ROBOT_TABLES = ("scenario", "render")
 
-# The robot of the last rollout this process ran, and what it was made of (the
-# scenario file's hash and its overrides of ROBOT_TABLES): the rollouts of a sweep
-# share their model, which a worker then builds once, not once per rollout. Robots
-# are shared by the runs of a scenario anyway (none changes one).
+# The robot of the last scenario this process loaded for a sweep (a rollout, or the
+# checks of a sweep's space), and what it was made of (the scenario file's hash and
+# its overrides of ROBOT_TABLES): the rollouts of a sweep share their model, which a
+# worker then builds once, not once per rollout, and the sweeps of one process check
+# their spaces on one. Robots are shared by the runs of a scenario anyway (none
+# changes one).
 _last_robot: dict[str, tuple[str, Robot]] = {}
 
 
@@ -47,6 +53,29 @@ def keeps_robot(key: str) -> bool:
     (it is outside :data:`ROBOT_TABLES`, and no pattern could reach them)."""
     top = key.split(".", 1)[0]
     return top.isidentifier() and top not in ROBOT_TABLES
+
+
+def _robot_key(scenario_sha256: str, overrides: Mapping[str, Any]) -> str:
+    """What a scenario's robot is made of: the file's hash and the overrides of
+    :data:`ROBOT_TABLES` (as text)."""
+    made_of = {k: v for k, v in overrides.items() if not keeps_robot(k)}
+    return json.dumps([scenario_sha256, made_of], sort_keys=True)
+
+
+def known_robot(scenario_sha256: str, overrides: Mapping[str, Any]) -> Robot | None:
+    """The robot this process last kept (:func:`remember_robot`) for the scenario file
+    of that hash loaded with ``overrides``, if their overrides of
+    :data:`ROBOT_TABLES` are the same, else None."""
+    last = _last_robot.get("last")  # read once: a worker's threads share it
+    if last is None or last[0] != _robot_key(scenario_sha256, overrides):
+        return None
+    return last[1]
+
+
+def remember_robot(scenario_sha256: str, overrides: Mapping[str, Any], robot: Robot) -> None:
+    """Keep ``robot``, loaded from the scenario file of that hash with ``overrides``,
+    for the next loads of that scenario in this process (:func:`known_robot`)."""
+    _last_robot["last"] = (_robot_key(scenario_sha256, overrides), robot)
 
 
 def flatten(summary: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -92,9 +121,10 @@ class Job:
     seed: int = 0
     scenario_text: str = field(default="", repr=False, compare=False)
 
-    @property
+    @cached_property
     def id(self) -> str:
-        """A stable hash of everything that decides the rollout (16 hex digits)."""
+        """A stable hash of everything that decides the rollout (16 hex digits;
+        computed once, as a sweep asks for it many times)."""
         text = json.dumps(
             {
                 "scenario": self.scenario_sha256,
@@ -132,14 +162,9 @@ def run_job(job: Job) -> dict[str, Any]:
     start = time.perf_counter()
     row = _settings_row(job)
     try:
-        made_of = json.dumps(
-            [job.scenario_sha256, {k: v for k, v in job.overrides.items() if not keeps_robot(k)}],
-            sort_keys=True,
-        )
-        last = _last_robot.get("last")  # read once: a worker's threads share it
-        robot = last[1] if last is not None and last[0] == made_of else None
+        robot = known_robot(job.scenario_sha256, job.overrides)
         scenario = load_scenario(_scenario_path(job), robot, overrides=job.overrides)
-        _last_robot["last"] = (made_of, scenario.robot)
+        remember_robot(job.scenario_sha256, job.overrides, scenario.robot)
         rollout = scenario.run(duration=job.duration)
         figures = flatten(rollout.summary())
     except Exception as error:  # a failing rollout is a row; the sweep goes on

@@ -25,10 +25,10 @@ from ...errors import ChesterError, ScenarioError
 from ...model.robot import Robot
 from ..files import file_sha256, write_json
 from ..progress import ProgressBar
-from ..scenario import Scenario, load_scenario
-from ..scenario.loader import resolve_scenario
+from ..scenario import Scenario
+from ..scenario.loader import ScenarioSource, resolve_scenario
 from .engines import Engine, make_engine
-from .jobs import ROW_COLUMNS, Job, keeps_robot
+from .jobs import ROW_COLUMNS, Job, keeps_robot, known_robot, remember_robot
 from .space import Space
 from .store import RowStore, table
 
@@ -50,31 +50,55 @@ def scenario_file(scenario: str | Path | Scenario) -> tuple[Path, dict[str, Any]
 
 
 def check_space(
-    path: Path, base: Mapping[str, Any], space: Space, robot: Robot | None = None
+    path: Path | ScenarioSource, base: Mapping[str, Any], space: Space, robot: Robot | None = None
 ) -> None:
-    """Load the scenario once per value of every key (a distribution's bounds, every
-    grid value and choice), so that a wrong key or value is refused, naming it, before
-    any rollout starts.
+    """Refuse, before any rollout starts, a key or value of ``space`` that the scenario
+    does not take, naming it.
 
-    The loads of values outside the tables the robot is made of
-    (:data:`~chester_qp.app.sweep.jobs.ROBOT_TABLES`) share the robot of the scenario
-    with ``base`` alone (``robot``, if the caller has it): everything else of the file
-    is read and checked anew for each value, as a run's load reads it.
+    Every value of every key (a distribution's bounds, every grid value and choice)
+    is loaded, the file parsed once (:class:`~chester_qp.app.scenario.loader.ScenarioSource`).
+    The keys outside the tables the robot is made of
+    (:data:`~chester_qp.app.sweep.jobs.ROBOT_TABLES`) are loaded together: load ``j``
+    sets the ``j``-th value of each (its last for a key with fewer), on the robot of
+    the scenario with ``base`` alone (``robot``, if the caller has it). A grid's
+    loads are then points of the grid, loaded as their rollouts load them. Only a
+    load that fails is taken apart, each of its values loaded alone with ``base``,
+    to name the one refused; a point whose values are each taken alone but not
+    together is left to its rollout, whose row then holds the error. Every value of
+    a key in the robot's tables is loaded alone, with a robot of its own.
 
     Raises
     ------
     ScenarioError
         The message names the key and the value.
     """
-    for key, values in space.values_to_check().items():
-        shared = keeps_robot(key)
-        if shared and robot is None:
-            robot = load_scenario(path, overrides=dict(base)).robot
-        for value in values:
-            try:
-                load_scenario(path, robot if shared else None, overrides={**base, key: value})
-            except ScenarioError as error:
-                raise ScenarioError(f"space {key} = {value!r}: {error}") from None
+    source = path if isinstance(path, ScenarioSource) else ScenarioSource(path)
+    values = space.values_to_check()
+    together = {key: v for key, v in values.items() if keeps_robot(key)}
+    if together and robot is None:
+        robot = source.load(overrides=dict(base)).robot
+    for j in range(max((len(v) for v in together.values()), default=0)):
+        point = {key: v[min(j, len(v) - 1)] for key, v in together.items()}
+        try:
+            source.load(robot, overrides={**base, **point})
+        except ScenarioError:
+            for key, value in point.items():  # which of them is refused alone
+                _check_value(source, base, key, value, robot)
+    for key, key_values in values.items():
+        if key not in together:
+            for value in key_values:
+                _check_value(source, base, key, value, None)
+
+
+def _check_value(
+    source: ScenarioSource, base: Mapping[str, Any], key: str, value: Any, robot: Robot | None
+) -> None:
+    """Load the scenario with ``base`` and ``key = value``; a ScenarioError naming them
+    if it is refused."""
+    try:
+        source.load(robot, overrides={**base, key: value})
+    except ScenarioError as error:
+        raise ScenarioError(f"space {key} = {value!r}: {error}") from None
 
 
 def plan(
@@ -84,10 +108,13 @@ def plan(
 ) -> list[Job]:
     """The jobs of a sweep, one per distinct point, in the space's order (checked)."""
     path, base = scenario_file(scenario)
-    loaded = load_scenario(path, overrides=base)
-    check_space(path, base, space, loaded.robot)
-    loaded.steps(duration)  # a duration it cannot run
+    source = ScenarioSource(path)
     digest, text = file_sha256(path), path.read_text("utf-8")
+    # The robot of an earlier sweep of the same scenario in this process, if any.
+    loaded = source.load(known_robot(digest, base), overrides=base)
+    remember_robot(digest, base, loaded.robot)
+    check_space(source, base, space, loaded.robot)
+    loaded.steps(duration)  # a duration it cannot run
     duration = None if duration is None else float(duration)
     jobs: dict[str, Job] = {}
     for seed, values in space.points():
