@@ -100,3 +100,22 @@ def test_run_takes_set_options(tmp_path, capsys):
     assert '"mode": "dls"' in (out / "summary.json").read_text()
     assert main(["run", "--set", "tasks.nope.gain=3", "--out", str(out)]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_loads_of_one_parsed_source_are_the_files_loads_on_copies_of_it():
+    """A ScenarioSource parses its file once; each load reads a copy of the parsed
+    table, so what one load's scenario changes in place is not seen by the next, and
+    a load with overrides is load_scenario's."""
+    from chester_qp.app.scenario.loader import ScenarioSource
+
+    source = ScenarioSource("skate")
+    first = source.load()
+    first.summary_settings["clearance_legs"].append("tail")
+    second = source.load(first.robot)
+    assert "tail" not in second.summary_settings["clearance_legs"]
+    overrides = {"tasks.elbow_down.gain": 3.0}
+    loaded = source.load(first.robot, overrides)
+    direct = cq.load_scenario("skate", first.robot, overrides)
+    assert loaded.task("elbow_down").gain == direct.task("elbow_down").gain == 3.0
+    with pytest.raises(cq.ScenarioError, match=r"elbow_down\.gain = -3\.0"):
+        source.load(first.robot, {"tasks.elbow_down.gain": -3.0})

@@ -96,3 +96,68 @@ def test_a_space_is_checked_on_one_robot_outside_the_tables_it_is_made_of(monkey
     assert len(made) == 2  # one per value: the floor is part of the model
     with pytest.raises(cq.ScenarioError, match=r"space scenario.model = 'nothing.urdf'"):
         check_space(path, base, Space({"scenario.model": ["nothing.urdf"]}))
+
+
+def _counted_loads(monkeypatch):
+    """The overrides of every load of a ScenarioSource, and a count of the TOML files
+    parsed, from now on."""
+    from chester_qp.app.scenario import loader
+
+    loads, parses = [], []
+    load, parse = loader.ScenarioSource.load, loader.tomllib.loads
+
+    def counted_load(self, robot=None, overrides=None):
+        loads.append(dict(overrides or {}))
+        return load(self, robot, overrides)
+
+    def counted_parse(text):
+        parses.append(1)
+        return parse(text)
+
+    monkeypatch.setattr(loader.ScenarioSource, "load", counted_load)
+    monkeypatch.setattr(loader.tomllib, "loads", counted_parse)
+    return loads, parses
+
+
+def test_a_space_is_checked_in_loads_of_its_points_on_the_file_parsed_once(monkeypatch):
+    """The keys outside the robot's tables are loaded together: load j takes each key's
+    j-th value (its last for a shorter list), so a 3 × 2 × 1 grid is checked in 3
+    loads (and the base's), each a point of the grid, on the file parsed once."""
+    from chester_qp.app.sweep.sweep import check_space, scenario_file
+
+    path, base = scenario_file("skate")
+    loads, parses = _counted_loads(monkeypatch)
+    toe, elbow, damping = "tasks.*_toe.gain", "tasks.elbow_down.gain", "controller.damping.0"
+    check_space(path, base, Space({toe: [10.0, 20.0, 30.0], elbow: [1.0, 2.0], damping: [1e-4]}))
+    assert len(parses) == 1
+    assert loads == [
+        {},  # the base scenario, whose robot the others share
+        {toe: 10.0, elbow: 1.0, damping: 1e-4},
+        {toe: 20.0, elbow: 2.0, damping: 1e-4},
+        {toe: 30.0, elbow: 2.0, damping: 1e-4},
+    ]
+
+
+def test_a_refused_point_is_taken_apart_to_name_the_value_refused_alone(monkeypatch):
+    from chester_qp.app.sweep.sweep import check_space, scenario_file
+
+    path, base = scenario_file("skate")
+    loads, _ = _counted_loads(monkeypatch)
+    toe, elbow = "tasks.*_toe.gain", "tasks.elbow_down.gain"
+    with pytest.raises(cq.ScenarioError, match=r"space tasks.\*_toe.gain = -1.0: .*gain"):
+        check_space(path, base, Space({elbow: [1.0, 2.0], toe: [10.0, -1.0]}))
+    # The base, both points, then the refused point's values alone, the elbow's first.
+    assert loads[3:] == [{elbow: 2.0}, {toe: -1.0}]
+
+
+def test_values_taken_alone_but_not_together_are_left_to_their_rollout():
+    """mode = "dls" and a task cost are each taken by the skate, but the report's
+    controller has no task costs: that point is no wrong value of the space, and its
+    rollout's row holds the error (as any rollout that raises)."""
+    from chester_qp.app.sweep.sweep import check_space, scenario_file
+
+    path, base = scenario_file("skate")
+    point = {"controller.mode": "dls", "tasks.front_right_toe.cost": 2.0}
+    with pytest.raises(cq.ScenarioError, match="no task costs"):
+        cq.load_scenario(path, overrides=point)
+    check_space(path, base, Space({key: [value] for key, value in point.items()}))
