@@ -10,7 +10,11 @@ Three measurements, each in the same run so that they share the machine's load:
    its workers; the worker server they fork from is started once before, and timed
    on a row of its own), the speed-up, and the machine's own speed-up for plain
    Python loops in 1 and 2 processes, measured between the sweeps: the ceiling the
-   sweep's is read against.
+   sweep's is read against. A sweep's rate is what a long sweep's would be less
+   what it pays once (checking its space, starting its workers, its last rollout
+   running alone on 2 workers while the other worker has none left): 24 rollouts by
+   default, so that those take a small share of its time (with 12, the last
+   rollout's time alone on 2 workers was up to a tenth of the sweep's).
 3. **The grid**: ``--grid`` rollouts of the skate (``--duration`` s each): in
    ``hqp`` a grid over λ (the toe gains), λs (the elbow-down gain) and level 0's
    damping, in ``dls`` over λ, λs and γ, on ``--workers`` processes; its wall time.
@@ -341,7 +345,7 @@ def main(argv: Sequence[str] | None = None) -> list[list[object]]:
     """Run the measurements and print (and write) their table; returns its rows."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--grid", type=int, default=1000, help="rollouts of the big sweep")
-    parser.add_argument("--scaling", type=int, default=12, help="rollouts per scaling sweep")
+    parser.add_argument("--scaling", type=int, default=24, help="rollouts per scaling sweep")
     parser.add_argument("--duration", type=float, default=20.0, help="seconds per rollout")
     parser.add_argument("--repeats", type=int, default=3, help="repeats of each measurement")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
