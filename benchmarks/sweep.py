@@ -13,8 +13,7 @@ Three measurements, each in the same run so that they share the machine's load:
    sweep's is read against. A sweep's rate is what a long sweep's would be less
    what it pays once (checking its space, starting its workers, its last rollout
    running alone on 2 workers while the other worker has none left): 24 rollouts by
-   default, so that those take a small share of its time (with 12, the last
-   rollout's time alone on 2 workers was up to a tenth of the sweep's).
+   default, so that those take half the share of its time they took with 12.
 3. **The grid**: ``--grid`` rollouts of the skate (``--duration`` s each): in
    ``hqp`` a grid over λ (the toe gains), λs (the elbow-down gain) and level 0's
    damping, in ``dls`` over λ, λs and γ, on ``--workers`` processes; its wall time.
