@@ -13,7 +13,8 @@ Three measurements, each in the same run so that they share the machine's load:
    sweep's is read against. A sweep's rate is what a long sweep's would be less
    what it pays once (checking its space, starting its workers, its last rollout
    running alone on 2 workers while the other worker has none left): 24 rollouts by
-   default, so that those take half the share of its time they took with 12.
+   default, so that those take half the share of its time they took with 12, over
+   λ and λs (6 × 4) as a user's sweep of several keys is.
 3. **The grid**: ``--grid`` rollouts of the skate (``--duration`` s each): in
    ``hqp`` a grid over λ (the toe gains), λs (the elbow-down gain) and level 0's
    damping, in ``dls`` over λ, λs and γ, on ``--workers`` processes; its wall time.
@@ -183,11 +184,28 @@ def _machine_speedup(loops: int = 4, size: int = 4_000_000) -> float:
     return one / two
 
 
+#: The λs of the scaling sweeps: λ takes a quarter of their rollouts' values.
+SCALING_LAMBDA_S = [2.0, 5.0, 10.0, 20.0]
+
+
+def _scaling_grid(count: int) -> dict[str, list[float]]:
+    """A grid of about ``count`` points over λ and λs, shaped as a user's sweep of
+    several keys (whose values are checked together, one load per λ)."""
+    elbow = SCALING_LAMBDA_S[: max(1, min(len(SCALING_LAMBDA_S), count))]
+    toes = max(1, round(count / len(elbow)))
+    return {
+        "tasks.*_toe.gain": [float(v) for v in np.linspace(10.0, 40.0, toes)],
+        "tasks.elbow_down.gain": elbow,
+    }
+
+
 def scaling(count: int, duration: float, repeats: int, folder: Path) -> list[list[object]]:
     """Rows of rollouts per second on 1 and 2 workers, the speed-up, and the machine's
     own speed-up measured between the sweeps."""
     scenario = cq.load_scenario("skate", overrides={"controller.mode": "hqp"})
-    grid = {"tasks.*_toe.gain": list(np.linspace(10.0, 40.0, count))}
+    grid = _scaling_grid(count)
+    count = math.prod(len(v) for v in grid.values())
+    shape = " × ".join(f"{len(v)} {k}" for k, v in grid.items())
     rates: dict[int, list[float]] = {1: [], 2: []}
     machine: list[float] = []
     # The worker server (chester_qp imported, kernels loaded) starts with a process's
@@ -210,7 +228,7 @@ def scaling(count: int, duration: float, repeats: int, folder: Path) -> list[lis
         median = float(np.median(values))
         spread = 100 * (max(values) - min(values)) / median
         rows.append([f"rollouts/s, {workers} worker{'s' if workers > 1 else ''} "
-                     f"({count} rollouts of {duration:g} s)", f"{median:.3f}",
+                     f"({count} rollouts of {duration:g} s: {shape})", f"{median:.3f}",
                      f"{spread:.0f} %", "", ""])  # fmt: skip
     speedup = float(np.median(rates[2])) / float(np.median(rates[1]))
     rows.append(["speed-up 1 → 2 workers", f"{speedup:.2f}x", "", ">= 1.8x",

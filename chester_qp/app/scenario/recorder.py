@@ -272,10 +272,10 @@ class Recorder:
         # signs of zeros included).
         poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         for j, (spec, (frame, ref)) in enumerate(zip(self.point_specs, self.frames)):
-            x = self._world_origin(frame, count)  # the frame's axes are not needed
+            x = _world_origin(self.xpos, self.xmat, frame, count)  # its axes are not needed
             known = poses.get(repr(ref))
             if known is None:
-                known = poses[repr(ref)] = self._world_pose(ref, count)
+                known = poses[repr(ref)] = _world_pose(self.xpos, self.xmat, ref, count)
             x_ref, R_ref = known
             # The same products, element for element, as PointTask.position's.
             position = np.matvec(R_ref.transpose(0, 2, 1), x - x_ref)
@@ -301,20 +301,6 @@ class Recorder:
             return np.array([self.controller.coupling_errors(row) for row in q])
         couplings = reduction.couplings
         return np.matmul(couplings.C, q[..., None])[..., 0] - couplings.value
-
-    def _world_origin(self, frame: FramePoint, count: int) -> np.ndarray:
-        """The ``(count, 3)`` world origins of ``frame`` at the first ``count`` poses of
-        the batch, as :func:`~chester_qp.model.frames.world_pose` gives each."""
-        k = frame.body
-        R_body = self.xmat[:count, k].reshape(count, 3, 3)
-        return self.xpos[:count, k] + np.matmul(R_body, np.asarray(frame.offset))
-
-    def _world_pose(self, frame: FramePoint, count: int) -> tuple[np.ndarray, np.ndarray]:
-        """:func:`~chester_qp.model.frames.world_pose` of ``frame`` at the first
-        ``count`` poses of the batch: ``(count, 3)`` origins and ``(count, 3, 3)`` axes."""
-        R_body = self.xmat[:count, frame.body].reshape(count, 3, 3)
-        axes = np.matmul(R_body, np.reshape(frame.rotation, (3, 3)))
-        return self._world_origin(frame, count), axes
 
     def finish(self, clearance: bool) -> Rollout:
         """The :class:`~chester_qp.Rollout` of the steps recorded.
@@ -362,6 +348,25 @@ class Recorder:
             # The recorder's own data: its kinematics are done with.
             rollout.clearance = scenario.clearance_checker.over(self.q[steps], self.data)
         return rollout
+
+
+def _world_origin(xpos: np.ndarray, xmat: np.ndarray, frame: FramePoint, count: int) -> np.ndarray:
+    """The ``(count, 3)`` world origins of ``frame`` at the first ``count`` of a batch's
+    body poses (``xpos``, ``xmat``: MuJoCo's, stacked), as
+    :func:`~chester_qp.model.frames.world_pose` gives each."""
+    k = frame.body
+    R_body = xmat[:count, k].reshape(count, 3, 3)
+    return xpos[:count, k] + np.matmul(R_body, np.asarray(frame.offset))
+
+
+def _world_pose(
+    xpos: np.ndarray, xmat: np.ndarray, frame: FramePoint, count: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`~chester_qp.model.frames.world_pose` of ``frame`` at the first ``count`` of
+    a batch's body poses: ``(count, 3)`` origins and ``(count, 3, 3)`` axes."""
+    R_body = xmat[:count, frame.body].reshape(count, 3, 3)
+    axes = np.matmul(R_body, np.reshape(frame.rotation, (3, 3)))
+    return _world_origin(xpos, xmat, frame, count), axes
 
 
 def _norms(rows: np.ndarray) -> np.ndarray:
