@@ -75,6 +75,37 @@ def test_level_cost(gen, with_penalty):
     np.testing.assert_allclose(g, -MN.T @ r, rtol=0, atol=TOL)
 
 
+def _cholesky_entry_by_entry(G, shift):
+    """The factor one entry at a time, each sum in the order of k: what
+    kernels._cholesky's four-at-a-time rows must reproduce to the bit."""
+    n = G.shape[0]
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = G[i, j] - (shift if i == j else 0.0)
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = np.sqrt(s) if i == j else s / L[j, j]
+    return L
+
+
+@pytest.mark.parametrize("n", [1, 3, 4, 5, 8, 9, 13, 31])
+def test_cholesky_rows_four_at_a_time_are_the_plain_factor(gen, n):
+    # Sizes below, at and past the blocks of four, with a remainder of 0 to 3.
+    A = gen.normal(size=(n + 2, n))
+    G = A.T @ A
+    L = np.empty((n, n))
+    assert kernels._cholesky(G, 0.01, L)
+    plain = _cholesky_entry_by_entry(G, 0.01)
+    np.testing.assert_array_equal(np.tril(L), plain)
+    np.testing.assert_array_equal(np.triu(L), plain.T)
+    expected = np.linalg.cholesky(G - 0.01 * np.eye(n))
+    np.testing.assert_allclose(np.tril(L), expected, rtol=0, atol=TOL * np.abs(expected).max())
+    # Not positive definite past the blocks: the last diagonal fails.
+    G[n - 1, n - 1] = -1.0
+    assert not kernels._cholesky(G, 0.0, L)
+
+
 def test_cholesky_after_shift(gen):
     V = np.linalg.qr(gen.normal(size=(5, 5)))[0]
     G = V @ np.diag([0.1, 0.5, 1.0, 2.0, 3.0]) @ V.T
