@@ -606,35 +606,40 @@ def _reflectors(B, R):
         norm = np.sqrt(norm)
         if norm == 0.0:
             continue
-        # The reflection maps the column onto -sign(a_jj) ‖a‖ e_j: no cancellation.
+        # The reflection maps the column onto -sign(a_jj) ‖a‖ e_j: no cancellation,
+        # and v = a - alpha e_j has ‖v‖² = 2 ‖a‖ (‖a‖ + |a_jj|) exactly (no sum).
         alpha = -norm if work[j, j] >= 0.0 else norm
-        length = 0.0
         for i in range(j, n):
             V[j, i] = work[j, i]
         V[j, j] -= alpha
-        for i in range(j, n):
-            length += V[j, i] * V[j, i]
-        tau[j] = 2.0 / length
-        for c in range(j, m):
+        tau[j] = 1.0 / (norm * (norm + abs(work[j, j])))
+        for c in range(j + 1, m):
             s = 0.0
             for i in range(j, n):
                 s += V[j, i] * work[c, i]
             s *= tau[j]
             for i in range(j, n):
                 work[c, i] -= s * V[j, i]
+        work[j, j] = alpha  # what the reflection makes of its own column (R reads no more)
     for i in range(m):
         for c in range(m):
             R[i, c] = work[c, i] if c >= i else 0.0
     # Q = H_0 H_1 … H_{m-1} = I - Vᵀ T V: two matrix products instead of m rank-one
-    # updates wherever Q is applied.
+    # updates wherever Q is applied. T (dlarft's recurrence) needs v_c · v_j for
+    # c < j only, both zero before j: by loops, a fraction of the full V Vᵀ.
     T = np.zeros((m, m))
-    Y = _product(V, V.T)
+    overlap = np.empty(m)
     for j in range(m):
         T[j, j] = tau[j]
+        for c in range(j):
+            s = 0.0
+            for i in range(j, n):
+                s += V[c, i] * V[j, i]
+            overlap[c] = s
         for k in range(j):
             s = 0.0
             for c in range(k, j):
-                s += T[k, c] * Y[c, j]
+                s += T[k, c] * overlap[c]
             T[k, j] = -tau[j] * s
     return V, T
 
