@@ -58,22 +58,43 @@ def _cholesky(G, shift, L):
 
     Row by row, :math:`L_{ij} = (G_{ij} - \sum_{k<j} L_{ik} L_{jk}) / L_{jj}` and
     :math:`L_{ii} = \sqrt{G_{ii} - s - \sum_{k<i} L_{ik}^2}`, each sum in the order of
-    ``k``. The entries of a row are found four at a time (:func:`_cholesky_block`):
-    four sums that share :math:`L_{ik}` run side by side, each in its own order, so
-    the result is the same to the bit as one entry at a time, without each addition
-    waiting on the one before (which bounds a single running sum's speed)."""
+    ``k``. The entries of a row are found four at a time: four sums that share
+    :math:`L_{ik}` run side by side, each in its own order, then the few terms among
+    the four themselves, so the result is the same to the bit as one entry at a time,
+    without each addition waiting on the one before (which bounds a single running
+    sum's speed). In one function: as a called kernel, the block ran slower than the
+    plain loop."""
     n = G.shape[0]
     for i in range(n):
         j = 0
         while j + 3 < i:
-            _cholesky_block(G, L, i, j)
+            s0, s1, s2, s3 = G[i, j], G[i, j + 1], G[i, j + 2], G[i, j + 3]
+            for k in range(j):
+                a = L[i, k]
+                s0 -= a * L[j, k]
+                s1 -= a * L[j + 1, k]
+                s2 -= a * L[j + 2, k]
+                s3 -= a * L[j + 3, k]
+            x0 = s0 / L[j, j]
+            s1 -= x0 * L[j + 1, j]
+            x1 = s1 / L[j + 1, j + 1]
+            s2 -= x0 * L[j + 2, j]
+            s2 -= x1 * L[j + 2, j + 1]
+            x2 = s2 / L[j + 2, j + 2]
+            s3 -= x0 * L[j + 3, j]
+            s3 -= x1 * L[j + 3, j + 1]
+            s3 -= x2 * L[j + 3, j + 2]
+            x3 = s3 / L[j + 3, j + 3]
+            L[i, j] = L[j, i] = x0
+            L[i, j + 1] = L[j + 1, i] = x1
+            L[i, j + 2] = L[j + 2, i] = x2
+            L[i, j + 3] = L[j + 3, i] = x3
             j += 4
         while j < i:
             s = G[i, j]
             for k in range(j):
                 s -= L[i, k] * L[j, k]
-            L[i, j] = s / L[j, j]
-            L[j, i] = L[i, j]
+            L[i, j] = L[j, i] = s / L[j, j]
             j += 1
         s = G[i, i] - shift
         for k in range(i):
@@ -82,34 +103,6 @@ def _cholesky(G, shift, L):
             return False
         L[i, i] = np.sqrt(s)
     return True
-
-
-@kernel
-def _cholesky_block(G, L, i, j):
-    r"""Entries ``j`` to ``j + 3`` of row ``i`` of :func:`_cholesky`'s factor (and
-    their mirrors), from the rows above: the sums over :math:`k < j` side by side,
-    then the few terms among the four themselves, in the order of ``k``."""
-    s0, s1, s2, s3 = G[i, j], G[i, j + 1], G[i, j + 2], G[i, j + 3]
-    for k in range(j):
-        a = L[i, k]
-        s0 -= a * L[j, k]
-        s1 -= a * L[j + 1, k]
-        s2 -= a * L[j + 2, k]
-        s3 -= a * L[j + 3, k]
-    x0 = s0 / L[j, j]
-    s1 -= x0 * L[j + 1, j]
-    x1 = s1 / L[j + 1, j + 1]
-    s2 -= x0 * L[j + 2, j]
-    s2 -= x1 * L[j + 2, j + 1]
-    x2 = s2 / L[j + 2, j + 2]
-    s3 -= x0 * L[j + 3, j]
-    s3 -= x1 * L[j + 3, j + 1]
-    s3 -= x2 * L[j + 3, j + 2]
-    x3 = s3 / L[j + 3, j + 3]
-    L[i, j] = L[j, i] = x0
-    L[i, j + 1] = L[j + 1, i] = x1
-    L[i, j + 2] = L[j + 2, i] = x2
-    L[i, j + 3] = L[j + 3, i] = x3
 
 
 @kernel
