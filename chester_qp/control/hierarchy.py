@@ -364,6 +364,10 @@ class CompiledCascade:
         self._stores = np.empty(0), np.empty(0)
         self._stop = np.empty(0)
         self._working = np.zeros((self.count, 0))
+        # The call's sizes of the freedom kept between levels, and every level's
+        # freedom, reset at every solve: new arrays would cost a few µs of the step.
+        self._state = np.array([-1, 0])
+        self._freedom = np.full(self.count, -1, dtype=np.int64)
 
     def solve(
         self,
@@ -387,8 +391,9 @@ class CompiledCascade:
         N_store, P_store, stop = self._buffers(C_.shape[0])
         working = self._working_sides(C_.shape[0])
         y = np.zeros(ny)
-        state = np.array([-1, 0])
-        freedom = np.full(count, -1, dtype=np.int64)
+        state, freedom = self._state, self._freedom
+        state[0], state[1] = -1, 0
+        freedom.fill(-1)
         times = [0.0] * count
         unsolved: list[int] = []
         fallback = None
