@@ -606,13 +606,33 @@ def _reflectors(B, R):
             V[j, i] = work[j, i]
         V[j, j] -= alpha
         tau[j] = 1.0 / (norm * (norm + abs(work[j, j])))
-        for c in range(j + 1, m):
+        # The columns' products with v_j are independent sums: four side by side (each
+        # in its own order, so the same to the bit), then their updates.
+        c = j + 1
+        while c + 3 < m:
+            s0 = s1 = s2 = s3 = 0.0
+            for i in range(j, n):
+                v = V[j, i]
+                s0 += v * work[c, i]
+                s1 += v * work[c + 1, i]
+                s2 += v * work[c + 2, i]
+                s3 += v * work[c + 3, i]
+            s0, s1, s2, s3 = s0 * tau[j], s1 * tau[j], s2 * tau[j], s3 * tau[j]
+            for i in range(j, n):
+                v = V[j, i]
+                work[c, i] -= s0 * v
+                work[c + 1, i] -= s1 * v
+                work[c + 2, i] -= s2 * v
+                work[c + 3, i] -= s3 * v
+            c += 4
+        while c < m:
             s = 0.0
             for i in range(j, n):
                 s += V[j, i] * work[c, i]
             s *= tau[j]
             for i in range(j, n):
                 work[c, i] -= s * V[j, i]
+            c += 1
         work[j, j] = alpha  # what the reflection makes of its own column (R reads no more)
     for i in range(m):
         for c in range(m):
@@ -771,11 +791,26 @@ def row_space_minimiser(MN, r, damping, C, lower, upper, u):
     rows, dim = MN.shape
     K = np.empty((rows, rows))
     for i in range(rows):
-        for j in range(i + 1):
+        j = 0
+        while j + 3 <= i:  # four independent sums side by side, each in its order
+            s0 = s1 = s2 = s3 = 0.0
+            for c in range(dim):
+                a = MN[i, c]
+                s0 += a * MN[j, c]
+                s1 += a * MN[j + 1, c]
+                s2 += a * MN[j + 2, c]
+                s3 += a * MN[j + 3, c]
+            K[i, j] = K[j, i] = s0
+            K[i, j + 1] = K[j + 1, i] = s1
+            K[i, j + 2] = K[j + 2, i] = s2
+            K[i, j + 3] = K[j + 3, i] = s3
+            j += 4
+        while j <= i:
             s = 0.0
             for c in range(dim):
                 s += MN[i, c] * MN[j, c]
             K[i, j] = K[j, i] = s
+            j += 1
         K[i, i] += damping
     L = np.empty((rows, rows))
     if not _cholesky(K, 0.0, L):

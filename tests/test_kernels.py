@@ -279,16 +279,17 @@ def test_hand_down_without_weak_directions_leaves_no_freedom(gen):
 
 
 @pytest.mark.parametrize("rank_deficient", [False, True])
-def test_householder_basis_spans_the_rows_and_their_complement(gen, rank_deficient):
-    B = gen.normal(size=(4, 9))
+@pytest.mark.parametrize("m, n", [(4, 9), (10, 17)])  # 10 rows: columns four at a time
+def test_householder_basis_spans_the_rows_and_their_complement(gen, rank_deficient, m, n):
+    B = gen.normal(size=(m, n))
     if rank_deficient:
         B[2] = 0.0  # a zero column of Bᵀ: no reflection
         B[3] = B[0] - B[1]
-    R, Q = np.empty((4, 4)), np.empty((9, 9))
+    R, Q = np.empty((m, m)), np.empty((n, n))
     kernels._householder_basis(B, R, Q)
-    np.testing.assert_allclose(Q.T @ Q, np.eye(9), rtol=0, atol=1e-14)
-    np.testing.assert_allclose(Q[:, :4] @ R, B.T, rtol=0, atol=1e-14)
-    np.testing.assert_allclose(B @ Q[:, 4:], 0.0, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(Q.T @ Q, np.eye(n), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(Q[:, :m] @ R, B.T, rtol=0, atol=1e-14 * np.sqrt(m))
+    np.testing.assert_allclose(B @ Q[:, m:], 0.0, rtol=0, atol=1e-14 * np.sqrt(m))
     assert np.all(np.tril(R, -1) == 0.0)
 
 

@@ -99,11 +99,7 @@ def cascade_levels(
         if identity:
             y[:] = u
         else:
-            for i in range(ny):
-                s = 0.0
-                for c in range(dim):
-                    s += N[i, c] * u[c]
-                y[i] += s
+            _add_product(N, u, y)
         if k + 1 < levels and rows > 0:
             basis = np.zeros((0, 0)) if identity else N
             if rows < dim:
@@ -112,6 +108,33 @@ def cascade_levels(
                 N_new, P_new = hand_down(G, rows, sigma0[k], sv_tolerance, basis, penalty)
             keep_freedom(N_new, P_new, state, N_store, P_store)
     return levels
+
+
+@kernel
+def _add_product(N, u, y):
+    r""":math:`y \mathrel{+}= N u`, each row's sum in the order of the columns, four
+    rows side by side (independent sums: the same to the bit as one by one)."""
+    ny, dim = N.shape
+    i = 0
+    while i + 3 < ny:
+        s0 = s1 = s2 = s3 = 0.0
+        for c in range(dim):
+            uc = u[c]
+            s0 += N[i, c] * uc
+            s1 += N[i + 1, c] * uc
+            s2 += N[i + 2, c] * uc
+            s3 += N[i + 3, c] * uc
+        y[i] += s0
+        y[i + 1] += s1
+        y[i + 2] += s2
+        y[i + 3] += s3
+        i += 4
+    while i < ny:
+        s = 0.0
+        for c in range(dim):
+            s += N[i, c] * u[c]
+        y[i] += s
+        i += 1
 
 
 @kernel
