@@ -54,20 +54,54 @@ def _cholesky(G, shift, L):
     lower triangle) into ``L``'s lower triangle, and its transpose into ``L``'s upper
     triangle (``L`` is then symmetric: :func:`_cholesky_solve` reads both triangles
     along rows); ``False`` when that matrix is not positive definite (or has a NaN).
-    By hand: numba's ``np.linalg.cholesky`` raises instead of reporting."""
+    By hand: numba's ``np.linalg.cholesky`` raises instead of reporting.
+
+    Row by row, :math:`L_{ij} = (G_{ij} - \sum_{k<j} L_{ik} L_{jk}) / L_{jj}` and
+    :math:`L_{ii} = \sqrt{G_{ii} - s - \sum_{k<i} L_{ik}^2}`, each sum in the order of
+    ``k``. The entries of a row are found four at a time: four sums that share
+    :math:`L_{ik}` run side by side, each in its own order, then the few terms among
+    the four themselves, so the result is the same to the bit as one entry at a time,
+    without each addition waiting on the one before (which bounds a single running
+    sum's speed). In one function: as a called kernel, the block ran slower than the
+    plain loop."""
     n = G.shape[0]
     for i in range(n):
-        for j in range(i + 1):
-            s = G[i, j] - (shift if i == j else 0.0)
+        j = 0
+        while j + 3 < i:
+            s0, s1, s2, s3 = G[i, j], G[i, j + 1], G[i, j + 2], G[i, j + 3]
+            for k in range(j):
+                a = L[i, k]
+                s0 -= a * L[j, k]
+                s1 -= a * L[j + 1, k]
+                s2 -= a * L[j + 2, k]
+                s3 -= a * L[j + 3, k]
+            x0 = s0 / L[j, j]
+            s1 -= x0 * L[j + 1, j]
+            x1 = s1 / L[j + 1, j + 1]
+            s2 -= x0 * L[j + 2, j]
+            s2 -= x1 * L[j + 2, j + 1]
+            x2 = s2 / L[j + 2, j + 2]
+            s3 -= x0 * L[j + 3, j]
+            s3 -= x1 * L[j + 3, j + 1]
+            s3 -= x2 * L[j + 3, j + 2]
+            x3 = s3 / L[j + 3, j + 3]
+            L[i, j] = L[j, i] = x0
+            L[i, j + 1] = L[j + 1, i] = x1
+            L[i, j + 2] = L[j + 2, i] = x2
+            L[i, j + 3] = L[j + 3, i] = x3
+            j += 4
+        while j < i:
+            s = G[i, j]
             for k in range(j):
                 s -= L[i, k] * L[j, k]
-            if i == j:
-                if not s > 0.0:
-                    return False
-                L[i, i] = np.sqrt(s)
-            else:
-                L[i, j] = s / L[j, j]
-                L[j, i] = L[i, j]
+            L[i, j] = L[j, i] = s / L[j, j]
+            j += 1
+        s = G[i, i] - shift
+        for k in range(i):
+            s -= L[i, k] * L[i, k]
+        if not s > 0.0:
+            return False
+        L[i, i] = np.sqrt(s)
     return True
 
 
@@ -565,35 +599,60 @@ def _reflectors(B, R):
         norm = np.sqrt(norm)
         if norm == 0.0:
             continue
-        # The reflection maps the column onto -sign(a_jj) ‖a‖ e_j: no cancellation.
+        # The reflection maps the column onto -sign(a_jj) ‖a‖ e_j: no cancellation,
+        # and v = a - alpha e_j has ‖v‖² = 2 ‖a‖ (‖a‖ + |a_jj|) exactly (no sum).
         alpha = -norm if work[j, j] >= 0.0 else norm
-        length = 0.0
         for i in range(j, n):
             V[j, i] = work[j, i]
         V[j, j] -= alpha
-        for i in range(j, n):
-            length += V[j, i] * V[j, i]
-        tau[j] = 2.0 / length
-        for c in range(j, m):
+        tau[j] = 1.0 / (norm * (norm + abs(work[j, j])))
+        # The columns' products with v_j are independent sums: four side by side (each
+        # in its own order, so the same to the bit), then their updates.
+        c = j + 1
+        while c + 3 < m:
+            s0 = s1 = s2 = s3 = 0.0
+            for i in range(j, n):
+                v = V[j, i]
+                s0 += v * work[c, i]
+                s1 += v * work[c + 1, i]
+                s2 += v * work[c + 2, i]
+                s3 += v * work[c + 3, i]
+            s0, s1, s2, s3 = s0 * tau[j], s1 * tau[j], s2 * tau[j], s3 * tau[j]
+            for i in range(j, n):
+                v = V[j, i]
+                work[c, i] -= s0 * v
+                work[c + 1, i] -= s1 * v
+                work[c + 2, i] -= s2 * v
+                work[c + 3, i] -= s3 * v
+            c += 4
+        while c < m:
             s = 0.0
             for i in range(j, n):
                 s += V[j, i] * work[c, i]
             s *= tau[j]
             for i in range(j, n):
                 work[c, i] -= s * V[j, i]
+            c += 1
+        work[j, j] = alpha  # what the reflection makes of its own column (R reads no more)
     for i in range(m):
         for c in range(m):
             R[i, c] = work[c, i] if c >= i else 0.0
     # Q = H_0 H_1 … H_{m-1} = I - Vᵀ T V: two matrix products instead of m rank-one
-    # updates wherever Q is applied.
+    # updates wherever Q is applied. T (dlarft's recurrence) needs v_c · v_j for
+    # c < j only, both zero before j: by loops, a fraction of the full V Vᵀ.
     T = np.zeros((m, m))
-    Y = _product(V, V.T)
+    overlap = np.empty(m)
     for j in range(m):
         T[j, j] = tau[j]
+        for c in range(j):
+            s = 0.0
+            for i in range(j, n):
+                s += V[c, i] * V[j, i]
+            overlap[c] = s
         for k in range(j):
             s = 0.0
             for c in range(k, j):
-                s += T[k, c] * Y[c, j]
+                s += T[k, c] * overlap[c]
             T[k, j] = -tau[j] * s
     return V, T
 
@@ -732,11 +791,26 @@ def row_space_minimiser(MN, r, damping, C, lower, upper, u):
     rows, dim = MN.shape
     K = np.empty((rows, rows))
     for i in range(rows):
-        for j in range(i + 1):
+        j = 0
+        while j + 3 <= i:  # four independent sums side by side, each in its order
+            s0 = s1 = s2 = s3 = 0.0
+            for c in range(dim):
+                a = MN[i, c]
+                s0 += a * MN[j, c]
+                s1 += a * MN[j + 1, c]
+                s2 += a * MN[j + 2, c]
+                s3 += a * MN[j + 3, c]
+            K[i, j] = K[j, i] = s0
+            K[i, j + 1] = K[j + 1, i] = s1
+            K[i, j + 2] = K[j + 2, i] = s2
+            K[i, j + 3] = K[j + 3, i] = s3
+            j += 4
+        while j <= i:
             s = 0.0
             for c in range(dim):
                 s += MN[i, c] * MN[j, c]
             K[i, j] = K[j, i] = s
+            j += 1
         K[i, i] += damping
     L = np.empty((rows, rows))
     if not _cholesky(K, 0.0, L):
