@@ -20,6 +20,9 @@ loop:
 
 Every figure is the median, over ``--repeats`` rounds taken in turns, of the round's
 fastest of ``--calls`` calls (the fastest is the one the machine's load touched least).
+Before every call, each array the kernels were handed is put back as the step handed
+it over (untimed): some kernels keep state in theirs (the cascade's stores and
+working sets), and every replay does the step's own work.
 
     python benchmarks/kernel_share.py                 # skate, Go1, G1, arm
     python benchmarks/kernel_share.py --only skate arm
@@ -56,11 +59,15 @@ WARM_STEPS = 100
 Kernel = tuple[str, Callable[..., object], tuple[object, ...]]
 
 
-def captured_kernels(step: Callable[[], object]) -> list[Kernel]:
+def captured_kernels(step: Callable[[], object]) -> tuple[list[Kernel], Callable[[], None]]:
     """The kernels one call of ``step`` calls from Python, in order, with their
-    arguments: every numba dispatcher a chester_qp module holds is wrapped for the
-    call, then put back."""
+    arguments (every numba dispatcher a chester_qp module holds is wrapped for the
+    call, then put back), and what puts every array they were handed back as it was
+    when handed over: a kernel writes into some of them (its outputs, and state it
+    keeps from call to call, as the cascade's stores and working sets), and a replay
+    must start from the step's own inputs to do the step's work."""
     calls: list[Kernel] = []
+    states: list[list[object]] = []
     wrapped = []
     for name, module in list(sys.modules.items()):
         if not name.startswith("chester_qp") or module is None:
@@ -69,7 +76,9 @@ def captured_kernels(step: Callable[[], object]) -> list[Kernel]:
             if isinstance(value, CPUDispatcher):
 
                 def spy(*args, _kernel=value, _name=attr):
+                    # The arrays as the kernel is handed them (it may write into them).
                     calls.append((_name, _kernel, args))
+                    states.append([x.copy() if isinstance(x, np.ndarray) else x for x in args])
                     return _kernel(*args)
 
                 wrapped.append((module, attr, value))
@@ -79,7 +88,19 @@ def captured_kernels(step: Callable[[], object]) -> list[Kernel]:
     finally:
         for module, attr, value in wrapped:
             setattr(module, attr, value)
-    return calls
+    # An array handed to several kernels is put back as the first one was handed it.
+    first: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for (_, _, args), state in zip(calls, states):
+        for x, kept in zip(args, state):
+            # A read-only array (a task's kept target) no kernel can write into.
+            if isinstance(x, np.ndarray) and x.flags.writeable and id(x) not in first:
+                first[id(x)] = (x, kept)
+
+    def restore() -> None:
+        for array, kept in first.values():
+            np.copyto(array, kept)
+
+    return calls, restore
 
 
 def chained(kernels: list[Kernel]) -> tuple[Callable[..., object], Callable[..., object]]:
@@ -93,10 +114,11 @@ def chained(kernels: list[Kernel]) -> tuple[Callable[..., object], Callable[...,
     return numba.njit(namespace["chain"]), numba.njit(namespace["nothing"])
 
 
-def fastest(call: Callable[[], object], calls: int) -> float:
-    """The fastest of ``calls`` calls, in µs."""
+def fastest(call: Callable[[], object], calls: int, reset: Callable[[], None]) -> float:
+    """The fastest of ``calls`` calls, in µs, each after ``reset()`` (not timed)."""
     clock, best = time.perf_counter_ns, np.inf
     for _ in range(calls):
+        reset()
         start = clock()
         call()
         best = min(best, clock() - start)
@@ -106,11 +128,12 @@ def fastest(call: Callable[[], object], calls: int) -> float:
 def measure(controller: cq.Controller, q: np.ndarray, dt: float, repeats: int, calls: int):
     """Medians over ``repeats`` rounds of the figures of the module's docstring, and
     the names of the kernels a step calls."""
-    kernels = captured_kernels(lambda: controller.step(q, dt))
+    kernels, restore = captured_kernels(lambda: controller.step(q, dt))
     args = tuple(a for _, _, a in kernels)
     chain, nothing = chained(kernels)
     chain(args)
     nothing(args)
+    restore()
     model, data = controller.configuration.model, controller.configuration.data
 
     def from_python() -> None:
@@ -125,10 +148,10 @@ def measure(controller: cq.Controller, q: np.ndarray, dt: float, repeats: int, c
         "arguments alone": lambda: nothing(args),
         "mj_kinematics": lambda: mujoco.mj_kinematics(model, data),
     }
-    rounds = {name: [] for name in parts}
+    rounds: dict[str, list[float]] = {name: [] for name in parts}
     for _ in range(repeats):
         for name, call in parts.items():
-            rounds[name].append(fastest(call, calls))
+            rounds[name].append(fastest(call, calls, restore))
     medians = {name: float(np.median(v)) for name, v in rounds.items()}
     arrays = sum(isinstance(x, np.ndarray) for a in args for x in a)
     return medians, [n for n, _, _ in kernels], arrays
