@@ -350,14 +350,19 @@ def main() -> None:
             for _ in range(args.repeats):
                 for c in contenders:  # taking turns within every repeat
                     rollout(c, robot, q0, specs, args.steps, results[c.name])
-        mink_us = stats(results[peer.name].samples).median
+        mink_repeats = [float(np.median(s)) for s in results[peer.name].samples]
         for c in contenders:
             r, st = results[c.name], stats(results[c.name].samples)
-            ratio = st.median / mink_us
+            # The ratio repeat by repeat (the contender's median over mink's in the
+            # same repeat), then the median of those: a change of the machine's speed
+            # from one repeat to the next touches both sides of each ratio.
+            ratios = [float(np.median(s)) / m for s, m in zip(r.samples, mink_repeats)]
+            ratio = float(np.median(ratios))
             rows.append([
                 name, f"{source} ({path.name})", robot.nv, c.name, f"{st.median:.0f}",
                 f"{st.p10:.0f}–{st.p90:.0f}", f"{st.spread:.0f}", f"{ratio:.2f}",
-                f"{r.error:.1e}", r.violations, f"{r.excess:.0e}" if r.violations else "0",
+                f"{min(ratios):.2f}–{max(ratios):.2f}", f"{r.error:.1e}", r.violations,
+                f"{r.excess:.0e}" if r.violations else "0",
             ])  # fmt: skip
             mode = c.name.split()[0]
             if mode in GOALS:
@@ -371,11 +376,14 @@ def main() -> None:
                 )
 
     headers = ["robot", "model", "nv", "contender", "median µs", "p10–p90 µs", "spread %",
-               "× mink", "level-0 error max (m)", "limit violations", "largest excess"]  # fmt: skip
+               "× mink", "× mink by repeat", "level-0 error max (m)", "limit violations",
+               "largest excess"]  # fmt: skip
     notes = [
         f"{args.repeats} repeats × {args.steps} steps of {DT} s per contender, taking turns, "
         f"timed by {'wall time' if args.clock == 'wall' else 'the process CPU time'}; "
-        "spread: range of the per-repeat medians over the median",
+        "spread: range of the per-repeat medians over the median; × mink: the median over "
+        "the repeats of the contender's median over mink's in the same repeat (by repeat: "
+        "their range)",
         "goals: hqp + daqp ≤ 0.5 × mink, weighted + daqp ≤ 0.3 × mink, level-0 error no "
         "worse than mink's, 0 limit violations",
         *verdicts,
