@@ -45,7 +45,7 @@ ROBOT_TABLES = ("scenario", "render")
 # worker then builds once, not once per rollout, and the sweeps of one process check
 # their spaces on one. Robots are shared by the runs of a scenario anyway (none
 # changes one).
-_last_robot: dict[str, tuple[str, Robot]] = {}
+_last_robot: dict[str, tuple[str, Robot, tuple[int, int] | None]] = {}
 
 
 def keeps_robot(key: str) -> bool:
@@ -65,17 +65,36 @@ def _robot_key(scenario_sha256: str, overrides: Mapping[str, Any]) -> str:
 def known_robot(scenario_sha256: str, overrides: Mapping[str, Any]) -> Robot | None:
     """The robot this process last kept (:func:`remember_robot`) for the scenario file
     of that hash loaded with ``overrides``, if their overrides of
-    :data:`ROBOT_TABLES` are the same, else None."""
+    :data:`ROBOT_TABLES` are the same and the robot's model file is as it was then,
+    else None."""
     last = _last_robot.get("last")  # read once: a worker's threads share it
     if last is None or last[0] != _robot_key(scenario_sha256, overrides):
         return None
-    return last[1]
+    robot, stamp = last[1], last[2]
+    if _file_stamp(robot) != stamp:  # the model file was edited since: load it anew
+        return None
+    return robot
 
 
 def remember_robot(scenario_sha256: str, overrides: Mapping[str, Any], robot: Robot) -> None:
     """Keep ``robot``, loaded from the scenario file of that hash with ``overrides``,
     for the next loads of that scenario in this process (:func:`known_robot`)."""
-    _last_robot["last"] = (_robot_key(scenario_sha256, overrides), robot)
+    _last_robot["last"] = (_robot_key(scenario_sha256, overrides), robot, _file_stamp(robot))
+
+
+def _file_stamp(robot: Robot) -> tuple[int, int] | None:
+    """The size and modification time of the robot's model file (None for a model
+    given in memory, or a file no longer there): an edit of the file between two
+    sweeps of one process is seen, so that their rollouts never run an older model
+    (a file the model includes is not stamped: a new process reads it anew)."""
+    path = robot.path
+    if path is None:
+        return None
+    try:
+        stat = path.stat()
+    except OSError:
+        return None
+    return stat.st_size, stat.st_mtime_ns
 
 
 def flatten(summary: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
