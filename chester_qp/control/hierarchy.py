@@ -66,9 +66,11 @@ from ..solvers import QPBackend
 from .active_set import WorkingSet, dense_qp, warm_dense_qp
 from .cascade_kernel import cascade_levels, cascade_stop, cascade_stop_size, keep_freedom
 from .wanted_change import floor_weak_directions
+from .weighted_kernel import weighted_qp
 
 __all__ = [
     "CompiledCascade",
+    "CompiledWeighted",
     "HierarchyResult",
     "Level",
     "bound_violation",
@@ -191,6 +193,19 @@ def _solve_qp(
                 return free, None
         elif dense_qp(H, g, C, lower, upper, 0, free, _NO_VALUES) >= 0:  # no multipliers
             return free, None
+    return _backend_solve(backends, level, H, g, C, lower, upper)
+
+
+def _backend_solve(
+    backends: Sequence[QPBackend],
+    level: int,
+    H: np.ndarray,
+    g: np.ndarray,
+    C: np.ndarray | None,
+    lower: np.ndarray | None,
+    upper: np.ndarray | None,
+) -> tuple[np.ndarray, str | None]:
+    """:func:`_solve_qp`'s backends, in turn, until one solves the QP."""
     failures = []
     for i, backend in enumerate(backends):
         try:
@@ -808,3 +823,66 @@ def _weighted_slacks(
         np.concatenate([lower, low]),
         np.concatenate([upper, high]),
     )
+
+
+class CompiledWeighted:
+    """The weighted mode's one QP of a stack without inequality rows or curvature
+    floors, under hard inequalities kept from step to step, in one compiled call
+    (:func:`~chester_qp.control.weighted_kernel.weighted_qp`): the normal equations
+    and the compiled dual active-set method, started from the last step's working set,
+    as :func:`solve_weighted_rows` takes them one after the other. When that method
+    leaves the QP to a backend, the backends solve it as there (:func:`_solve_qp`).
+
+    Parameters
+    ----------
+    level_slices
+        The rows of every level in ``M``, for the residuals of the result.
+    unknowns
+        The size of ``y``.
+    backends
+        The QP backend, then fall-backs; the first is exact
+        (:attr:`~chester_qp.solvers.QPBackend.exact`).
+    damping
+        ``ε``.
+    """
+
+    def __init__(
+        self,
+        level_slices: Sequence[slice],
+        unknowns: int,
+        backends: Sequence[QPBackend],
+        damping: float,
+    ) -> None:
+        self.slices, self.unknowns = list(level_slices), unknowns
+        self.backends = list(backends)
+        self.damping = float(damping) + _REGULARISATION
+        self.working = WorkingSet()
+
+    def solve(
+        self,
+        M: np.ndarray,
+        b: np.ndarray,
+        row_weights: np.ndarray,
+        C: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+    ) -> HierarchyResult:
+        """:func:`solve_weighted_rows` of ``M``, ``b`` and ``row_weights`` under
+        ``lower ≤ C y ≤ upper``, without inequality rows or curvature floors.
+
+        Raises
+        ------
+        SolverError
+            If no backend solves the QP.
+        """
+        ny = self.unknowns
+        H, g, y = np.empty((ny, ny)), np.empty(ny), np.empty(ny)
+        sides = self.working.sides(C.shape[0])
+        start = time.perf_counter()
+        fallback = None
+        if weighted_qp(M, b, row_weights, self.damping, C, lower, upper, sides, H, g, y) < 0:
+            y, fallback = _backend_solve(self.backends, 0, H, g, C, lower, upper)
+        elapsed = time.perf_counter() - start
+        return HierarchyResult(
+            y, [ny] * len(self.slices), [elapsed], fallback, [], stacked=(M, b, self.slices)
+        )

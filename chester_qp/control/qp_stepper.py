@@ -23,6 +23,7 @@ from ..tasks import Task
 from .active_set import WorkingSet
 from .hierarchy import (
     CompiledCascade,
+    CompiledWeighted,
     HierarchyResult,
     Level,
     bound_violation,
@@ -294,6 +295,20 @@ class QPStepper:
                 settings.singular_threshold,
                 settings.sv_tolerance,
             )
+        # The weighted QP of such a stack, under hard inequalities that keep their
+        # meaning from step to step (the joints' position bounds), is solved in one
+        # compiled call when its first backend is exact.
+        self._compiled_weighted: CompiledWeighted | None = None
+        if (
+            settings.mode == "weighted"
+            and not stack.has_bounds
+            and not settings.residual_damping
+            and settings.backends[0].exact
+            and reduction.box_only
+        ):
+            self._compiled_weighted = CompiledWeighted(
+                stack.level_slices, reduction.unknowns, settings.backends, settings.damping[0]
+            )
         # Without a curved task in level 0 its value is the step's prediction:
         # nothing to correct, and nothing to pay for.
         self._corrector = corrector if corrector is not None and corrector.active else None
@@ -393,6 +408,9 @@ class QPStepper:
             return self._solve_bounded(M, b, C, lower, upper, bounds)
         if self._compiled is not None:
             return self._compiled.solve(M, b, C, lower, upper)
+        if self._compiled_weighted is not None and C is not None:
+            assert lower is not None and upper is not None
+            return self._compiled_weighted.solve(M, b, self._row_weights, C, lower, upper)
         if s.mode == "hqp":
             slices = self.stack.level_slices
             return self._cascade(M, b, slices, [Level(M[r], b[r]) for r in slices], C, lower, upper)

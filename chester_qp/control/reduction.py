@@ -201,6 +201,13 @@ class Reduction:
         """Dimension of ``y``."""
         return self._unknowns
 
+    @property
+    def box_only(self) -> bool:
+        """Whether a step's only hard inequalities are the joints' position bounds:
+        the same rows at every step, whose sides a QP's working set keeps from one step
+        to the next."""
+        return self._box is not None
+
     def of_type(self, kind: type) -> list[Constraint]:
         """The constraints of one type (for a controller's attributes)."""
         return [c for c in self.constraints if isinstance(c, kind)]
