@@ -32,7 +32,9 @@ Every contender runs its own closed loop from the same start over the same goals
 the contenders take turns within every repeat. A step's time covers setting its
 targets and the whole step (mink: configuration update, targets, ``solve_ik`` and
 integration); the goals' trajectories (the same numbers for every contender) are
-worked out before the clock runs. The level-0 error is the largest distance of a
+worked out before the clock runs, and the errors and limits are measured after
+each pass, from the configurations it kept (nothing of this script runs between two
+timed steps). The level-0 error is the largest distance of a
 level-0 frame from its goal after a step; a limit violation is a step that ends
 outside a joint limit by more than 1e-9 (the largest excess, in rad or m, is in the
 last column).
@@ -288,20 +290,25 @@ def goal_plan(specs: list[Spec], steps: int) -> list[list[tuple[np.ndarray, np.n
 
 
 def rollout(contender, robot: cq.Robot, q0: np.ndarray, specs: list[Spec], steps: int, res: Result):
-    """One closed loop of ``steps`` steps; times each step, records errors and limits."""
+    """One closed loop of ``steps`` steps; times each step, then measures every step's
+    errors and limits from the configurations it kept (measuring between the steps
+    would leave the next step a cache the measurement used, a cost of this script,
+    not of the contender)."""
     level0 = [s for s in specs if s.level == 0 and s.kind in ("point", "frame")]
     plan = goal_plan(specs, steps)
     q = q0.copy()
     contender.step(q, plan[0])  # warm-up (compiled kernels, workspaces), not kept
     out = np.empty(steps)
+    configurations = np.empty((steps, q.size))
     clock = CLOCK[0]
     for k in range(1, steps + 1):
-        t = k * DT
         start = clock()
         q = contender.step(q, plan[k - 1])
         out[k - 1] = clock() - start
+        configurations[k - 1] = q
+    for k, q in enumerate(configurations, start=1):
         for s in level0:
-            e = np.linalg.norm(robot.frame_position(q, s.frame) - s.goal(t)[0])
+            e = np.linalg.norm(robot.frame_position(q, s.frame) - s.goal(k * DT)[0])
             res.error = max(res.error, float(e))
         excess = float(np.max(np.maximum(robot.lower - q, q - robot.upper)))
         res.violations += excess > 1e-9
