@@ -292,8 +292,8 @@ def goal_plan(specs: list[Spec], steps: int) -> list[list[tuple[np.ndarray, np.n
 def rollout(contender, robot: cq.Robot, q0: np.ndarray, specs: list[Spec], steps: int, res: Result):
     """One closed loop of ``steps`` steps; times each step, then measures every step's
     errors and limits from the configurations it kept (measuring between the steps
-    would leave the next step a cache the measurement used, a cost of this script,
-    not of the contender)."""
+    would leave the next step a cache the measurement used: a cost of this script,
+    not of the contender, and a larger share of a short step than of a long one)."""
     level0 = [s for s in specs if s.level == 0 and s.kind in ("point", "frame")]
     plan = goal_plan(specs, steps)
     q = q0.copy()
