@@ -42,7 +42,9 @@ __all__ = [
     "reduce_rows",
     "restore_and_clip",
     "restrict_level",
+    "row_space_factor",
     "row_space_minimiser",
+    "row_space_times",
     "squares_finite",
     "step_change",
 ]
@@ -781,18 +783,17 @@ def free_minimiser(H, g, C, lower, upper, u):
 
 
 @kernel
-def row_space_minimiser(MN, r, damping, C, lower, upper, u):
-    r""":func:`free_minimiser` of a level's cost without a price from above,
-    :math:`H = (MN)^T MN + \varepsilon I`, :math:`g = -(MN)^T r`, worked in the row
-    space: :math:`u = (MN)^T (MN\,(MN)^T + \varepsilon I)^{-1} r` (the same
-    minimiser, from a ``rows × rows`` factorisation instead of ``dim × dim``: a
-    humanoid's feet, 12 rows among 35 dofs). Into ``u``; whether it is finite and
-    meets :math:`l \le C u \le h` (``C`` with no rows: nothing to meet)."""
+def row_space_factor(MN, damping, L):
+    r"""The lower Cholesky factor of a level's row-space matrix
+    :math:`K = MN\,(MN)^T + \varepsilon I` (``rows × rows``) into ``L`` (as
+    :func:`cholesky` leaves it), and whether it exists. Each entry of :math:`K` is
+    summed along the columns in order; four entries side by side (independent sums:
+    the same to the bit as one by one)."""
     rows, dim = MN.shape
     K = np.empty((rows, rows))
     for i in range(rows):
         j = 0
-        while j + 3 <= i:  # four independent sums side by side, each in its order
+        while j + 3 <= i:
             s0 = s1 = s2 = s3 = 0.0
             for c in range(dim):
                 a = MN[i, c]
@@ -812,17 +813,39 @@ def row_space_minimiser(MN, r, damping, C, lower, upper, u):
             K[i, j] = K[j, i] = s
             j += 1
         K[i, i] += damping
-    L = np.empty((rows, rows))
-    if not _cholesky(K, 0.0, L):
-        return False
+    return _cholesky(K, 0.0, L)
+
+
+@kernel
+def row_space_times(MN, L, v, out):
+    r""":math:`(MN)^T K^{-1} v` into ``out`` (``(dim,)``), with ``L`` the factor of
+    :math:`K` from :func:`row_space_factor` and ``v`` of one entry per row: the
+    level's free minimiser for :math:`v = r`."""
+    rows, dim = MN.shape
     z = np.empty(rows)
-    _cholesky_solve(L, r, z)
+    _cholesky_solve(L, v, z)
     for c in range(dim):
-        u[c] = 0.0
+        out[c] = 0.0
     for i in range(rows):
         zi = z[i]
         for c in range(dim):
-            u[c] += MN[i, c] * zi
+            out[c] += MN[i, c] * zi
+
+
+@kernel
+def row_space_minimiser(MN, r, damping, C, lower, upper, u):
+    r""":func:`free_minimiser` of a level's cost without a price from above,
+    :math:`H = (MN)^T MN + \varepsilon I`, :math:`g = -(MN)^T r`, worked in the row
+    space: :math:`u = (MN)^T (MN\,(MN)^T + \varepsilon I)^{-1} r` (the same
+    minimiser, from a ``rows × rows`` factorisation instead of ``dim × dim``: a
+    humanoid's feet, 12 rows among 35 dofs; :func:`row_space_factor`,
+    :func:`row_space_times`). Into ``u``; whether it is finite and meets
+    :math:`l \le C u \le h` (``C`` with no rows: nothing to meet)."""
+    rows, dim = MN.shape
+    L = np.empty((rows, rows))
+    if not row_space_factor(MN, damping, L):
+        return False
+    row_space_times(MN, L, r, u)
     for c in range(dim):
         if not np.isfinite(u[c]):
             return False

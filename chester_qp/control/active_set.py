@@ -70,7 +70,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..jit import kernel
-from ..kernels import cholesky, cholesky_solve
+from ..kernels import cholesky, cholesky_solve, row_space_factor, row_space_times
 
 __all__ = [
     "ADD_TOLERANCE",
@@ -87,7 +87,9 @@ __all__ = [
     "STATIONARITY_TOLERANCE",
     "WorkingSet",
     "dense_qp",
+    "holds_any",
     "kkt_holds",
+    "row_space_qp",
     "solve_dense_qp",
     "warm_dense_qp",
 ]
@@ -324,12 +326,88 @@ def warm_dense_qp(H, g, C, lower, upper, max_iterations, u, multipliers, working
 
 
 @kernel
+def row_space_qp(MN, r, damping, H, g, C, lower, upper, u, multipliers, working):
+    r""":func:`warm_dense_qp` of a priority level's QP whose cost has no price from
+    above, :math:`H = (MN)^T MN + \varepsilon I`, :math:`g = -(MN)^T r`
+    (``MN`` of fewer rows than unknowns, :math:`\varepsilon > 0`), with the guess
+    ``working`` tried first in the level's row space.
+
+    With :math:`K = MN\,(MN)^T + \varepsilon I` (``rows × rows``), the Woodbury
+    identity gives :math:`H^{-1} = \varepsilon^{-1} (I - (MN)^T K^{-1} MN)`, so the
+    method's pieces for the guess's rows :math:`W` (the module's docstring) need no
+    ``dim × dim`` factorisation: :math:`u_0 = (MN)^T K^{-1} r`,
+    :math:`Y_W^T = H^{-1} C_W^T = \varepsilon^{-1} (C_W^T - (MN)^T K^{-1} MN\,C_W^T)`,
+    then :math:`S_W = C_W Y_W^T`, :math:`\lambda_W = S_W^{-1}(C_W u_0 - b_W)`,
+    :math:`u = u_0 - Y_W^T \lambda_W` and the same refinements as the method's end.
+    (A direction :math:`H^{-1}` stretches, by :math:`1/\varepsilon`, carries the
+    same :math:`\operatorname{cond}(H)` ulps of round-off as a Cholesky solve with
+    :math:`H` does.) The point is accepted only if it passes :func:`kkt_holds` with
+    ``H`` and ``g``: then it is the QP's unique minimiser, and ``working`` stays as
+    it is. Otherwise (an empty guess, a wrong one: a joint left its limit or another
+    reached one) :func:`warm_dense_qp` runs from the guess as it would without this
+    step. Arguments and return as :func:`warm_dense_qp` (``max_iterations``: its
+    default)."""
+    m = C.shape[0]
+    if working.size == m and damping > 0.0 and holds_any(working):
+        lam = np.empty(m)
+        if _row_space_held(MN, r, damping, C, lower, upper, working, u, lam) and kkt_holds(
+            H, g, C, lower, upper, u, lam
+        ):
+            for i in range(multipliers.size):
+                multipliers[i] = lam[i]
+            return 0
+    return warm_dense_qp(H, g, C, lower, upper, 0, u, multipliers, working)
+
+
+@kernel
+def _row_space_held(MN, r, damping, C, lower, upper, working, u, lam):
+    """:func:`row_space_qp`'s point from the guess ``working``, into ``u`` and
+    ``lam``; ``False`` when the guess holds a row at an infinite side, more rows than
+    unknowns, or rows whose Schur complement is not positive definite."""
+    rows, n = MN.shape
+    m = C.shape[0]
+    work = np.empty(n, dtype=np.int64)
+    side = np.zeros(m)
+    k = 0
+    for i in range(m):
+        s = working[i]
+        if s == 0.0:
+            continue
+        bound = upper[i] if s > 0.0 else lower[i]
+        if k == n or not np.isfinite(bound):
+            return False
+        work[k] = i
+        side[i] = 1.0 if s > 0.0 else -1.0
+        k += 1
+    L = np.empty((rows, rows))
+    if not row_space_factor(MN, damping, L):
+        return False
+    u0 = np.empty(n)
+    row_space_times(MN, L, r, u0)
+    Y = np.empty((m, n))  # row i: H⁻¹ c_iᵀ, for the guess's rows only
+    t = np.empty(rows)
+    for a in range(k):
+        i = work[a]
+        for p in range(rows):
+            t[p] = _dot(MN[p], C[i])
+        row_space_times(MN, L, t, Y[i])
+        for j in range(n):
+            Y[i, j] = (C[i, j] - Y[i, j]) / damping
+    if _working_set_answer(C, lower, upper, u0, Y, work, side, lam, k, u) < 0:
+        return False
+    for j in range(n):
+        if not np.isfinite(u[j]):
+            return False
+    return True
+
+
+@kernel
 def _solve_from(H, g, C, lower, upper, max_iterations, u, multipliers, working):
     """:func:`warm_dense_qp`'s work; ``working`` is written on success only."""
     n = g.size
     m = C.shape[0]
     warm = working.size == m
-    if warm and _holds_any(working):
+    if warm and holds_any(working):
         # The last answer's joints on their limits, tried before anything else.
         lam = np.empty(m)
         if _held_boxes(H, g, C, lower, upper, working, u, lam):
@@ -355,7 +433,7 @@ def _solve_from(H, g, C, lower, upper, max_iterations, u, multipliers, working):
     lam = np.zeros(m)
     in_work = np.zeros(m, dtype=np.bool_)
     k = 0
-    if warm and _holds_any(working):
+    if warm and holds_any(working):
         k = _warm_start(C, lower, upper, L, u0, Y, has_y, work, side, lam, in_work, working, u)
     steps = 0
     while True:
@@ -388,7 +466,7 @@ def _solve_from(H, g, C, lower, upper, max_iterations, u, multipliers, working):
 
 
 @kernel
-def _holds_any(working):
+def holds_any(working):
     """Whether a guess of the working set holds a row (most steps' guess is empty:
     nothing to set up for it)."""
     for i in range(working.size):

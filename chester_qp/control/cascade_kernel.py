@@ -19,7 +19,7 @@ from ..kernels import (
     restrict_level,
     row_space_minimiser,
 )
-from .active_set import warm_dense_qp
+from .active_set import holds_any, row_space_qp, warm_dense_qp
 
 __all__ = ["cascade_levels", "cascade_stop", "cascade_stop_size", "keep_freedom"]
 
@@ -36,7 +36,10 @@ def cascade_levels(
     active-set method (:func:`~chester_qp.control.active_set.dense_qp`, which starts
     from the unconstrained minimiser) or, for a level with fewer rows than freedom and
     no price from above, first by that minimiser in the row space
-    (:func:`row_space_minimiser`), :math:`y \mathrel{+}= N u` (in place), and its
+    (:func:`row_space_minimiser`) when its last answer held no bound, else by the
+    method from its last answer's bounds, tried in the row space first
+    (:func:`~chester_qp.control.active_set.row_space_qp`), :math:`y \mathrel{+}= N u`
+    (in place), and its
     weak directions handed down (:func:`hand_down`, :func:`hand_down_rows`), as
     :func:`chester_qp.control.hierarchy.solve_cascade` does level by level.
 
@@ -84,15 +87,24 @@ def cascade_levels(
         # its row space, and its hand-down needs only MN: no dim × dim work at all
         # unless a bound is active.
         in_rows = free[k] and priced == 0 and rows < dim
+        # A level whose last answer held a bound most likely holds it again: its guess
+        # is tried first, without the free minimiser's attempt.
+        guessed = holds_any(working[k])
         G = np.empty((0, 0))
-        if in_rows and row_space_minimiser(MN, r, damping[k], CN, lo, hi, u):
+        if in_rows and not guessed and row_space_minimiser(MN, r, damping[k], CN, lo, hi, u):
             working[k, :] = 0.0  # no active bound: the next start is the empty set
         else:
             G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
             level_cost(MN, r, damping[k], penalty, G, H, g)
-            solved = free[k] and (
-                warm_dense_qp(H, g, CN, lo, hi, 0, u, no_multipliers, working[k]) >= 0
-            )
+            if not free[k]:
+                solved = False
+            elif in_rows:
+                solved = (
+                    row_space_qp(MN, r, damping[k], H, g, CN, lo, hi, u, no_multipliers, working[k])
+                    >= 0
+                )
+            else:
+                solved = warm_dense_qp(H, g, CN, lo, hi, 0, u, no_multipliers, working[k]) >= 0
             if not solved:
                 _keep_stop(H, g, CN, lo, hi, MN, G, stop)
                 return k

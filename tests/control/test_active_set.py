@@ -349,3 +349,72 @@ def test_a_wrong_guess_is_dropped_and_a_failure_clears_the_guess():
                                       np.empty(2), np.zeros(0), sides)  # fmt: skip
     assert failed == active_set.INFEASIBLE
     np.testing.assert_array_equal(sides, 0.0)
+
+
+def level_sequence(rng, rows, dim, damping, steps=40):
+    """A priority level's QPs over a motion: ``rows`` task rows ``MN`` over ``dim``
+    directions, cost ``(MN)ᵀ MN + ε I`` without a price, and joint limits in the
+    freedom (rows of an orthonormal basis, each scaled: ``C N`` for box rows ``C``),
+    their bounds some near 0, so that a few hold step after step."""
+    N = np.linalg.qr(rng.normal(size=(dim + 8, dim)))[0]
+    C = rng.uniform(0.5, 2.0, size=(dim + 8, 1)) * N
+    upper = rng.uniform(0.002, 0.5, size=dim + 8)
+    lower = -rng.uniform(0.002, 0.5, size=dim + 8)
+    MN0, MN1 = rng.normal(size=(rows, dim)), 0.1 * rng.normal(size=(rows, dim))
+    r0, r1 = rng.normal(size=rows), rng.normal(size=rows)
+    for t in range(steps):
+        MN = MN0 + MN1 * np.sin(0.1 * t)
+        r = r0 + 0.3 * r1 * np.cos(0.15 * t)
+        H = MN.T @ MN + damping * np.eye(dim)
+        yield MN, r, H, -(MN.T @ r), C, lower, upper
+
+
+@pytest.mark.parametrize("damping", [1e-6, 1e-3])
+@pytest.mark.parametrize(("rows", "dim"), [(2, 31), (6, 29), (3, 5)])
+def test_the_row_space_guess_finds_the_cold_start_answer(rows, dim, damping):
+    """row_space_qp from the last answer's working set: the cold start's answer, its
+    own KKT conditions, and the guess accepted as it stands (status 0, sides
+    unchanged) on most steps that held a bound. Both solves carry about cond(H) ulps
+    of round-off (cond(H) reaches ~3e7 at ε = 1e-6: measured against a 40-digit
+    solve of the same working set, both miss by up to 8e-10 at |u| ~ 0.3), so they
+    agree to 4 cond(H) ulps of the answer's size."""
+    rng = np.random.default_rng(rows * 100 + dim)
+    sides = np.zeros(0)
+    held = at_once = 0
+    for MN, r, H, g, C, lower, upper in level_sequence(rng, rows, dim, damping):
+        cold = solve_dense_qp(H, g, C, lower, upper)
+        assert cold is not None
+        if sides.size != len(C):
+            sides = np.zeros(len(C))
+        guess = sides.copy()
+        u, multipliers = np.empty(dim), np.empty(len(C))
+        status = active_set.row_space_qp(MN, r, damping, H, g, C, lower, upper, u, multipliers,
+                                         sides)  # fmt: skip
+        assert status >= 0
+        tolerance = 4 * np.linalg.cond(H) * np.finfo(float).eps * max(np.abs(cold[0]).max(), 1.0)
+        np.testing.assert_allclose(u, cold[0], rtol=0, atol=tolerance)
+        assert_kkt(H, g, C, lower, upper, u, multipliers)
+        held += np.any(guess != 0)
+        at_once += status == 0 and np.any(guess != 0) and np.array_equal(guess, sides)
+    assert held > 10 and at_once > held // 2
+
+
+def test_a_wrong_row_space_guess_falls_back_to_the_method():
+    """A guess that holds rows the answer does not (or at a side no point reaches) is
+    refused by the KKT check, and the method then finds the cold start's answer."""
+    rng = np.random.default_rng(7)
+    MN, r, H, g, C, lower, upper = next(level_sequence(rng, 3, 9, 1e-4))
+    cold = solve_dense_qp(H, g, C, lower, upper)
+    assert cold is not None
+    for guess in (np.ones(len(C)), -np.ones(len(C)), rng.choice([-1.0, 0.0, 1.0], len(C))):
+        sides, u = guess.copy(), np.empty(9)
+        assert active_set.row_space_qp(MN, r, 1e-4, H, g, C, lower, upper, u, np.zeros(0),
+                                       sides) >= 0  # fmt: skip
+        np.testing.assert_allclose(u, cold[0], rtol=0, atol=1e-10)
+        assert not np.array_equal(sides, guess)
+    infinite = np.full(len(C), np.inf)
+    sides, u = np.ones(len(C)), np.empty(9)
+    assert active_set.row_space_qp(MN, r, 1e-4, H, g, C, -infinite, infinite, u, np.zeros(0),
+                                   sides) == 0  # fmt: skip
+    np.testing.assert_allclose(u, np.linalg.solve(H, -g), rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(sides, 0.0)

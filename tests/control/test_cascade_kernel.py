@@ -74,3 +74,40 @@ def test_a_level_marked_inexact_always_stops_the_call():
     H, g, *_ = cascade_stop(stop, 3, 0, 3)
     np.testing.assert_allclose(H, (1 + EPS) * np.eye(3), atol=1e-15)
     np.testing.assert_allclose(g, -np.ones(3), atol=1e-15)
+
+
+def test_a_level_that_held_bounds_starts_from_them_with_the_cold_answer():
+    # Level 1 (2 rows over the 6 directions level 0 leaves) pushes two joints past
+    # their limits. Called again with the working sets of that first call, the call
+    # tries level 1's held bounds first, in its row space: the same answer as from a
+    # cold start (to 1e-12: H's condition is ~1e7 and u ~ 0.1, so both solves carry
+    # a few 1e-13 of round-off), the same bounds held.
+    rng = np.random.default_rng(4)
+    ny = 8
+    M0, b0 = rng.normal(size=(2, ny)), 0.01 * rng.normal(size=2)
+    M1, b1 = rng.normal(size=(2, ny)), np.array([3.0, -2.0])
+    M2, b2 = np.eye(ny), np.zeros(ny)
+    M, b = np.vstack([M0, M1, M2]), np.concatenate([b0, b1, b2])
+    C, lower, upper = np.eye(ny), -0.1 * np.ones(ny), 0.1 * np.ones(ny)
+    starts = np.array([0, 2, 4, 4 + ny])
+    damping, sigma0 = np.full(3, EPS), np.full(3, 1e-3)
+
+    def call(working):
+        y, freedom = np.zeros(ny), np.full(3, -1)
+        k = cascade_levels(
+            M, b, starts, 0, y, np.array([-1, 0]), np.empty(ny * ny), np.empty(ny * ny),
+            C, lower, upper, damping, sigma0, 1e-9, np.ones(3, dtype=bool), freedom,
+            np.empty(cascade_stop_size(ny, ny, ny)), working,
+        )  # fmt: skip
+        assert k == 3
+        assert freedom.tolist() == [8, 6, 4]
+        return y
+
+    working = np.zeros((3, ny))
+    cold = call(working)
+    assert np.count_nonzero(working[1]) >= 2  # level 1 holds bounds
+    held = working.copy()
+    warm = call(working)
+    np.testing.assert_allclose(warm, cold, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(working, held)
+    assert np.all(C @ warm <= upper + 1e-12) and np.all(C @ warm >= lower - 1e-12)
