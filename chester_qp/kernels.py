@@ -692,9 +692,56 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
     :math:`N Q_2 = N_{:, m:} - (N V^T)(T V_{:, m:})`, a fraction of the work of
     :math:`N Q` when the rows are few (a centre of mass's 2 among 23 directions).
 
+    A level at the top (``N`` the identity, no price) whose rows are exactly zero on
+    some unknowns (a foot's rows on the joints of the other limbs) leaves each of
+    those unknowns free as it is, :math:`e_j` (:math:`MN\,e_j = 0`, price 0): the
+    factorisation is of the rows' other columns only (:func:`_hand_down_in_rows`;
+    G1's feet: 12 rows on 18 of 43 unknowns), their directions first, then the
+    :math:`e_j` in the order of the unknowns.
+
     ``N`` of shape ``(0, 0)`` stands for the identity, ``penalty`` of shape ``(0, 0)``
     for none. Returns ``(N W, P')``.
     """
+    rows, dim = MN.shape
+    if N.shape[0] > 0 or penalty.shape[0] > 0:
+        return _hand_down_in_rows(MN, sigma0, sv_tolerance, N, penalty)
+    used = np.zeros(dim, dtype=np.bool_)
+    count = 0
+    for c in range(dim):
+        for i in range(rows):
+            if MN[i, c] != 0.0:
+                used[c] = True
+                count += 1
+                break
+    if count == dim or count <= rows:
+        return _hand_down_in_rows(MN, sigma0, sv_tolerance, N, penalty)
+    support = np.flatnonzero(used)
+    compact = np.empty((rows, count))
+    for i in range(rows):
+        for a in range(count):
+            compact[i, a] = MN[i, support[a]]
+    W_used, P_used = _hand_down_in_rows(compact, sigma0, sv_tolerance, N, penalty)
+    kept = W_used.shape[1]
+    W = np.zeros((dim, kept + dim - count))
+    for a in range(count):
+        for c in range(kept):
+            W[support[a], c] = W_used[a, c]
+    c = kept
+    for j in range(dim):
+        if not used[j]:
+            W[j, c] = 1.0
+            c += 1
+    if P_used.shape[0] == 0:
+        return W, P_used
+    P = np.zeros((W.shape[1], W.shape[1]))
+    P[:kept, :kept] = P_used
+    return W, P
+
+
+@kernel
+def _hand_down_in_rows(MN, sigma0, sv_tolerance, N, penalty):
+    """:func:`hand_down_rows`' factorisation of all of ``MN``'s columns (arguments
+    and return as it)."""
     rows, dim = MN.shape
     R = np.empty((rows, rows))
     V, T = _reflectors(MN, R)

@@ -335,6 +335,34 @@ def test_hand_down_rows_equals_the_full_hand_down(gen, with_basis, case):
         np.testing.assert_allclose(np.diag(kept), price, rtol=1e-8, atol=0)
 
 
+@pytest.mark.parametrize("weak", [False, True])
+def test_a_top_level_with_zero_columns_hands_them_down_as_they_are(gen, weak):
+    # Two "feet" of 3 rows each on a shared base (columns 0-2) and a limb of their own
+    # (3-4 and 5-6), over 12 unknowns: columns 7-11 are exactly zero. The hand-down
+    # factors the 7 used columns only: the same freedom and price as the eigensolve
+    # of G (to 1e-10: both orthonormal to round-off), the unused unknowns handed down
+    # as unit vectors after the used columns' directions.
+    rows, dim = 6, 12
+    MN = np.zeros((rows, dim))
+    MN[:3, [0, 1, 2, 3, 4]] = gen.normal(size=(3, 5))
+    MN[3:, [0, 1, 2, 5, 6]] = gen.normal(size=(3, 5))
+    if weak:  # one row nearly dependent on the others: a weak, priced direction
+        MN[2] = MN[0] + MN[1] + 1e-3 * MN[2]
+    full_N, full_P = kernels.hand_down(MN.T @ MN, rows, 1e-2, 1e-9, np.zeros((0, 0)),
+                                       np.zeros((0, 0)))  # fmt: skip
+    new_N, new_P = kernels.hand_down_rows(MN, 1e-2, 1e-9, np.zeros((0, 0)), np.zeros((0, 0)))
+    assert new_N.shape == full_N.shape and new_P.shape == full_P.shape
+    assert (new_P.shape == (0, 0)) == (not weak)
+    np.testing.assert_allclose(new_N.T @ new_N, np.eye(new_N.shape[1]), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(new_N @ new_N.T, full_N @ full_N.T, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(
+        _price_in_y(new_N, new_P), _price_in_y(full_N, full_P), rtol=0, atol=1e-10
+    )
+    unused = new_N[:, -5:]
+    np.testing.assert_array_equal(unused, np.eye(dim)[:, 7:])
+    np.testing.assert_array_equal(new_N[7:, :-5], 0.0)
+
+
 @pytest.mark.parametrize("bounded", [False, True])
 def test_free_minimiser_solves_and_checks_the_bounds(gen, bounded):
     A = gen.normal(size=(6, 6))
