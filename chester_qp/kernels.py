@@ -834,15 +834,26 @@ def row_space_factor(MN, damping, L):
     r"""The lower Cholesky factor of a level's row-space matrix
     :math:`K = MN\,(MN)^T + \varepsilon I` (``rows × rows``) into ``L`` (as
     :func:`cholesky` leaves it), and whether it exists. Each entry of :math:`K` is
-    summed along the columns in order; four entries side by side (independent sums:
-    the same to the bit as one by one)."""
+    summed along the columns in order, over the columns that are not exactly zero in
+    every row (a top level's feet rows leave most of a humanoid's unknowns untouched:
+    their terms are all zeros, and skipping them leaves every sum as it was); four
+    entries side by side (independent sums: the same to the bit as one by one)."""
     rows, dim = MN.shape
+    used = np.empty(dim, dtype=np.int64)
+    count = 0
+    for c in range(dim):
+        for i in range(rows):
+            if MN[i, c] != 0.0:
+                used[count] = c
+                count += 1
+                break
     K = np.empty((rows, rows))
     for i in range(rows):
         j = 0
         while j + 3 <= i:
             s0 = s1 = s2 = s3 = 0.0
-            for c in range(dim):
+            for t in range(count):
+                c = used[t]
                 a = MN[i, c]
                 s0 += a * MN[j, c]
                 s1 += a * MN[j + 1, c]
@@ -855,7 +866,8 @@ def row_space_factor(MN, damping, L):
             j += 4
         while j <= i:
             s = 0.0
-            for c in range(dim):
+            for t in range(count):
+                c = used[t]
                 s += MN[i, c] * MN[j, c]
             K[i, j] = K[j, i] = s
             j += 1

@@ -413,6 +413,22 @@ def test_row_space_minimiser_is_the_free_minimiser(gen, rows):
     assert not kernels.row_space_minimiser(bad, r, eps, C[:0], lower[:0], upper[:0], u)
 
 
+def test_the_row_space_skips_zero_columns_to_the_bit(gen):
+    # Columns that are zero in every row add only zeros to K's sums: the minimiser is
+    # the same, bit for bit, as that of the rows without those columns (and 0 there).
+    rows, used = 5, [0, 2, 3, 7, 8, 10, 11]
+    compact = gen.normal(size=(rows, len(used)))
+    MN = np.zeros((rows, 12))
+    MN[:, used] = compact
+    r, eps, none = gen.normal(size=rows), 1e-6, np.zeros((0, 12))
+    u, u_compact = np.empty(12), np.empty(len(used))
+    assert kernels.row_space_minimiser(MN, r, eps, none, np.zeros(0), np.zeros(0), u)
+    assert kernels.row_space_minimiser(compact, r, eps, none[:, :7], np.zeros(0), np.zeros(0),
+                                       u_compact)  # fmt: skip
+    np.testing.assert_array_equal(u[used], u_compact)
+    np.testing.assert_array_equal(np.delete(u, used), 0.0)
+
+
 def test_meets_rows_checks_every_row_and_refuses_nan(gen):
     C, u = gen.normal(size=(3, 4)), gen.normal(size=4)
     Cu = C @ u
