@@ -25,6 +25,7 @@ from .jit import kernel
 __all__ = [
     "all_within",
     "box_bounds",
+    "box_columns",
     "cholesky",
     "cholesky_solve",
     "clamp_bounds",
@@ -41,6 +42,7 @@ __all__ = [
     "prescribe",
     "reduce_rows",
     "restore_and_clip",
+    "restrict_boxed_level",
     "restrict_level",
     "row_space_factor",
     "row_space_minimiser",
@@ -473,13 +475,40 @@ def integrate_and_couple(q, columns, qdot, dt, C, value, dependent, C_pinv):
 
 
 @kernel
-def _rows_times(A, N, y, AN, Ay):
+def box_columns(C):
+    """For each row of ``C``, the column of its only non-zero entry (a joint limit's
+    row), or -1 for a row with none or more than one."""
+    rows, n = C.shape
+    box = np.full(rows, -1, dtype=np.int64)
+    for i in range(rows):
+        for j in range(n):
+            if C[i, j] != 0.0:
+                if box[i] >= 0:
+                    box[i] = -1
+                    break
+                box[i] = j
+    return box
+
+
+@kernel
+def _rows_times(A, box, N, y, AN, Ay):
     r""":math:`AN = A N` and :math:`Ay = A y`, row by row of ``A``: its zero entries
-    (a joint limit's row of ``C`` has one non-zero, a task's row none on the dofs
-    that do not move it) add nothing and are skipped."""
+    (a task's row has none on the dofs that do not move it) add nothing and are
+    skipped. A row whose only non-zero :math:`a` is in column ``box[i]`` (``box`` from
+    :func:`box_columns`, or of size 0 for no such knowledge) is the gather
+    :math:`a N_{j,:}`, :math:`a y_j`: the same numbers as the sum of that one
+    product and zeros, but for the sign of an exact zero."""
     rows, n = A.shape
     dim = N.shape[1]
+    boxed = box.size > 0
     for i in range(rows):
+        j = box[i] if boxed else -1
+        if j >= 0:
+            a = A[i, j]
+            for c in range(dim):
+                AN[i, c] = a * N[j, c]
+            Ay[i] = a * y[j]
+            continue
         s = 0.0
         for c in range(dim):
             AN[i, c] = 0.0
@@ -498,13 +527,22 @@ def restrict_level(M, b, N, y, C, lower, upper, MN, r, CN, lo, hi):
     r"""A lower level in the freedom :math:`y = y_p + N u` left by the levels above:
     :math:`MN = M N`, :math:`r = b - M y_p`, :math:`CN = C N` and the bounds
     :math:`\min(l - C y_p, 0) \le CN\,u \le \max(h - C y_p, 0)` (``y_p`` satisfies
-    them up to round-off; widening them by that much keeps :math:`u = 0` feasible)."""
-    _rows_times(M, N, y, MN, r)
+    them up to round-off; widening them by that much keeps :math:`u = 0` feasible).
+    :func:`restrict_boxed_level` with ``C``'s :func:`box_columns`."""
+    restrict_boxed_level(M, b, N, y, C, box_columns(C), lower, upper, MN, r, CN, lo, hi)
+
+
+@kernel
+def restrict_boxed_level(M, b, N, y, C, box, lower, upper, MN, r, CN, lo, hi):
+    r""":func:`restrict_level` with ``C``'s :func:`box_columns` given (found once for
+    every level of a cascade): a joint limit's row of :math:`CN` is a scaled row of
+    :math:`N`, gathered, not summed."""
+    _rows_times(M, np.zeros(0, dtype=np.int64), N, y, MN, r)
     for i in range(r.size):
         r[i] = b[i] - r[i]
     if C.shape[0] > 0:
         slack = np.empty(C.shape[0])
-        _rows_times(C, N, y, CN, slack)
+        _rows_times(C, box, N, y, CN, slack)
         for i in range(slack.size):
             lo[i] = min(lower[i] - slack[i], 0.0)
             hi[i] = max(upper[i] - slack[i], 0.0)

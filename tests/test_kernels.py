@@ -239,6 +239,35 @@ def test_restrict_level(gen, bounded):
         np.testing.assert_allclose(hi, np.maximum(upper - C @ y, 0), rtol=0, atol=TOL)
 
 
+def test_joint_limit_rows_are_gathered_as_the_dense_sums_give_them(gen):
+    # Rows of C with one non-zero (joint limits, one with a negative scale), a row
+    # with two and a row of zeros: box_columns finds the first kind only, and the
+    # gathered restriction equals the summed one (box = -1 everywhere) bit for bit
+    # (assert_array_equal takes -0.0 for 0.0: the sign of an exact zero may differ).
+    n, dim = 9, 4
+    C = np.zeros((6, n))
+    C[0, 2], C[1, 0], C[2, 8], C[3, 5] = 1.0, -1.0, 2.5, -0.5
+    C[4, [1, 3]] = gen.normal(size=2)
+    box = kernels.box_columns(C)
+    np.testing.assert_array_equal(box, [2, 0, 8, 5, -1, -1])
+    M, b = gen.normal(size=(3, n)), gen.normal(size=3)
+    N, y = np.linalg.qr(gen.normal(size=(n, dim)))[0], 0.1 * gen.normal(size=n)
+    lower, upper = -np.ones(6), np.ones(6)
+    gathered = [np.empty((3, dim)), np.empty(3), np.empty((6, dim)), np.empty(6), np.empty(6)]
+    summed = [np.empty_like(a) for a in gathered]
+    kernels.restrict_boxed_level(M, b, N, y, C, box, lower, upper, *gathered)
+    kernels.restrict_boxed_level(M, b, N, y, C, np.full(6, -1), lower, upper, *summed)
+    for got, expected in zip(gathered, summed):
+        np.testing.assert_array_equal(got, expected)
+    columns = [2, 0, 8, 5]
+    scale = C[range(4), columns]
+    np.testing.assert_array_equal(gathered[2][:4], scale[:, None] * N[columns])
+    restricted = [np.empty_like(a) for a in gathered]
+    kernels.restrict_level(M, b, N, y, C, lower, upper, *restricted)
+    for got, expected in zip(restricted, gathered):
+        np.testing.assert_array_equal(got, expected)
+
+
 def _hand_down_by_numpy(G, sigma0, tolerance, N, P):
     """The hand-down of the docstring, written with NumPy's eigensolver."""
     sigma2, V = np.linalg.eigh(G)

@@ -13,10 +13,11 @@ import numpy as np
 
 from ..jit import kernel
 from ..kernels import (
+    box_columns,
     hand_down,
     hand_down_rows,
     level_cost,
-    restrict_level,
+    restrict_boxed_level,
     row_space_minimiser,
 )
 from .active_set import holds_any, row_space_qp, warm_dense_qp
@@ -31,7 +32,7 @@ def cascade_levels(
 ):  # fmt: skip
     r"""The strict cascade's levels from ``first`` on, in one call, for levels without
     inequality rows: each level restricted to the freedom :math:`y + N u` left above
-    (:func:`restrict_level`), its cost (:func:`level_cost`), its QP solved, on the levels
+    (:func:`restrict_boxed_level`), its cost (:func:`level_cost`), its QP solved, on the levels
     ``free`` marks (those whose first backend is exact), by the compiled dual
     active-set method (:func:`~chester_qp.control.active_set.dense_qp`, which starts
     from the unconstrained minimiser) or, for a level with fewer rows than freedom and
@@ -65,6 +66,7 @@ def cascade_levels(
     levels = starts.size - 1
     ny = y.size
     no_multipliers = np.zeros(0)
+    box = box_columns(C)  # the joint limits' columns, for every level's restriction
     for k in range(first, levels):
         identity = state[0] < 0
         dim = ny if identity else state[0]
@@ -81,7 +83,7 @@ def cascade_levels(
         else:
             MN, r = np.empty((rows, dim)), np.empty(rows)
             CN, lo, hi = np.empty((C.shape[0], dim)), np.empty(C.shape[0]), np.empty(C.shape[0])
-            restrict_level(Mk, bk, N, y, C, lower, upper, MN, r, CN, lo, hi)
+            restrict_boxed_level(Mk, bk, N, y, C, box, lower, upper, MN, r, CN, lo, hi)
         u = np.empty(dim)
         # Without a price from above, a level with fewer rows than freedom is solved in
         # its row space, and its hand-down needs only MN: no dim × dim work at all
