@@ -431,14 +431,20 @@ def level_cost(MN, r, damping, penalty, G, H, g):
     r"""A priority level's QP cost in its freedom :math:`u`: :math:`G = (MN)^T MN`,
     :math:`H = G + P + \varepsilon I` and :math:`g = -(MN)^T r`, with :math:`P` the
     hand-over penalty of the levels above (``penalty`` of shape ``(0, 0)`` for none).
-    :math:`G` as :func:`normal_equations`' (:func:`_gram_upper`, unweighted)."""
+    :math:`G` as :func:`normal_equations`' (:func:`_gram_upper`, unweighted); ``G``
+    of shape ``(0, 0)`` when only :math:`H` and :math:`g` are wanted (the same
+    numbers: the Gram sums are then formed in :math:`H`'s upper triangle, each read
+    before it is changed)."""
     dim = MN.shape[1]
-    _gram_upper(MN, r, np.zeros(0), G, g)
+    keep = G.shape[0] > 0
+    gram = G if keep else H
+    _gram_upper(MN, r, np.zeros(0), gram, g)
     has_penalty = penalty.shape[0] > 0
     for i in range(dim):
         for j in range(i, dim):
-            s = G[i, j]
-            G[j, i] = s
+            s = gram[i, j]
+            if keep:
+                G[j, i] = s
             H[i, j] = H[j, i] = s
             if has_penalty:
                 H[i, j] += penalty[i, j]

@@ -75,6 +75,24 @@ def test_level_cost(gen, with_penalty):
     np.testing.assert_allclose(g, -MN.T @ r, rtol=0, atol=TOL)
 
 
+@pytest.mark.parametrize("with_penalty", [False, True])
+@pytest.mark.parametrize("shape", [(6, 4), (2, 30), (40, 20)])
+def test_level_cost_without_g_is_the_same_to_the_bit(gen, shape, with_penalty):
+    # G of shape (0, 0): H and g only, formed from the same sums (the loops' path, the
+    # non-zeros' path and BLAS's), so equal to the bit to those formed with G.
+    rows, dim = shape
+    MN, r = gen.normal(size=shape), gen.normal(size=rows)
+    MN[:, ::3] = 0.0  # zero entries, skipped by the sums
+    P = gen.normal(size=(dim, dim))
+    P = P @ P.T if with_penalty else np.zeros((0, 0))
+    G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
+    kernels.level_cost(MN, r, 0.5, P, G, H, g)
+    H_alone, g_alone = np.empty((dim, dim)), np.empty(dim)
+    kernels.level_cost(MN, r, 0.5, P, np.zeros((0, 0)), H_alone, g_alone)
+    np.testing.assert_array_equal(H_alone, H)
+    np.testing.assert_array_equal(g_alone, g)
+
+
 def _cholesky_entry_by_entry(G, shift):
     """The factor one entry at a time, each sum in the order of k: what
     kernels._cholesky's four-at-a-time rows must reproduce to the bit."""

@@ -96,7 +96,11 @@ def cascade_levels(
         if in_rows and not guessed and row_space_minimiser(MN, r, damping[k], CN, lo, hi, u):
             working[k, :] = 0.0  # no active bound: the next start is the empty set
         else:
-            G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
+            # G itself only for a full hand-down below (or a stop, where it is formed
+            # then): the levels with few rows hand down from MN.
+            full = k + 1 < levels and rows >= dim
+            G = np.empty((dim, dim)) if full else np.empty((0, 0))
+            H, g = np.empty((dim, dim)), np.empty(dim)
             level_cost(MN, r, damping[k], penalty, G, H, g)
             if not free[k]:
                 solved = False
@@ -108,6 +112,9 @@ def cascade_levels(
             else:
                 solved = warm_dense_qp(H, g, CN, lo, hi, 0, u, no_multipliers, working[k]) >= 0
             if not solved:
+                if not full:
+                    G = np.empty((dim, dim))
+                    level_cost(MN, r, damping[k], penalty, G, np.empty((dim, dim)), np.empty(dim))
                 _keep_stop(H, g, CN, lo, hi, MN, G, stop)
                 return k
         if identity:
