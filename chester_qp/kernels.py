@@ -819,18 +819,14 @@ def _hand_down_in_rows(MN, sigma0, sv_tolerance, N, penalty):
     explicit = identity or penalty.shape[0] > 0 or weak.size > 0
     TV = _product(T, V)
     TV_free = np.ascontiguousarray(TV[:, rows:])
-    # Vᵀ as a C-ordered copy: numba's matrix product with the transposed view took
-    # 2-3 times as long as with the copy (1.8-4.7 µs against 0.8-1.6 µs, 43 × 31 by
-    # 31 × 2-6), more than the copy costs.
-    VT = np.ascontiguousarray(V.T)
     # Not explicit: nothing is priced, and _new_penalty reads only the (zero) prices.
     W = np.zeros((dim if explicit else 0, count))
     if explicit:
-        W[:, :free] = -(VT @ TV_free)
+        W[:, :free] = -(V.T @ TV_free)
         for c in range(free):
             W[rows + c, c] += 1.0
         if weak.size > 0:
-            Q1 = -(VT @ np.ascontiguousarray(TV[:, :rows]))
+            Q1 = -(V.T @ np.ascontiguousarray(TV[:, :rows]))
             for i in range(rows):
                 Q1[i, i] += 1.0
             Uw = np.empty((rows, weak.size))
@@ -842,7 +838,10 @@ def _hand_down_in_rows(MN, sigma0, sv_tolerance, N, penalty):
         return W, P
     if weak.size > 0:
         return N @ W, P
-    return N[:, rows:] - (N @ VT) @ TV_free, P
+    # N Vᵀ with Vᵀ as a C-ordered copy: numba's product of N with the transposed view
+    # took about twice as long (43 × 29 by 29 × 6: 4.4 µs against 2.4 µs, the copy
+    # included); a product that starts from Vᵀ (W above) is faster with the view.
+    return N[:, rows:] - (N @ np.ascontiguousarray(V.T)) @ TV_free, P
 
 
 @kernel
