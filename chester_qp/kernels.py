@@ -25,6 +25,7 @@ from .jit import kernel
 __all__ = [
     "all_within",
     "box_bounds",
+    "box_columns",
     "cholesky",
     "cholesky_solve",
     "clamp_bounds",
@@ -41,8 +42,11 @@ __all__ = [
     "prescribe",
     "reduce_rows",
     "restore_and_clip",
+    "restrict_boxed_level",
     "restrict_level",
+    "row_space_factor",
     "row_space_minimiser",
+    "row_space_times",
     "squares_finite",
     "step_change",
 ]
@@ -427,14 +431,20 @@ def level_cost(MN, r, damping, penalty, G, H, g):
     r"""A priority level's QP cost in its freedom :math:`u`: :math:`G = (MN)^T MN`,
     :math:`H = G + P + \varepsilon I` and :math:`g = -(MN)^T r`, with :math:`P` the
     hand-over penalty of the levels above (``penalty`` of shape ``(0, 0)`` for none).
-    :math:`G` as :func:`normal_equations`' (:func:`_gram_upper`, unweighted)."""
+    :math:`G` as :func:`normal_equations`' (:func:`_gram_upper`, unweighted); ``G``
+    of shape ``(0, 0)`` when only :math:`H` and :math:`g` are wanted (the same
+    numbers: the Gram sums are then formed in :math:`H`'s upper triangle, each read
+    before it is changed)."""
     dim = MN.shape[1]
-    _gram_upper(MN, r, np.zeros(0), G, g)
+    keep = G.shape[0] > 0
+    gram = G if keep else H
+    _gram_upper(MN, r, np.zeros(0), gram, g)
     has_penalty = penalty.shape[0] > 0
     for i in range(dim):
         for j in range(i, dim):
-            s = G[i, j]
-            G[j, i] = s
+            s = gram[i, j]
+            if keep:
+                G[j, i] = s
             H[i, j] = H[j, i] = s
             if has_penalty:
                 H[i, j] += penalty[i, j]
@@ -471,13 +481,40 @@ def integrate_and_couple(q, columns, qdot, dt, C, value, dependent, C_pinv):
 
 
 @kernel
-def _rows_times(A, N, y, AN, Ay):
+def box_columns(C):
+    """For each row of ``C``, the column of its only non-zero entry (a joint limit's
+    row), or -1 for a row with none or more than one."""
+    rows, n = C.shape
+    box = np.full(rows, -1, dtype=np.int64)
+    for i in range(rows):
+        for j in range(n):
+            if C[i, j] != 0.0:
+                if box[i] >= 0:
+                    box[i] = -1
+                    break
+                box[i] = j
+    return box
+
+
+@kernel
+def _rows_times(A, box, N, y, AN, Ay):
     r""":math:`AN = A N` and :math:`Ay = A y`, row by row of ``A``: its zero entries
-    (a joint limit's row of ``C`` has one non-zero, a task's row none on the dofs
-    that do not move it) add nothing and are skipped."""
+    (a task's row has none on the dofs that do not move it) add nothing and are
+    skipped. A row whose only non-zero :math:`a` is in column ``box[i]`` (``box`` from
+    :func:`box_columns`, or of size 0 for no such knowledge) is the gather
+    :math:`a N_{j,:}`, :math:`a y_j`: the same numbers as the sum of that one
+    product and zeros, but for the sign of an exact zero."""
     rows, n = A.shape
     dim = N.shape[1]
+    boxed = box.size > 0
     for i in range(rows):
+        j = box[i] if boxed else -1
+        if j >= 0:
+            a = A[i, j]
+            for c in range(dim):
+                AN[i, c] = a * N[j, c]
+            Ay[i] = a * y[j]
+            continue
         s = 0.0
         for c in range(dim):
             AN[i, c] = 0.0
@@ -496,13 +533,22 @@ def restrict_level(M, b, N, y, C, lower, upper, MN, r, CN, lo, hi):
     r"""A lower level in the freedom :math:`y = y_p + N u` left by the levels above:
     :math:`MN = M N`, :math:`r = b - M y_p`, :math:`CN = C N` and the bounds
     :math:`\min(l - C y_p, 0) \le CN\,u \le \max(h - C y_p, 0)` (``y_p`` satisfies
-    them up to round-off; widening them by that much keeps :math:`u = 0` feasible)."""
-    _rows_times(M, N, y, MN, r)
+    them up to round-off; widening them by that much keeps :math:`u = 0` feasible).
+    :func:`restrict_boxed_level` with ``C``'s :func:`box_columns`."""
+    restrict_boxed_level(M, b, N, y, C, box_columns(C), lower, upper, MN, r, CN, lo, hi)
+
+
+@kernel
+def restrict_boxed_level(M, b, N, y, C, box, lower, upper, MN, r, CN, lo, hi):
+    r""":func:`restrict_level` with ``C``'s :func:`box_columns` given (found once for
+    every level of a cascade): a joint limit's row of :math:`CN` is a scaled row of
+    :math:`N`, gathered, not summed."""
+    _rows_times(M, np.zeros(0, dtype=np.int64), N, y, MN, r)
     for i in range(r.size):
         r[i] = b[i] - r[i]
     if C.shape[0] > 0:
         slack = np.empty(C.shape[0])
-        _rows_times(C, N, y, CN, slack)
+        _rows_times(C, box, N, y, CN, slack)
         for i in range(slack.size):
             lo[i] = min(lower[i] - slack[i], 0.0)
             hi[i] = max(upper[i] - slack[i], 0.0)
@@ -690,9 +736,56 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
     :math:`N Q_2 = N_{:, m:} - (N V^T)(T V_{:, m:})`, a fraction of the work of
     :math:`N Q` when the rows are few (a centre of mass's 2 among 23 directions).
 
+    A level at the top (``N`` the identity, no price) whose rows are exactly zero on
+    some unknowns (a foot's rows on the joints of the other limbs) leaves each of
+    those unknowns free as it is, :math:`e_j` (:math:`MN\,e_j = 0`, price 0): the
+    factorisation is of the rows' other columns only (:func:`_hand_down_in_rows`;
+    G1's feet: 12 rows on 18 of 43 unknowns), their directions first, then the
+    :math:`e_j` in the order of the unknowns.
+
     ``N`` of shape ``(0, 0)`` stands for the identity, ``penalty`` of shape ``(0, 0)``
     for none. Returns ``(N W, P')``.
     """
+    rows, dim = MN.shape
+    if N.shape[0] > 0 or penalty.shape[0] > 0:
+        return _hand_down_in_rows(MN, sigma0, sv_tolerance, N, penalty)
+    used = np.zeros(dim, dtype=np.bool_)
+    count = 0
+    for c in range(dim):
+        for i in range(rows):
+            if MN[i, c] != 0.0:
+                used[c] = True
+                count += 1
+                break
+    if count == dim or count <= rows:
+        return _hand_down_in_rows(MN, sigma0, sv_tolerance, N, penalty)
+    support = np.flatnonzero(used)
+    compact = np.empty((rows, count))
+    for i in range(rows):
+        for a in range(count):
+            compact[i, a] = MN[i, support[a]]
+    W_used, P_used = _hand_down_in_rows(compact, sigma0, sv_tolerance, N, penalty)
+    kept = W_used.shape[1]
+    W = np.zeros((dim, kept + dim - count))
+    for a in range(count):
+        for c in range(kept):
+            W[support[a], c] = W_used[a, c]
+    c = kept
+    for j in range(dim):
+        if not used[j]:
+            W[j, c] = 1.0
+            c += 1
+    if P_used.shape[0] == 0:
+        return W, P_used
+    P = np.zeros((W.shape[1], W.shape[1]))
+    P[:kept, :kept] = P_used
+    return W, P
+
+
+@kernel
+def _hand_down_in_rows(MN, sigma0, sv_tolerance, N, penalty):
+    """:func:`hand_down_rows`' factorisation of all of ``MN``'s columns (arguments
+    and return as it)."""
     rows, dim = MN.shape
     R = np.empty((rows, rows))
     V, T = _reflectors(MN, R)
@@ -726,7 +819,8 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
     explicit = identity or penalty.shape[0] > 0 or weak.size > 0
     TV = _product(T, V)
     TV_free = np.ascontiguousarray(TV[:, rows:])
-    W = np.zeros((dim, count))
+    # Not explicit: nothing is priced, and _new_penalty reads only the (zero) prices.
+    W = np.zeros((dim if explicit else 0, count))
     if explicit:
         W[:, :free] = -(V.T @ TV_free)
         for c in range(free):
@@ -744,7 +838,10 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
         return W, P
     if weak.size > 0:
         return N @ W, P
-    return np.ascontiguousarray(N[:, rows:]) - (N @ V.T) @ TV_free, P
+    # N Vᵀ with Vᵀ as a C-ordered copy: numba's product of N with the transposed view
+    # took about twice as long (43 × 29 by 29 × 6: 4.4 µs against 2.4 µs, the copy
+    # included); a product that starts from Vᵀ (W above) is faster with the view.
+    return N[:, rows:] - (N @ np.ascontiguousarray(V.T)) @ TV_free, P
 
 
 @kernel
@@ -781,20 +878,30 @@ def free_minimiser(H, g, C, lower, upper, u):
 
 
 @kernel
-def row_space_minimiser(MN, r, damping, C, lower, upper, u):
-    r""":func:`free_minimiser` of a level's cost without a price from above,
-    :math:`H = (MN)^T MN + \varepsilon I`, :math:`g = -(MN)^T r`, worked in the row
-    space: :math:`u = (MN)^T (MN\,(MN)^T + \varepsilon I)^{-1} r` (the same
-    minimiser, from a ``rows × rows`` factorisation instead of ``dim × dim``: a
-    humanoid's feet, 12 rows among 35 dofs). Into ``u``; whether it is finite and
-    meets :math:`l \le C u \le h` (``C`` with no rows: nothing to meet)."""
+def row_space_factor(MN, damping, L):
+    r"""The lower Cholesky factor of a level's row-space matrix
+    :math:`K = MN\,(MN)^T + \varepsilon I` (``rows × rows``) into ``L`` (as
+    :func:`cholesky` leaves it), and whether it exists. Each entry of :math:`K` is
+    summed along the columns in order, over the columns that are not exactly zero in
+    every row (a top level's feet rows leave most of a humanoid's unknowns untouched:
+    their terms are all zeros, and skipping them leaves every sum as it was); four
+    entries side by side (independent sums: the same to the bit as one by one)."""
     rows, dim = MN.shape
+    used = np.empty(dim, dtype=np.int64)
+    count = 0
+    for c in range(dim):
+        for i in range(rows):
+            if MN[i, c] != 0.0:
+                used[count] = c
+                count += 1
+                break
     K = np.empty((rows, rows))
     for i in range(rows):
         j = 0
-        while j + 3 <= i:  # four independent sums side by side, each in its order
+        while j + 3 <= i:
             s0 = s1 = s2 = s3 = 0.0
-            for c in range(dim):
+            for t in range(count):
+                c = used[t]
                 a = MN[i, c]
                 s0 += a * MN[j, c]
                 s1 += a * MN[j + 1, c]
@@ -807,22 +914,45 @@ def row_space_minimiser(MN, r, damping, C, lower, upper, u):
             j += 4
         while j <= i:
             s = 0.0
-            for c in range(dim):
+            for t in range(count):
+                c = used[t]
                 s += MN[i, c] * MN[j, c]
             K[i, j] = K[j, i] = s
             j += 1
         K[i, i] += damping
-    L = np.empty((rows, rows))
-    if not _cholesky(K, 0.0, L):
-        return False
+    return _cholesky(K, 0.0, L)
+
+
+@kernel
+def row_space_times(MN, L, v, out):
+    r""":math:`(MN)^T K^{-1} v` into ``out`` (``(dim,)``), with ``L`` the factor of
+    :math:`K` from :func:`row_space_factor` and ``v`` of one entry per row: the
+    level's free minimiser for :math:`v = r`."""
+    rows, dim = MN.shape
     z = np.empty(rows)
-    _cholesky_solve(L, r, z)
+    _cholesky_solve(L, v, z)
     for c in range(dim):
-        u[c] = 0.0
+        out[c] = 0.0
     for i in range(rows):
         zi = z[i]
         for c in range(dim):
-            u[c] += MN[i, c] * zi
+            out[c] += MN[i, c] * zi
+
+
+@kernel
+def row_space_minimiser(MN, r, damping, C, lower, upper, u):
+    r""":func:`free_minimiser` of a level's cost without a price from above,
+    :math:`H = (MN)^T MN + \varepsilon I`, :math:`g = -(MN)^T r`, worked in the row
+    space: :math:`u = (MN)^T (MN\,(MN)^T + \varepsilon I)^{-1} r` (the same
+    minimiser, from a ``rows × rows`` factorisation instead of ``dim × dim``: a
+    humanoid's feet, 12 rows among 35 dofs; :func:`row_space_factor`,
+    :func:`row_space_times`). Into ``u``; whether it is finite and meets
+    :math:`l \le C u \le h` (``C`` with no rows: nothing to meet)."""
+    rows, dim = MN.shape
+    L = np.empty((rows, rows))
+    if not row_space_factor(MN, damping, L):
+        return False
+    row_space_times(MN, L, r, u)
     for c in range(dim):
         if not np.isfinite(u[c]):
             return False

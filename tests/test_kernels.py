@@ -75,6 +75,24 @@ def test_level_cost(gen, with_penalty):
     np.testing.assert_allclose(g, -MN.T @ r, rtol=0, atol=TOL)
 
 
+@pytest.mark.parametrize("with_penalty", [False, True])
+@pytest.mark.parametrize("shape", [(6, 4), (2, 30), (40, 20)])
+def test_level_cost_without_g_is_the_same_to_the_bit(gen, shape, with_penalty):
+    # G of shape (0, 0): H and g only, formed from the same sums (the loops' path, the
+    # non-zeros' path and BLAS's), so equal to the bit to those formed with G.
+    rows, dim = shape
+    MN, r = gen.normal(size=shape), gen.normal(size=rows)
+    MN[:, ::3] = 0.0  # zero entries, skipped by the sums
+    P = gen.normal(size=(dim, dim))
+    P = P @ P.T if with_penalty else np.zeros((0, 0))
+    G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
+    kernels.level_cost(MN, r, 0.5, P, G, H, g)
+    H_alone, g_alone = np.empty((dim, dim)), np.empty(dim)
+    kernels.level_cost(MN, r, 0.5, P, np.zeros((0, 0)), H_alone, g_alone)
+    np.testing.assert_array_equal(H_alone, H)
+    np.testing.assert_array_equal(g_alone, g)
+
+
 def _cholesky_entry_by_entry(G, shift):
     """The factor one entry at a time, each sum in the order of k: what
     kernels._cholesky's four-at-a-time rows must reproduce to the bit."""
@@ -239,6 +257,35 @@ def test_restrict_level(gen, bounded):
         np.testing.assert_allclose(hi, np.maximum(upper - C @ y, 0), rtol=0, atol=TOL)
 
 
+def test_joint_limit_rows_are_gathered_as_the_dense_sums_give_them(gen):
+    # Rows of C with one non-zero (joint limits, one with a negative scale), a row
+    # with two and a row of zeros: box_columns finds the first kind only, and the
+    # gathered restriction equals the summed one (box = -1 everywhere) bit for bit
+    # (assert_array_equal takes -0.0 for 0.0: the sign of an exact zero may differ).
+    n, dim = 9, 4
+    C = np.zeros((6, n))
+    C[0, 2], C[1, 0], C[2, 8], C[3, 5] = 1.0, -1.0, 2.5, -0.5
+    C[4, [1, 3]] = gen.normal(size=2)
+    box = kernels.box_columns(C)
+    np.testing.assert_array_equal(box, [2, 0, 8, 5, -1, -1])
+    M, b = gen.normal(size=(3, n)), gen.normal(size=3)
+    N, y = np.linalg.qr(gen.normal(size=(n, dim)))[0], 0.1 * gen.normal(size=n)
+    lower, upper = -np.ones(6), np.ones(6)
+    gathered = [np.empty((3, dim)), np.empty(3), np.empty((6, dim)), np.empty(6), np.empty(6)]
+    summed = [np.empty_like(a) for a in gathered]
+    kernels.restrict_boxed_level(M, b, N, y, C, box, lower, upper, *gathered)
+    kernels.restrict_boxed_level(M, b, N, y, C, np.full(6, -1), lower, upper, *summed)
+    for got, expected in zip(gathered, summed):
+        np.testing.assert_array_equal(got, expected)
+    columns = [2, 0, 8, 5]
+    scale = C[range(4), columns]
+    np.testing.assert_array_equal(gathered[2][:4], scale[:, None] * N[columns])
+    restricted = [np.empty_like(a) for a in gathered]
+    kernels.restrict_level(M, b, N, y, C, lower, upper, *restricted)
+    for got, expected in zip(restricted, gathered):
+        np.testing.assert_array_equal(got, expected)
+
+
 def _hand_down_by_numpy(G, sigma0, tolerance, N, P):
     """The hand-down of the docstring, written with NumPy's eigensolver."""
     sigma2, V = np.linalg.eigh(G)
@@ -335,6 +382,34 @@ def test_hand_down_rows_equals_the_full_hand_down(gen, with_basis, case):
         np.testing.assert_allclose(np.diag(kept), price, rtol=1e-8, atol=0)
 
 
+@pytest.mark.parametrize("weak", [False, True])
+def test_a_top_level_with_zero_columns_hands_them_down_as_they_are(gen, weak):
+    # Two "feet" of 3 rows each on a shared base (columns 0-2) and a limb of their own
+    # (3-4 and 5-6), over 12 unknowns: columns 7-11 are exactly zero. The hand-down
+    # factors the 7 used columns only: the same freedom and price as the eigensolve
+    # of G (to 1e-10: both orthonormal to round-off), the unused unknowns handed down
+    # as unit vectors after the used columns' directions.
+    rows, dim = 6, 12
+    MN = np.zeros((rows, dim))
+    MN[:3, [0, 1, 2, 3, 4]] = gen.normal(size=(3, 5))
+    MN[3:, [0, 1, 2, 5, 6]] = gen.normal(size=(3, 5))
+    if weak:  # one row nearly dependent on the others: a weak, priced direction
+        MN[2] = MN[0] + MN[1] + 1e-3 * MN[2]
+    full_N, full_P = kernels.hand_down(MN.T @ MN, rows, 1e-2, 1e-9, np.zeros((0, 0)),
+                                       np.zeros((0, 0)))  # fmt: skip
+    new_N, new_P = kernels.hand_down_rows(MN, 1e-2, 1e-9, np.zeros((0, 0)), np.zeros((0, 0)))
+    assert new_N.shape == full_N.shape and new_P.shape == full_P.shape
+    assert (new_P.shape == (0, 0)) == (not weak)
+    np.testing.assert_allclose(new_N.T @ new_N, np.eye(new_N.shape[1]), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(new_N @ new_N.T, full_N @ full_N.T, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(
+        _price_in_y(new_N, new_P), _price_in_y(full_N, full_P), rtol=0, atol=1e-10
+    )
+    unused = new_N[:, -5:]
+    np.testing.assert_array_equal(unused, np.eye(dim)[:, 7:])
+    np.testing.assert_array_equal(new_N[7:, :-5], 0.0)
+
+
 @pytest.mark.parametrize("bounded", [False, True])
 def test_free_minimiser_solves_and_checks_the_bounds(gen, bounded):
     A = gen.normal(size=(6, 6))
@@ -383,6 +458,22 @@ def test_row_space_minimiser_is_the_free_minimiser(gen, rows):
     bad = MN.copy()
     bad[0, 0] = np.nan
     assert not kernels.row_space_minimiser(bad, r, eps, C[:0], lower[:0], upper[:0], u)
+
+
+def test_the_row_space_skips_zero_columns_to_the_bit(gen):
+    # Columns that are zero in every row add only zeros to K's sums: the minimiser is
+    # the same, bit for bit, as that of the rows without those columns (and 0 there).
+    rows, used = 5, [0, 2, 3, 7, 8, 10, 11]
+    compact = gen.normal(size=(rows, len(used)))
+    MN = np.zeros((rows, 12))
+    MN[:, used] = compact
+    r, eps, none = gen.normal(size=rows), 1e-6, np.zeros((0, 12))
+    u, u_compact = np.empty(12), np.empty(len(used))
+    assert kernels.row_space_minimiser(MN, r, eps, none, np.zeros(0), np.zeros(0), u)
+    assert kernels.row_space_minimiser(compact, r, eps, none[:, :7], np.zeros(0), np.zeros(0),
+                                       u_compact)  # fmt: skip
+    np.testing.assert_array_equal(u[used], u_compact)
+    np.testing.assert_array_equal(np.delete(u, used), 0.0)
 
 
 def test_meets_rows_checks_every_row_and_refuses_nan(gen):

@@ -13,13 +13,14 @@ import numpy as np
 
 from ..jit import kernel
 from ..kernels import (
+    box_columns,
     hand_down,
     hand_down_rows,
     level_cost,
-    restrict_level,
+    restrict_boxed_level,
     row_space_minimiser,
 )
-from .active_set import warm_dense_qp
+from .active_set import holds_any, row_space_qp, warm_dense_qp
 
 __all__ = ["cascade_levels", "cascade_stop", "cascade_stop_size", "keep_freedom"]
 
@@ -31,12 +32,15 @@ def cascade_levels(
 ):  # fmt: skip
     r"""The strict cascade's levels from ``first`` on, in one call, for levels without
     inequality rows: each level restricted to the freedom :math:`y + N u` left above
-    (:func:`restrict_level`), its cost (:func:`level_cost`), its QP solved, on the levels
+    (:func:`restrict_boxed_level`), its cost (:func:`level_cost`), its QP solved, on the levels
     ``free`` marks (those whose first backend is exact), by the compiled dual
     active-set method (:func:`~chester_qp.control.active_set.dense_qp`, which starts
     from the unconstrained minimiser) or, for a level with fewer rows than freedom and
     no price from above, first by that minimiser in the row space
-    (:func:`row_space_minimiser`), :math:`y \mathrel{+}= N u` (in place), and its
+    (:func:`row_space_minimiser`) when its last answer held no bound, else by the
+    method from its last answer's bounds, tried in the row space first
+    (:func:`~chester_qp.control.active_set.row_space_qp`), :math:`y \mathrel{+}= N u`
+    (in place), and its
     weak directions handed down (:func:`hand_down`, :func:`hand_down_rows`), as
     :func:`chester_qp.control.hierarchy.solve_cascade` does level by level.
 
@@ -62,6 +66,7 @@ def cascade_levels(
     levels = starts.size - 1
     ny = y.size
     no_multipliers = np.zeros(0)
+    box = box_columns(C)  # the joint limits' columns, for every level's restriction
     for k in range(first, levels):
         identity = state[0] < 0
         dim = ny if identity else state[0]
@@ -78,22 +83,38 @@ def cascade_levels(
         else:
             MN, r = np.empty((rows, dim)), np.empty(rows)
             CN, lo, hi = np.empty((C.shape[0], dim)), np.empty(C.shape[0]), np.empty(C.shape[0])
-            restrict_level(Mk, bk, N, y, C, lower, upper, MN, r, CN, lo, hi)
+            restrict_boxed_level(Mk, bk, N, y, C, box, lower, upper, MN, r, CN, lo, hi)
         u = np.empty(dim)
         # Without a price from above, a level with fewer rows than freedom is solved in
         # its row space, and its hand-down needs only MN: no dim × dim work at all
         # unless a bound is active.
         in_rows = free[k] and priced == 0 and rows < dim
+        # A level whose last answer held a bound most likely holds it again: its guess
+        # is tried first, without the free minimiser's attempt.
+        guessed = holds_any(working[k])
         G = np.empty((0, 0))
-        if in_rows and row_space_minimiser(MN, r, damping[k], CN, lo, hi, u):
+        if in_rows and not guessed and row_space_minimiser(MN, r, damping[k], CN, lo, hi, u):
             working[k, :] = 0.0  # no active bound: the next start is the empty set
         else:
-            G, H, g = np.empty((dim, dim)), np.empty((dim, dim)), np.empty(dim)
+            # G itself only for a full hand-down below (or a stop, where it is formed
+            # then): the levels with few rows hand down from MN.
+            full = k + 1 < levels and rows >= dim
+            G = np.empty((dim, dim)) if full else np.empty((0, 0))
+            H, g = np.empty((dim, dim)), np.empty(dim)
             level_cost(MN, r, damping[k], penalty, G, H, g)
-            solved = free[k] and (
-                warm_dense_qp(H, g, CN, lo, hi, 0, u, no_multipliers, working[k]) >= 0
-            )
+            if not free[k]:
+                solved = False
+            elif in_rows:
+                solved = (
+                    row_space_qp(MN, r, damping[k], H, g, CN, lo, hi, u, no_multipliers, working[k])
+                    >= 0
+                )
+            else:
+                solved = warm_dense_qp(H, g, CN, lo, hi, 0, u, no_multipliers, working[k]) >= 0
             if not solved:
+                if not full:
+                    G = np.empty((dim, dim))
+                    level_cost(MN, r, damping[k], penalty, G, np.empty((dim, dim)), np.empty(dim))
                 _keep_stop(H, g, CN, lo, hi, MN, G, stop)
                 return k
         if identity:
