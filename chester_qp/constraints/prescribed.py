@@ -77,6 +77,27 @@ class Prescribed(JointSet):
             )
         self._values = array
 
+    def values_in_place(self) -> np.ndarray:
+        """The array the constraint reads its values from at every step, for a caller
+        that writes each step's values into it in place instead of calling
+        :meth:`set_values` (a run, which sets new values at every step from tables it
+        checked once).
+
+        What is written there is not checked: the caller gives finite values, one per
+        joint, in :attr:`joints`' order. :meth:`set_values` gives the constraint a new
+        array, which the one returned here then no longer sets.
+
+        Raises
+        ------
+        InvalidInputError
+            No values set yet (:meth:`set_values` first: it checks them).
+        """
+        if self._values is None:
+            raise InvalidInputError(
+                f"Prescribed.values_in_place: call set_values() first, for {self.joints}"
+            )
+        return self._values
+
     def check(self, robot: Robot) -> None:
         """Check that every joint exists and is a hinge or a slide (a value each)."""
         for joint in self.joints:

@@ -616,3 +616,54 @@ class PointTargets:
         if not copies:
             return set_rows
         return set_all
+
+    @staticmethod
+    def in_place(targets: Sequence[PointTargets]) -> Callable[[int, int], None]:
+        """One call that makes the same samples every one of ``targets``' target, as
+        :meth:`together` does, by writing them into arrays the tasks hold.
+
+        Each task is given once, here, views of two arrays of the run as its target
+        position and velocity (what its setter gives it, taken by its own way in);
+        each call then copies one sample's positions of every task into the first and
+        one sample's velocities into the second: two copies for all the tasks, and no
+        call into any task. Every table's rows are joined once, here, into one table
+        of positions and one of velocities (the same numbers).
+
+        For a caller that owns the tasks and the tables (a run): a task's target
+        changes in place at every call, so nothing may keep an earlier target of one
+        of the tasks and expect it to stay; a task given a target otherwise (its
+        setter) leaves this behind, and is set by these arrays no longer.
+
+        Parameters
+        ----------
+        targets
+            The tables, each of its own task.
+
+        Returns
+        -------
+        callable
+            ``set_all(position_sample, velocity_sample)``; it raises
+            :class:`~chester_qp.InvalidInputError` for a sample outside
+            ``0 … samples − 1`` of the shortest table, before any task is set.
+        """
+        n = min((t.samples for t in targets), default=0)
+        names = [t.task.name for t in targets]
+        positions = np.concatenate([t.positions[:n] for t in targets], axis=1)
+        velocities = np.concatenate([t.velocities[:n] for t in targets], axis=1)
+        position, velocity = np.zeros(positions.shape[1]), np.zeros(velocities.shape[1])
+        start = 0
+        for t in targets:
+            stop = start + t.positions.shape[1]
+            t.take(position[start:stop], velocity[start:stop])
+            start = stop
+
+        def set_all(position_sample: int, velocity_sample: int) -> None:
+            if not (0 <= position_sample < n and 0 <= velocity_sample < n):
+                raise InvalidInputError(
+                    f"{', '.join(names)}: samples {position_sample}, {velocity_sample} of "
+                    f"targets known at {n} samples (0 … {n - 1})"
+                )
+            position[:] = positions[position_sample]
+            velocity[:] = velocities[velocity_sample]
+
+        return set_all

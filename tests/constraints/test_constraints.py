@@ -321,3 +321,17 @@ def test_prescribed_values_assigned_directly_are_checked_like_set_values():
         with pytest.raises(cq.InvalidInputError, match="need 2 finite values"):
             a.values = bad
     assert a.values.tolist() == [0.0, 0.5]  # unchanged by the refused ones
+
+
+def test_prescribed_values_in_place_are_what_the_constraint_reads():
+    a = Prescribed(["base_vert", "base_roll"])
+    with pytest.raises(cq.InvalidInputError, match=r"set_values\(\) first"):
+        a.values_in_place()
+    a.set_values([0.3, -0.4])
+    row = a.values_in_place()
+    row[:] = [0.5, 0.6]
+    np.testing.assert_array_equal(a.values, [0.5, 0.6])
+    # A new set_values gives the constraint an array of its own again.
+    a.set_values([0.1, 0.2])
+    row[0] = 9.0
+    np.testing.assert_array_equal(a.values, [0.1, 0.2])

@@ -616,3 +616,31 @@ def test_targets_set_together_without_copies_give_the_tables_rows(rng):
     assert not np.shares_memory(copied.target_position, table.positions)
     with pytest.raises(cq.InvalidInputError, match=r"known at 4 samples"):
         by_row(0, 4)
+
+
+def test_targets_set_in_place_are_those_each_table_sets(rng):
+    from chester_qp.tasks.point import PointTargets
+
+    axes = ["xyz", "xz", "y"]
+    alone = [PointTask("front_right_toe_link", axes=a) for a in axes]
+    grouped = [PointTask("front_right_toe_link", axes=a) for a in axes]
+    tables = [(rng.normal(size=(5, 3)), rng.normal(size=(5, 3))) for _ in axes]
+    singles = [t.targets_over(p, v) for t, (p, v) in zip(alone, tables)]
+    set_all = PointTargets.in_place([t.targets_over(p, v) for t, (p, v) in zip(grouped, tables)])
+    first = [t.target_position for t in grouped]
+    for k in range(1, 5):
+        for single in singles:
+            single.set(k - 1, k)
+        set_all(k - 1, k)
+        for a, b in zip(alone, grouped):
+            for x, y in zip(a.live_parameters(), b.live_parameters()):
+                assert np.asarray(x).tobytes() == np.asarray(y).tobytes()
+    # Written in place: the same arrays at every call, none of them a table's.
+    assert all(t.target_position is f for t, f in zip(grouped, first))
+    assert not np.shares_memory(grouped[0].target_position, tables[0][0])
+    with pytest.raises(cq.InvalidInputError, match=r"known at 5 samples"):
+        set_all(0, 5)
+    # A target set by the task's setter is its own: the next call leaves it alone.
+    grouped[1].set_target([1.0, 2.0, 3.0])
+    set_all(0, 1)
+    np.testing.assert_array_equal(grouped[1].target_position, [1.0, 3.0])

@@ -327,14 +327,13 @@ class Scenario:
         times = np.arange(steps + 1) * self.dt
         points, targets, goals = _target_setters(scenario, times)
         recorder = Recorder(scenario, controller, steps, goals)
-        values = _motion_values(scenario, times) if prescribed is not None else None
-        set_values = None if prescribed is None else prescribed.set_values
+        set_motion = None if prescribed is None else _motion_setter(scenario, times, prescribed)
         record, step, clock, dt = recorder.record, controller.step, time.perf_counter, self.dt
         q = self.q_start.copy()
         for k in range(1, steps + 1):
             t = k * dt
-            if set_values is not None and values is not None:
-                set_values(values(k, q))
+            if set_motion is not None:
+                set_motion(k, q)
             if points is not None:
                 points(k - 1, k)
             for set_target in targets:
@@ -349,20 +348,39 @@ class Scenario:
         return recorder.finish(clearance)
 
 
-def _motion_values(
-    scenario: Scenario, times: np.ndarray
-) -> Callable[[int, np.ndarray], np.ndarray]:
-    """:meth:`Scenario.prescribed_values` at step ``k`` (the time ``times[k]``): the
-    motions' values over ``times`` computed at once, the travel's step by step (it
-    moves on from the configuration)."""
+def _motion_setter(
+    scenario: Scenario, times: np.ndarray, prescribed: Prescribed
+) -> Callable[[int, np.ndarray], None]:
+    """What gives ``prescribed`` :meth:`Scenario.prescribed_values` at step ``k`` (the
+    time ``times[k]``): ``set_motion(k, q_previous)``. The motions' values over
+    ``times`` are computed at once, the travel's step by step (it moves on from the
+    configuration).
+
+    Where every value is known ahead but the travel's sum with the configuration
+    (motions and a heading of prescribed joints only), the tables are checked once,
+    here, and each step's values are written into the constraint's own array
+    (:meth:`~chester_qp.Prescribed.values_in_place`): the same numbers as
+    :meth:`~chester_qp.Prescribed.set_values` of each step's, without a new array and
+    its check per step. Otherwise each step's values are set and checked as given.
+    """
     order = scenario.prescribed_joints
     count = len(scenario.motions)
     table = np.empty((len(times), count))
     for j, motion in enumerate(scenario.motions.values()):
         table[:, j] = motion.over(times)[0]
     travel, dt = scenario.travel, scenario.dt
+    set_values = prescribed.set_values
+    checked = _squares_finite(table)
     if travel is None:
-        return lambda k, q_previous: table[k].copy()
+        if not checked:
+            return lambda k, q_previous: set_values(table[k])
+        set_values(table[0])
+        row = prescribed.values_in_place()
+
+        def motion_only(k: int, q_previous: np.ndarray) -> None:
+            row[:] = table[k]
+
+        return motion_only
     # Where the travel's heading joints are among the motions (else in q).
     position = {name: j for j, name in enumerate(scenario.motions)}
     names = scenario.robot.joint_names
@@ -372,36 +390,61 @@ def _motion_values(
         # The heading turns with prescribed joints only: known for every step ahead,
         # and so is the travel's displacement of each step, speed·dt·d(t_k) (the same
         # products as Travel.translation's). What is left per step is the sum with
-        # the configuration, written into the step's row of one table.
+        # the configuration, written into the constraint's array with the motions'.
         moved = np.array(travel.joints)
         steps_ahead = (travel.speed * dt) * travel.directions(table[:, yaw_at], table[:, pitch_at])
-        full = np.empty((len(times), len(order)))
-        full[:, :count] = table
-        wrap_at, at, to = -1, 0.0, 0.0
-        if travel.wrap is not None:
-            joint, at, to = travel.wrap
-            wrap_at = count + travel.joints.index(joint)
-        add = np.add
+        if checked and _squares_finite(steps_ahead):
+            wrap = None
+            if travel.wrap is not None:  # where the wrapped joint lies among the values
+                joint, at, to = travel.wrap
+                wrap = (count + travel.joints.index(joint), at, to)
+            return _ahead(prescribed, table, moved, steps_ahead, wrap, len(order))
 
-        def ahead(k: int, q_previous: np.ndarray) -> np.ndarray:
-            row = full[k]
-            add(q_previous[moved], steps_ahead[k], out=row[count:])
-            if wrap_at >= 0 and row[wrap_at] >= at:
-                row[wrap_at] = to
-            return row  # a row of the run's own table: the constraint takes a copy
-
-        return ahead
-
-    def values(k: int, q_previous: np.ndarray) -> np.ndarray:
+    def values(k: int, q_previous: np.ndarray) -> None:
         out = np.empty(len(order))
         row = table[k]
         out[:count] = row
         yaw = row[yaw_at] if yaw_at >= 0 else q_previous[travel.yaw]
         pitch = row[pitch_at] if pitch_at >= 0 else q_previous[travel.pitch]
         out[count:] = travel.translation(yaw, pitch, q_previous, dt)
-        return out
+        set_values(out)
 
     return values
+
+
+def _squares_finite(table: np.ndarray) -> bool:
+    """Whether every row's sum of squares is finite: the check
+    :meth:`~chester_qp.Prescribed.set_values` makes of each step's values."""
+    return bool(np.isfinite(np.einsum("ij,ij->i", table, table)).all())
+
+
+def _ahead(
+    prescribed: Prescribed,
+    table: np.ndarray,
+    moved: np.ndarray,
+    steps_ahead: np.ndarray,
+    wrap: tuple[int, float, float] | None,
+    size: int,
+) -> Callable[[int, np.ndarray], None]:
+    """``set_motion(k, q_previous)`` writing step ``k``'s values into ``prescribed``'s
+    own array: the motions' ``table[k]``, then the travelling joints' ``q_previous``
+    plus the step's displacement ``steps_ahead[k]``, the value at ``wrap[0]`` set to
+    ``wrap[2]`` once it reaches ``wrap[1]`` (both tables finite, checked by the
+    caller; ``q_previous`` is a controller's, finite). ``size``: how many values."""
+    count = table.shape[1]
+    prescribed.set_values(np.zeros(size))
+    row = prescribed.values_in_place()
+    head, tail = row[:count], row[count:]
+    wrap_at, at, to = (-1, 0.0, 0.0) if wrap is None else wrap
+    add = np.add
+
+    def ahead(k: int, q_previous: np.ndarray) -> None:
+        head[:] = table[k]
+        add(q_previous[moved], steps_ahead[k], out=tail)
+        if wrap_at >= 0 and row[wrap_at] >= at:
+            row[wrap_at] = to
+
+    return ahead
 
 
 def _target_setters(
@@ -429,8 +472,8 @@ def _target_setters(
             tables.append(spec.task.targets_over(positions, velocities))
         elif not isinstance(spec, PostureSpec):
             setters.append(_spec_setter(spec, times))
-    # The run's own tables and tasks, which nothing changes in place: rows, not copies.
-    points = PointTargets.together(tables, copies=False) if tables else None
+    # The run's own tables and tasks: their targets are written in place at each step.
+    points = PointTargets.in_place(tables) if tables else None
     return points, setters, goals
 
 

@@ -78,20 +78,28 @@ def test_travel_moves_along_the_heading_and_wraps(skate, robot):
 @pytest.mark.parametrize("mode", ["hqp", "dls"])
 def test_a_runs_prescribed_values_are_those_asked_for_step_by_step(mode, monkeypatch):
     """A run computes the motions and the travel's displacements over its time grid
-    before its first step: each step's values are still those prescribed_values gives
-    from the configuration the step starts at, bit for bit, wraps included."""
+    before its first step (and writes them into the constraint's own array): each
+    step's values, as the controller reads them, are still those prescribed_values
+    gives from the configuration the step starts at, bit for bit, wraps included."""
     skate = cq.load_scenario("skate", overrides={"travel.wrap.at": -2.95})  # wraps at 0.1 s
-    seen = []
-    set_values = cq.Prescribed.set_values
+    reads: list[list[np.ndarray]] = []
+    values, step = cq.Prescribed.values, cq.Controller.step
 
-    def kept(self, values):
-        seen.append(np.array(values, dtype=float))
-        set_values(self, values)
+    def read(self):
+        reads[-1].append(values.fget(self).copy())  # what the step reads, as it reads it
+        return values.fget(self)
 
-    monkeypatch.setattr(cq.Prescribed, "set_values", kept)
+    def stepped(self, *args, **kwargs):
+        reads.append([])
+        return step(self, *args, **kwargs)
+
+    monkeypatch.setattr(cq.Prescribed, "values", property(read))
+    monkeypatch.setattr(cq.Controller, "step", stepped)
     rollout = skate.run(duration=0.5, mode=mode, clearance=False)
     monkeypatch.undo()
-    assert len(seen) == rollout.steps == 50
+    assert len(reads) == rollout.steps == 50
+    assert all(len(r) >= 1 and all(x.tobytes() == r[0].tobytes() for x in r) for r in reads)
+    seen = [r[0] for r in reads]
     q, wraps = skate.q_start, 0
     horiz = skate.prescribed_joints.index("world_horiz")
     for k in range(rollout.steps):
