@@ -138,6 +138,13 @@ class Recorder:
         self.blocks: list[np.ndarray] = []
         # The row whose poses wait for the controller's next kinematics (-1: none).
         self.waiting = -1
+        # dls evaluates its kinematics after moving the prescribed joints: its data
+        # never holds the configuration a row ended on (unless nothing is
+        # prescribed), so every row is posed by the recorder's own kinematics, in
+        # flush, with no look at the controller's data at each step.
+        self.poses_of_controller = controller.mode != "dls" or not scenario.prescribed_joints
+        if not self.poses_of_controller:
+            self.own_kinematics[:] = bool(self.point_specs)
         self.controller_data = controller.configuration.data
         # Views of the MuJoCo arrays read at every step, taken once (each attribute
         # read of an MjData makes a new array object).
@@ -188,11 +195,14 @@ class Recorder:
         if self.waiting >= 0:
             self.poses(self.waiting, self.controller_data)
         # This row's goals at t now (the goals remember their last time), its poses
-        # once the next step has run.
+        # once the next step has run, or by the recorder's own kinematics.
         k = i - self.batch_start
         for j, goal_at in self.goals_of:
             self.goals[k, j] = goal_at(t)[0]
-        self.waiting = i
+        if self.poses_of_controller:
+            self.waiting = i
+        elif k + 1 == len(self.xpos):
+            self.flush(i + 1)
         if self.configuration is not None:
             self.configuration.update(q_next)
             for other in self.other_specs:
