@@ -150,12 +150,30 @@ class Clearance:
         rows = self._measure(np.asarray(q, dtype=float)[None, :], data)
         return {key: float(values[0]) for key, values in rows.items()}
 
-    def over(self, qs: np.ndarray, data: mujoco.MjData | None = None) -> dict[str, np.ndarray]:
+    def over(
+        self,
+        qs: np.ndarray,
+        data: mujoco.MjData | None = None,
+        posed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ) -> dict[str, np.ndarray]:
         """:meth:`at` for every row of ``qs``, as arrays; ``data`` as :meth:`at`'s (a
-        caller that has one for the model spares making one)."""
-        return self._measure(np.asarray(qs, dtype=float), data)
+        caller that has one for the model spares making one).
 
-    def _measure(self, qs: np.ndarray, data: mujoco.MjData | None) -> dict[str, np.ndarray]:
+        ``posed`` is ``(centres, axes, done)``: the collision shapes' world positions
+        ``(rows, ngeom, 3)`` and axes ``(rows, ngeom, 9)`` (MuJoCo's ``geom_xpos`` and
+        ``geom_xmat``) at the rows of ``qs`` where ``done`` is true, which a caller
+        that has posed them already (a run's record) gives so that those rows are
+        not posed again; the arrays are filled in at the other rows. The distances
+        are the same as without.
+        """
+        return self._measure(np.asarray(qs, dtype=float), data, posed)
+
+    def _measure(
+        self,
+        qs: np.ndarray,
+        data: mujoco.MjData | None,
+        posed: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ) -> dict[str, np.ndarray]:
         """The smallest distance of every group of pairs at every row of ``qs``, each
         at most :attr:`max_distance`.
 
@@ -173,11 +191,15 @@ class Clearance:
         # Every row's shapes posed once: their positions give the bounds, and with
         # their axes they are all the distance queries read of the data (a row is
         # measured by putting them back, not by posing it again).
-        centres = np.empty((count, m.ngeom, 3))
-        axes = np.empty((count, m.ngeom, 9))
+        if posed is None:
+            centres, axes = np.empty((count, m.ngeom, 3)), np.empty((count, m.ngeom, 9))
+            unposed = range(count)
+        else:
+            centres, axes, done = posed
+            unposed = np.flatnonzero(~done[:count]).tolist()
         qpos, geom_xpos, geom_xmat = d.qpos, d.geom_xpos, d.geom_xmat  # views, read once
         kinematics = mujoco.mj_kinematics
-        for k in range(count):
+        for k in unposed:
             qpos[:] = qs[k]
             kinematics(m, d)
             centres[k] = geom_xpos

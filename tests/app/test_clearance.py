@@ -194,3 +194,26 @@ def test_many_rows_at_once_are_each_row_measured_alone(robot):
         measured = checker.over(qs, given)
         for key, values in expected.items():
             np.testing.assert_array_equal(measured[key], values, err_msg=key)
+
+
+def test_shapes_posed_by_the_caller_give_the_same_distances(robot):
+    """Rows whose shapes' poses the caller gives are not posed again; the others are
+    posed and filled in: the distances are those of the checker posing every row."""
+    checker = skate_clearance(robot)
+    rng = np.random.default_rng(3)
+    qs = np.clip(rng.normal(scale=0.3, size=(6, 20)), robot.lower, robot.upper)
+    alone = checker.over(qs)
+    m = robot.mj_model
+    d = mujoco.MjData(m)
+    centres, axes = np.zeros((6, m.ngeom, 3)), np.zeros((6, m.ngeom, 9))
+    done = np.array([True, False, True, False, False, True])
+    for k in np.flatnonzero(done):
+        d.qpos[:] = qs[k]
+        mujoco.mj_kinematics(m, d)
+        centres[k], axes[k] = d.geom_xpos, d.geom_xmat
+    kept = centres[done].copy()
+    posed = checker.over(qs, posed=(centres, axes, done))
+    for key, values in alone.items():
+        np.testing.assert_array_equal(posed[key], values, err_msg=key)
+    np.testing.assert_array_equal(centres[done], kept)  # the given rows untouched
+    assert np.any(centres[~done] != 0.0, axis=(1, 2)).all()  # the others filled in

@@ -37,6 +37,7 @@ from ...control.linalg import condition_numbers
 from ...model.frames import FramePoint
 from ..rollout import Rollout
 from .row_figures import RowFigures
+from .row_poses import RowPoses
 from .task_specs import PointSpec, PostureSpec
 
 if TYPE_CHECKING:
@@ -65,6 +66,9 @@ class Recorder:
         ``{point task: (steps + 1, 3) positions}`` of goals at the times ``k·dt``
         (k = 0 … steps), for the tasks whose goal the run has computed ahead; the
         others' goals are asked for at each step's end.
+    clearance
+        Whether :meth:`finish` will measure the clearance (the shapes' poses of the
+        rows it measures are then kept as the rows are posed).
     """
 
     @staticmethod
@@ -79,8 +83,10 @@ class Recorder:
         width: float = 8 * 4 + 8 * 2 * n + 1 + tasks * (8 + 8 + 1) + points * 8
         if scenario.clearance_checker is not None:
             every = int(scenario.summary_settings.get("clearance_every", 5))
-            # the steps measured, their distances, and the configurations measured
-            width += 8 * (1 + len(scenario.clearance_checker.keys) + n) / max(1, every)
+            # the steps measured, their distances, the configurations measured and
+            # their collision shapes' poses
+            shapes = 12 * scenario.robot.mj_model.ngeom
+            width += 8 * (1 + len(scenario.clearance_checker.keys) + n + shapes) / max(1, every)
         return width
 
     def __init__(
@@ -89,6 +95,7 @@ class Recorder:
         controller: Controller,
         steps: int,
         goals: dict[str, np.ndarray] | None = None,
+        clearance: bool = True,
     ) -> None:
         self.scenario, self.controller, self.steps = scenario, controller, steps
         robot = scenario.robot
@@ -109,7 +116,7 @@ class Recorder:
         self.condition = {name: np.zeros(steps) for name in self.points}
         self.q_start = scenario.q_start.copy()
         model = robot.mj_model
-        self.model, self.data = model, mujoco.MjData(model)
+        self.model = model
         # Point tasks' errors in batches: the bodies their frames and references are
         # on, whose world poses each step keeps, and the goal at each step's end.
         # (Tasks that only bound their value are measured step by step, below.)
@@ -120,13 +127,15 @@ class Recorder:
         self.bodies = sorted({f.body for pair in frames for f in pair})
         self.frames = frames
         size = min(BATCH, steps)
-        # Every body's world pose per row (one copy of MuJoCo's arrays is cheaper
-        # than picking the bodies at each step); rows whose poses the controller's
-        # data did not hold are posed by the recorder's own kinematics, in flush.
-        bodies = model.nbody if self.point_specs else 0  # no point task: no pose to keep
-        self.xpos = np.zeros((size, bodies, 3))
-        self.xmat = np.zeros((size, bodies, 9))
-        self.own_kinematics = np.zeros(size, dtype=bool)
+        # The rows' poses (no point task: no body pose to keep); rows whose poses the
+        # controller's data did not hold are posed by the recorder's own kinematics,
+        # in flush.
+        checker = scenario.clearance_checker if clearance else None
+        every = int(scenario.summary_settings.get("clearance_every", 5))
+        self.row_poses = RowPoses(
+            model, size, bool(self.point_specs), steps, None if checker is None else every
+        )
+        self.data = self.row_poses.data
         self.goals = np.zeros((size, len(self.point_specs), 3))
         # Tasks of other kinds are measured step by step on a mink configuration.
         batched = {id(s) for s in (*self.point_specs, *self.posture_specs)}
@@ -144,14 +153,8 @@ class Recorder:
         # flush, with no look at the controller's data at each step.
         self.poses_of_controller = controller.mode != "dls" or not scenario.prescribed_joints
         if not self.poses_of_controller:
-            self.own_kinematics[:] = bool(self.point_specs)
+            self.row_poses.own[:] = bool(self.point_specs)
         self.controller_data = controller.configuration.data
-        # Views of the MuJoCo arrays read at every step, taken once (each attribute
-        # read of an MjData makes a new array object).
-        self.views = {
-            id(data): (data.qpos, data.xpos, data.xmat)
-            for data in (self.controller_data, self.data)
-        }
         ahead = goals or {}
         # Goals computed ahead (whole-run arrays) and those asked for step by step.
         self.goals_ahead = [ahead.get(spec.name) for spec in self.point_specs]
@@ -201,7 +204,7 @@ class Recorder:
             self.goals[k, j] = goal_at(t)[0]
         if self.poses_of_controller:
             self.waiting = i
-        elif k + 1 == len(self.xpos):
+        elif k + 1 == len(self.row_poses.own):
             self.flush(i + 1)
         if self.configuration is not None:
             self.configuration.update(q_next)
@@ -235,27 +238,14 @@ class Recorder:
                     self.blocks.append(block)
 
     def poses(self, i: int, data: mujoco.MjData) -> None:
-        """Keep the world poses of row ``i`` (the bodies the point tasks need) from
-        ``data`` when it holds the kinematics of the configuration row ``i`` ended on,
-        else from ``mj_kinematics`` of that configuration (nothing else of the
-        model's state is read); a full batch's errors are then computed."""
+        """Keep the world poses of row ``i`` from ``data`` when it holds the
+        kinematics of the configuration row ``i`` ended on, else leave them to the
+        recorder's own kinematics (:class:`~.row_poses.RowPoses`); a full batch's
+        errors are then computed."""
         k = i - self.batch_start
-        # The same bytes: the same configuration (a -0.0 for a 0.0 only costs a
-        # kinematics of our own).
-        if not self.point_specs:
-            self.own_kinematics[k] = False
-        elif data is not self.data:
-            qpos, xpos, xmat = self.views.get(id(data)) or (data.qpos, data.xpos, data.xmat)
-            if qpos.tobytes() == self.q[i].tobytes():
-                self.xpos[k] = xpos
-                self.xmat[k] = xmat
-                self.own_kinematics[k] = False
-            else:
-                self.own_kinematics[k] = True
-        else:
-            self.own_kinematics[k] = True
+        self.row_poses.take(k, i, data, self.q[i])
         self.waiting = -1
-        if k + 1 == len(self.xpos):
+        if k + 1 == len(self.row_poses.own):
             self.flush(i + 1)
 
     def flush(self, end: int) -> None:
@@ -269,23 +259,17 @@ class Recorder:
         if count <= 0:
             return
         rows = slice(start, end)
-        if self.point_specs:
-            data, model, kinematics = self.data, self.model, mujoco.mj_kinematics
-            qpos, xpos, xmat = self.views[id(data)]
-            for k in np.flatnonzero(self.own_kinematics[:count]).tolist():
-                qpos[:] = self.q[start + k]
-                kinematics(model, data)
-                self.xpos[k] = xpos
-                self.xmat[k] = xmat
+        self.row_poses.pose_own(start, count, self.q)
+        xpos, xmat = self.row_poses.xpos, self.row_poses.xmat
         # Tasks measured from one frame (the skate's toes, all relative to one body)
         # share its poses: the same products once (a frame is known by its numbers,
         # signs of zeros included).
         poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         for j, (spec, (frame, ref)) in enumerate(zip(self.point_specs, self.frames)):
-            x = _world_origin(self.xpos, self.xmat, frame, count)  # its axes are not needed
+            x = _world_origin(xpos, xmat, frame, count)  # its axes are not needed
             known = poses.get(repr(ref))
             if known is None:
-                known = poses[repr(ref)] = _world_pose(self.xpos, self.xmat, ref, count)
+                known = poses[repr(ref)] = _world_pose(xpos, xmat, ref, count)
             x_ref, R_ref = known
             # The same products, element for element, as PointTask.position's.
             position = np.matvec(R_ref.transpose(0, 2, 1), x - x_ref)
@@ -355,8 +339,12 @@ class Recorder:
             every = int(scenario.summary_settings.get("clearance_every", 5))
             steps = np.arange(0, self.steps, max(1, every))
             rollout.clearance_steps = steps
-            # The recorder's own data: its kinematics are done with.
-            rollout.clearance = scenario.clearance_checker.over(self.q[steps], self.data)
+            # The shapes' poses of the rows posed already, and the recorder's own
+            # data for the others (its kinematics are done with).
+            posed = self.row_poses.shapes() if self.row_poses.every else None
+            rollout.clearance = scenario.clearance_checker.over(
+                self.q[steps], self.data, posed=posed
+            )
         return rollout
 
 

@@ -170,3 +170,29 @@ def test_a_new_cost_gives_the_steps_rows_a_new_layout():
     # The figure the layout gives is the step's own.
     figures = after.rows.layout.condition(after.rows.J[None])
     assert figures[0, k] == after.condition["front_right_toe"]
+
+
+@pytest.mark.parametrize("mode", ["hqp", "dls"])
+def test_a_runs_clearance_is_that_of_its_configurations_measured_after(skate, mode, monkeypatch):
+    """The record keeps the shapes' poses of the rows the clearance measures as it
+    poses them (hqp: from the controller's next kinematics; dls: its own), so that the
+    clearance poses none of them again: the same distances as measuring the run's
+    configurations afresh."""
+    checker = skate.clearance_checker
+    over = type(checker).over
+    kept = []
+
+    def watched(self, qs, data=None, posed=None):
+        kept.append(posed[2].copy())
+        return over(self, qs, data, posed)
+
+    monkeypatch.setattr(type(checker), "over", watched)
+    rollout = skate.run(duration=0.5, mode=mode)
+    monkeypatch.undo()
+    (done,) = kept
+    assert done.all()
+    assert rollout.clearance_steps.tolist() == list(range(0, 50, 5))
+    afresh = checker.over(rollout.q[rollout.clearance_steps])
+    assert set(afresh) == set(rollout.clearance)
+    for key, values in afresh.items():
+        np.testing.assert_array_equal(rollout.clearance[key], values, err_msg=key)
