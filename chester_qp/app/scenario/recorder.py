@@ -163,6 +163,12 @@ class Recorder:
             for j, (spec, given) in enumerate(zip(self.point_specs, self.goals_ahead))
             if given is None
         ]
+        # Where nothing needs a step's end at once (its poses are the recorder's own,
+        # its goals computed ahead, no task measured on a configuration), a step's
+        # info is kept whole and its figures taken a batch at a time, in flush (a dls
+        # step's are in arrays of its own, a held step's are fixed).
+        deferred = not self.poses_of_controller and not self.goals_of
+        self.kept: list[StepInfo] | None = [] if deferred and not self.other_specs else None
         # Steps' rows waiting for their figures.
         self.row_figures = RowFigures(self.task_residual, self.out_of_reach, self.condition, size)
         # Per task: its name and the rows of its residual and reach.
@@ -192,7 +198,12 @@ class Recorder:
         self.t[i] = t
         self.q[i] = q_next
         self.step_time[i] = elapsed
-        self.infeasible[i] = info.infeasible is not None
+        if self.kept is not None:  # the figures of a batch of steps, once it is full
+            kept = self.kept
+            kept.append(info)
+            if len(kept) == len(self.row_poses.own):
+                self.flush(i + 1)
+            return
         # The previous row's poses: the controller has just evaluated its kinematics
         # at the configuration that row ended on, if it started this step there.
         if self.waiting >= 0:
@@ -211,6 +222,12 @@ class Recorder:
             for other in self.other_specs:
                 error = other.error(self.configuration, t)
                 self.task_error[other.name][i] = float(np.linalg.norm(error))
+        self.figures(i, info)
+
+    def figures(self, i: int, info: StepInfo) -> None:
+        """Keep what row ``i``'s figures are made of from its step's ``info``: its
+        rows, or else its figures themselves."""
+        self.infeasible[i] = info.infeasible is not None
         details: Any = info.details  # a dls record's: its array, where its rows lie
         packing = getattr(details, "packing", None)
         if packing is not None:  # the step's rows in one array of its own: kept whole
@@ -251,6 +268,10 @@ class Recorder:
     def flush(self, end: int) -> None:
         """Compute what is pending of the rows before ``end``: the condition numbers
         and the tasks' errors."""
+        if self.kept:  # the figures of the steps kept whole, first
+            for i, info in enumerate(self.kept, start=end - len(self.kept)):
+                self.figures(i, info)
+            self.kept.clear()
         if self.pending:
             for (i, name), value in zip(self.pending, condition_numbers(self.blocks)):
                 self.condition[name][i] = value
@@ -260,19 +281,8 @@ class Recorder:
             return
         rows = slice(start, end)
         self.row_poses.pose_own(start, count, self.q)
-        xpos, xmat = self.row_poses.xpos, self.row_poses.xmat
-        # Tasks measured from one frame (the skate's toes, all relative to one body)
-        # share its poses: the same products once (a frame is known by its numbers,
-        # signs of zeros included).
-        poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        for j, (spec, (frame, ref)) in enumerate(zip(self.point_specs, self.frames)):
-            x = _world_origin(xpos, xmat, frame, count)  # its axes are not needed
-            known = poses.get(repr(ref))
-            if known is None:
-                known = poses[repr(ref)] = _world_pose(xpos, xmat, ref, count)
-            x_ref, R_ref = known
-            # The same products, element for element, as PointTask.position's.
-            position = np.matvec(R_ref.transpose(0, 2, 1), x - x_ref)
+        positions = _positions(self.row_poses.xpos, self.row_poses.xmat, self.frames, count)
+        for j, (spec, position) in enumerate(zip(self.point_specs, positions)):
             axes = spec.task.axis_indices
             ahead = self.goals_ahead[j]
             # Row i ends at t = (i + 1)·dt: the goal's position at that time.
@@ -284,17 +294,6 @@ class Recorder:
             offsets = self.q[rows][:, dofs] - posture.task.target
             self.task_error[posture.name][rows] = _norms(offsets)
         self.batch_start = end
-
-    def _coupling_errors(self, q: np.ndarray) -> np.ndarray:
-        """``(rows, couplings)``: :meth:`~chester_qp.Controller.coupling_errors` of every
-        row of ``q``; for a robot whose ``q`` is its dofs' values, one matrix-vector
-        product per row with the couplings' matrix (the same products as the
-        controller's), else row by row."""
-        reduction = self.controller.reduction
-        if not reduction.dofs.identity:
-            return np.array([self.controller.coupling_errors(row) for row in q])
-        couplings = reduction.couplings
-        return np.matmul(couplings.C, q[..., None])[..., 0] - couplings.value
 
     def finish(self, clearance: bool) -> Rollout:
         """The :class:`~chester_qp.Rollout` of the steps recorded.
@@ -315,7 +314,7 @@ class Recorder:
         excess = np.maximum(np.max(robot.lower - q, axis=1), np.max(q - robot.upper, axis=1))
         self.limit_excess[:] = np.maximum(excess, 0.0)
         if scenario.couplings:
-            self.coupling_error[:] = np.max(np.abs(self._coupling_errors(q)), axis=1)
+            self.coupling_error[:] = np.max(np.abs(_coupling_errors(controller, q)), axis=1)
         rollout = Rollout(
             scenario=scenario.name,
             mode=controller.mode,
@@ -346,6 +345,39 @@ class Recorder:
                 self.q[steps], self.data, posed=posed
             )
         return rollout
+
+
+def _coupling_errors(controller: Controller, q: np.ndarray) -> np.ndarray:
+    """``(rows, couplings)``: :meth:`~chester_qp.Controller.coupling_errors` of every
+    row of ``q``; for a robot whose ``q`` is its dofs' values, one matrix-vector
+    product per row with the couplings' matrix (the same products as the
+    controller's), else row by row."""
+    reduction = controller.reduction
+    if not reduction.dofs.identity:
+        return np.array([controller.coupling_errors(row) for row in q])
+    couplings = reduction.couplings
+    return np.matmul(couplings.C, q[..., None])[..., 0] - couplings.value
+
+
+def _positions(
+    xpos: np.ndarray, xmat: np.ndarray, frames: list[tuple[FramePoint, FramePoint]], count: int
+) -> list[np.ndarray]:
+    """Per ``(frame, reference)`` of ``frames``, the ``(count, 3)`` positions of the
+    frame in its reference at the first ``count`` of a batch's body poses: the same
+    products, element for element, as :meth:`~chester_qp.PointTask.position`'s."""
+    # Tasks measured from one frame (the skate's toes, all relative to one body)
+    # share its poses: the same products once (a frame is known by its numbers,
+    # signs of zeros included).
+    poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    positions = []
+    for frame, ref in frames:
+        x = _world_origin(xpos, xmat, frame, count)  # its axes are not needed
+        known = poses.get(repr(ref))
+        if known is None:
+            known = poses[repr(ref)] = _world_pose(xpos, xmat, ref, count)
+        x_ref, R_ref = known
+        positions.append(np.matvec(R_ref.transpose(0, 2, 1), x - x_ref))
+    return positions
 
 
 def _world_origin(xpos: np.ndarray, xmat: np.ndarray, frame: FramePoint, count: int) -> np.ndarray:
