@@ -11,6 +11,7 @@ counts the measured steps where a pair was closer than its ``min_distance``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from itertools import combinations
 
@@ -19,6 +20,7 @@ import numpy as np
 
 from ..constraints.collision_avoidance import CollisionAvoidance
 from ..errors import InvalidInputError
+from ..jit import kernel
 from ..model.collision import collision_geoms, select_geoms
 from ..model.robot import Robot
 
@@ -33,6 +35,8 @@ _UNDER_TOL = 1e-6  # m
 # How far a pair's bound (centres' distance less bounding radii) may err by round-off:
 # a pair is left out only when its bound exceeds the smallest distance by more.
 _BOUND_SLACK = 1e-9  # m
+# The kinds of shapes pair_bounds knows the shadows of (any other kind is 0).
+SPHERE, BOX = 1, 2
 # Pairs of a row taken from its bound-sorted arrays at a time while it is measured.
 _PAIRS_AT_ONCE = 8
 
@@ -138,6 +142,17 @@ class Clearance:
             )
             for key in self.keys
         }
+        # What the pairs' bounds read of every shape (pair_bounds): its kind, half
+        # sizes, bounding radius and the radius of a ball inside it about its centre.
+        kinds = np.zeros(m.ngeom, dtype=np.int64)
+        kinds[m.geom_type == mujoco.mjtGeom.mjGEOM_SPHERE] = SPHERE
+        kinds[m.geom_type == mujoco.mjtGeom.mjGEOM_BOX] = BOX
+        inner = np.where(kinds == SPHERE, m.geom_size[:, 0], 0.0)
+        inner = np.where(kinds == BOX, m.geom_size.min(axis=1), inner)
+        self._shapes = (
+            kinds, np.ascontiguousarray(m.geom_size, dtype=float),
+            np.ascontiguousarray(m.geom_rbound, dtype=float), inner,
+        )  # fmt: skip
         #: ``min_distance`` (m) of every guard, by its key.
         self.min_distances = {key: guard.min_distance for key, guard in self.guards.items()}
 
@@ -177,9 +192,11 @@ class Clearance:
         """The smallest distance of every group of pairs at every row of ``qs``, each
         at most :attr:`max_distance`.
 
-        Two shapes are no nearer than their centres' distance less their bounding
-        spheres' radii. The bounds of every pair at every row are computed at once
-        (one kinematics per row for the centres); then, row by row, the pairs are
+        Two shapes are no nearer than a lower bound of their distance
+        (:func:`pair_bounds`: their centres' distance less their bounding spheres'
+        radii, raised where it may matter by the shapes' projections on a few axes).
+        The bounds of every pair at every row are computed at once (one kinematics
+        per row for the centres); then, row by row, the pairs are
         measured nearest bound first, and the rest left out once their bound exceeds
         the smallest distance found by more than :data:`_BOUND_SLACK` (the bound's
         round-off): the smallest of the pairs measured is the smallest of all,
@@ -204,17 +221,15 @@ class Clearance:
             kinematics(m, d)
             centres[k] = geom_xpos
             axes[k] = geom_xmat
-        radius = m.geom_rbound
         plans = []
         out = {key: np.full(count, self.max_distance) for key in self.keys}
+        kinds, sizes, radius, inner = self._shapes
         for key in self.keys:
             a, b = self._pair_arrays[key]
             if a.size == 0:
                 continue
-            gap = np.linalg.norm(centres[:, a] - centres[:, b], axis=2)
-            bound = gap - radius[a] - radius[b]
-            # A radius of 0 is an unbounded shape (a plane): no bound.
-            bound[:, (radius[a] == 0) | (radius[b] == 0)] = -np.inf
+            bound = np.empty((count, a.size))
+            pair_bounds(centres, axes, a, b, kinds, sizes, radius, inner, bound)
             order = np.argsort(bound, axis=1, kind="stable")
             low = np.take_along_axis(bound, order, axis=1) - _BOUND_SLACK
             plans.append((out[key], a.tolist(), b.tolist(), order, low))
@@ -242,6 +257,85 @@ class Clearance:
                     break
                 values[k] = best
         return out
+
+
+@kernel
+def pair_bounds(centres, axes, a, b, kinds, sizes, radius, inner, bound):
+    r"""Lower bounds of the distances between the shapes ``a[p]`` and ``b[p]`` at
+    every row ``k`` of their poses (``centres`` and ``axes``: MuJoCo's ``geom_xpos``
+    and ``geom_xmat`` of each row), into ``bound[k, p]``.
+
+    Every pair's bound starts as its centres' distance less its bounding radii,
+
+    .. math:: \beta = \lVert d \rVert - \rho_a - \rho_b,\qquad d = c_b - c_a
+
+    (:math:`-\infty` where a radius is 0: an unbounded shape, a plane). Where both
+    shapes are spheres or boxes (``kinds``: ``SPHERE``, ``BOX``, else 0) and the
+    pair may hold its row's smallest distance (:math:`\beta` below the row's cap,
+    the least over its pairs of :math:`\lVert d \rVert - \iota_a - \iota_b`, with
+    :math:`\iota` the radius of a ball inside the shape about its centre, so that
+    the row's smallest distance is at most the cap), it is raised to
+
+    .. math:: \max_{n}\; |n \cdot d| - h_a(n) - h_b(n)
+
+    over the centres' line and the boxes' face normals, with :math:`h(n) = r` for a
+    sphere and :math:`h(n) = \sum_i s_i |n \cdot u_i|` for a box of half sizes
+    :math:`s_i` along its axes :math:`u_i`: two convex shapes are at least as far
+    apart (or, overlapping, at most as deep) as their shadows on any line. Only the
+    measuring effort depends on the cap: every bound is one.
+    """
+    rows, pairs = bound.shape
+    d = np.empty(3)
+    for k in range(rows):
+        cap = np.inf
+        for p in range(pairs):
+            ga, gb = a[p], b[p]
+            gap = _gap(centres, k, ga, gb, d)
+            if radius[ga] == 0.0 or radius[gb] == 0.0:
+                bound[k, p] = -np.inf
+            else:
+                bound[k, p] = gap - radius[ga] - radius[gb]
+            cap = min(cap, gap - inner[ga] - inner[gb])
+        for p in range(pairs):
+            ga, gb = a[p], b[p]
+            if bound[k, p] >= cap or kinds[ga] == 0 or kinds[gb] == 0:
+                continue
+            gap = _gap(centres, k, ga, gb, d)
+            best = bound[k, p]
+            if gap > 0.0:
+                n0, n1, n2 = d[0] / gap, d[1] / gap, d[2] / gap
+                line = gap - _reach(axes, k, ga, kinds, sizes, n0, n1, n2)
+                best = max(best, line - _reach(axes, k, gb, kinds, sizes, n0, n1, n2))
+            for g in (ga, gb):
+                if kinds[g] != BOX:
+                    continue
+                for j in range(3):
+                    n0, n1, n2 = axes[k, g, j], axes[k, g, 3 + j], axes[k, g, 6 + j]
+                    shadow = abs(n0 * d[0] + n1 * d[1] + n2 * d[2])
+                    shadow -= _reach(axes, k, ga, kinds, sizes, n0, n1, n2)
+                    best = max(best, shadow - _reach(axes, k, gb, kinds, sizes, n0, n1, n2))
+            bound[k, p] = best
+
+
+@kernel
+def _gap(centres, k, ga, gb, d):
+    """``d = c_b - c_a`` at row ``k``, and its length."""
+    for i in range(3):
+        d[i] = centres[k, gb, i] - centres[k, ga, i]
+    return math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+
+
+@kernel
+def _reach(axes, k, g, kinds, sizes, n0, n1, n2):
+    """How far shape ``g`` (a sphere or a box) reaches from its centre along the unit
+    vector ``n`` at row ``k``: ``r``, or ``Σ s_i |n · u_i|``."""
+    if kinds[g] == SPHERE:
+        return sizes[g, 0]
+    total = 0.0
+    for i in range(3):
+        u = n0 * axes[k, g, i] + n1 * axes[k, g, 3 + i] + n2 * axes[k, g, 6 + i]
+        total += sizes[g, i] * abs(u)
+    return total
 
 
 def guard_figures(

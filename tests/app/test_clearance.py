@@ -217,3 +217,42 @@ def test_shapes_posed_by_the_caller_give_the_same_distances(robot):
         np.testing.assert_array_equal(posed[key], values, err_msg=key)
     np.testing.assert_array_equal(centres[done], kept)  # the given rows untouched
     assert np.any(centres[~done] != 0.0, axis=(1, 2)).all()  # the others filled in
+
+
+def test_pair_bounds_are_lower_bounds_and_the_smallest_distances_those_of_all_pairs(robot):
+    """pair_bounds never exceeds a pair's distance (beyond round-off), so that the
+    pairs it leaves out change nothing: every row's smallest distance is the least
+    of all its pairs' distances, measured one by one."""
+    from chester_qp.app.clearance import BOX, SPHERE, pair_bounds
+
+    checker = skate_clearance(robot)
+    m = robot.mj_model
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(11)
+    qs = np.clip(rng.normal(scale=0.6, size=(40, 20)), robot.lower, robot.upper)
+    kinds = np.where(m.geom_type == mujoco.mjtGeom.mjGEOM_SPHERE, SPHERE, 0)
+    kinds = np.where(m.geom_type == mujoco.mjtGeom.mjGEOM_BOX, BOX, kinds).astype(np.int64)
+    inner = np.where(kinds == SPHERE, m.geom_size[:, 0], 0.0)
+    inner = np.where(kinds == BOX, m.geom_size.min(axis=1), inner)
+    measured = checker.over(qs)
+    raised = 0
+    for key, pairs in (("legs", checker.leg_pairs), ("board", checker.board_pairs)):
+        a = np.array([p[0] for p in pairs], dtype=np.int64)
+        b = np.array([p[1] for p in pairs], dtype=np.int64)
+        for k, q in enumerate(qs):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            bound = np.empty((1, a.size))
+            pair_bounds(
+                d.geom_xpos[None].copy(), d.geom_xmat[None].copy(), a, b, kinds,
+                m.geom_size.copy(), m.geom_rbound.copy(), inner, bound,
+            )  # fmt: skip
+            distances = np.array(
+                [mujoco.mj_geomDistance(m, d, int(i), int(j), 1.0, None) for i, j in pairs]
+            )
+            near = distances < 1.0  # beyond max_distance MuJoCo stops looking
+            assert np.all(bound[0][near] <= distances[near] + 1e-12), (key, k)
+            assert measured[key][k] == min(1.0, distances.min()), (key, k)  # exactly
+            gap = np.linalg.norm(d.geom_xpos[b] - d.geom_xpos[a], axis=1)
+            raised += int(np.sum(bound[0] > gap - m.geom_rbound[a] - m.geom_rbound[b] + 1e-6))
+    assert raised > 40  # the shadows raise many a bound above the spheres' (fewer queries)

@@ -34,6 +34,7 @@ import numpy as np
 from ...constraints import CollisionAvoidance, Coupling, JointLimits, JointLock, Prescribed
 from ...control.controller import Controller
 from ...errors import ScenarioError, UnknownNameError
+from ...jit import kernel
 from ...model.robot import Robot
 from ...tasks import Task
 from ...tasks.point import PointTargets
@@ -427,24 +428,41 @@ def _ahead(
     size: int,
 ) -> Callable[[int, np.ndarray], None]:
     """``set_motion(k, q_previous)`` writing step ``k``'s values into ``prescribed``'s
-    own array: the motions' ``table[k]``, then the travelling joints' ``q_previous``
-    plus the step's displacement ``steps_ahead[k]``, the value at ``wrap[0]`` set to
-    ``wrap[2]`` once it reaches ``wrap[1]`` (both tables finite, checked by the
-    caller; ``q_previous`` is a controller's, finite). ``size``: how many values."""
-    count = table.shape[1]
+    own array (:func:`travel_row`; both tables finite, checked by the caller, and
+    ``q_previous`` a controller's, finite). ``size``: how many values."""
     prescribed.set_values(np.zeros(size))
     row = prescribed.values_in_place()
-    head, tail = row[:count], row[count:]
     wrap_at, at, to = (-1, 0.0, 0.0) if wrap is None else wrap
-    add = np.add
+    table = np.ascontiguousarray(table)
+    steps_ahead = np.ascontiguousarray(steps_ahead)
 
     def ahead(k: int, q_previous: np.ndarray) -> None:
-        head[:] = table[k]
-        add(q_previous[moved], steps_ahead[k], out=tail)
+        travel_row(k, q_previous, row, table, steps_ahead, moved, wrap_at, at, to)
+
+    return ahead
+
+
+@kernel
+def travel_row(k, q_previous, row, table, steps_ahead, moved, wrap_at, at, to):
+    r"""Step ``k``'s prescribed values into ``row``: the motions' values, then the
+    travelling joints' values moved on from the configuration, wrapped. In NumPy::
+
+        c = table.shape[1]
+        row[:c] = table[k]
+        row[c:] = q_previous[moved] + steps_ahead[k]
         if wrap_at >= 0 and row[wrap_at] >= at:
             row[wrap_at] = to
 
-    return ahead
+    (:math:`q_{j} + s\,\Delta t\, d_j(t_k)`: one addition per joint, the same as
+    :meth:`~chester_qp.app.scenario.travel.Travel.translation`'s sum), in one
+    compiled call."""
+    c = table.shape[1]
+    for j in range(c):
+        row[j] = table[k, j]
+    for j in range(moved.size):
+        row[c + j] = q_previous[moved[j]] + steps_ahead[k, j]
+    if wrap_at >= 0 and row[wrap_at] >= at:
+        row[wrap_at] = to
 
 
 def _target_setters(
