@@ -45,10 +45,29 @@ if TYPE_CHECKING:
     from ...control.records import StepInfo
     from .scenario import Scenario
 
-__all__ = ["BATCH", "Recorder"]
+__all__ = ["BATCH", "Recorder", "bytes_per_step"]
 
 #: Steps whose condition numbers are computed together.
 BATCH = 512
+
+
+def bytes_per_step(scenario: Scenario) -> float:
+    """The memory a run's record takes per step (bytes): the arrays
+    :class:`Recorder` allocates and the clearance its :meth:`~Recorder.finish` measures,
+    per step."""
+    n, tasks = scenario.robot.nq, len(scenario.task_specs)
+    points = sum(1 for s in scenario.task_specs if s.kind == "point")
+    # t, step_time, coupling_error, limit_excess; q and qdot; infeasible; per task
+    # its error and residual and whether it was out of reach; per point task its
+    # condition number.
+    width: float = 8 * 4 + 8 * 2 * n + 1 + tasks * (8 + 8 + 1) + points * 8
+    if scenario.clearance_checker is not None:
+        every = int(scenario.summary_settings.get("clearance_every", 5))
+        # the steps measured, their distances, the configurations measured and
+        # their collision shapes' poses
+        shapes = 12 * scenario.robot.mj_model.ngeom
+        width += 8 * (1 + len(scenario.clearance_checker.keys) + n + shapes) / max(1, every)
+    return width
 
 
 class Recorder:
@@ -70,24 +89,6 @@ class Recorder:
         Whether :meth:`finish` will measure the clearance (the shapes' poses of the
         rows it measures are then kept as the rows are posed).
     """
-
-    @staticmethod
-    def bytes_per_step(scenario: Scenario) -> float:
-        """The memory a run's record takes per step (bytes): the arrays
-        :meth:`__init__` allocates and the clearance :meth:`finish` measures, per step."""
-        n, tasks = scenario.robot.nq, len(scenario.task_specs)
-        points = sum(1 for s in scenario.task_specs if s.kind == "point")
-        # t, step_time, coupling_error, limit_excess; q and qdot; infeasible; per task
-        # its error and residual and whether it was out of reach; per point task its
-        # condition number.
-        width: float = 8 * 4 + 8 * 2 * n + 1 + tasks * (8 + 8 + 1) + points * 8
-        if scenario.clearance_checker is not None:
-            every = int(scenario.summary_settings.get("clearance_every", 5))
-            # the steps measured, their distances, the configurations measured and
-            # their collision shapes' poses
-            shapes = 12 * scenario.robot.mj_model.ngeom
-            width += 8 * (1 + len(scenario.clearance_checker.keys) + n + shapes) / max(1, every)
-        return width
 
     def __init__(
         self,
@@ -224,6 +225,22 @@ class Recorder:
                 self.task_error[other.name][i] = float(np.linalg.norm(error))
         self.figures(i, info)
 
+    def kept_figures(self, end: int) -> None:
+        """:meth:`figures` of the steps kept whole, the rows before ``end``: steps
+        whose rows lie in arrays of their own laid out alike (a dls run's) are handed
+        over together."""
+        kept, start = self.kept or [], end - len(self.kept or [])
+        details: list[Any] = [info.details for info in kept]
+        packing = getattr(details[0], "packing", None) if details else None
+        if packing is not None and all(getattr(d, "packing", None) is packing for d in details):
+            self.infeasible[start:end] = [info.infeasible is not None for info in kept]
+            outs, scales = [d.out for d in details], [d.dt for d in details]
+            self.row_figures.keep_packed_rows(range(start, end), outs, packing, scales)
+        else:
+            for i, info in enumerate(kept, start=start):
+                self.figures(i, info)
+        kept.clear()
+
     def figures(self, i: int, info: StepInfo) -> None:
         """Keep what row ``i``'s figures are made of from its step's ``info``: its
         rows, or else its figures themselves."""
@@ -269,9 +286,7 @@ class Recorder:
         """Compute what is pending of the rows before ``end``: the condition numbers
         and the tasks' errors."""
         if self.kept:  # the figures of the steps kept whole, first
-            for i, info in enumerate(self.kept, start=end - len(self.kept)):
-                self.figures(i, info)
-            self.kept.clear()
+            self.kept_figures(end)
         if self.pending:
             for (i, name), value in zip(self.pending, condition_numbers(self.blocks)):
                 self.condition[name][i] = value

@@ -99,6 +99,20 @@ class RowFigures:
         if len(self.rows) == self.size:
             self.compute()
 
+    def keep_packed_rows(
+        self, rows: range, arrays: list[np.ndarray], packing: PackedRows, scales: list[float]
+    ) -> None:
+        """:meth:`keep_packed` of many rows at once (``rows``, in order, and each one's
+        array and scale); a full batch's figures are then computed."""
+        if packing is not self.packing:
+            self.compute()  # the rows kept so far are laid out otherwise
+            self.packing, self.layout = packing, packing.layout
+        self.arrays.extend(arrays)
+        self.scales.extend(scales)
+        self.rows.extend(rows)
+        if len(self.rows) >= self.size:
+            self.compute()
+
     def compute(self) -> None:
         """Write the residuals, reach and condition numbers of the rows kept."""
         count, layout = len(self.rows), self.layout

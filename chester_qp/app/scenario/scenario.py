@@ -40,7 +40,7 @@ from ...tasks import Task
 from ...tasks.point import PointTargets
 from ..clearance import Clearance
 from ..rollout import Rollout
-from .recorder import Recorder
+from .recorder import Recorder, bytes_per_step
 from .task_specs import PointSpec, PostureSpec, TaskSpec
 from .trajectories import JointMotion
 from .travel import Travel
@@ -198,7 +198,7 @@ class Scenario:
         if not np.isfinite(duration) or duration <= 0:
             raise ScenarioError(f"duration must be a finite number of seconds > 0, got {duration}")
         count = duration / self.dt
-        need = Recorder.bytes_per_step(self) * count
+        need = bytes_per_step(self) * count
         have = physical_memory()
         memory = f"its record would need {_size(need)} of memory"
         memory += "" if have is None else f" (this machine has {_size(have)})"

@@ -288,15 +288,15 @@ def test_a_run_that_cannot_fit_is_refused_before_it_starts(skate, duration):
 def test_the_memory_a_run_needs_is_compared_with_the_machines(skate, monkeypatch):
     import chester_qp.app.scenario.scenario as module
 
-    monkeypatch.setattr(module, "physical_memory", lambda: 2**16)  # a 64 KiB machine
-    expected = r"\(200 steps\) cannot fit: .* need 99 KiB .*has 64 KiB"
+    monkeypatch.setattr(module, "physical_memory", lambda: 2**17)  # a 128 KiB machine
+    expected = r"\(200 steps\) cannot fit: .* need 290 KiB .*has 128 KiB"
     with pytest.raises(cq.ScenarioError, match=expected):
         skate.run(duration=2.0)
     assert skate.steps(0.5) == 50  # 50 steps fit
 
 
 def test_the_estimate_is_what_a_run_records(skate):
-    from chester_qp.app.scenario.recorder import Recorder
+    from chester_qp.app.scenario.recorder import bytes_per_step
 
     rollout = skate.run(duration=1.0)
     recorded = sum(
@@ -310,7 +310,9 @@ def test_the_estimate_is_what_a_run_records(skate):
         )
     )  # fmt: skip
     recorded += rollout.clearance_steps.size * rollout.q.shape[1] * 8  # q at those steps
-    assert Recorder.bytes_per_step(skate) * rollout.steps == pytest.approx(recorded)
+    # and the collision shapes' poses there (12 numbers a shape), kept as rows are posed
+    recorded += rollout.clearance_steps.size * skate.robot.mj_model.ngeom * 12 * 8
+    assert bytes_per_step(skate) * rollout.steps == pytest.approx(recorded)
 
 
 @pytest.mark.parametrize("duration", [True, "1.0", -1.0, float("nan"), float("inf")])
