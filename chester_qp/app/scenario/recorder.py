@@ -359,6 +359,7 @@ class Recorder:
             rollout.clearance = scenario.clearance_checker.over(
                 self.q[steps], self.data, posed=posed
             )
+        self.row_poses.release()
         return rollout
 
 

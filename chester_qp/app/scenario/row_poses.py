@@ -12,10 +12,18 @@ time (the same model, the same ``qpos``: the same numbers).
 
 from __future__ import annotations
 
+import threading
+
 import mujoco
 import numpy as np
 
 __all__ = ["RowPoses"]
+
+# Each thread's data of its last run, for its next run of the same model: a new
+# MjData clears its whole arena (about 1.5 ms for Chester's, 0.75 µs per step of a
+# 20 s run), and nothing of a previous run's state is read (qpos is written before
+# every kinematics).
+_SPARE = threading.local()
 
 
 class RowPoses:
@@ -45,13 +53,20 @@ class RowPoses:
     own
         ``(size,)``: the batch rows whose poses :meth:`pose_own` is still to compute.
     data
-        The MuJoCo data of the poses computed here.
+        The MuJoCo data of the poses computed here: this thread's previous run's, if
+        it ran the same model and gave it back (:meth:`release`), else a new one.
     """
 
     def __init__(
         self, model: mujoco.MjModel, size: int, bodies: bool, rows: int, every: int | None
     ) -> None:
-        self.model, self.data = model, mujoco.MjData(model)
+        spare = getattr(_SPARE, "data", None)
+        if spare is not None and spare[0] is model:
+            _SPARE.data = None  # this run's alone until it gives it back (release)
+            self.data = spare[1]
+        else:
+            self.data = mujoco.MjData(model)
+        self.model = model
         self.bodies = bodies
         count = model.nbody if bodies else 0
         self.xpos = np.zeros((size, count, 3))
@@ -112,6 +127,11 @@ class RowPoses:
         self.centres[j] = geom_xpos
         self.axes[j] = geom_xmat
         self.posed[j] = True
+
+    def release(self) -> None:
+        """Leave :attr:`data` to this thread's next run of the model (once the poses,
+        and the clearance measured on the data, are done with)."""
+        _SPARE.data = (self.model, self.data)
 
     def shapes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(centres, axes, posed)``: the shapes' poses of the clearance's rows, and

@@ -196,3 +196,33 @@ def test_a_runs_clearance_is_that_of_its_configurations_measured_after(skate, mo
     assert set(afresh) == set(rollout.clearance)
     for key, values in afresh.items():
         np.testing.assert_array_equal(rollout.clearance[key], values, err_msg=key)
+
+
+def test_a_threads_next_run_poses_on_its_previous_runs_data_and_records_the_same(
+    skate, monkeypatch
+):
+    import threading
+
+    from chester_qp.app.scenario import scenario as scenario_module
+
+    made = []
+
+    class Watched(recorder.Recorder):
+        def __init__(self, *args):
+            super().__init__(*args)
+            made.append(self)
+
+    monkeypatch.setattr(scenario_module, "Recorder", Watched)
+    first = skate.run(duration=0.3, mode="dls")
+    second = skate.run(duration=0.3, mode="dls")
+    elsewhere = []
+    thread = threading.Thread(target=lambda: elsewhere.append(skate.run(duration=0.3, mode="dls")))
+    thread.start()
+    thread.join()
+    assert made[1].data is made[0].data  # given back at the end of the first run
+    assert made[2].data is not made[1].data  # another thread's run has its own
+    for other in (second, elsewhere[0]):
+        for name, values in first.task_error.items():
+            np.testing.assert_array_equal(other.task_error[name], values, err_msg=name)
+        for key, values in first.clearance.items():
+            np.testing.assert_array_equal(other.clearance[key], values, err_msg=key)
