@@ -6,8 +6,10 @@ are the ones the controller's next step computes at the start of its own kinemat
 (same model, same ``qpos``: the same numbers), so a step's poses are taken from the
 controller's data once the next step has run; only where that data holds another
 configuration (``dls`` evaluates after moving the prescribed joints, the run's last
-step) does the recorder run ``mj_kinematics`` itself. What can be computed for many
-steps at once is left to batches of
+step) does the recorder run ``mj_kinematics`` itself, a batch of rows at a time
+(:class:`~.row_poses.RowPoses`, which also keeps the collision shapes' poses of the
+rows the clearance measures, so that the clearance does not pose them again). What
+can be computed for many steps at once is left to batches of
 :data:`BATCH` steps: the condition numbers of the toe Jacobians (one
 :func:`~chester_qp.control.linalg.condition_numbers` for all, which gives each matrix
 the number it gives alone), and the tasks' errors (the products of
@@ -20,7 +22,10 @@ and wanted change (:attr:`~chester_qp.StepInfo.rows`), copied as the step ends a
 turned into figures :data:`BATCH` steps at a time
 (:class:`~.row_figures.RowFigures`): the same numbers as a step's
 :attr:`~chester_qp.StepInfo.task_residuals` and :attr:`~chester_qp.StepInfo.condition`,
-which a step without rows (a held step) still gives. The goals' positions may be given
+which a step without rows (a held step) still gives. Where nothing needs a step's end
+at once (a ``dls`` run whose rows the recorder poses itself, with its goals computed
+ahead), a step's :class:`~chester_qp.StepInfo` is kept whole and all of that is done
+a batch at a time. The goals' positions may be given
 for the whole run at once (``goals``: what :meth:`Scenario.run` computed for the
 targets), else they are asked for step by step.
 """
