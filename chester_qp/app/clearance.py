@@ -285,12 +285,14 @@ def pair_bounds(centres, axes, a, b, kinds, sizes, radius, inner, bound):
     measuring effort depends on the cap: every bound is one.
     """
     rows, pairs = bound.shape
-    d = np.empty(3)
     for k in range(rows):
         cap = np.inf
         for p in range(pairs):
             ga, gb = a[p], b[p]
-            gap = _gap(centres, k, ga, gb, d)
+            d0 = centres[k, gb, 0] - centres[k, ga, 0]
+            d1 = centres[k, gb, 1] - centres[k, ga, 1]
+            d2 = centres[k, gb, 2] - centres[k, ga, 2]
+            gap = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
             if radius[ga] == 0.0 or radius[gb] == 0.0:
                 bound[k, p] = -np.inf
             else:
@@ -300,40 +302,43 @@ def pair_bounds(centres, axes, a, b, kinds, sizes, radius, inner, bound):
             ga, gb = a[p], b[p]
             if bound[k, p] >= cap or kinds[ga] == 0 or kinds[gb] == 0:
                 continue
-            gap = _gap(centres, k, ga, gb, d)
-            best = bound[k, p]
-            if gap > 0.0:
-                n0, n1, n2 = d[0] / gap, d[1] / gap, d[2] / gap
-                line = gap - _reach(axes, k, ga, kinds, sizes, n0, n1, n2)
-                best = max(best, line - _reach(axes, k, gb, kinds, sizes, n0, n1, n2))
-            for g in (ga, gb):
-                if kinds[g] != BOX:
-                    continue
-                for j in range(3):
-                    n0, n1, n2 = axes[k, g, j], axes[k, g, 3 + j], axes[k, g, 6 + j]
-                    shadow = abs(n0 * d[0] + n1 * d[1] + n2 * d[2])
-                    shadow -= _reach(axes, k, ga, kinds, sizes, n0, n1, n2)
-                    best = max(best, shadow - _reach(axes, k, gb, kinds, sizes, n0, n1, n2))
-            bound[k, p] = best
+            bound[k, p] = max(bound[k, p], _shadows(centres[k], axes[k], ga, gb, kinds, sizes))
 
 
 @kernel
-def _gap(centres, k, ga, gb, d):
-    """``d = c_b - c_a`` at row ``k``, and its length."""
-    for i in range(3):
-        d[i] = centres[k, gb, i] - centres[k, ga, i]
-    return math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+def _shadows(centres, axes, ga, gb, kinds, sizes):
+    """The largest gap between the shadows of shapes ``ga`` and ``gb`` (spheres or
+    boxes) on their centres' line and on the boxes' face normals (see
+    :func:`pair_bounds`); ``centres`` and ``axes`` of one row."""
+    d0 = centres[gb, 0] - centres[ga, 0]
+    d1 = centres[gb, 1] - centres[ga, 1]
+    d2 = centres[gb, 2] - centres[ga, 2]
+    gap = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    best = -np.inf
+    if gap > 0.0:
+        n0, n1, n2 = d0 / gap, d1 / gap, d2 / gap
+        best = gap - _reach(axes, ga, kinds, sizes, n0, n1, n2)
+        best -= _reach(axes, gb, kinds, sizes, n0, n1, n2)
+    for g in (ga, gb):
+        if kinds[g] != BOX:
+            continue
+        for j in range(3):
+            n0, n1, n2 = axes[g, j], axes[g, 3 + j], axes[g, 6 + j]
+            shadow = abs(n0 * d0 + n1 * d1 + n2 * d2)
+            shadow -= _reach(axes, ga, kinds, sizes, n0, n1, n2)
+            best = max(best, shadow - _reach(axes, gb, kinds, sizes, n0, n1, n2))
+    return best
 
 
 @kernel
-def _reach(axes, k, g, kinds, sizes, n0, n1, n2):
+def _reach(axes, g, kinds, sizes, n0, n1, n2):
     """How far shape ``g`` (a sphere or a box) reaches from its centre along the unit
-    vector ``n`` at row ``k``: ``r``, or ``Σ s_i |n · u_i|``."""
+    vector ``n``, its axes those of one row: ``r``, or ``Σ s_i |n · u_i|``."""
     if kinds[g] == SPHERE:
         return sizes[g, 0]
     total = 0.0
     for i in range(3):
-        u = n0 * axes[k, g, i] + n1 * axes[k, g, 3 + i] + n2 * axes[k, g, 6 + i]
+        u = n0 * axes[g, i] + n1 * axes[g, 3 + i] + n2 * axes[g, 6 + i]
         total += sizes[g, i] * abs(u)
     return total
 
