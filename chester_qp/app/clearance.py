@@ -309,38 +309,45 @@ def pair_bounds(centres, axes, a, b, kinds, sizes, radius, inner, bound):
 def _shadows(centres, axes, ga, gb, kinds, sizes):
     """The largest gap between the shadows of shapes ``ga`` and ``gb`` (spheres or
     boxes) on their centres' line and on the boxes' face normals (see
-    :func:`pair_bounds`); ``centres`` and ``axes`` of one row."""
+    :func:`pair_bounds`); ``centres`` and ``axes`` of one row. (The shapes' numbers
+    are read once into scalars: the calls that reach along each line take no array.)"""
     d0 = centres[gb, 0] - centres[ga, 0]
     d1 = centres[gb, 1] - centres[ga, 1]
     d2 = centres[gb, 2] - centres[ga, 2]
+    ka, a0, a1, a2 = kinds[ga], sizes[ga, 0], sizes[ga, 1], sizes[ga, 2]
+    kb, b0, b1, b2 = kinds[gb], sizes[gb, 0], sizes[gb, 1], sizes[gb, 2]
+    A, B = axes[ga], axes[gb]
+    p0, p1, p2, p3, p4, p5, p6, p7, p8 = A[0], A[1], A[2], A[3], A[4], A[5], A[6], A[7], A[8]
+    q0, q1, q2, q3, q4, q5, q6, q7, q8 = B[0], B[1], B[2], B[3], B[4], B[5], B[6], B[7], B[8]
     gap = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     best = -np.inf
     if gap > 0.0:
         n0, n1, n2 = d0 / gap, d1 / gap, d2 / gap
-        best = gap - _reach(axes, ga, kinds, sizes, n0, n1, n2)
-        best -= _reach(axes, gb, kinds, sizes, n0, n1, n2)
-    for g in (ga, gb):
-        if kinds[g] != BOX:
+        best = gap - _reach(n0, n1, n2, ka, a0, a1, a2, p0, p1, p2, p3, p4, p5, p6, p7, p8)
+        best -= _reach(n0, n1, n2, kb, b0, b1, b2, q0, q1, q2, q3, q4, q5, q6, q7, q8)
+    for box in range(2):
+        if (ka if box == 0 else kb) != BOX:
             continue
+        U = A if box == 0 else B
         for j in range(3):
-            n0, n1, n2 = axes[g, j], axes[g, 3 + j], axes[g, 6 + j]
+            n0, n1, n2 = U[j], U[3 + j], U[6 + j]
             shadow = abs(n0 * d0 + n1 * d1 + n2 * d2)
-            shadow -= _reach(axes, ga, kinds, sizes, n0, n1, n2)
-            best = max(best, shadow - _reach(axes, gb, kinds, sizes, n0, n1, n2))
+            shadow -= _reach(n0, n1, n2, ka, a0, a1, a2, p0, p1, p2, p3, p4, p5, p6, p7, p8)
+            shadow -= _reach(n0, n1, n2, kb, b0, b1, b2, q0, q1, q2, q3, q4, q5, q6, q7, q8)
+            best = max(best, shadow)
     return best
 
 
 @kernel
-def _reach(axes, g, kinds, sizes, n0, n1, n2):
-    """How far shape ``g`` (a sphere or a box) reaches from its centre along the unit
-    vector ``n``, its axes those of one row: ``r``, or ``Σ s_i |n · u_i|``."""
-    if kinds[g] == SPHERE:
-        return sizes[g, 0]
-    total = 0.0
-    for i in range(3):
-        u = n0 * axes[g, i] + n1 * axes[g, 3 + i] + n2 * axes[g, 6 + i]
-        total += sizes[g, i] * abs(u)
-    return total
+def _reach(n0, n1, n2, kind, s0, s1, s2, u0, u1, u2, u3, u4, u5, u6, u7, u8):
+    """How far a shape reaches from its centre along the unit vector ``n``: a
+    sphere's radius ``s0``, or a box's ``Σ s_i |n · u_i|`` (half sizes ``s``, axes
+    ``u_i``: the columns of its row-major matrix ``u``)."""
+    if kind == SPHERE:
+        return s0
+    x = s0 * abs(n0 * u0 + n1 * u3 + n2 * u6)
+    y = s1 * abs(n0 * u1 + n1 * u4 + n2 * u7)
+    return x + y + s2 * abs(n0 * u2 + n1 * u5 + n2 * u8)
 
 
 def guard_figures(
