@@ -174,7 +174,9 @@ class Recorder:
         # info is kept whole and its figures taken a batch at a time, in flush (a dls
         # step's are in arrays of its own, a held step's are fixed).
         deferred = not self.poses_of_controller and not self.goals_of
-        self.kept: list[StepInfo] | None = [] if deferred and not self.other_specs else None
+        self.kept: list[tuple[float, np.ndarray, StepInfo, float]] | None = None
+        if deferred and not self.other_specs:
+            self.kept = []
         # Steps' rows waiting for their figures.
         self.row_figures = RowFigures(self.task_residual, self.out_of_reach, self.condition, size)
         # Per task: its name and the rows of its residual and reach.
@@ -201,15 +203,15 @@ class Recorder:
         elapsed
             Seconds the controller took.
         """
-        self.t[i] = t
-        self.q[i] = q_next
-        self.step_time[i] = elapsed
-        if self.kept is not None:  # the figures of a batch of steps, once it is full
+        if self.kept is not None:  # the whole row kept, recorded once its batch is full
             kept = self.kept
-            kept.append(info)
+            kept.append((t, q_next, info, elapsed))  # q_next: a new array, left alone
             if len(kept) == len(self.row_poses.own):
                 self.flush(i + 1)
             return
+        self.t[i] = t
+        self.q[i] = q_next
+        self.step_time[i] = elapsed
         # The previous row's poses: the controller has just evaluated its kinematics
         # at the configuration that row ended on, if it started this step there.
         if self.waiting >= 0:
@@ -231,10 +233,14 @@ class Recorder:
         self.figures(i, info)
 
     def kept_figures(self, end: int) -> None:
-        """:meth:`figures` of the steps kept whole, the rows before ``end``: steps
-        whose rows lie in arrays of their own laid out alike (a dls run's) are handed
-        over together."""
-        kept, start = self.kept or [], end - len(self.kept or [])
+        """Record the rows kept whole, those before ``end``: their times,
+        configurations and step times, then :meth:`figures` (steps whose rows lie in
+        arrays of their own laid out alike, a dls run's, handed over together)."""
+        rows, start = self.kept or [], end - len(self.kept or [])
+        self.t[start:end] = [row[0] for row in rows]
+        self.q[start:end] = [row[1] for row in rows]
+        self.step_time[start:end] = [row[3] for row in rows]
+        kept = [row[2] for row in rows]
         details: list[Any] = [info.details for info in kept]
         packing = getattr(details[0], "packing", None) if details else None
         if packing is not None and all(getattr(d, "packing", None) is packing for d in details):
@@ -244,7 +250,7 @@ class Recorder:
         else:
             for i, info in enumerate(kept, start=start):
                 self.figures(i, info)
-        kept.clear()
+        rows.clear()
 
     def figures(self, i: int, info: StepInfo) -> None:
         """Keep what row ``i``'s figures are made of from its step's ``info``: its
