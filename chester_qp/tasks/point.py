@@ -41,6 +41,7 @@ __all__ = [
     "compiled_target",
     "float_vector",
     "point_rows",
+    "take_samples",
     "target_on_axes",
 ]
 
@@ -658,12 +659,27 @@ class PointTargets:
             start = stop
 
         def set_all(position_sample: int, velocity_sample: int) -> None:
-            if not (0 <= position_sample < n and 0 <= velocity_sample < n):
+            if not take_samples(
+                position, positions, position_sample, velocity, velocities, velocity_sample
+            ):
                 raise InvalidInputError(
                     f"{', '.join(names)}: samples {position_sample}, {velocity_sample} of "
                     f"targets known at {n} samples (0 … {n - 1})"
                 )
-            position[:] = positions[position_sample]
-            velocity[:] = velocities[velocity_sample]
 
         return set_all
+
+
+@kernel
+def take_samples(position, positions, position_sample, velocity, velocities, velocity_sample):
+    """``position[:] = positions[position_sample]`` and ``velocity[:] =
+    velocities[velocity_sample]`` in one compiled call; False, and nothing copied,
+    for a sample outside the tables' rows."""
+    n = positions.shape[0]
+    if not (0 <= position_sample < n and 0 <= velocity_sample < velocities.shape[0]):
+        return False
+    for i in range(position.size):
+        position[i] = positions[position_sample, i]
+    for i in range(velocity.size):
+        velocity[i] = velocities[velocity_sample, i]
+    return True
