@@ -232,28 +232,31 @@ class Clearance:
             pair_bounds(centres, axes, a, b, kinds, sizes, radius, inner, bound)
             order = np.argsort(bound, axis=1, kind="stable")
             low = np.take_along_axis(bound, order, axis=1) - _BOUND_SLACK
-            plans.append((out[key], a.tolist(), b.tolist(), order, low))
+            # Every row's first pairs as numbers at once: most rows need no more.
+            first = (order[:, :_PAIRS_AT_ONCE].tolist(), low[:, :_PAIRS_AT_ONCE].tolist())
+            plans.append((out[key], a.tolist(), b.tolist(), order, low, *first))
         if not plans:
             return out
         distance, limit = mujoco.mj_geomDistance, self.max_distance
         for k in range(count):
             geom_xpos[:] = centres[k]
             geom_xmat[:] = axes[k]
-            for values, a_list, b_list, order, low in plans:
+            for values, a_list, b_list, order, low, first_pairs, first_lows in plans:
                 best, start, size = limit, 0, len(a_list)
                 # The row's pairs nearest bound first, a few at a time: a row is
                 # settled after a handful of its pairs, so only those become numbers.
-                while start < size:
-                    stop = start + _PAIRS_AT_ONCE
-                    for j, bound_j in zip(
-                        order[k, start:stop].tolist(), low[k, start:stop].tolist()
-                    ):
+                pairs, lows = first_pairs[k], first_lows[k]
+                while True:
+                    for j, bound_j in zip(pairs, lows):
                         if bound_j >= best:
                             break
                         best = min(best, distance(m, d, a_list[j], b_list[j], limit, None))
                     else:
-                        start = stop
-                        continue
+                        start += _PAIRS_AT_ONCE
+                        if start < size:
+                            stop = start + _PAIRS_AT_ONCE
+                            pairs, lows = order[k, start:stop].tolist(), low[k, start:stop].tolist()
+                            continue
                     break
                 values[k] = best
         return out
