@@ -6,8 +6,10 @@ are the ones the controller's next step computes at the start of its own kinemat
 (same model, same ``qpos``: the same numbers), so a step's poses are taken from the
 controller's data once the next step has run; only where that data holds another
 configuration (``dls`` evaluates after moving the prescribed joints, the run's last
-step) does the recorder run ``mj_kinematics`` itself. What can be computed for many
-steps at once is left to batches of
+step) does the recorder run ``mj_kinematics`` itself, a batch of rows at a time
+(:class:`~.row_poses.RowPoses`, which also keeps the collision shapes' poses of the
+rows the clearance measures, so that the clearance does not pose them again). What
+can be computed for many steps at once is left to batches of
 :data:`BATCH` steps: the condition numbers of the toe Jacobians (one
 :func:`~chester_qp.control.linalg.condition_numbers` for all, which gives each matrix
 the number it gives alone), and the tasks' errors (the products of
@@ -20,7 +22,10 @@ and wanted change (:attr:`~chester_qp.StepInfo.rows`), copied as the step ends a
 turned into figures :data:`BATCH` steps at a time
 (:class:`~.row_figures.RowFigures`): the same numbers as a step's
 :attr:`~chester_qp.StepInfo.task_residuals` and :attr:`~chester_qp.StepInfo.condition`,
-which a step without rows (a held step) still gives. The goals' positions may be given
+which a step without rows (a held step) still gives. Where nothing needs a step's end
+at once (a ``dls`` run whose rows the recorder poses itself, with its goals computed
+ahead), a step's :class:`~chester_qp.StepInfo` is kept whole and all of that is done
+a batch at a time. The goals' positions may be given
 for the whole run at once (``goals``: what :meth:`Scenario.run` computed for the
 targets), else they are asked for step by step.
 """
@@ -37,6 +42,7 @@ from ...control.linalg import condition_numbers
 from ...model.frames import FramePoint
 from ..rollout import Rollout
 from .row_figures import RowFigures
+from .row_poses import RowPoses
 from .task_specs import PointSpec, PostureSpec
 
 if TYPE_CHECKING:
@@ -44,10 +50,29 @@ if TYPE_CHECKING:
     from ...control.records import StepInfo
     from .scenario import Scenario
 
-__all__ = ["BATCH", "Recorder"]
+__all__ = ["BATCH", "Recorder", "bytes_per_step"]
 
 #: Steps whose condition numbers are computed together.
 BATCH = 512
+
+
+def bytes_per_step(scenario: Scenario) -> float:
+    """The memory a run's record takes per step (bytes): the arrays
+    :class:`Recorder` allocates and the clearance its :meth:`~Recorder.finish` measures,
+    per step."""
+    n, tasks = scenario.robot.nq, len(scenario.task_specs)
+    points = sum(1 for s in scenario.task_specs if s.kind == "point")
+    # t, step_time, coupling_error, limit_excess; q and qdot; infeasible; per task
+    # its error and residual and whether it was out of reach; per point task its
+    # condition number.
+    width: float = 8 * 4 + 8 * 2 * n + 1 + tasks * (8 + 8 + 1) + points * 8
+    if scenario.clearance_checker is not None:
+        every = int(scenario.summary_settings.get("clearance_every", 5))
+        # the steps measured, their distances, the configurations measured and
+        # their collision shapes' poses
+        shapes = 12 * scenario.robot.mj_model.ngeom
+        width += 8 * (1 + len(scenario.clearance_checker.keys) + n + shapes) / max(1, every)
+    return width
 
 
 class Recorder:
@@ -65,23 +90,10 @@ class Recorder:
         ``{point task: (steps + 1, 3) positions}`` of goals at the times ``k·dt``
         (k = 0 … steps), for the tasks whose goal the run has computed ahead; the
         others' goals are asked for at each step's end.
+    clearance
+        Whether :meth:`finish` will measure the clearance (the shapes' poses of the
+        rows it measures are then kept as the rows are posed).
     """
-
-    @staticmethod
-    def bytes_per_step(scenario: Scenario) -> float:
-        """The memory a run's record takes per step (bytes): the arrays
-        :meth:`__init__` allocates and the clearance :meth:`finish` measures, per step."""
-        n, tasks = scenario.robot.nq, len(scenario.task_specs)
-        points = sum(1 for s in scenario.task_specs if s.kind == "point")
-        # t, step_time, coupling_error, limit_excess; q and qdot; infeasible; per task
-        # its error and residual and whether it was out of reach; per point task its
-        # condition number.
-        width: float = 8 * 4 + 8 * 2 * n + 1 + tasks * (8 + 8 + 1) + points * 8
-        if scenario.clearance_checker is not None:
-            every = int(scenario.summary_settings.get("clearance_every", 5))
-            # the steps measured, their distances, and the configurations measured
-            width += 8 * (1 + len(scenario.clearance_checker.keys) + n) / max(1, every)
-        return width
 
     def __init__(
         self,
@@ -89,6 +101,7 @@ class Recorder:
         controller: Controller,
         steps: int,
         goals: dict[str, np.ndarray] | None = None,
+        clearance: bool = True,
     ) -> None:
         self.scenario, self.controller, self.steps = scenario, controller, steps
         robot = scenario.robot
@@ -109,7 +122,7 @@ class Recorder:
         self.condition = {name: np.zeros(steps) for name in self.points}
         self.q_start = scenario.q_start.copy()
         model = robot.mj_model
-        self.model, self.data = model, mujoco.MjData(model)
+        self.model = model
         # Point tasks' errors in batches: the bodies their frames and references are
         # on, whose world poses each step keeps, and the goal at each step's end.
         # (Tasks that only bound their value are measured step by step, below.)
@@ -120,13 +133,15 @@ class Recorder:
         self.bodies = sorted({f.body for pair in frames for f in pair})
         self.frames = frames
         size = min(BATCH, steps)
-        # Every body's world pose per row (one copy of MuJoCo's arrays is cheaper
-        # than picking the bodies at each step); rows whose poses the controller's
-        # data did not hold are posed by the recorder's own kinematics, in flush.
-        bodies = model.nbody if self.point_specs else 0  # no point task: no pose to keep
-        self.xpos = np.zeros((size, bodies, 3))
-        self.xmat = np.zeros((size, bodies, 9))
-        self.own_kinematics = np.zeros(size, dtype=bool)
+        # The rows' poses (no point task: no body pose to keep); rows whose poses the
+        # controller's data did not hold are posed by the recorder's own kinematics,
+        # in flush.
+        checker = scenario.clearance_checker if clearance else None
+        every = int(scenario.summary_settings.get("clearance_every", 5))
+        self.row_poses = RowPoses(
+            model, size, bool(self.point_specs), steps, None if checker is None else every
+        )
+        self.data = self.row_poses.data
         self.goals = np.zeros((size, len(self.point_specs), 3))
         # Tasks of other kinds are measured step by step on a mink configuration.
         batched = {id(s) for s in (*self.point_specs, *self.posture_specs)}
@@ -138,13 +153,14 @@ class Recorder:
         self.blocks: list[np.ndarray] = []
         # The row whose poses wait for the controller's next kinematics (-1: none).
         self.waiting = -1
+        # dls evaluates its kinematics after moving the prescribed joints: its data
+        # never holds the configuration a row ended on (unless nothing is
+        # prescribed), so every row is posed by the recorder's own kinematics, in
+        # flush, with no look at the controller's data at each step.
+        self.poses_of_controller = controller.mode != "dls" or not scenario.prescribed_joints
+        if not self.poses_of_controller:
+            self.row_poses.own[:] = bool(self.point_specs)
         self.controller_data = controller.configuration.data
-        # Views of the MuJoCo arrays read at every step, taken once (each attribute
-        # read of an MjData makes a new array object).
-        self.views = {
-            id(data): (data.qpos, data.xpos, data.xmat)
-            for data in (self.controller_data, self.data)
-        }
         ahead = goals or {}
         # Goals computed ahead (whole-run arrays) and those asked for step by step.
         self.goals_ahead = [ahead.get(spec.name) for spec in self.point_specs]
@@ -153,6 +169,14 @@ class Recorder:
             for j, (spec, given) in enumerate(zip(self.point_specs, self.goals_ahead))
             if given is None
         ]
+        # Where nothing needs a step's end at once (its poses are the recorder's own,
+        # its goals computed ahead, no task measured on a configuration), a step's
+        # info is kept whole and its figures taken a batch at a time, in flush (a dls
+        # step's are in arrays of its own, a held step's are fixed).
+        deferred = not self.poses_of_controller and not self.goals_of
+        self.kept: list[tuple[float, np.ndarray, StepInfo, float]] | None = None
+        if deferred and not self.other_specs:
+            self.kept = []
         # Steps' rows waiting for their figures.
         self.row_figures = RowFigures(self.task_residual, self.out_of_reach, self.condition, size)
         # Per task: its name and the rows of its residual and reach.
@@ -179,25 +203,59 @@ class Recorder:
         elapsed
             Seconds the controller took.
         """
+        if self.kept is not None:  # the whole row kept, recorded once its batch is full
+            kept = self.kept
+            kept.append((t, q_next, info, elapsed))  # q_next: a new array, left alone
+            if len(kept) == len(self.row_poses.own):
+                self.flush(i + 1)
+            return
         self.t[i] = t
         self.q[i] = q_next
         self.step_time[i] = elapsed
-        self.infeasible[i] = info.infeasible is not None
         # The previous row's poses: the controller has just evaluated its kinematics
         # at the configuration that row ended on, if it started this step there.
         if self.waiting >= 0:
             self.poses(self.waiting, self.controller_data)
         # This row's goals at t now (the goals remember their last time), its poses
-        # once the next step has run.
+        # once the next step has run, or by the recorder's own kinematics.
         k = i - self.batch_start
         for j, goal_at in self.goals_of:
             self.goals[k, j] = goal_at(t)[0]
-        self.waiting = i
+        if self.poses_of_controller:
+            self.waiting = i
+        elif k + 1 == len(self.row_poses.own):
+            self.flush(i + 1)
         if self.configuration is not None:
             self.configuration.update(q_next)
             for other in self.other_specs:
                 error = other.error(self.configuration, t)
                 self.task_error[other.name][i] = float(np.linalg.norm(error))
+        self.figures(i, info)
+
+    def kept_figures(self, end: int) -> None:
+        """Record the rows kept whole, those before ``end``: their times,
+        configurations and step times, then :meth:`figures` (steps whose rows lie in
+        arrays of their own laid out alike, a dls run's, handed over together)."""
+        rows, start = self.kept or [], end - len(self.kept or [])
+        self.t[start:end] = [row[0] for row in rows]
+        self.q[start:end] = [row[1] for row in rows]
+        self.step_time[start:end] = [row[3] for row in rows]
+        kept = [row[2] for row in rows]
+        details: list[Any] = [info.details for info in kept]
+        packing = getattr(details[0], "packing", None) if details else None
+        if packing is not None and all(getattr(d, "packing", None) is packing for d in details):
+            self.infeasible[start:end] = [info.infeasible is not None for info in kept]
+            outs, scales = [d.out for d in details], [d.dt for d in details]
+            self.row_figures.keep_packed_rows(range(start, end), outs, packing, scales)
+        else:
+            for i, info in enumerate(kept, start=start):
+                self.figures(i, info)
+        rows.clear()
+
+    def figures(self, i: int, info: StepInfo) -> None:
+        """Keep what row ``i``'s figures are made of from its step's ``info``: its
+        rows, or else its figures themselves."""
+        self.infeasible[i] = info.infeasible is not None
         details: Any = info.details  # a dls record's: its array, where its rows lie
         packing = getattr(details, "packing", None)
         if packing is not None:  # the step's rows in one array of its own: kept whole
@@ -225,32 +283,21 @@ class Recorder:
                     self.blocks.append(block)
 
     def poses(self, i: int, data: mujoco.MjData) -> None:
-        """Keep the world poses of row ``i`` (the bodies the point tasks need) from
-        ``data`` when it holds the kinematics of the configuration row ``i`` ended on,
-        else from ``mj_kinematics`` of that configuration (nothing else of the
-        model's state is read); a full batch's errors are then computed."""
+        """Keep the world poses of row ``i`` from ``data`` when it holds the
+        kinematics of the configuration row ``i`` ended on, else leave them to the
+        recorder's own kinematics (:class:`~.row_poses.RowPoses`); a full batch's
+        errors are then computed."""
         k = i - self.batch_start
-        # The same bytes: the same configuration (a -0.0 for a 0.0 only costs a
-        # kinematics of our own).
-        if not self.point_specs:
-            self.own_kinematics[k] = False
-        elif data is not self.data:
-            qpos, xpos, xmat = self.views.get(id(data)) or (data.qpos, data.xpos, data.xmat)
-            if qpos.tobytes() == self.q[i].tobytes():
-                self.xpos[k] = xpos
-                self.xmat[k] = xmat
-                self.own_kinematics[k] = False
-            else:
-                self.own_kinematics[k] = True
-        else:
-            self.own_kinematics[k] = True
+        self.row_poses.take(k, i, data, self.q[i])
         self.waiting = -1
-        if k + 1 == len(self.xpos):
+        if k + 1 == len(self.row_poses.own):
             self.flush(i + 1)
 
     def flush(self, end: int) -> None:
         """Compute what is pending of the rows before ``end``: the condition numbers
         and the tasks' errors."""
+        if self.kept:  # the figures of the steps kept whole, first
+            self.kept_figures(end)
         if self.pending:
             for (i, name), value in zip(self.pending, condition_numbers(self.blocks)):
                 self.condition[name][i] = value
@@ -259,26 +306,9 @@ class Recorder:
         if count <= 0:
             return
         rows = slice(start, end)
-        if self.point_specs:
-            data, model, kinematics = self.data, self.model, mujoco.mj_kinematics
-            qpos, xpos, xmat = self.views[id(data)]
-            for k in np.flatnonzero(self.own_kinematics[:count]).tolist():
-                qpos[:] = self.q[start + k]
-                kinematics(model, data)
-                self.xpos[k] = xpos
-                self.xmat[k] = xmat
-        # Tasks measured from one frame (the skate's toes, all relative to one body)
-        # share its poses: the same products once (a frame is known by its numbers,
-        # signs of zeros included).
-        poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-        for j, (spec, (frame, ref)) in enumerate(zip(self.point_specs, self.frames)):
-            x = _world_origin(self.xpos, self.xmat, frame, count)  # its axes are not needed
-            known = poses.get(repr(ref))
-            if known is None:
-                known = poses[repr(ref)] = _world_pose(self.xpos, self.xmat, ref, count)
-            x_ref, R_ref = known
-            # The same products, element for element, as PointTask.position's.
-            position = np.matvec(R_ref.transpose(0, 2, 1), x - x_ref)
+        self.row_poses.pose_own(start, count, self.q)
+        positions = _positions(self.row_poses.xpos, self.row_poses.xmat, self.frames, count)
+        for j, (spec, position) in enumerate(zip(self.point_specs, positions)):
             axes = spec.task.axis_indices
             ahead = self.goals_ahead[j]
             # Row i ends at t = (i + 1)·dt: the goal's position at that time.
@@ -290,17 +320,6 @@ class Recorder:
             offsets = self.q[rows][:, dofs] - posture.task.target
             self.task_error[posture.name][rows] = _norms(offsets)
         self.batch_start = end
-
-    def _coupling_errors(self, q: np.ndarray) -> np.ndarray:
-        """``(rows, couplings)``: :meth:`~chester_qp.Controller.coupling_errors` of every
-        row of ``q``; for a robot whose ``q`` is its dofs' values, one matrix-vector
-        product per row with the couplings' matrix (the same products as the
-        controller's), else row by row."""
-        reduction = self.controller.reduction
-        if not reduction.dofs.identity:
-            return np.array([self.controller.coupling_errors(row) for row in q])
-        couplings = reduction.couplings
-        return np.matmul(couplings.C, q[..., None])[..., 0] - couplings.value
 
     def finish(self, clearance: bool) -> Rollout:
         """The :class:`~chester_qp.Rollout` of the steps recorded.
@@ -321,7 +340,7 @@ class Recorder:
         excess = np.maximum(np.max(robot.lower - q, axis=1), np.max(q - robot.upper, axis=1))
         self.limit_excess[:] = np.maximum(excess, 0.0)
         if scenario.couplings:
-            self.coupling_error[:] = np.max(np.abs(self._coupling_errors(q)), axis=1)
+            self.coupling_error[:] = np.max(np.abs(_coupling_errors(controller, q)), axis=1)
         rollout = Rollout(
             scenario=scenario.name,
             mode=controller.mode,
@@ -345,9 +364,47 @@ class Recorder:
             every = int(scenario.summary_settings.get("clearance_every", 5))
             steps = np.arange(0, self.steps, max(1, every))
             rollout.clearance_steps = steps
-            # The recorder's own data: its kinematics are done with.
-            rollout.clearance = scenario.clearance_checker.over(self.q[steps], self.data)
+            # The shapes' poses of the rows posed already, and the recorder's own
+            # data for the others (its kinematics are done with).
+            posed = self.row_poses.shapes() if self.row_poses.every else None
+            rollout.clearance = scenario.clearance_checker.over(
+                self.q[steps], self.data, posed=posed
+            )
+        self.row_poses.release()
         return rollout
+
+
+def _coupling_errors(controller: Controller, q: np.ndarray) -> np.ndarray:
+    """``(rows, couplings)``: :meth:`~chester_qp.Controller.coupling_errors` of every
+    row of ``q``; for a robot whose ``q`` is its dofs' values, one matrix-vector
+    product per row with the couplings' matrix (the same products as the
+    controller's), else row by row."""
+    reduction = controller.reduction
+    if not reduction.dofs.identity:
+        return np.array([controller.coupling_errors(row) for row in q])
+    couplings = reduction.couplings
+    return np.matmul(couplings.C, q[..., None])[..., 0] - couplings.value
+
+
+def _positions(
+    xpos: np.ndarray, xmat: np.ndarray, frames: list[tuple[FramePoint, FramePoint]], count: int
+) -> list[np.ndarray]:
+    """Per ``(frame, reference)`` of ``frames``, the ``(count, 3)`` positions of the
+    frame in its reference at the first ``count`` of a batch's body poses: the same
+    products, element for element, as :meth:`~chester_qp.PointTask.position`'s."""
+    # Tasks measured from one frame (the skate's toes, all relative to one body)
+    # share its poses: the same products once (a frame is known by its numbers,
+    # signs of zeros included).
+    poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    positions = []
+    for frame, ref in frames:
+        x = _world_origin(xpos, xmat, frame, count)  # its axes are not needed
+        known = poses.get(repr(ref))
+        if known is None:
+            known = poses[repr(ref)] = _world_pose(xpos, xmat, ref, count)
+        x_ref, R_ref = known
+        positions.append(np.matvec(R_ref.transpose(0, 2, 1), x - x_ref))
+    return positions
 
 
 def _world_origin(xpos: np.ndarray, xmat: np.ndarray, frame: FramePoint, count: int) -> np.ndarray:

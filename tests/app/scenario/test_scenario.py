@@ -78,20 +78,28 @@ def test_travel_moves_along_the_heading_and_wraps(skate, robot):
 @pytest.mark.parametrize("mode", ["hqp", "dls"])
 def test_a_runs_prescribed_values_are_those_asked_for_step_by_step(mode, monkeypatch):
     """A run computes the motions and the travel's displacements over its time grid
-    before its first step: each step's values are still those prescribed_values gives
-    from the configuration the step starts at, bit for bit, wraps included."""
+    before its first step (and writes them into the constraint's own array): each
+    step's values, as the controller reads them, are still those prescribed_values
+    gives from the configuration the step starts at, bit for bit, wraps included."""
     skate = cq.load_scenario("skate", overrides={"travel.wrap.at": -2.95})  # wraps at 0.1 s
-    seen = []
-    set_values = cq.Prescribed.set_values
+    reads: list[list[np.ndarray]] = []
+    values, step = cq.Prescribed.values, cq.Controller.step
 
-    def kept(self, values):
-        seen.append(np.array(values, dtype=float))
-        set_values(self, values)
+    def read(self):
+        reads[-1].append(values.fget(self).copy())  # what the step reads, as it reads it
+        return values.fget(self)
 
-    monkeypatch.setattr(cq.Prescribed, "set_values", kept)
+    def stepped(self, *args, **kwargs):
+        reads.append([])
+        return step(self, *args, **kwargs)
+
+    monkeypatch.setattr(cq.Prescribed, "values", property(read))
+    monkeypatch.setattr(cq.Controller, "step", stepped)
     rollout = skate.run(duration=0.5, mode=mode, clearance=False)
     monkeypatch.undo()
-    assert len(seen) == rollout.steps == 50
+    assert len(reads) == rollout.steps == 50
+    assert all(len(r) >= 1 and all(x.tobytes() == r[0].tobytes() for x in r) for r in reads)
+    seen = [r[0] for r in reads]
     q, wraps = skate.q_start, 0
     horiz = skate.prescribed_joints.index("world_horiz")
     for k in range(rollout.steps):
@@ -280,15 +288,15 @@ def test_a_run_that_cannot_fit_is_refused_before_it_starts(skate, duration):
 def test_the_memory_a_run_needs_is_compared_with_the_machines(skate, monkeypatch):
     import chester_qp.app.scenario.scenario as module
 
-    monkeypatch.setattr(module, "physical_memory", lambda: 2**16)  # a 64 KiB machine
-    expected = r"\(200 steps\) cannot fit: .* need 99 KiB .*has 64 KiB"
+    monkeypatch.setattr(module, "physical_memory", lambda: 2**17)  # a 128 KiB machine
+    expected = r"\(200 steps\) cannot fit: .* need 290 KiB .*has 128 KiB"
     with pytest.raises(cq.ScenarioError, match=expected):
         skate.run(duration=2.0)
     assert skate.steps(0.5) == 50  # 50 steps fit
 
 
 def test_the_estimate_is_what_a_run_records(skate):
-    from chester_qp.app.scenario.recorder import Recorder
+    from chester_qp.app.scenario.recorder import bytes_per_step
 
     rollout = skate.run(duration=1.0)
     recorded = sum(
@@ -302,7 +310,9 @@ def test_the_estimate_is_what_a_run_records(skate):
         )
     )  # fmt: skip
     recorded += rollout.clearance_steps.size * rollout.q.shape[1] * 8  # q at those steps
-    assert Recorder.bytes_per_step(skate) * rollout.steps == pytest.approx(recorded)
+    # and the collision shapes' poses there (12 numbers a shape), kept as rows are posed
+    recorded += rollout.clearance_steps.size * skate.robot.mj_model.ngeom * 12 * 8
+    assert bytes_per_step(skate) * rollout.steps == pytest.approx(recorded)
 
 
 @pytest.mark.parametrize("duration", [True, "1.0", -1.0, float("nan"), float("inf")])
