@@ -65,7 +65,6 @@ def cascade_levels(
     """
     levels = starts.size - 1
     ny = y.size
-    no_multipliers = np.zeros(0)
     box = box_columns(C)  # the joint limits' columns, for every level's restriction
     for k in range(first, levels):
         identity = state[0] < 0
@@ -102,16 +101,7 @@ def cascade_levels(
             G = np.empty((dim, dim)) if full else np.empty((0, 0))
             H, g = np.empty((dim, dim)), np.empty(dim)
             level_cost(MN, r, damping[k], penalty, G, H, g)
-            if not free[k]:
-                solved = False
-            elif in_rows:
-                solved = (
-                    row_space_qp(MN, r, damping[k], H, g, CN, lo, hi, u, no_multipliers, working[k])
-                    >= 0
-                )
-            else:
-                solved = warm_dense_qp(H, g, CN, lo, hi, 0, u, no_multipliers, working[k]) >= 0
-            if not solved:
+            if not _level_qp(free[k], in_rows, MN, r, damping[k], H, g, CN, lo, hi, u, working[k]):
                 if not full:
                     G = np.empty((dim, dim))
                     level_cost(MN, r, damping[k], penalty, G, np.empty((dim, dim)), np.empty(dim))
@@ -129,6 +119,22 @@ def cascade_levels(
                 N_new, P_new = hand_down(G, rows, sigma0[k], sv_tolerance, basis, penalty)
             keep_freedom(N_new, P_new, state, N_store, P_store)
     return levels
+
+
+@kernel
+def _level_qp(exact, in_rows, MN, r, damping, H, g, CN, lo, hi, u, working):
+    """Whether a level's QP (cost ``H``, ``g``) is solved here, into ``u``: by the
+    compiled dual active-set method when the level's first backend is ``exact``, from
+    the level's row space first for a level ``in_rows``
+    (:func:`~chester_qp.control.active_set.row_space_qp`), else warm-started
+    (:func:`~chester_qp.control.active_set.warm_dense_qp`); ``False`` leaves it to a
+    backend."""
+    if not exact:
+        return False
+    no_multipliers = np.zeros(0)
+    if in_rows:
+        return row_space_qp(MN, r, damping, H, g, CN, lo, hi, u, no_multipliers, working) >= 0
+    return warm_dense_qp(H, g, CN, lo, hi, 0, u, no_multipliers, working) >= 0
 
 
 @kernel
