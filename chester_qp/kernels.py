@@ -49,6 +49,7 @@ __all__ = [
     "row_space_times",
     "squares_finite",
     "step_change",
+    "used_columns",
 ]
 
 
@@ -714,6 +715,21 @@ def _householder_basis(B, R, Q):
 
 
 @kernel
+def used_columns(MN, out):
+    """The columns of ``MN`` not exactly zero in every row, in order, into
+    ``out[:count]``; returns ``count``."""
+    rows, dim = MN.shape
+    count = 0
+    for c in range(dim):
+        for i in range(rows):
+            if MN[i, c] != 0.0:
+                out[count] = c
+                count += 1
+                break
+    return count
+
+
+@kernel
 def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
     r""":func:`hand_down` for a level with fewer rows than free directions, worked in
     the level's row space: the same freedom and price, from a QR factorisation and an
@@ -749,17 +765,13 @@ def hand_down_rows(MN, sigma0, sv_tolerance, N, penalty):
     rows, dim = MN.shape
     if N.shape[0] > 0 or penalty.shape[0] > 0:
         return _hand_down_in_rows(MN, sigma0, sv_tolerance, N, penalty)
-    used = np.zeros(dim, dtype=np.bool_)
-    count = 0
-    for c in range(dim):
-        for i in range(rows):
-            if MN[i, c] != 0.0:
-                used[c] = True
-                count += 1
-                break
+    support = np.empty(dim, dtype=np.int64)
+    count = used_columns(MN, support)
     if count == dim or count <= rows:
         return _hand_down_in_rows(MN, sigma0, sv_tolerance, N, penalty)
-    support = np.flatnonzero(used)
+    used = np.zeros(dim, dtype=np.bool_)
+    for a in range(count):
+        used[support[a]] = True
     compact = np.empty((rows, count))
     for i in range(rows):
         for a in range(count):
@@ -888,13 +900,7 @@ def row_space_factor(MN, damping, L):
     entries side by side (independent sums: the same to the bit as one by one)."""
     rows, dim = MN.shape
     used = np.empty(dim, dtype=np.int64)
-    count = 0
-    for c in range(dim):
-        for i in range(rows):
-            if MN[i, c] != 0.0:
-                used[count] = c
-                count += 1
-                break
+    count = used_columns(MN, used)
     K = np.empty((rows, rows))
     for i in range(rows):
         j = 0
