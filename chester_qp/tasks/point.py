@@ -558,10 +558,7 @@ class PointTargets:
         velocity_sample = position_sample if velocity_sample is None else velocity_sample
         n = self.samples
         if not (0 <= position_sample < n and 0 <= velocity_sample < n):
-            raise InvalidInputError(
-                f"{self.task.name}: samples {position_sample}, {velocity_sample} of targets "
-                f"known at {n} samples (0 … {n - 1})"
-            )
+            raise _samples_refused([self.task.name], n, position_sample, velocity_sample)
         # New arrays, as set_target gives the task: a caller changing them in place
         # leaves the table alone.
         self.take(self.positions[position_sample].copy(), self.velocities[velocity_sample].copy())
@@ -596,10 +593,7 @@ class PointTargets:
         names = [t.task.name for t in targets]
 
         def refuse(position_sample: int, velocity_sample: int) -> InvalidInputError:
-            return InvalidInputError(
-                f"{', '.join(names)}: samples {position_sample}, {velocity_sample} of "
-                f"targets known at {n} samples (0 … {n - 1})"
-            )
+            return _samples_refused(names, n, position_sample, velocity_sample)
 
         def set_all(position_sample: int, velocity_sample: int) -> None:
             if not (0 <= position_sample < n and 0 <= velocity_sample < n):
@@ -662,12 +656,19 @@ class PointTargets:
             if not take_samples(
                 position, positions, position_sample, velocity, velocities, velocity_sample
             ):
-                raise InvalidInputError(
-                    f"{', '.join(names)}: samples {position_sample}, {velocity_sample} of "
-                    f"targets known at {n} samples (0 … {n - 1})"
-                )
+                raise _samples_refused(names, n, position_sample, velocity_sample)
 
         return set_all
+
+
+def _samples_refused(
+    names: Sequence[str], samples: int, position_sample: int, velocity_sample: int
+) -> InvalidInputError:
+    """The error for samples outside the ``samples`` rows of the tasks' tables."""
+    return InvalidInputError(
+        f"{', '.join(names)}: samples {position_sample}, {velocity_sample} of targets "
+        f"known at {samples} samples (0 … {samples - 1})"
+    )
 
 
 @kernel

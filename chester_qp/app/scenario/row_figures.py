@@ -90,20 +90,13 @@ class RowFigures:
         """Keep row ``i``'s step as its own ``array`` (not copied: nothing writes it
         once its step has returned), whose rows lie where ``packing`` says; a full
         batch's figures are then computed."""
-        if packing is not self.packing:
-            self.compute()  # the rows kept so far are laid out otherwise
-            self.packing, self.layout = packing, packing.layout
-        self.arrays.append(array)
-        self.scales.append(scale)
-        self.rows.append(i)
-        if len(self.rows) == self.size:
-            self.compute()
+        self.keep_packed_rows(range(i, i + 1), [array], packing, [scale])
 
     def keep_packed_rows(
         self, rows: range, arrays: list[np.ndarray], packing: PackedRows, scales: list[float]
     ) -> None:
-        """:meth:`keep_packed` of many rows at once (``rows``, in order, and each one's
-        array and scale); a full batch's figures are then computed."""
+        """Keep many rows' steps as :meth:`keep_packed` keeps one (``rows``, in order,
+        and each one's array and scale); a full batch's figures are then computed."""
         if packing is not self.packing:
             self.compute()  # the rows kept so far are laid out otherwise
             self.packing, self.layout = packing, packing.layout

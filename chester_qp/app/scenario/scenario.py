@@ -35,6 +35,7 @@ from ...constraints import CollisionAvoidance, Coupling, JointLimits, JointLock,
 from ...control.controller import Controller
 from ...errors import ScenarioError, UnknownNameError
 from ...jit import kernel
+from ...kernels import squares_finite
 from ...model.robot import Robot
 from ...tasks import Task
 from ...tasks.point import PointTargets
@@ -414,9 +415,10 @@ def _motion_setter(
 
 
 def _squares_finite(table: np.ndarray) -> bool:
-    """Whether every row's sum of squares is finite: the check
-    :meth:`~chester_qp.Prescribed.set_values` makes of each step's values."""
-    return bool(np.isfinite(np.einsum("ij,ij->i", table, table)).all())
+    """Whether every row passes the check :meth:`~chester_qp.Prescribed.set_values`
+    makes of each step's values (:func:`~chester_qp.kernels.squares_finite`), made
+    once for the whole table."""
+    return all(squares_finite(row) for row in table)
 
 
 def _ahead(
