@@ -140,6 +140,11 @@ class Controller:
         with :class:`JointLimits` and a QP mode): ``"raise"``
         :class:`~chester_qp.InvalidInputError` naming the joints, or ``"clip"`` it
         into the limits first.
+    curvature_feedforward
+        Level 0 takes the last step's second-order miss off the next step's position
+        rows (:mod:`~chester_qp.control.feedforward`): ``hqp``'s tracking of a floating
+        base's feet from about 1e-6 to 1e-8 m for a few vector operations a step. Off by
+        default; ignored with ``top_level_corrections``.
 
     Notes
     -----
@@ -169,6 +174,7 @@ class Controller:
         top_level_corrections: int = 0,
         solver_settings: Mapping[str, object] | None = None,
         outside_limits: str = "raise",
+        curvature_feedforward: bool = False,
     ) -> None:
         if not isinstance(robot, Robot):
             raise InvalidInputError(
@@ -193,20 +199,23 @@ class Controller:
         self.solver = first[0].name
         self.levels, self.task_names = check_levels(levels, robot)
         self.tasks = [task for level in self.levels for task in level]
-        self.damping = self._per_level(damping, "damping")
+        self.damping = _per_level(len(self.levels), damping, "damping")
         self.singular_threshold = (
             np.sqrt(self.damping)
             if singular_threshold is None
-            else self._per_level(singular_threshold, "singular_threshold")
+            else _per_level(len(self.levels), singular_threshold, "singular_threshold")
         )
         default_weights = [1e-2**k for k in range(len(self.levels))]
-        self.level_weights = self._per_level(
-            default_weights if level_weights is None else level_weights, "level_weights"
+        self.level_weights = _per_level(
+            len(self.levels),
+            default_weights if level_weights is None else level_weights,
+            "level_weights",
         )
         self.reach_tolerance = as_number(reach_tolerance, "reach_tolerance", minimum=0.0)
         self.sv_tolerance = as_number(sv_tolerance, "sv_tolerance", minimum=0.0)
         self.residual_damping = as_number(residual_damping, "residual_damping", minimum=0.0)
         self.top_level_corrections = _corrections(top_level_corrections)
+        self.curvature_feedforward = _flag(curvature_feedforward, "curvature_feedforward")
         gamma = as_number(dls_damping, "dls_damping", minimum=0.0)
         self.reduction = Reduction(robot, constraints, enforce_limits=self.mode != "dls")
         check_tasks_can_move(self.tasks, self.task_names, robot, self.reduction)
@@ -240,15 +249,6 @@ class Controller:
             for name, t in zip(self.task_names, self.tasks)
             if isinstance(t, Task) and type(t).missing_target is not Task.missing_target
         ]
-
-    def _per_level(self, value: float | Sequence[float], what: str) -> np.ndarray:
-        try:
-            return as_numbers(value, len(self.levels), what, minimum=0.0)
-        except InvalidInputError:
-            raise InvalidInputError(
-                f"{what} must be one number or one per level ({len(self.levels)}), finite "
-                f"and >= 0; got {value!r}"
-            ) from None
 
     def _task_report(self) -> TaskReport:
         """What every step's record says of the tasks."""
@@ -364,6 +364,23 @@ def _still_untargeted(targeted: list[tuple[str, Task]]) -> list[tuple[str, Task]
     return []
 
 
+def _per_level(count: int, value: float | Sequence[float], what: str) -> np.ndarray:
+    """A setting given once or per level, as one number ≥ 0 per level (``count``)."""
+    try:
+        return as_numbers(value, count, what, minimum=0.0)
+    except InvalidInputError:
+        raise InvalidInputError(
+            f"{what} must be one number or one per level ({count}), finite and >= 0; got {value!r}"
+        ) from None
+
+
+def _flag(value: object, what: str) -> bool:
+    """A setting that is True or False (not a number or a text that reads as one)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise InvalidInputError(f"{what} must be True or False, got {value!r}")
+    return bool(value)
+
+
 def _corrections(value: object) -> int:
     """``top_level_corrections`` checked: an integer from 0 to
     :data:`~.top_level.MAX_CORRECTIONS`."""
@@ -401,9 +418,13 @@ def _qp_stepper(
         c.sv_tolerance,
         c.level_weights,
         c.residual_damping,
+        c.curvature_feedforward and not c.top_level_corrections,
     )
+    # The feedforward corrects level 0 once after a step with no last miss to use
+    # (the first, or one from a configuration set from outside).
+    corrections = c.top_level_corrections or int(c.curvature_feedforward)
     corrector = None
-    if c.top_level_corrections:
+    if corrections:
         corrector = TopLevelCorrector(
             c.levels[0],
             c.robot.mj_model,
@@ -411,6 +432,6 @@ def _qp_stepper(
             kinematics,
             backends(),  # its own: a backend's workspace stays level 0's
             float(c.damping[0]),
-            c.top_level_corrections,
+            corrections,
         )
     return QPStepper(c.reduction, stack, kinematics, qp, report, corrector)

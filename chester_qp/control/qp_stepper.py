@@ -21,6 +21,7 @@ import numpy as np
 from ..errors import InvalidInputError
 from ..tasks import Task
 from .active_set import WorkingSet
+from .feedforward import CurvatureFeedforward
 from .hierarchy import (
     CompiledCascade,
     CompiledWeighted,
@@ -63,6 +64,8 @@ class QPSettings:
     sv_tolerance: float
     level_weights: np.ndarray
     residual_damping: float = 0.0
+    #: Level 0's curvature feedforward (:mod:`~.feedforward`).
+    curvature_feedforward: bool = False
 
 
 @dataclass
@@ -313,6 +316,13 @@ class QPStepper:
         # nothing to correct, and nothing to pay for.
         self._corrector = corrector if corrector is not None and corrector.active else None
         self._level0 = stack.level_slices[0]
+        # Level 0's curvature feedforward, on its position rows (the corrector then
+        # corrects only the steps that have no miss to take off).
+        self._feedforward: CurvatureFeedforward | None = None
+        if settings.curvature_feedforward:
+            top = sum(1 for rows in stack.task_slices if rows.stop <= self._level0.stop)
+            feedforward = CurvatureFeedforward(stack, top)
+            self._feedforward = feedforward if feedforward.active else None
 
     def step(self, q: np.ndarray, dq_fixed: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         """One step from ``q`` with the fixed joints' change ``dq_fixed``."""
@@ -325,6 +335,10 @@ class QPStepper:
         wanted = self._wanted.capped(A, r)
         if wanted is None:
             raise self.report.non_finite_error(self.stack, r)
+        fed = None
+        if self._feedforward is not None:  # the last step's miss taken off, if any
+            fed = self._feedforward.wanted(q, E, wanted)
+            wanted = wanted if fed is None else fed
         # The known part of Δq: fixed joints, and the share of the free ones that the
         # couplings force (x₀); the free rest is Δq_F = x₀ + Z y.
         known, M, b, (C, lower, upper) = self.reduction.reduce(
@@ -343,14 +357,19 @@ class QPStepper:
             "solve": t3 - t2,
             "qp": sum(result.solve_times),
         }
+        feedforward = self._feedforward
+        if feedforward is not None:
+            feedforward.predict(q_next, A, dq)
         correction = None
-        if self._corrector is not None:
+        if self._corrector is not None and (feedforward is None or fed is None):
             # The record's rows and residuals stay the QP step's (its linear account);
             # the correction says what it did apart.
             top = self._level0
             q_next, correction, timings["correction"] = self._corrector(
                 q_next, dq, A[top], E[top], dt
             )
+            if feedforward is not None:
+                feedforward.carry(q_next, self._corrector.first_miss)
         q_seen = q_next.copy()  # q_next is the caller's: the details keep their own
         info = StepInfo(
             mode=self.settings.mode,

@@ -232,6 +232,9 @@ class TopLevelCorrector:
         # (Task.costs_set: every cost setter counts, so a retuned task is found by one
         # comparison).
         self._costs: tuple[np.ndarray, int] | None = None
+        #: The last corrected step's curvature error :math:`d` on every level-0 row,
+        #: before its first correction (cost-weighted units; zeros on linear rows).
+        self.first_miss = np.zeros(rows)
 
     def _row_costs(self) -> np.ndarray:
         """Every row's cost, as the tasks have them now."""
@@ -289,6 +292,8 @@ class TopLevelCorrector:
                 d, held = d[self.rows], A[self.rows]
                 error = math.sqrt(d @ d)
             errors.append(error)
+            if not sizes:  # the step's own miss, before any correction
+                self.first_miss = self._d.copy()
             known, M, b, (C, lower, upper) = self.reduction.reduce(
                 held, -d, q, self._zero, dt, self.kinematics.configuration
             )

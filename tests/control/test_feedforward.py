@@ -1,0 +1,146 @@
+"""Level 0's curvature feedforward (``curvature_feedforward``): its kernels against
+NumPy, and on a floating-base robot the feet held far closer than without it, for one
+correction of level 0 at the first step (and after any step that leaves no miss to
+use), the lower levels as they were."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import chester_qp as cq
+from chester_qp.control.feedforward import miss_taken_off, predicted_values
+
+MODEL = Path(__file__).parent / "models" / "floating_quadruped.xml"
+FEET = ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
+DT = 0.01
+STEPS = 60
+
+
+@pytest.fixture(scope="module")
+def quadruped():
+    return cq.Robot(MODEL)
+
+
+def test_miss_taken_off_is_numpys(rng):
+    E, r = rng.normal(size=12), rng.normal(size=12)
+    rows = np.array([1, 2, 3, 7, 8], dtype=np.int64)
+    targets = (rng.normal(size=3), rng.normal(size=2))
+    q = rng.normal(size=6)
+    predicted, costs = rng.normal(size=5), rng.uniform(0.5, 2.0, size=5)
+    values, out = np.empty(5), np.empty(12)
+    assert miss_taken_off(E, rows, targets, q, q.copy(), predicted, costs, r, values, out)
+    expected_values = E[rows] + np.concatenate(targets)
+    expected = r.copy()
+    expected[rows] -= costs * (expected_values - predicted)
+    np.testing.assert_allclose(values, expected_values, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(out, expected, rtol=0, atol=1e-15)
+    # A miss given as W m itself (costs of size 0).
+    assert miss_taken_off(E, rows, targets, q, q.copy(), predicted, np.zeros(0), r, values, out)
+    expected = r.copy()
+    expected[rows] -= predicted
+    np.testing.assert_allclose(out, expected, rtol=0, atol=1e-15)
+    # Another configuration than the last step's end, or no miss: r as it is.
+    moved = q.copy()
+    moved[3] += 1e-12
+    for after, miss in ((moved, predicted), (np.zeros(0), np.zeros(0))):
+        assert not miss_taken_off(E, rows, targets, q, after, miss, costs, r, values, out)
+        np.testing.assert_array_equal(out, r)
+        np.testing.assert_allclose(values, expected_values, rtol=0, atol=1e-15)
+
+
+def test_predicted_values_are_numpys(rng):
+    A, dq = rng.normal(size=(12, 6)), rng.normal(size=6)
+    rows = np.array([0, 4, 5], dtype=np.int64)
+    values, inverse = rng.normal(size=3), np.array([2.0, 0.0, 0.5])
+    predicted = np.empty(3)
+    predicted_values(values, A, rows, dq, inverse, predicted)
+    np.testing.assert_allclose(
+        predicted, values + (A[rows] @ dq) * inverse, rtol=1e-14, atol=1e-15
+    )
+
+
+def _run(robot, mode="hqp", steps=STEPS, disturb=None, retune=None, **options):
+    """Feet held at gain 100/s, the trunk swaying 3 cm at 1 Hz and rising 5 cm/s
+    below them, the start posture last; per step the feet's largest distance from
+    their goals, the trunk's from its goal, and the records. ``disturb``/``retune``:
+    the step at which a hinge is moved from outside, or a foot's cost set again."""
+    q = robot.q_keyframe("stand")
+    feet = [cq.PointTask(f, gain=100.0, name=f) for f in FEET]
+    goals = [robot.frame_position(q, f) for f in FEET]
+    for task, goal in zip(feet, goals):
+        task.set_target(goal)
+    p0, r0 = robot.frame_pose(q, "trunk")
+    trunk = cq.FrameTask("trunk", gain=10.0)
+    hinges = {j: float(q[robot.joint_index(j)]) for j in robot.joint_names if "_joint" in j}
+    posture = cq.PostureTask(hinges, gain=2.0, cost=1e-2)
+    ctrl = cq.Controller(
+        robot, [feet, [trunk], [posture]], [cq.JointLimits()], mode=mode, **options
+    )
+    w = 2 * np.pi
+    feet_error, trunk_error, infos = [], [], []
+    for k in range(1, steps + 1):
+        t0, t1 = (k - 1) * DT, k * DT
+        goal = p0 + [0.0, 0.03 * np.sin(w * t0), 0.05 * t0]
+        velocity = np.array([0.0, 0.03 * w * np.cos(w * t1), 0.05])
+        trunk.set_target(goal, r0, velocity=velocity)
+        if k == disturb:
+            q = q.copy()
+            q[robot.joint_index("FR_calf_joint")] += 1e-4
+        if k == retune:
+            feet[0].cost = 2.0
+        q, info = ctrl.step(q, DT)
+        feet_error.append(
+            max(np.linalg.norm(robot.frame_position(q, f) - g) for f, g in zip(FEET, goals))
+        )
+        at = p0 + [0.0, 0.03 * np.sin(w * t1), 0.05 * t1]
+        trunk_error.append(np.linalg.norm(robot.frame_position(q, "trunk") - at))
+        infos.append(info)
+    return np.array(feet_error), np.array(trunk_error), infos
+
+
+def _corrected(infos):
+    return [k for k, info in enumerate(infos, start=1) if info.top_level_correction is not None]
+
+
+def test_feet_held_far_closer_with_one_correction(quadruped):
+    plain, trunk_plain, infos_plain = _run(quadruped)
+    fed, trunk_fed, infos = _run(quadruped, curvature_feedforward=True)
+    # Without it the feet end every step off by its curvature error (about 1e-5 m);
+    # with it by how much that error changed from the step before (about 20 times
+    # less under this swaying trunk).
+    assert plain.max() > 1e-6
+    assert fed.max() <= plain.max() / 10
+    assert _corrected(infos_plain) == []
+    assert _corrected(infos) == [1]  # the first step has no last miss to use
+    # The trunk moves by about the feet's miss at most, which its gain takes back.
+    np.testing.assert_allclose(trunk_fed, trunk_plain, rtol=0, atol=10 * plain.max())
+    # The record's linear account is the step's own: its rows and wanted change.
+    assert infos[-1].rows is not None
+
+
+def test_weighted_mode_too(quadruped):
+    plain, _, _ = _run(quadruped, mode="weighted", steps=30)
+    fed, _, infos = _run(quadruped, mode="weighted", steps=30, curvature_feedforward=True)
+    assert fed.max() <= plain.max() / 10
+    assert _corrected(infos) == [1]
+
+
+def test_a_step_with_no_miss_to_use_is_corrected(quadruped):
+    plain, _, _ = _run(quadruped, steps=30)
+    # A configuration moved from outside, or a foot's cost set again: that step's
+    # last miss is not this configuration's, nor of these costs.
+    for option in ("disturb", "retune"):
+        fed, _, infos = _run(quadruped, steps=30, curvature_feedforward=True, **{option: 15})
+        assert _corrected(infos) == [1, 15], option
+        assert fed.max() <= plain.max() / 10, option
+
+
+def test_off_by_default_checked_and_left_to_corrections(quadruped):
+    _, _, infos = _run(quadruped, steps=3)
+    assert _corrected(infos) == []
+    with pytest.raises(cq.InvalidInputError, match="curvature_feedforward must be True or False"):
+        _run(quadruped, steps=1, curvature_feedforward="yes")
+    # With corrections after every step there is no miss left to feed forward.
+    _, _, infos = _run(quadruped, steps=5, curvature_feedforward=True, top_level_corrections=1)
+    assert _corrected(infos) == [1, 2, 3, 4, 5]
