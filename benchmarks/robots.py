@@ -13,9 +13,12 @@ The task stacks are the examples' (``examples/quadruped_go1.py``,
 - arm: the end effector's full pose on a figure eight (level 0), the start posture
   (level 1).
 
-On Go1 and G1, hqp runs twice: as it is, and correcting level 0 once after every
-step (``top_level_corrections=1``, as their examples do), each row's time and error of
-its one configuration: the correction trades time for the feet's second-order error.
+On Go1 and G1, hqp runs three times: as it is, correcting level 0 once after every
+step (``top_level_corrections=1``, as their examples do), and with level 0's
+curvature feedforward (``curvature_feedforward=True``: the last step's second-order
+miss taken off the next step, one correction at a pass's first step), each row's time
+and error of its one configuration: the correction and the feedforward trade time for
+the feet's second-order error.
 weighted is not corrected (its step is mink's), nor is the arm (whose level-0 error is
 its lag behind a moving goal).
 
@@ -183,8 +186,16 @@ CASES = [
 class Chester:
     """chester_qp's controller on a stack."""
 
-    def __init__(self, robot: cq.Robot, specs: list[Spec], mode: str, corrections: int = 0) -> None:
+    def __init__(
+        self,
+        robot: cq.Robot,
+        specs: list[Spec],
+        mode: str,
+        corrections: int = 0,
+        feedforward: bool = False,
+    ) -> None:
         self.name = f"{mode} + daqp" + (", level 0 corrected" if corrections else "")
+        self.name += ", level 0 feedforward" if feedforward else ""
         self.robot, self.specs = robot, specs
         levels: list[list[object]] = [[] for _ in range(max(s.level for s in specs) + 1)]
         self.tasks = []
@@ -206,6 +217,7 @@ class Chester:
             mode=mode,
             solver="daqp",
             top_level_corrections=corrections,
+            curvature_feedforward=feedforward,
         )
 
     def step(self, q: np.ndarray, goals: list[tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
@@ -348,6 +360,7 @@ def main() -> None:
         hqp = [Chester(robot, specs, "hqp")]
         if TOP_LEVEL_CORRECTIONS[name]:
             hqp.append(Chester(robot, specs, "hqp", TOP_LEVEL_CORRECTIONS[name]))
+            hqp.append(Chester(robot, specs, "hqp", feedforward=True))
         weighted = Chester(robot, specs, "weighted")
         peer = Mink(robot, specs, weighted.ctrl.level_weights, float(weighted.ctrl.damping[0]))
         contenders = [*hqp, weighted, peer]

@@ -55,9 +55,7 @@ def test_predicted_values_are_numpys(rng):
     values, inverse = rng.normal(size=3), np.array([2.0, 0.0, 0.5])
     predicted = np.empty(3)
     predicted_values(values, A, rows, dq, inverse, predicted)
-    np.testing.assert_allclose(
-        predicted, values + (A[rows] @ dq) * inverse, rtol=1e-14, atol=1e-15
-    )
+    np.testing.assert_allclose(predicted, values + (A[rows] @ dq) * inverse, rtol=1e-14, atol=1e-15)
 
 
 def _run(robot, mode="hqp", steps=STEPS, disturb=None, retune=None, **options):

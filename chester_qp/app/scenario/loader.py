@@ -62,7 +62,7 @@ _MODELS = {"chester": Chester}
 _CONTROLLER_KEYS = (
     "mode", "solver", "damping", "level_weights", "dls_damping", "reach_tolerance",
     "singular_threshold", "on_infeasible", "fallback_solvers", "residual_damping",
-    "top_level_corrections",
+    "top_level_corrections", "curvature_feedforward",
 )  # fmt: skip
 
 _TABLES = (

@@ -39,6 +39,20 @@ def test_an_override_is_the_same_as_the_value_written_in_the_file(tmp_path):
     np.testing.assert_array_equal(written.q, overridden.q)  # bit for bit
 
 
+def test_the_curvature_feedforward_from_a_file():
+    """``[controller] curvature_feedforward`` reaches the controller: the skate's toes
+    then take the last step's miss off (one correction, at the first step), and the run
+    differs from the plain one; a value that is not a flag is refused by name."""
+    fed = cq.load_scenario("skate", overrides={"controller.curvature_feedforward": True})
+    assert fed.controller_settings["curvature_feedforward"] is True
+    rollout = fed.run(duration=0.1, clearance=False)
+    plain = cq.load_scenario("skate").run(duration=0.1, clearance=False)
+    assert rollout.q.shape == plain.q.shape
+    assert not np.array_equal(rollout.q, plain.q)
+    with pytest.raises(cq.ScenarioError, match="curvature_feedforward"):
+        cq.load_scenario("skate", overrides={"controller.curvature_feedforward": 2})
+
+
 def test_numpy_scalars_are_taken_as_the_numbers_they_hold():
     scenario = cq.load_scenario("skate", overrides={"tasks.elbow_down.gain": np.float64(5.0)})
     assert scenario.task("elbow_down").gain == 5.0
