@@ -99,6 +99,27 @@ def skate_stack(robot: cq.Robot, q: np.ndarray, offset=(0.02, -0.01, -0.03), spe
 
 SKATE_DAMPING = [2e-4, 1e-6]
 
+#: The floating quadruped of the level-0 tests (tests/control/models), and its feet.
+QUADRUPED_FEET = ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
+
+
+def quadruped_stack(robot: cq.Robot):
+    """The floating quadruped standing: its four feet held where they are (gain 100/s,
+    the whole error corrected each step), its trunk's pose below, the start posture of
+    its hinges last. Returns ``(q, feet, goals, trunk, posture, p0, r0)``: the stand
+    configuration, the foot tasks and their goals, the trunk's and the posture's tasks,
+    and the trunk's pose at ``q``."""
+    q = robot.q_keyframe("stand")
+    feet = [cq.PointTask(f, gain=100.0, name=f) for f in QUADRUPED_FEET]
+    goals = [robot.frame_position(q, f) for f in QUADRUPED_FEET]
+    for task, goal in zip(feet, goals):
+        task.set_target(goal)
+    p0, r0 = robot.frame_pose(q, "trunk")
+    trunk = cq.FrameTask("trunk", gain=10.0)
+    hinges = {j: float(q[robot.joint_index(j)]) for j in robot.joint_names if "_joint" in j}
+    posture = cq.PostureTask(hinges, gain=2.0, cost=1e-2)
+    return q, feet, goals, trunk, posture, p0, r0
+
 
 # -- hypothesis profiles ------------------------------------------------------------------
 # "ci" (the default) keeps the fuzzing to a few hundred examples in all; run the larger

@@ -7,12 +7,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import QUADRUPED_FEET, quadruped_stack
 
 import chester_qp as cq
 from chester_qp.control.feedforward import miss_taken_off, predicted_values
 
 MODEL = Path(__file__).parent / "models" / "floating_quadruped.xml"
-FEET = ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
+FEET = QUADRUPED_FEET
 DT = 0.01
 STEPS = 60
 
@@ -63,15 +64,7 @@ def _run(robot, mode="hqp", steps=STEPS, disturb=None, retune=None, **options):
     below them, the start posture last; per step the feet's largest distance from
     their goals, the trunk's from its goal, and the records. ``disturb``/``retune``:
     the step at which a hinge is moved from outside, or a foot's cost set again."""
-    q = robot.q_keyframe("stand")
-    feet = [cq.PointTask(f, gain=100.0, name=f) for f in FEET]
-    goals = [robot.frame_position(q, f) for f in FEET]
-    for task, goal in zip(feet, goals):
-        task.set_target(goal)
-    p0, r0 = robot.frame_pose(q, "trunk")
-    trunk = cq.FrameTask("trunk", gain=10.0)
-    hinges = {j: float(q[robot.joint_index(j)]) for j in robot.joint_names if "_joint" in j}
-    posture = cq.PostureTask(hinges, gain=2.0, cost=1e-2)
+    q, feet, goals, trunk, posture, p0, r0 = quadruped_stack(robot)
     ctrl = cq.Controller(
         robot, [feet, [trunk], [posture]], [cq.JointLimits()], mode=mode, **options
     )

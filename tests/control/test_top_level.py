@@ -8,7 +8,7 @@ from pathlib import Path
 import mink
 import numpy as np
 import pytest
-from conftest import EXAMPLE_ROBOTS, needs_example_robot_data
+from conftest import EXAMPLE_ROBOTS, QUADRUPED_FEET, needs_example_robot_data, quadruped_stack
 
 import chester_qp as cq
 from chester_qp.control.top_level import (
@@ -20,7 +20,7 @@ from chester_qp.control.top_level import (
 )
 
 MODEL = Path(__file__).parent / "models" / "floating_quadruped.xml"
-FEET = ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
+FEET = QUADRUPED_FEET
 DT = 0.01
 STEPS = 60
 G1 = "g1_description/urdf/g1_29dof_rev_1_0.urdf"
@@ -50,15 +50,7 @@ def _run(robot, corrections, constraints=(), mode="hqp", steps=STEPS, trunk_goal
     """Feet held at gain 100/s (the whole error corrected each step), the trunk's pose
     below, the start posture last; returns per step the feet's largest distance from
     their goals, the trunk's distance from its goal, the configurations and records."""
-    q = robot.q_keyframe("stand")
-    feet = [cq.PointTask(f, gain=100.0, name=f) for f in FEET]
-    goals = [robot.frame_position(q, f) for f in FEET]
-    for task, goal in zip(feet, goals):
-        task.set_target(goal)
-    p0, r0 = robot.frame_pose(q, "trunk")
-    trunk = cq.FrameTask("trunk", gain=10.0)
-    hinges = {j: float(q[robot.joint_index(j)]) for j in robot.joint_names if "_joint" in j}
-    posture = cq.PostureTask(hinges, gain=2.0, cost=1e-2)
+    q, feet, goals, trunk, posture, p0, r0 = quadruped_stack(robot)
     ctrl = cq.Controller(
         robot,
         [[*feet, *level0], [trunk], [posture]],
