@@ -433,5 +433,6 @@ def _qp_stepper(
             backends(),  # its own: a backend's workspace stays level 0's
             float(c.damping[0]),
             corrections,
+            "top_level_corrections" if c.top_level_corrections else "curvature_feedforward",
         )
     return QPStepper(c.reduction, stack, kinematics, qp, report, corrector)

@@ -114,6 +114,7 @@ class CurvatureFeedforward:
         self._predicted: np.ndarray | None = None
         self._after: np.ndarray | None = None
         self._kept_costs: tuple[np.ndarray, np.ndarray, bool, int] | None = None
+        self._dt = 0.0  # the last step's length
         # A corrected step's own miss, cost-weighted (its correction removed it, so the
         # next step measures none of it): the next step takes it off instead.
         self._carried: np.ndarray | None = None
@@ -140,16 +141,17 @@ class CurvatureFeedforward:
         self._kept_costs = (costs, inverse, changed, Task.costs_set)
         return costs, inverse, changed
 
-    def wanted(self, q: np.ndarray, E: np.ndarray, r: np.ndarray) -> np.ndarray | None:
+    def wanted(self, q: np.ndarray, E: np.ndarray, r: np.ndarray, dt: float) -> np.ndarray | None:
         """The step's wanted change from ``q`` with the last step's miss taken off
-        (``r`` is the wanted change, ``E`` the rows' errors at ``q``); None when the
-        step has no miss to use (then :meth:`wanted` changed nothing and the caller
-        corrects level 0 after the step)."""
+        (``r`` is the wanted change, ``E`` the rows' errors at ``q``, ``dt`` the step);
+        None when the step has no miss to use (then :meth:`wanted` changed nothing and
+        the caller corrects level 0 after the step). A step of another length than
+        the last has none: the miss grows with the square of the step."""
         costs, _, changed = self._row_costs()
         last, carried, after = self._predicted, self._carried, self._after
         self._predicted = self._carried = None
         none = self._none
-        if changed or after is None:  # no miss to use: the values alone
+        if changed or after is None or dt != self._dt:  # no miss to use: the values alone
             last = carried = None
         miss, weights = (carried, none) if carried is not None else (last, costs)
         if miss is None or after is None:
@@ -159,15 +161,15 @@ class CurvatureFeedforward:
         taken = miss_taken_off(E, self.rows, targets, q, after, miss, weights, r, self._values, out)
         return out if taken else None
 
-    def predict(self, q_next: np.ndarray, A: np.ndarray, dq: np.ndarray) -> None:
+    def predict(self, q_next: np.ndarray, A: np.ndarray, dq: np.ndarray, dt: float) -> None:
         """Keep the step's prediction of the rows' values, :math:`p + J\\,\\Delta q`,
         from its rows ``A`` (cost-weighted, :math:`W J`) at its start and its change
-        ``dq``, for the next step from ``q_next``; rows of cost 0 (not controlled)
-        predict no miss."""
+        ``dq``, for the next step from ``q_next`` of the same length ``dt``; rows of
+        cost 0 (not controlled) predict no miss."""
         _, inverse, _ = self._row_costs()
         predicted = np.empty(self.rows.size)
         predicted_values(self._values, A, self.rows, dq, inverse, predicted)
-        self._predicted = predicted
+        self._predicted, self._dt = predicted, dt
         self._after = q_next.copy()
 
     def carry(self, q_next: np.ndarray, miss: np.ndarray) -> None:

@@ -337,7 +337,7 @@ class QPStepper:
             raise self.report.non_finite_error(self.stack, r)
         fed = None
         if self._feedforward is not None:  # the last step's miss taken off, if any
-            fed = self._feedforward.wanted(q, E, wanted)
+            fed = self._feedforward.wanted(q, E, wanted, dt)
             wanted = wanted if fed is None else fed
         # The known part of Δq: fixed joints, and the share of the free ones that the
         # couplings force (x₀); the free rest is Δq_F = x₀ + Z y.
@@ -359,7 +359,7 @@ class QPStepper:
         }
         feedforward = self._feedforward
         if feedforward is not None:
-            feedforward.predict(q_next, A, dq)
+            feedforward.predict(q_next, A, dq, dt)
         correction = None
         if self._corrector is not None and (feedforward is None or fed is None):
             # The record's rows and residuals stay the QP step's (its linear account);

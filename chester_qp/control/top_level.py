@@ -175,6 +175,9 @@ class TopLevelCorrector:
         Level 0's damping :math:`\varepsilon_0`.
     corrections
         How many corrections a step makes (at least 1).
+    option
+        The controller's option that asked for them, for the error a mink task in
+        level 0 raises.
 
     Raises
     ------
@@ -191,14 +194,16 @@ class TopLevelCorrector:
         backends: Sequence[QPBackend],
         damping: float,
         corrections: int,
+        option: str = "top_level_corrections",
     ) -> None:
         foreign = [t for t in tasks if not isinstance(t, Task)]
         if foreign:
+            off = "False" if option == "curvature_feedforward" else "0"
             raise TaskDefinitionError(
-                f"top_level_corrections needs level 0's tasks to give their errors; "
+                f"{option} needs level 0's tasks to give their errors; "
                 f"{type(foreign[0]).__name__} (a mink task) gives only mink's residual: "
                 "use chester_qp's tasks (cq.PointTask, cq.FrameTask, cq.ComTask, ...) in "
-                "level 0, or top_level_corrections=0"
+                f"level 0, or {option}={off}"
             )
         self.tasks = list(tasks)
         self.reduction, self.kinematics = reduction, kinematics

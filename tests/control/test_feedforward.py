@@ -59,11 +59,12 @@ def test_predicted_values_are_numpys(rng):
     np.testing.assert_allclose(predicted, values + (A[rows] @ dq) * inverse, rtol=1e-14, atol=1e-15)
 
 
-def _run(robot, mode="hqp", steps=STEPS, disturb=None, retune=None, **options):
+def _run(robot, mode="hqp", steps=STEPS, disturb=None, retune=None, retime=None, **options):
     """Feet held at gain 100/s, the trunk swaying 3 cm at 1 Hz and rising 5 cm/s
     below them, the start posture last; per step the feet's largest distance from
     their goals, the trunk's from its goal, and the records. ``disturb``/``retune``:
-    the step at which a hinge is moved from outside, or a foot's cost set again."""
+    the step at which a hinge is moved from outside, or a foot's cost set again;
+    ``retime``: the step taken at half the length."""
     q, feet, goals, trunk, posture, p0, r0 = quadruped_stack(robot)
     ctrl = cq.Controller(
         robot, [feet, [trunk], [posture]], [cq.JointLimits()], mode=mode, **options
@@ -80,7 +81,7 @@ def _run(robot, mode="hqp", steps=STEPS, disturb=None, retune=None, **options):
             q[robot.joint_index("FR_calf_joint")] += 1e-4
         if k == retune:
             feet[0].cost = 2.0
-        q, info = ctrl.step(q, DT)
+        q, info = ctrl.step(q, DT / 2 if k == retime else DT)
         feet_error.append(
             max(np.linalg.norm(robot.frame_position(q, f) - g) for f, g in zip(FEET, goals))
         )
@@ -119,12 +120,22 @@ def test_weighted_mode_too(quadruped):
 
 def test_a_step_with_no_miss_to_use_is_corrected(quadruped):
     plain, _, _ = _run(quadruped, steps=30)
-    # A configuration moved from outside, or a foot's cost set again: that step's
-    # last miss is not this configuration's, nor of these costs.
-    for option in ("disturb", "retune"):
+    # A configuration moved from outside, a foot's cost set again, a step of another
+    # length: that step's last miss is not this configuration's, of these costs, or of
+    # a step this long (it grows with the step's square).
+    for option in ("disturb", "retune", "retime"):
         fed, _, infos = _run(quadruped, steps=30, curvature_feedforward=True, **{option: 15})
-        assert _corrected(infos) == [1, 15], option
+        # (After the half step, the next is of another length again.)
+        assert _corrected(infos) == ([1, 15, 16] if option == "retime" else [1, 15]), option
         assert fed.max() <= plain.max() / 10, option
+
+
+def test_a_mink_task_in_level_0_is_refused_by_name(quadruped):
+    import mink
+
+    foot = mink.FrameTask("FR_foot", "body", position_cost=1.0, orientation_cost=0.0)
+    with pytest.raises(cq.TaskDefinitionError, match="curvature_feedforward=False"):
+        cq.Controller(quadruped, [[foot]], curvature_feedforward=True)
 
 
 def test_off_by_default_checked_and_left_to_corrections(quadruped):
