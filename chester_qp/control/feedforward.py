@@ -151,11 +151,9 @@ class CurvatureFeedforward:
         last, carried, after = self._predicted, self._carried, self._after
         self._predicted = self._carried = None
         none = self._none
-        if changed or after is None or dt != self._dt:  # no miss to use: the values alone
-            last = carried = None
         miss, weights = (carried, none) if carried is not None else (last, costs)
-        if miss is None or after is None:
-            miss = after = none
+        if miss is None or after is None or changed or dt != self._dt:
+            miss = after = none  # no miss to use: the values alone
         out = np.empty(r.size)
         targets = tuple([task.target_position for task in self._tasks])
         taken = miss_taken_off(E, self.rows, targets, q, after, miss, weights, r, self._values, out)
