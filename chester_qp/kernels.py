@@ -47,6 +47,7 @@ __all__ = [
     "row_space_factor",
     "row_space_minimiser",
     "row_space_times",
+    "rows_squares_finite",
     "squares_finite",
     "step_change",
     "used_columns",
@@ -973,3 +974,14 @@ def squares_finite(v):
     for i in range(v.size):
         s += v[i] * v[i]
     return np.isfinite(s)
+
+
+@kernel
+def rows_squares_finite(table):
+    """Whether :func:`squares_finite` holds for every row of a 2-D ``table``: the same
+    sums, row by row, in one call (a run's tables of prescribed values, checked once
+    instead of a call per step)."""
+    for k in range(table.shape[0]):
+        if not squares_finite(table[k]):
+            return False
+    return True

@@ -439,6 +439,17 @@ def test_squares_finite():
     assert kernels.squares_finite(np.zeros(0))
 
 
+def test_rows_squares_finite_is_squares_finite_of_every_row(gen):
+    table = gen.normal(size=(50, 4))
+    assert kernels.rows_squares_finite(table)
+    assert kernels.rows_squares_finite(np.zeros((0, 3)))
+    for bad in (np.nan, np.inf, 1e160):
+        broken = table.copy()
+        broken[37, 2] = bad  # one entry of one row
+        assert not kernels.rows_squares_finite(broken)
+        assert [kernels.squares_finite(row) for row in broken].count(False) == 1
+
+
 @pytest.mark.parametrize("rows", [1, 4, 8])
 def test_row_space_minimiser_is_the_free_minimiser(gen, rows):
     # u = (MN)ᵀ (MN (MN)ᵀ + εI)⁻¹ r against the dim × dim solve of the same cost, and

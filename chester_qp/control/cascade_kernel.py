@@ -28,7 +28,7 @@ __all__ = ["cascade_levels", "cascade_stop", "cascade_stop_size", "keep_freedom"
 @kernel
 def cascade_levels(
     M, b, starts, first, y, state, N_store, P_store, C, lower, upper, damping, sigma0,
-    sv_tolerance, free, freedom, stop, working,
+    sv_tolerance, free, freedom, stop, working, box,
 ):  # fmt: skip
     r"""The strict cascade's levels from ``first`` on, in one call, for levels without
     inequality rows: each level restricted to the freedom :math:`y + N u` left above
@@ -61,11 +61,14 @@ def cascade_levels(
     (:func:`~chester_qp.control.active_set.warm_dense_qp`; all 0 after a level
     solved without an active bound). (Arrays are
     passed in, not returned: handing a new array back to Python costs more than most
-    of a level's arithmetic.)
+    of a level's arithmetic.) ``box`` is ``C``'s :func:`box_columns`, found here when
+    its size is not ``C``'s number of rows (a caller whose ``C`` is the same at every
+    step finds it once).
     """
     levels = starts.size - 1
     ny = y.size
-    box = box_columns(C)  # the joint limits' columns, for every level's restriction
+    if box.size != C.shape[0]:  # the joint limits' columns, for every level's restriction
+        box = box_columns(C)
     for k in range(first, levels):
         identity = state[0] < 0
         dim = ny if identity else state[0]

@@ -55,6 +55,7 @@ import numpy as np
 
 from ..errors import SolverError
 from ..kernels import (
+    box_columns,
     free_minimiser,
     hand_down,
     hand_down_rows,
@@ -87,6 +88,7 @@ _NO_PENALTY = np.zeros((0, 0))
 
 _IDENTITY = np.zeros((0, 0))  # stands for N = I (nothing fixed yet) in hand_down
 _NO_VALUES = np.zeros(0)  # the bounds of a hierarchy without bounds
+_NO_BOX = np.zeros(0, dtype=np.int64)  # cascade_levels then finds C's box columns itself
 _NO_ROWS = np.zeros((0, 0))  # the rows of a QP without inequalities (C.shape[0] == 0)
 
 
@@ -354,6 +356,10 @@ class CompiledCascade:
         ``ε_k`` and ``σ₀`` of every level.
     sv_tolerance
         See :func:`solve_cascade`.
+    fixed_rows
+        Whether every step's ``C`` is one array whose rows never change (the joints'
+        position bounds): its :func:`~chester_qp.kernels.box_columns` are then found
+        at the first step only.
     """
 
     def __init__(
@@ -364,6 +370,7 @@ class CompiledCascade:
         damping: Sequence[float] | np.ndarray,
         threshold: Sequence[float] | np.ndarray,
         sv_tolerance: float,
+        fixed_rows: bool = False,
     ) -> None:
         self.count, self.unknowns = len(level_rows), unknowns
         self.starts = np.zeros(self.count + 1, dtype=np.int64)
@@ -383,6 +390,8 @@ class CompiledCascade:
         self._state = np.zeros(2, dtype=np.int64)
         self._freedom = np.full(self.count, -1, dtype=np.int64)
         self._no_bounds = (None,) * self.count  # no level of a compiled cascade has any
+        self._fixed_rows = fixed_rows
+        self._box_of: tuple[np.ndarray | None, np.ndarray] = (None, _NO_BOX)
 
     def solve(
         self,
@@ -408,6 +417,11 @@ class CompiledCascade:
             self._resize(hard_rows)
         N_store, P_store, stop = self._stores[0], self._stores[1], self._stop
         working = self._working
+        box = _NO_BOX
+        if self._fixed_rows and C is not None:
+            if self._box_of[0] is not C:
+                self._box_of = (C, box_columns(C))
+            box = self._box_of[1]
         y = np.zeros(ny)
         # The call's state and the levels' freedom, kept from step to step (the call
         # writes both; their start is set here): two new arrays a step cost more than
@@ -425,7 +439,7 @@ class CompiledCascade:
                 k = cascade_levels(
                     M, b, self.starts, first, y, state, N_store, P_store, C_, lo, hi,
                     self.damping, self.threshold, self.sv_tolerance, self.free, freedom, stop,
-                    working,
+                    working, box,
                 )  # fmt: skip
             except np.linalg.LinAlgError as error:
                 raise _weak_directions_error(int(np.max(freedom)), error) from None

@@ -297,6 +297,7 @@ class QPStepper:
                 settings.damping,
                 settings.singular_threshold,
                 settings.sv_tolerance,
+                fixed_rows=reduction.box_only,
             )
         # The weighted QP of such a stack, under hard inequalities that keep their
         # meaning from step to step (the joints' position bounds), is solved in one

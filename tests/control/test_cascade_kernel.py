@@ -4,8 +4,10 @@ import numpy as np
 
 from chester_qp.control.active_set import solve_dense_qp
 from chester_qp.control.cascade_kernel import cascade_levels, cascade_stop, cascade_stop_size
+from chester_qp.kernels import box_columns
 
 EPS = 1e-6
+NO_BOX = np.zeros(0, dtype=np.int64)  # the call finds C's box columns itself
 
 
 def test_the_call_stops_at_a_level_left_to_its_backend_and_leaves_its_qp():
@@ -26,7 +28,7 @@ def test_the_call_stops_at_a_level_left_to_its_backend_and_leaves_its_qp():
     damping, sigma0 = np.array([EPS, EPS]), np.sqrt([EPS, EPS])
     k = cascade_levels(
         M, b, starts, 0, y, state, N_store, P_store, C, lower, upper, damping, sigma0, 1e-9,
-        np.array([True, False]), freedom, stop, np.zeros((2, 4)),
+        np.array([True, False]), freedom, stop, np.zeros((2, 4)), NO_BOX,
     )  # fmt: skip
     assert k == 1
     assert freedom.tolist() == [4, 2]
@@ -53,7 +55,7 @@ def test_the_call_stops_at_a_level_left_to_its_backend_and_leaves_its_qp():
     k = cascade_levels(
         M, b, starts, 0, y_exact, np.array([-1, 0]), N_store, P_store, C, lower, upper,
         damping, sigma0, 1e-9, np.array([True, True]), freedom, stop,
-        np.zeros((2, 4)),
+        np.zeros((2, 4)), NO_BOX,
     )  # fmt: skip
     assert k == 2
     solved = solve_dense_qp(H, g, CN, lo, hi)
@@ -68,7 +70,7 @@ def test_a_level_marked_inexact_always_stops_the_call():
     k = cascade_levels(
         M, b, np.array([0, 3]), 0, np.zeros(3), np.array([-1, 0]), np.empty(9), np.empty(9),
         np.zeros((0, 3)), np.zeros(0), np.zeros(0), np.array([EPS]), np.array([1e-3]), 1e-9,
-        np.array([False]), np.full(1, -1), stop, np.zeros((1, 0)),
+        np.array([False]), np.full(1, -1), stop, np.zeros((1, 0)), NO_BOX,
     )  # fmt: skip
     assert k == 0
     H, g, *_ = cascade_stop(stop, 3, 0, 3)
@@ -92,12 +94,12 @@ def test_a_level_that_held_bounds_starts_from_them_with_the_cold_answer():
     starts = np.array([0, 2, 4, 4 + ny])
     damping, sigma0 = np.full(3, EPS), np.full(3, 1e-3)
 
-    def call(working):
+    def call(working, box=NO_BOX):
         y, freedom = np.zeros(ny), np.full(3, -1)
         k = cascade_levels(
             M, b, starts, 0, y, np.array([-1, 0]), np.empty(ny * ny), np.empty(ny * ny),
             C, lower, upper, damping, sigma0, 1e-9, np.ones(3, dtype=bool), freedom,
-            np.empty(cascade_stop_size(ny, ny, ny)), working,
+            np.empty(cascade_stop_size(ny, ny, ny)), working, box,
         )  # fmt: skip
         assert k == 3
         assert freedom.tolist() == [8, 6, 4]
@@ -111,3 +113,7 @@ def test_a_level_that_held_bounds_starts_from_them_with_the_cold_answer():
     np.testing.assert_allclose(warm, cold, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(working, held)
     assert np.all(C @ warm <= upper + 1e-12) and np.all(C @ warm >= lower - 1e-12)
+    # C's box columns given (a caller whose C never changes finds them once): the
+    # same answer to the bit as the call finding them itself.
+    given = call(held.copy(), box_columns(C))
+    np.testing.assert_array_equal(given, warm)

@@ -553,6 +553,26 @@ def test_the_compiled_cascade_kept_from_step_to_step_takes_cold_steps(seed):
     assert active > 10  # bounds were held, step after step
 
 
+def test_a_cascade_of_fixed_rows_finds_their_box_columns_once(rng):
+    # fixed_rows: C is one array whose rows never change, so its box columns are found
+    # at its first solve and kept: every step the same to the bit as a cascade that
+    # finds them at every call; a new C (another array) gets its own.
+    args = ([3, 7], 7, [daqp()] * 2, [1e-6] * 2, [1e-3] * 2, 1e-9)
+    kept, found = hierarchy.CompiledCascade(*args, fixed_rows=True), hierarchy.CompiledCascade(*args)
+    for levels, C, lower, upper in _drifting(rng):
+        a = kept.solve_levels([Level(M, b) for M, b in levels], C, lower, upper)
+        b = found.solve_levels([Level(M, b) for M, b in levels], C, lower, upper)
+        np.testing.assert_array_equal(a.y, b.y)
+    *_, (levels, C, lower, upper) = _drifting(rng)  # its last step: bounds held
+    # Another array, its rows in another order (other box columns) with bounds that
+    # differ by row: a kept box read for it would gather the wrong rows.
+    order = np.arange(C.shape[0])[::-1]
+    lower, upper = -np.linspace(0.01, 0.3, lower.size), np.linspace(0.3, 0.01, upper.size)
+    a = kept.solve_levels([Level(M, b) for M, b in levels], C[order], lower, upper)
+    b = found.solve_levels([Level(M, b) for M, b in levels], C[order], lower, upper)
+    np.testing.assert_array_equal(a.y, b.y)
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_the_weighted_qp_kept_from_step_to_step_takes_cold_steps(seed):
     rng = np.random.default_rng(1400 + seed)

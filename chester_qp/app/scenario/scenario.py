@@ -35,7 +35,7 @@ from ...constraints import CollisionAvoidance, Coupling, JointLimits, JointLock,
 from ...control.controller import Controller
 from ...errors import ScenarioError, UnknownNameError
 from ...jit import kernel
-from ...kernels import squares_finite
+from ...kernels import rows_squares_finite
 from ...model.robot import Robot
 from ...tasks import Task
 from ...tasks.point import PointTargets
@@ -418,7 +418,7 @@ def _squares_finite(table: np.ndarray) -> bool:
     """Whether every row passes the check :meth:`~chester_qp.Prescribed.set_values`
     makes of each step's values (:func:`~chester_qp.kernels.squares_finite`), made
     once for the whole table."""
-    return all(squares_finite(row) for row in table)
+    return bool(rows_squares_finite(np.ascontiguousarray(table, dtype=float)))
 
 
 def _ahead(
