@@ -89,6 +89,8 @@ __all__ = [
     "dense_qp",
     "holds_any",
     "kkt_holds",
+    "kkt_holds_rows",
+    "row_space_guess",
     "row_space_qp",
     "solve_dense_qp",
     "warm_dense_qp",
@@ -212,17 +214,57 @@ def kkt_holds(H, g, C, lower, upper, u, multipliers):
     - everything finite.
     """
     n = g.size
-    m = C.shape[0]
     residual = np.empty(n)
     scale = np.empty(n)
+    for j in range(n):
+        value, size = _row_value(H, j, u)
+        residual[j] = g[j] + value
+        scale[j] = abs(g[j]) + size
+    return _kkt_of_gradient(g, residual, scale, C, lower, upper, u, multipliers)
+
+
+@kernel
+def kkt_holds_rows(MN, r, damping, C, lower, upper, u, multipliers):
+    r""":func:`kkt_holds` for a priority level's cost without a price from above,
+    :math:`H = (MN)^T MN + \varepsilon I`, :math:`g = -(MN)^T r`, from ``MN`` (fewer
+    rows than unknowns) without forming :math:`H`: the cost's gradient is
+    :math:`H u + g = (MN)^T (MN\,u - r) + \varepsilon u`, and its scale, in place of
+    :math:`\sum_k |H_{jk} u_k|`, the bound of it
+    :math:`\sum_p |MN_{pj}| \sum_k |MN_{pk} u_k| + \varepsilon |u_j|` (a row-space
+    answer is a working set's exact minimiser: its gradient is round-off, well inside
+    either scale's tolerance)."""
+    rows, n = MN.shape
+    products = np.empty(rows)
+    sizes = np.empty(rows)
+    for p in range(rows):
+        products[p], sizes[p] = _row_value(MN, p, u)
+    g = np.empty(n)
+    residual = np.empty(n)
+    scale = np.empty(n)
+    for j in range(n):
+        gj = value = size = 0.0
+        for p in range(rows):
+            a = MN[p, j]
+            gj -= a * r[p]
+            value += a * products[p]
+            size += abs(a) * sizes[p]
+        g[j] = gj
+        residual[j] = gj + value + damping * u[j]
+        scale[j] = abs(gj) + size + damping * abs(u[j])
+    return _kkt_of_gradient(g, residual, scale, C, lower, upper, u, multipliers)
+
+
+@kernel
+def _kkt_of_gradient(g, residual, scale, C, lower, upper, u, multipliers):
+    """:func:`kkt_holds` given the cost's gradient at ``u``, ``residual`` (:math:`Hu +
+    g`, then the rows' forces added in place) and its ``scale``."""
+    n = g.size
+    m = C.shape[0]
     force = 0.0
     for j in range(n):
         if not (np.isfinite(u[j]) and np.isfinite(g[j])):
             return False
         force = max(force, abs(g[j]))
-        value, size = _row_value(H, j, u)
-        residual[j] = g[j] + value
-        scale[j] = abs(g[j]) + size
     values = np.empty(m)
     sizes = np.empty(m)
     forces = np.zeros(m)
@@ -341,22 +383,34 @@ def row_space_qp(MN, r, damping, H, g, C, lower, upper, u, multipliers, working)
     :math:`u = u_0 - Y_W^T \lambda_W` and the same refinements as the method's end.
     (A direction :math:`H^{-1}` stretches, by :math:`1/\varepsilon`, carries the
     same :math:`\operatorname{cond}(H)` ulps of round-off as a Cholesky solve with
-    :math:`H` does.) The point is accepted only if it passes :func:`kkt_holds` with
-    ``H`` and ``g``: then it is the QP's unique minimiser, and ``working`` stays as
-    it is. Otherwise (an empty guess, a wrong one: a joint left its limit or another
-    reached one) :func:`warm_dense_qp` runs from the guess as it would without this
-    step. Arguments and return as :func:`warm_dense_qp` (``max_iterations``: its
-    default)."""
-    m = C.shape[0]
-    if working.size == m and damping > 0.0 and holds_any(working):
-        lam = np.empty(m)
-        if _row_space_held(MN, r, damping, C, lower, upper, working, u, lam) and kkt_holds(
-            H, g, C, lower, upper, u, lam
-        ):
-            for i in range(multipliers.size):
-                multipliers[i] = lam[i]
-            return 0
+    :math:`H` does.) The point is accepted only if it passes the KKT check
+    (:func:`kkt_holds_rows`, from ``MN``: :func:`row_space_guess`): then it is the
+    QP's unique minimiser, and ``working`` stays as it is. Otherwise (an empty guess,
+    a wrong one: a joint left its limit or another reached one)
+    :func:`warm_dense_qp` runs from the guess as it would without this step.
+    Arguments and return as :func:`warm_dense_qp` (``max_iterations``: its default)."""
+    if row_space_guess(MN, r, damping, C, lower, upper, u, multipliers, working):
+        return 0
     return warm_dense_qp(H, g, C, lower, upper, 0, u, multipliers, working)
+
+
+@kernel
+def row_space_guess(MN, r, damping, C, lower, upper, u, multipliers, working):
+    """Whether :func:`row_space_qp`'s point from the guess ``working`` (which holds a
+    row) is the level's QP's answer, into ``u`` and ``multipliers``: it passes
+    :func:`kkt_holds_rows`, which needs no ``dim × dim`` cost (a level's held bounds
+    held again, the common step, forms none). ``working`` is left as it is."""
+    m = C.shape[0]
+    if working.size != m or not damping > 0.0 or not holds_any(working):
+        return False
+    lam = np.empty(m)
+    if not _row_space_held(MN, r, damping, C, lower, upper, working, u, lam):
+        return False
+    if not kkt_holds_rows(MN, r, damping, C, lower, upper, u, lam):
+        return False
+    for i in range(multipliers.size):
+        multipliers[i] = lam[i]
+    return True
 
 
 @kernel

@@ -20,7 +20,7 @@ from ..kernels import (
     restrict_boxed_level,
     row_space_minimiser,
 )
-from .active_set import holds_any, row_space_qp, warm_dense_qp
+from .active_set import holds_any, row_space_guess, warm_dense_qp
 
 __all__ = ["cascade_levels", "cascade_stop", "cascade_stop_size", "keep_freedom"]
 
@@ -32,16 +32,16 @@ def cascade_levels(
 ):  # fmt: skip
     r"""The strict cascade's levels from ``first`` on, in one call, for levels without
     inequality rows: each level restricted to the freedom :math:`y + N u` left above
-    (:func:`restrict_boxed_level`), its cost (:func:`level_cost`), its QP solved, on the levels
-    ``free`` marks (those whose first backend is exact), by the compiled dual
-    active-set method (:func:`~chester_qp.control.active_set.dense_qp`, which starts
-    from the unconstrained minimiser) or, for a level with fewer rows than freedom and
-    no price from above, first by that minimiser in the row space
-    (:func:`row_space_minimiser`) when its last answer held no bound, else by the
-    method from its last answer's bounds, tried in the row space first
-    (:func:`~chester_qp.control.active_set.row_space_qp`), :math:`y \mathrel{+}= N u`
-    (in place), and its
-    weak directions handed down (:func:`hand_down`, :func:`hand_down_rows`), as
+    (:func:`restrict_boxed_level`), its QP solved, on the levels ``free`` marks (those
+    whose first backend is exact), by the compiled dual active-set method
+    (:func:`~chester_qp.control.active_set.warm_dense_qp`, from the bounds its last
+    answer held) on its cost (:func:`level_cost`), or, for a level with fewer rows
+    than freedom and no price from above, first in the row space, without a
+    ``dim × dim`` cost: by the unconstrained minimiser (:func:`row_space_minimiser`)
+    when its last answer held no bound, else from that answer's bounds
+    (:func:`~chester_qp.control.active_set.row_space_guess`); then
+    :math:`y \mathrel{+}= N u` (in place), and its weak directions handed down
+    (:func:`hand_down`, :func:`hand_down_rows`), as
     :func:`chester_qp.control.hierarchy.solve_cascade` does level by level.
 
     Level :math:`k`'s rows are ``starts[k]:starts[k + 1]`` of ``M`` and ``b``. The
@@ -67,6 +67,7 @@ def cascade_levels(
     """
     levels = starts.size - 1
     ny = y.size
+    no_multipliers = np.zeros(0)  # the levels' multipliers are not kept
     if box.size != C.shape[0]:  # the joint limits' columns, for every level's restriction
         box = box_columns(C)
     for k in range(first, levels):
@@ -97,6 +98,12 @@ def cascade_levels(
         G = np.empty((0, 0))
         if in_rows and not guessed and row_space_minimiser(MN, r, damping[k], CN, lo, hi, u):
             working[k, :] = 0.0  # no active bound: the next start is the empty set
+        elif (
+            in_rows
+            and guessed
+            and row_space_guess(MN, r, damping[k], CN, lo, hi, u, no_multipliers, working[k])
+        ):
+            pass  # the bounds its last answer held, held again: no dim × dim cost formed
         else:
             # G itself only for a full hand-down below (or a stop, where it is formed
             # then): the levels with few rows hand down from MN.
@@ -104,7 +111,10 @@ def cascade_levels(
             G = np.empty((dim, dim)) if full else np.empty((0, 0))
             H, g = np.empty((dim, dim)), np.empty(dim)
             level_cost(MN, r, damping[k], penalty, G, H, g)
-            if not _level_qp(free[k], in_rows, MN, r, damping[k], H, g, CN, lo, hi, u, working[k]):
+            solved = (
+                free[k] and warm_dense_qp(H, g, CN, lo, hi, 0, u, no_multipliers, working[k]) >= 0
+            )
+            if not solved:
                 if not full:
                     G = np.empty((dim, dim))
                     level_cost(MN, r, damping[k], penalty, G, np.empty((dim, dim)), np.empty(dim))
@@ -122,22 +132,6 @@ def cascade_levels(
                 N_new, P_new = hand_down(G, rows, sigma0[k], sv_tolerance, basis, penalty)
             keep_freedom(N_new, P_new, state, N_store, P_store)
     return levels
-
-
-@kernel
-def _level_qp(exact, in_rows, MN, r, damping, H, g, CN, lo, hi, u, working):
-    """Whether a level's QP (cost ``H``, ``g``) is solved here, into ``u``: by the
-    compiled dual active-set method when the level's first backend is ``exact``, from
-    the level's row space first for a level ``in_rows``
-    (:func:`~chester_qp.control.active_set.row_space_qp`), else warm-started
-    (:func:`~chester_qp.control.active_set.warm_dense_qp`); ``False`` leaves it to a
-    backend."""
-    if not exact:
-        return False
-    no_multipliers = np.zeros(0)
-    if in_rows:
-        return row_space_qp(MN, r, damping, H, g, CN, lo, hi, u, no_multipliers, working) >= 0
-    return warm_dense_qp(H, g, CN, lo, hi, 0, u, no_multipliers, working) >= 0
 
 
 @kernel

@@ -192,6 +192,30 @@ def test_kkt_holds_refuses_what_is_not_the_minimiser():
     assert not kkt_holds(H, g, C, lower, upper, u, nan)
 
 
+@pytest.mark.parametrize("damping", [1e-6, 1e-3])
+def test_kkt_holds_rows_is_kkt_holds_of_the_level_cost(damping):
+    # A level's cost H = (MN)ᵀ MN + εI, g = -(MN)ᵀ r: the check from MN accepts the
+    # answer and refuses the same wrong points as kkt_holds with H formed.
+    rng = np.random.default_rng(21)
+    held = 0
+    for MN, r, H, g, C, lower, upper in level_sequence(rng, 3, 9, damping, steps=12):
+        u, multipliers = solve_dense_qp(H, g, C, lower, upper)
+        args = (C, lower, upper)
+        assert active_set.kkt_holds_rows(MN, r, damping, *args, u, multipliers)
+        assert kkt_holds(H, g, *args, u, multipliers)
+        for wrong in (u + 1e-5, u - 1e-5 * np.sign(u)):
+            expected = kkt_holds(H, g, *args, wrong, multipliers)
+            assert active_set.kkt_holds_rows(MN, r, damping, *args, wrong, multipliers) == expected
+        if np.any(multipliers):
+            held += 1
+            flipped = -multipliers
+            assert not active_set.kkt_holds_rows(MN, r, damping, *args, u, flipped)
+        nan = u.copy()
+        nan[0] = np.nan
+        assert not active_set.kkt_holds_rows(MN, r, damping, *args, nan, multipliers)
+    assert held > 5  # most steps hold a bound
+
+
 class Counting(QPBackend):
     """An exact backend (DAQP inside) that counts its calls."""
 

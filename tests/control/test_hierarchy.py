@@ -558,7 +558,8 @@ def test_a_cascade_of_fixed_rows_finds_their_box_columns_once(rng):
     # at its first solve and kept: every step the same to the bit as a cascade that
     # finds them at every call; a new C (another array) gets its own.
     args = ([3, 7], 7, [daqp()] * 2, [1e-6] * 2, [1e-3] * 2, 1e-9)
-    kept, found = hierarchy.CompiledCascade(*args, fixed_rows=True), hierarchy.CompiledCascade(*args)
+    kept = hierarchy.CompiledCascade(*args, fixed_rows=True)
+    found = hierarchy.CompiledCascade(*args)
     for levels, C, lower, upper in _drifting(rng):
         a = kept.solve_levels([Level(M, b) for M, b in levels], C, lower, upper)
         b = found.solve_levels([Level(M, b) for M, b in levels], C, lower, upper)
