@@ -25,6 +25,7 @@ from chester_qp.model.resources import registry_robots
 __all__ = [
     "Run",
     "first_frame",
+    "level0_options",
     "load_robot",
     "parser",
     "registry_model",
@@ -106,9 +107,37 @@ def limit_excess(robot: cq.Robot, q: np.ndarray, tol: float = 1e-9) -> bool:
     return bool(np.any(q < robot.lower - tol) or np.any(q > robot.upper + tol))
 
 
-def parser(doc: str, duration: float) -> argparse.ArgumentParser:
-    """The examples' common options."""
+#: How a floating-base example holds its level 0 (its feet) to second order, by name:
+#: the Controller options of each.
+LEVEL0 = {
+    # One Gauss–Newton correction of level 0 after every step: the step's curvature
+    # error taken off (the feet within about 1e-11 m), for about half again the time
+    # of a step.
+    "corrected": {"top_level_corrections": 1},
+    # The last step's curvature error taken off in advance, for a few percent more
+    # time than a linear step: as good as the correction while the motion is smooth,
+    # not where it turns sharply (a level below going out of reach).
+    "feedforward": {"curvature_feedforward": True},
+    # The linear step alone: µm of curvature error, growing with the step.
+    "linear": {},
+}
+
+
+def level0_options(args: argparse.Namespace) -> dict[str, object]:
+    """The Controller options of ``--level0`` (:data:`LEVEL0`)."""
+    return dict(LEVEL0[args.level0])
+
+
+def parser(doc: str, duration: float, level0: bool = False) -> argparse.ArgumentParser:
+    """The examples' common options (and ``--level0`` for the floating-base ones)."""
     p = argparse.ArgumentParser(description=doc.splitlines()[0])
+    if level0:
+        p.add_argument(
+            "--level0",
+            choices=list(LEVEL0),
+            default="corrected",
+            help="how the feet are held to second order (default corrected)",
+        )
     p.add_argument("--model", type=Path, help="URDF or MJCF file (default: example-robot-data)")
     p.add_argument("--mode", default="hqp", help="hqp or weighted (default hqp)")
     p.add_argument("--solver", default="daqp", help="QP backend (default daqp)")

@@ -34,7 +34,7 @@ SWAY, OMEGA, RISE = 0.03, 2 * np.pi / 4.0, 0.05  # m, rad/s, m/s
 
 
 def main() -> None:
-    args = _robots.parser(__doc__, duration=4.0).parse_args()
+    args = _robots.parser(__doc__, level0=True, duration=4.0).parse_args()
     path = args.model or _robots.registry_model(DEFAULT)
     robot = _robots.load_robot(path, floating=True)
     q = _robots.start_configuration(
@@ -54,9 +54,10 @@ def main() -> None:
         constraints=[cq.JointLimits()],
         mode=args.mode,
         solver=args.solver,
-        # The feet held to second order: one Gauss–Newton correction of level 0 after
-        # every step takes off the step's curvature error (µm, growing with the step).
-        top_level_corrections=1,
+        # The feet held to second order (--level0): by default one Gauss–Newton
+        # correction of level 0 after every step takes off the step's curvature error
+        # (µm, growing with the step); the feedforward takes it off in advance.
+        **_robots.level0_options(args),
     )
 
     feet0 = {f: robot.frame_position(q, f) for f in feet}

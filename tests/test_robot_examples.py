@@ -67,3 +67,19 @@ def test_quadruped_feet_held_under_strict_priority():
     )
     assert result.returncode == 0, result.stderr
     assert figure(result.stdout, "feet drift (m) max") < 1e-6
+
+
+@pytest.mark.parametrize("level0", ["feedforward", "linear"])
+def test_quadruped_level0_options(level0):
+    # --level0 picks how the feet are held. Over 0.5 s (the trunk still in reach, the
+    # motion smooth) the linear step leaves its curvature error (about 1e-6 m RMS at
+    # dt = 10 ms), the feedforward takes off most of it (about 1e-8 m), and neither
+    # is the correction's 1e-12 m (the default, tested above).
+    result = run_example("examples/quadruped_go1.py", "--duration", "0.5", "--level0", level0)
+    assert result.returncode == 0, result.stderr
+    rms = figure(result.stdout, "feet drift (m) RMS")
+    assert figure(result.stdout, "feet drift (m) max") < 1e-5
+    if level0 == "feedforward":
+        assert 1e-10 < rms < 1e-7
+    else:
+        assert 1e-7 < rms < 1e-5
