@@ -96,9 +96,11 @@ def _grid(mode: str, count: int) -> dict[str, list[float]]:
 def rollout_ratio(duration: float, repeats: int) -> list[list[object]]:
     """Rows of ``Scenario.run`` wall time per step over the controller's step time."""
     skate = cq.load_scenario("skate")
-    skate.run(duration=0.5)  # kernels loaded
     rows: list[list[object]] = []
     for mode in ("hqp", "weighted", "dls"):
+        # The mode's kernels loaded before its first timed run (else that run's steps
+        # take the loading, and its ratio reads near 1).
+        skate.run(duration=0.5, mode=mode, solver="daqp")
         ratios, per_step = [], []
         for _ in range(repeats):
             start = time.perf_counter()
