@@ -92,19 +92,8 @@ def cascade_levels(
         # its row space, and its hand-down needs only MN: no dim × dim work at all
         # unless a bound is active.
         in_rows = free[k] and priced == 0 and rows < dim
-        # A level whose last answer held a bound most likely holds it again: its guess
-        # is tried first, without the free minimiser's attempt.
-        guessed = holds_any(working[k])
         G = np.empty((0, 0))
-        if in_rows and not guessed and row_space_minimiser(MN, r, damping[k], CN, lo, hi, u):
-            working[k, :] = 0.0  # no active bound: the next start is the empty set
-        elif (
-            in_rows
-            and guessed
-            and row_space_guess(MN, r, damping[k], CN, lo, hi, u, no_multipliers, working[k])
-        ):
-            pass  # the bounds its last answer held, held again: no dim × dim cost formed
-        else:
+        if not (in_rows and _row_space_answer(MN, r, damping[k], CN, lo, hi, u, working[k])):
             # G itself only for a full hand-down below (or a stop, where it is formed
             # then): the levels with few rows hand down from MN.
             full = k + 1 < levels and rows >= dim
@@ -132,6 +121,23 @@ def cascade_levels(
                 N_new, P_new = hand_down(G, rows, sigma0[k], sv_tolerance, basis, penalty)
             keep_freedom(N_new, P_new, state, N_store, P_store)
     return levels
+
+
+@kernel
+def _row_space_answer(MN, r, damping, C, lower, upper, u, working):
+    """Whether a level of fewer rows than freedom and no price from above is solved in
+    its row space, into ``u``, without a ``dim × dim`` cost: by its unconstrained
+    minimiser (:func:`row_space_minimiser`) when its last answer held no bound (then
+    ``working``, the next start, is emptied), else from the bounds that answer held
+    (:func:`~chester_qp.control.active_set.row_space_guess`: a level whose last answer
+    held a bound most likely holds it again, and its guess is tried without the free
+    minimiser's attempt)."""
+    if not holds_any(working):
+        if not row_space_minimiser(MN, r, damping, C, lower, upper, u):
+            return False
+        working[:] = 0.0
+        return True
+    return row_space_guess(MN, r, damping, C, lower, upper, u, np.zeros(0), working)
 
 
 @kernel
