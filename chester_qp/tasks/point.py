@@ -617,12 +617,12 @@ class PointTargets:
         """One call that makes the same samples every one of ``targets``' target, as
         :meth:`together` does, by writing them into arrays the tasks hold.
 
-        Each task is given once, here, views of two arrays of the run as its target
-        position and velocity (what its setter gives it, taken by its own way in);
-        each call then copies one sample's positions of every task into the first and
-        one sample's velocities into the second: two copies for all the tasks, and no
-        call into any task. Every table's rows are joined once, here, into one table
-        of positions and one of velocities (the same numbers).
+        Each task is given once, here, views of one array of the run as its target
+        position and velocity (:meth:`live`: what its setter gives it, taken by its
+        own way in); each call then copies one sample's positions of every task and
+        one sample's velocities into it: two copies for all the tasks, and no call
+        into any task. Every table's rows are joined once, here, into one table of
+        positions and one of velocities (the same numbers).
 
         For a caller that owns the tasks and the tables (a run): a task's target
         changes in place at every call, so nothing may keep an earlier target of one
@@ -643,14 +643,8 @@ class PointTargets:
         """
         n = min((t.samples for t in targets), default=0)
         names = [t.task.name for t in targets]
-        positions = np.concatenate([t.positions[:n] for t in targets], axis=1)
-        velocities = np.concatenate([t.velocities[:n] for t in targets], axis=1)
-        position, velocity = np.zeros(positions.shape[1]), np.zeros(velocities.shape[1])
-        start = 0
-        for t in targets:
-            stop = start + t.positions.shape[1]
-            t.take(position[start:stop], velocity[start:stop])
-            start = stop
+        live, positions, velocities = PointTargets.live(targets)
+        position, velocity = live[: positions.shape[1]], live[positions.shape[1] :]
 
         def set_all(position_sample: int, velocity_sample: int) -> None:
             if not take_samples(
@@ -659,6 +653,42 @@ class PointTargets:
                 raise _samples_refused(names, n, position_sample, velocity_sample)
 
         return set_all
+
+    @staticmethod
+    def live(targets: Sequence[PointTargets]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Give every one of ``targets``' tasks views of one array of the run as its
+        target position and velocity, as :meth:`in_place` does, and join the tables.
+
+        Parameters
+        ----------
+        targets
+            The tables, each of its own task.
+
+        Returns
+        -------
+        tuple
+            ``(live, positions, velocities)``: ``live`` holds every task's target
+            position, one after the other, then every task's velocity (what the
+            tasks read, ``positions.shape[1] + velocities.shape[1]`` values);
+            ``positions`` and ``velocities`` are the tables' rows joined, one row per
+            sample, cut to the shortest table. Writing a sample's position row into
+            ``live[:positions.shape[1]]`` and a velocity row into the rest makes
+            them the tasks' targets (what :meth:`in_place`'s call does), with the
+            caveats :meth:`in_place` states.
+        """
+        n = min((t.samples for t in targets), default=0)
+        positions = np.concatenate([t.positions[:n] for t in targets], axis=1)
+        velocities = np.concatenate([t.velocities[:n] for t in targets], axis=1)
+        # One array for all (positions, then velocities): a caller writing every
+        # step's targets at once copies into one array.
+        live = np.zeros(positions.shape[1] + velocities.shape[1])
+        position, velocity = live[: positions.shape[1]], live[positions.shape[1] :]
+        start = 0
+        for t in targets:
+            stop = start + t.positions.shape[1]
+            t.take(position[start:stop], velocity[start:stop])
+            start = stop
+        return live, positions, velocities
 
 
 def _samples_refused(

@@ -34,7 +34,6 @@ import numpy as np
 from ...constraints import CollisionAvoidance, Coupling, JointLimits, JointLock, Prescribed
 from ...control.controller import Controller
 from ...errors import ScenarioError, UnknownNameError
-from ...jit import kernel
 from ...kernels import rows_squares_finite
 from ...model.robot import Robot
 from ...tasks import Task
@@ -42,6 +41,7 @@ from ...tasks.point import PointTargets
 from ..clearance import Clearance
 from ..rollout import Rollout
 from .recorder import Recorder, bytes_per_step
+from .step_inputs import AheadMotion, fused_setter
 from .task_specs import PointSpec, PostureSpec, TaskSpec
 from .trajectories import JointMotion
 from .travel import Travel
@@ -327,17 +327,16 @@ class Scenario:
         # Every step's time, k·dt (k = 0 … steps): the goals and motions are computed
         # over it at once, before the loop (the same numbers as at each step).
         times = np.arange(steps + 1) * self.dt
-        points, targets, goals = _target_setters(scenario, times)
+        tables, targets, goals = _target_setters(scenario, times)
         recorder = Recorder(scenario, controller, steps, goals)
         set_motion = None if prescribed is None else _motion_setter(scenario, times, prescribed)
+        set_inputs = _input_setter(set_motion, tables, steps)
         record, step, clock, dt = recorder.record, controller.step, time.perf_counter, self.dt
         q = self.q_start.copy()
         for k in range(1, steps + 1):
             t = k * dt
-            if set_motion is not None:
-                set_motion(k, q)
-            if points is not None:
-                points(k - 1, k)
+            if set_inputs is not None:
+                set_inputs(k, q)
             for set_target in targets:
                 set_target(k)
             start = clock()
@@ -428,59 +427,31 @@ def _ahead(
     steps_ahead: np.ndarray,
     wrap: tuple[int, float, float] | None,
     size: int,
-) -> Callable[[int, np.ndarray], None]:
+) -> AheadMotion:
     """``set_motion(k, q_previous)`` writing step ``k``'s values into ``prescribed``'s
-    own array (:func:`travel_row`; both tables finite, checked by the caller, and
-    ``q_previous`` a controller's, finite). ``size``: how many values."""
+    own array (both tables finite, checked by the caller, and ``q_previous`` a
+    controller's, finite). ``size``: how many values."""
     prescribed.set_values(np.zeros(size))
-    row = prescribed.values_in_place()
     wrap_at, at, to = (-1, 0.0, 0.0) if wrap is None else wrap
-    table = np.ascontiguousarray(table)
-    steps_ahead = np.ascontiguousarray(steps_ahead)
-
-    def ahead(k: int, q_previous: np.ndarray) -> None:
-        travel_row(k, q_previous, row, table, steps_ahead, moved, wrap_at, at, to)
-
-    return ahead
-
-
-@kernel
-def travel_row(k, q_previous, row, table, steps_ahead, moved, wrap_at, at, to):
-    r"""Step ``k``'s prescribed values into ``row``: the motions' values, then the
-    travelling joints' values moved on from the configuration, wrapped. In NumPy::
-
-        c = table.shape[1]
-        row[:c] = table[k]
-        row[c:] = q_previous[moved] + steps_ahead[k]
-        if wrap_at >= 0 and row[wrap_at] >= at:
-            row[wrap_at] = to
-
-    (:math:`q_{j} + s\,\Delta t\, d_j(t_k)`: one addition per joint, the same as
-    :meth:`~chester_qp.app.scenario.travel.Travel.translation`'s sum), in one
-    compiled call."""
-    c = table.shape[1]
-    for j in range(c):
-        row[j] = table[k, j]
-    for j in range(moved.size):
-        row[c + j] = q_previous[moved[j]] + steps_ahead[k, j]
-    if wrap_at >= 0 and row[wrap_at] >= at:
-        row[wrap_at] = to
+    # Each step's values in one row: the motions', then the travel's displacements.
+    ahead = np.ascontiguousarray(np.concatenate([table, steps_ahead], axis=1))
+    return AheadMotion(prescribed.values_in_place(), ahead, moved, wrap_at, at, to)
 
 
 def _target_setters(
     scenario: Scenario, times: np.ndarray
-) -> tuple[Callable[[int, int], None] | None, list[Callable[[int], None]], dict[str, np.ndarray]]:
+) -> tuple[list[PointTargets], list[Callable[[int], None]], dict[str, np.ndarray]]:
     """What :meth:`Scenario.set_targets` does at step ``k`` (from ``times[k - 1]`` to
     ``times[k]``), and the goals' positions over ``times`` by point task.
 
     Returns
     -------
     tuple
-        ``points(k - 1, k)``, which sets every point task with a goal at once (its
-        goal's position at ``times[k - 1]`` and velocity at ``times[k]``, as
-        :meth:`PointSpec.set_target`, from its goal computed over ``times`` at once),
-        or None when there is none; ``setters``, each called as ``setter(k)``, one per
-        other task that moves (its own ``set_target``); and the goals' positions.
+        ``tables``: every point task with a goal, its goal computed over ``times`` at
+        once (set at step ``k`` from its position at ``times[k - 1]`` and velocity at
+        ``times[k]``, as :meth:`PointSpec.set_target`: see :func:`_input_setter`);
+        ``setters``, each called as ``setter(k)``, one per other task that moves (its
+        own ``set_target``); and the goals' positions.
     """
     setters: list[Callable[[int], None]] = []
     goals: dict[str, np.ndarray] = {}
@@ -492,9 +463,36 @@ def _target_setters(
             tables.append(spec.task.targets_over(positions, velocities))
         elif not isinstance(spec, PostureSpec):
             setters.append(_spec_setter(spec, times))
+    return tables, setters, goals
+
+
+def _input_setter(
+    set_motion: Callable[[int, np.ndarray], None] | None,
+    tables: list[PointTargets],
+    steps: int,
+) -> Callable[[int, np.ndarray], None] | None:
+    """``set_inputs(k, q_previous)``: step ``k``'s prescribed values
+    (``set_motion``) and point targets (``tables``: sample ``k − 1``'s positions and
+    sample ``k``'s velocities), or None for neither. Where the motion is known ahead
+    (:class:`~.step_inputs.AheadMotion`), both are one compiled call
+    (:func:`~.step_inputs.fused_setter`)."""
+    if not tables:
+        return set_motion
+    if isinstance(set_motion, AheadMotion):
+        fused = fused_setter(set_motion, tables, steps)
+        if fused is not None:
+            return fused
     # The run's own tables and tasks: their targets are written in place at each step.
-    points = PointTargets.in_place(tables) if tables else None
-    return points, setters, goals
+    points = PointTargets.in_place(tables)
+    if set_motion is None:
+        return lambda k, q_previous: points(k - 1, k)
+    motion = set_motion
+
+    def set_inputs(k: int, q_previous: np.ndarray) -> None:
+        motion(k, q_previous)
+        points(k - 1, k)
+
+    return set_inputs
 
 
 def _spec_setter(spec: TaskSpec, times: np.ndarray) -> Callable[[int], None]:
