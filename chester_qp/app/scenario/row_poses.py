@@ -7,7 +7,10 @@ collision shapes' poses at every ``every``-th step's end. Both are what
 computes them at the start of its own kinematics when it starts where the previous
 one ended (``hqp``, ``weighted``): :class:`RowPoses` takes them from the controller's
 data then, and poses the other rows with ``mj_kinematics`` of its own, a batch at a
-time (the same model, the same ``qpos``: the same numbers).
+time (the same model, the same ``qpos``: the same numbers). Those are posed in one
+compiled call where MuJoCo's C function can be had
+(:func:`~chester_qp.model.native.kinematics_function`): the same function on the
+same data, without a row's Python.
 """
 
 from __future__ import annotations
@@ -17,7 +20,10 @@ import threading
 import mujoco
 import numpy as np
 
-__all__ = ["RowPoses"]
+from ...jit import kernel
+from ...model.native import address, kinematics_function
+
+__all__ = ["RowPoses", "pose_rows"]
 
 # Each thread's data of its last run, for its next run of the same model: a new
 # MjData clears its whole arena (about 1.5 ms for Chester's, 0.75 µs per step of a
@@ -111,6 +117,14 @@ class RowPoses:
         ``count`` rows, where :attr:`own` says, from the run's configurations ``q``
         (nothing else of the model's state is read)."""
         qpos, xpos, xmat, geom_xpos, geom_xmat = self.view(self.data)
+        native = kinematics_function()
+        if native is not None:
+            pose_rows(
+                native, address(self.model), address(self.data), qpos, xpos, xmat,
+                geom_xpos, geom_xmat, q, start, self.own[:count], self.bodies, self.xpos,
+                self.xmat, self.every, self.centres, self.axes, self.posed,
+            )  # fmt: skip
+            return
         model, data, kinematics, every = self.model, self.data, mujoco.mj_kinematics, self.every
         for k in np.flatnonzero(self.own[:count]).tolist():
             i = start + k
@@ -137,3 +151,30 @@ class RowPoses:
         """``(centres, axes, posed)``: the shapes' poses of the clearance's rows, and
         which of them were kept (the others are for the clearance to pose)."""
         return self.centres, self.axes, self.posed
+
+
+@kernel
+def pose_rows(
+    kinematics, model, data, qpos, xpos, xmat, geom_xpos, geom_xmat, q, start, own, bodies,
+    X, XM, every, centres, axes, posed,
+):  # fmt: skip
+    """:meth:`RowPoses.pose_own` in one compiled call: for every batch row ``k`` that
+    ``own`` names, ``qpos[:] = q[start + k]``, then ``kinematics(model, data)``
+    (:func:`~chester_qp.model.native.kinematics_function`, on the addresses of the
+    model and of the data whose views ``qpos`` … ``geom_xmat`` are), and the poses
+    kept: the bodies' into ``X[k]`` and ``XM[k]`` (with ``bodies``), the shapes' of
+    every ``every``-th run row into ``centres``, ``axes`` and ``posed``."""
+    for k in range(own.size):
+        if not own[k]:
+            continue
+        i = start + k
+        qpos[:] = q[i]
+        kinematics(model, data)
+        if bodies:
+            X[k] = xpos
+            XM[k] = xmat
+        if every > 0 and i % every == 0:
+            j = i // every
+            centres[j] = geom_xpos
+            axes[j] = geom_xmat
+            posed[j] = True

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import chester_qp as cq
-from chester_qp.app.scenario import recorder
+from chester_qp.app.scenario import recorder, row_poses
 
 
 @pytest.fixture(scope="module")
@@ -78,6 +78,9 @@ def test_the_recorder_runs_the_kinematics_only_where_the_controller_has_not(
 
     monkeypatch.setattr(scenario_module, "Recorder", Watched)
     monkeypatch.setattr(recorder.mujoco, "mj_kinematics", counted)
+    # The rows posed one by one through the bindings, to be counted (the compiled
+    # loop poses the same rows: test_row_poses.py).
+    monkeypatch.setattr(row_poses, "kinematics_function", lambda: None)
     rollout = skate.run(duration=0.3, mode=mode, clearance=False)
     (made,) = made
     # hqp: only the last step's (no step follows it); dls: every step's, as its
