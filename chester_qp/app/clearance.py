@@ -22,6 +22,7 @@ from ..constraints.collision_avoidance import CollisionAvoidance
 from ..errors import InvalidInputError
 from ..jit import kernel
 from ..model.collision import collision_geoms, select_geoms
+from ..model.native import address, distance_function
 from ..model.robot import Robot
 
 __all__ = ["GUARD_PREFIX", "Clearance", "guard_figures"]
@@ -224,6 +225,7 @@ class Clearance:
         plans = []
         out = {key: np.full(count, self.max_distance) for key in self.keys}
         kinds, sizes, radius, inner = self._shapes
+        native = distance_function()
         for key in self.keys:
             a, b = self._pair_arrays[key]
             if a.size == 0:
@@ -232,6 +234,14 @@ class Clearance:
             pair_bounds(centres, axes, a, b, kinds, sizes, radius, inner, bound)
             order = np.argsort(bound, axis=1, kind="stable")
             low = np.take_along_axis(bound, order, axis=1) - _BOUND_SLACK
+            if native is not None:
+                # Every row of the key in one compiled call: the same queries, in
+                # the same order, of the same function.
+                nearest_pairs(
+                    native, address(m), address(d), geom_xpos, geom_xmat, centres, axes,
+                    a, b, order, low, self.max_distance, out[key],
+                )  # fmt: skip
+                continue
             # Every row's first pairs as numbers at once: most rows need no more.
             first = (order[:, :_PAIRS_AT_ONCE].tolist(), low[:, :_PAIRS_AT_ONCE].tolist())
             plans.append((out[key], a.tolist(), b.tolist(), order, low, *first))
@@ -260,6 +270,32 @@ class Clearance:
                     break
                 values[k] = best
         return out
+
+
+@kernel
+def nearest_pairs(
+    distance, model, data, geom_xpos, geom_xmat, centres, axes, a, b, order, low, limit, values
+):
+    """The smallest distance of the pairs ``a[j]``, ``b[j]`` at every row ``k``, into
+    ``values[k]``: the row's shapes' poses (``centres[k]``, ``axes[k]``) put into the
+    data's (``geom_xpos``, ``geom_xmat``: views of the data at ``data``), then its
+    pairs measured in the order ``order[k]`` (nearest bound first) by ``distance``
+    (:func:`~chester_qp.model.native.distance_function`, at most ``limit``) until
+    the next pair's bound, ``low[k]`` (sorted, less the slack), is no nearer than the
+    smallest distance so far; as :meth:`Clearance._measure` measures a row in Python."""
+    rows, size = order.shape
+    for k in range(rows):
+        geom_xpos[:] = centres[k]
+        geom_xmat[:] = axes[k]
+        best = limit
+        for p in range(size):
+            if low[k, p] >= best:
+                break
+            j = order[k, p]
+            found = distance(model, data, a[j], b[j], limit, 0)
+            if found < best:  # min(best, found), as Python's min keeps the first
+                best = found
+        values[k] = best
 
 
 @kernel

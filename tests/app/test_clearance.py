@@ -256,3 +256,23 @@ def test_pair_bounds_are_lower_bounds_and_the_smallest_distances_those_of_all_pa
             gap = np.linalg.norm(d.geom_xpos[b] - d.geom_xpos[a], axis=1)
             raised += int(np.sum(bound[0] > gap - m.geom_rbound[a] - m.geom_rbound[b] + 1e-6))
     assert raised > 40  # the shadows raise many a bound above the spheres' (fewer queries)
+
+
+def test_the_compiled_queries_give_what_the_bindings_queries_give(robot, monkeypatch):
+    """Each key's rows are measured in one compiled call of MuJoCo's own distance
+    query where it can be had: the same queries in the same order as the Python
+    loop, so the same distances, bit for bit (guards included)."""
+    from chester_qp.app import clearance as module
+
+    guard = cq.CollisionAvoidance([("front_right_*", "rear_right_*")], min_distance=0.01)
+    checker = Clearance(robot, cq.Chester.LEGS, "board", SKATING_LEGS, guards=[guard])
+    rng = np.random.default_rng(11)
+    low, high = np.maximum(robot.lower, -2.0), np.minimum(robot.upper, 2.0)
+    qs = rng.uniform(low, high, size=(40, 20))
+    assert module.distance_function() is not None
+    compiled = checker.over(qs)
+    monkeypatch.setattr(module, "distance_function", lambda: None)
+    alone = checker.over(qs)
+    assert set(compiled) == set(alone) == {"legs", "board", "guarded:" + guard.name}
+    for key, values in alone.items():
+        assert compiled[key].tobytes() == values.tobytes(), key

@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import mujoco
 
 from chester_qp.model import native
-from chester_qp.model.native import address, kinematics_function
+from chester_qp.model.native import address, distance_function, kinematics_function
 
 
 def test_the_c_function_computes_what_the_bindings_call_computes(robot, rng):
@@ -32,11 +32,27 @@ def test_an_address_is_that_of_the_struct_itself(robot):
 
 def test_without_the_bindings_addresses_there_is_no_function(monkeypatch):
     bare = SimpleNamespace(MjData=object, MjModel=object, __file__=mujoco.__file__)
-    kinematics_function.cache_clear()
+    for function in (kinematics_function, distance_function):
+        function.cache_clear()
     monkeypatch.setattr(native, "mujoco", bare)
     try:
         assert kinematics_function() is None
+        assert distance_function() is None
     finally:
         monkeypatch.undo()
-        kinematics_function.cache_clear()
+        for function in (kinematics_function, distance_function):
+            function.cache_clear()
     assert kinematics_function() is not None
+    assert distance_function() is not None
+
+
+def test_the_c_distance_is_what_the_bindings_distance_is(robot, rng):
+    function = distance_function()
+    assert function is not None
+    model = robot.mj_model
+    data = mujoco.MjData(model)
+    data.qpos[:] = rng.uniform(-0.5, 0.5, model.nq)
+    mujoco.mj_kinematics(model, data)
+    for a, b in [(0, 5), (3, 40), (10, 20)]:
+        ours = function(address(model), address(data), a, b, 1.0, 0)
+        assert ours == mujoco.mj_geomDistance(model, data, a, b, 1.0, None)  # exact
