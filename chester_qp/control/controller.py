@@ -34,6 +34,7 @@ from ..errors import (
 from ..model.robot import Robot
 from ..solvers import QPBackend, make_backend
 from ..tasks import Task
+from .configurations import configuration_for, release
 from .dls_stepper import DLSStepper
 from .kinematics import KinematicsUpdate
 from .levels import check_levels, check_tasks_can_move
@@ -219,7 +220,7 @@ class Controller:
         gamma = as_number(dls_damping, "dls_damping", minimum=0.0)
         self.reduction = Reduction(robot, constraints, enforce_limits=self.mode != "dls")
         check_tasks_can_move(self.tasks, self.task_names, robot, self.reduction)
-        self.configuration = mink.Configuration(robot.mj_model)
+        self.configuration = configuration_for(robot.mj_model)
         self._stack = TaskStack(self.levels, robot.mj_model)
         # mink's own tasks and per-step limits read what mink's update makes.
         foreign = bool(self.reduction.per_step)
@@ -285,6 +286,12 @@ class Controller:
         return "\n".join(lines)
 
     # -- one step --------------------------------------------------------------------
+
+    def release(self) -> None:
+        """Leave this controller's MuJoCo data to the next controller built in this
+        thread for the same model (which then spares allocating one); for a caller
+        done with it (a run, at its end): this controller must not step again."""
+        release(self.configuration)
 
     def step(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         """Advance one control step.

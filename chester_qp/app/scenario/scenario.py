@@ -346,7 +346,9 @@ class Scenario:
             q = q_next
             if progress is not None:
                 progress(k, steps)
-        return recorder.finish(clearance)
+        rollout = recorder.finish(clearance)
+        controller.release()  # its data to this thread's next run
+        return rollout
 
 
 def _motion_setter(

@@ -1,0 +1,40 @@
+"""Each thread's configuration of its last controller, for its next controller of the
+same model.
+
+A controller evaluates its kinematics on a :class:`mink.Configuration` of its own,
+whose MuJoCo data a new one allocates and clears (about 0.6 ms for Chester's, a third
+of a µs per step of a 20 s run). A run builds a controller, steps it, and is done
+with it: :func:`release` leaves its configuration to the next controller built in the
+same thread for the same model, which :func:`configuration_for` gives it set back to
+where a new one starts (the model's ``qpos0``, its kinematics computed). Nothing else
+of its data is read before a step writes it: a step sets ``qpos`` and computes what it
+reads from there.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import mink
+import mujoco
+
+__all__ = ["configuration_for", "release"]
+
+_SPARE = threading.local()
+
+
+def configuration_for(model: mujoco.MjModel) -> mink.Configuration:
+    """A configuration of ``model`` at its ``qpos0``: this thread's last one released
+    (:func:`release`) if it is of ``model``, else a new one."""
+    spare = getattr(_SPARE, "configuration", None)
+    if spare is None or spare.model is not model:
+        return mink.Configuration(model)
+    _SPARE.configuration = None  # its new controller's alone until released again
+    spare.update(model.qpos0)  # what a new one computes: the kinematics at qpos0
+    return spare
+
+
+def release(configuration: mink.Configuration) -> None:
+    """Leave ``configuration`` to this thread's next :func:`configuration_for` of its
+    model; its controller must not step again."""
+    _SPARE.configuration = configuration

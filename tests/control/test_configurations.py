@@ -1,0 +1,59 @@
+"""A thread's released configuration serves its next controller of the same model,
+set back to where a new one starts."""
+
+import threading
+
+import mink
+import mujoco
+import numpy as np
+
+import chester_qp as cq
+from chester_qp.control.configurations import configuration_for, release
+
+
+def test_a_released_configuration_is_the_next_one_of_its_model_as_a_new_one_starts(robot, rng):
+    model = robot.mj_model
+    used = configuration_for(model)
+    used.update(rng.uniform(-1.0, 1.0, model.nq))  # left elsewhere by its last controller
+    release(used)
+    again = configuration_for(model)
+    assert again is used
+    new = mink.Configuration(model)
+    for name in ("qpos", "xpos", "xmat", "geom_xpos", "subtree_com", "cdof"):
+        assert getattr(again.data, name).tobytes() == getattr(new.data, name).tobytes(), name
+    assert configuration_for(model) is not used  # given once, until released again
+
+
+def test_another_model_or_another_thread_gets_a_new_one(robot):
+    model = robot.mj_model
+    release(configuration_for(model))
+    elsewhere = []
+    thread = threading.Thread(target=lambda: elsewhere.append(configuration_for(model)))
+    thread.start()
+    thread.join()
+    other = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><joint/><geom size='0.1'/></body></worldbody></mujoco>"
+    )
+    spare = configuration_for(model)
+    release(spare)
+    assert elsewhere[0] is not spare
+    assert configuration_for(other).model is other
+    assert configuration_for(model) is spare  # still there for its own model
+
+
+def test_a_controller_on_a_released_configuration_steps_as_a_new_one(robot):
+    skate = cq.load_scenario("skate")
+    runs = []
+    for _ in range(2):
+        own = skate.copy()
+        controller, prescribed = own.build_controller(mode="hqp")
+        runs.append(controller.configuration)
+        q = skate.q_start.copy()
+        for k in range(5):
+            prescribed.set_values(own.prescribed_values((k + 1) * skate.dt, q))
+            own.set_targets(k * skate.dt, (k + 1) * skate.dt)
+            q, _ = controller.step(q, skate.dt)
+        controller.release()
+        runs.append(q)
+    assert runs[2] is runs[0]  # the second controller took the first's
+    assert np.asarray(runs[1]).tobytes() == np.asarray(runs[3]).tobytes()
