@@ -56,6 +56,7 @@ evaluates the kinematics of all its tasks in one pass.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -221,12 +222,27 @@ def world_pose(data: mujoco.MjData, frame: FramePoint) -> tuple[np.ndarray, np.n
 
 
 def joint_chain(model: mujoco.MjModel, body: int) -> set[int]:
-    """Dof indices of every joint between the world and ``body``."""
+    """Dof indices of every joint between the world and ``body`` (a new set)."""
+    chains = _CHAINS.get(model)
+    if chains is None:
+        chains = _CHAINS[model] = [frozenset(_walk_chain(model, b)) for b in range(model.nbody)]
+    return set(chains[body])
+
+
+# Every body's chain, per model: a compiled model's tree does not change, and a
+# controller's build asks for the chains of the same few bodies a few dozen times.
+_CHAINS: weakref.WeakKeyDictionary[mujoco.MjModel, list[frozenset[int]]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _walk_chain(model: mujoco.MjModel, body: int) -> set[int]:
+    """:func:`joint_chain` walked up the tree from ``body``."""
     dofs: set[int] = set()
     while body > 0:
-        start, count = model.body_dofadr[body], model.body_dofnum[body]
+        start, count = int(model.body_dofadr[body]), int(model.body_dofnum[body])
         dofs.update(range(start, start + count))
-        body = model.body_parentid[body]
+        body = int(model.body_parentid[body])
     return dofs
 
 

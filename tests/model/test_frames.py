@@ -386,3 +386,20 @@ def test_a_frame_asked_for_with_and_without_orientation_gets_it():
         requests.rotations[point], data.site_xmat[site].reshape(3, 3), atol=1e-14
     )
     assert not requests.rotations[calf].any()
+
+
+def test_a_bodys_joint_chain_is_its_walk_to_the_world_and_a_set_of_its_own(robot):
+    from chester_qp.model.frames import joint_chain
+
+    model = robot.mj_model
+    for body in range(model.nbody):
+        walked, b = set(), body
+        while b > 0:
+            start = int(model.body_dofadr[b])
+            walked.update(range(start, start + int(model.body_dofnum[b])))
+            b = int(model.body_parentid[b])
+        assert joint_chain(model, body) == walked, body
+    chain = joint_chain(model, model.nbody - 1)
+    chain.add(-1)  # the caller's to change: the next answer is not
+    assert -1 not in joint_chain(model, model.nbody - 1)
+    assert joint_chain(model, 0) == set()  # the world: no joint above it

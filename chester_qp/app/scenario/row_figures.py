@@ -112,7 +112,10 @@ class RowFigures:
         if count == 0 or layout is None:
             return
         if self.packing is not None:
-            J, x, r = self.packing.unpack(np.array(self.arrays))
+            # One concatenation of the steps' arrays (all of one size): the same
+            # numbers as stacking them, for less.
+            outs = np.concatenate(self.arrays).reshape(len(self.arrays), -1)
+            J, x, r = self.packing.unpack(outs)
             scale = np.array(self.scales)
             self.arrays, self.scales = [], []
         else:
