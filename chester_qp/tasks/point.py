@@ -532,12 +532,16 @@ class PointTargets:
             raise InvalidInputError(f"{label} must be a table of numbers") from None
         rows = task.axis_indices
         if table.ndim == 2 and table.shape[1] == 3:
-            table = np.ascontiguousarray(table[:, rows])
+            table = np.take(table, rows, axis=1)  # a new C-ordered array
         elif table.ndim != 2 or table.shape[1] != rows.size:
             raise InvalidInputError(
                 f"{label} must have {rows.size} columns (axes {task.axes!r}) or 3, one row "
                 f"per sample; got shape {table.shape}"
             )
+        # The whole table at once (a reduction along its rows is several times
+        # slower); the rows only to name the first bad sample.
+        if np.all(np.abs(table) <= TARGET_BOUND):
+            return table
         bad = np.flatnonzero(~np.all(np.abs(table) <= TARGET_BOUND, axis=1))
         if bad.size:
             raise InvalidInputError(

@@ -548,6 +548,12 @@ def test_targets_over_without_velocities_are_still():
         (np.ones(3), np.ones((2, 3)), "2 target velocities for 1 target positions"),
         (np.array([[0.0, 0.0, 0.0], [0.0, math.nan, 0.0]]), None, "sample 1 is"),
         (np.ones((2, 3)), np.array([[0.0, 0.0, 0.0], [math.inf, 0, 0]]), "sample 1 is"),
+        # The first bad sample of several, beyond the bound though finite.
+        (
+            np.array([[0.0] * 3, [0.0] * 3, [0, 0, 2e150], [0.0] * 3, [math.nan] * 3]),
+            None,
+            "sample 2 is",
+        ),
         ([["a", "b", "c"]], None, "not bools or text"),
     ],
 )
@@ -644,3 +650,13 @@ def test_targets_set_in_place_are_those_each_table_sets(rng):
     grouped[1].set_target([1.0, 2.0, 3.0])
     set_all(0, 1)
     np.testing.assert_array_equal(grouped[1].target_position, [1.0, 3.0])
+
+
+def test_targets_over_keep_the_tables_numbers_on_the_tasks_axes(rng):
+    table = rng.normal(size=(6, 3))
+    targets = PointTask("front_right_toe_link", axes="xz").targets_over(table, table[::-1])
+    assert targets.positions.flags.c_contiguous
+    assert targets.positions.tobytes() == np.ascontiguousarray(table[:, [0, 2]]).tobytes()
+    assert targets.velocities.tobytes() == np.ascontiguousarray(table[::-1, [0, 2]]).tobytes()
+    table[:] = 0.0  # new arrays: the caller's table is its own
+    assert np.any(targets.positions != 0.0)
