@@ -7,7 +7,7 @@ is known ahead but the travel's sum with the configuration, :class:`AheadMotion`
 the motion's tables and :func:`fused_setter` joins them with the targets' tables
 (:meth:`~chester_qp.tasks.point.PointTargets.live`) into one table of every step's
 inputs: each step is then one call of :func:`step_inputs` (a compiled call's fixed
-cost grows with its arrays, so the tables are joined to few arrays). The values are
+cost grows with its arrays, so the tables are joined into one). The values are
 the same numbers as those set one by one: copies, and the travel's one addition per
 joint.
 """
@@ -26,7 +26,6 @@ __all__ = ["AheadMotion", "fused_setter", "step_inputs"]
 
 # No targets: what step_inputs takes for a run without point targets.
 _NO_LIVE = np.zeros(0)
-_NO_TARGETS = np.zeros((0, 0))
 
 
 @dataclass(frozen=True)
@@ -60,7 +59,7 @@ class AheadMotion:
     def __call__(self, k: int, q_previous: np.ndarray) -> None:
         step_inputs(
             k, q_previous, self.row, self.ahead, self.moved, self.wrap_at, self.at, self.to,
-            _NO_LIVE, _NO_TARGETS,
+            _NO_LIVE,
         )  # fmt: skip
 
 
@@ -76,33 +75,39 @@ def fused_setter(
     if min(t.samples for t in targets) < steps + 1:
         return None
     live, positions, velocities = PointTargets.live(targets)
-    # Row k − 1: step k's targets, positions then velocities, as live holds them.
-    table = np.ascontiguousarray(np.concatenate([positions[:steps], velocities[1 : steps + 1]], 1))
-    row, ahead, moved = motion.row, motion.ahead, motion.moved
+    # Row k: step k's prescribed values then its targets, positions then velocities,
+    # as live holds them (row 0, before the first step, has none): one table.
+    wanted = np.zeros((steps + 1, live.size))
+    wanted[1:, : positions.shape[1]] = positions[:steps]
+    wanted[1:, positions.shape[1] :] = velocities[1 : steps + 1]
+    table = np.ascontiguousarray(np.concatenate([motion.ahead[: steps + 1], wanted], 1))
+    row, moved = motion.row, motion.moved
     wrap_at, at, to = motion.wrap_at, motion.at, motion.to
 
     def set_inputs(k: int, q_previous: np.ndarray) -> None:
-        step_inputs(k, q_previous, row, ahead, moved, wrap_at, at, to, live, table)
+        step_inputs(k, q_previous, row, table, moved, wrap_at, at, to, live)
 
     return set_inputs
 
 
 @kernel
-def step_inputs(k, q_previous, row, ahead, moved, wrap_at, at, to, live, targets):
-    r"""Step ``k``'s inputs: the prescribed values into ``row`` and, when there are
-    targets, row ``k − 1`` of ``targets`` into ``live``. In NumPy::
+def step_inputs(k, q_previous, row, ahead, moved, wrap_at, at, to, live):
+    r"""Step ``k``'s inputs from row ``k`` of ``ahead``: the prescribed values into
+    ``row``, then the targets, the rest of the row, into ``live``. In NumPy::
 
-        row[:] = ahead[k]
-        c = row.size - moved.size
-        row[c:] = q_previous[moved] + ahead[k, c:]
+        n = row.size
+        row[:] = ahead[k, :n]
+        c = n - moved.size
+        row[c:] = q_previous[moved] + ahead[k, c:n]
         if wrap_at >= 0 and row[wrap_at] >= at:
             row[wrap_at] = to
-        if live.size:
-            live[:] = targets[k - 1]
+        live[:] = ahead[k, n:]
 
     (:math:`q_{j} + s\,\Delta t\, d_j(t_k)`: one addition per joint, the same as
-    :meth:`~chester_qp.app.scenario.travel.Travel.translation`'s sum)."""
-    c = row.size - moved.size
+    :meth:`~chester_qp.app.scenario.travel.Travel.translation`'s sum). One table and
+    few arrays: a compiled call's fixed cost grows with the arrays it is given."""
+    n = row.size
+    c = n - moved.size
     for j in range(c):
         row[j] = ahead[k, j]
     for j in range(moved.size):
@@ -110,4 +115,4 @@ def step_inputs(k, q_previous, row, ahead, moved, wrap_at, at, to, live, targets
     if wrap_at >= 0 and row[wrap_at] >= at:
         row[wrap_at] = to
     for i in range(live.size):
-        live[i] = targets[k - 1, i]
+        live[i] = ahead[k, n + i]

@@ -16,15 +16,15 @@ def _motion(rng, steps, wrap_at=-1, at=0.0, to=0.0):
 
 
 def test_the_kernel_is_its_numpy_statement(rng):
-    ahead = rng.normal(size=(4, 5))
+    # 5 prescribed values (the last 3 moved on from q), then 7 targets.
+    ahead = rng.normal(size=(4, 12))
     moved, q = np.array([4, 0, 2]), rng.normal(size=6)
-    live, targets = np.zeros(7), rng.normal(size=(3, 7))
-    row = np.zeros(5)
-    step_inputs(2, q, row, ahead, moved, -1, 0.0, 0.0, live, targets)
-    expected = ahead[2].copy()
-    expected[2:] = q[moved] + ahead[2, 2:]
+    row, live = np.zeros(5), np.zeros(7)
+    step_inputs(2, q, row, ahead, moved, -1, 0.0, 0.0, live)
+    expected = ahead[2, :5].copy()
+    expected[2:] = q[moved] + ahead[2, 2:5]
     assert row.tobytes() == expected.tobytes()  # exact: copies and one sum each
-    assert live.tobytes() == targets[1].tobytes()
+    assert live.tobytes() == ahead[2, 5:].tobytes()
 
 
 @pytest.mark.parametrize("wraps", [False, True])
