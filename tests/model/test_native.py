@@ -1,0 +1,58 @@
+"""MuJoCo's C kinematics, for compiled kernels: the function the bindings call."""
+
+import ctypes
+from types import SimpleNamespace
+
+import mujoco
+
+from chester_qp.model import native
+from chester_qp.model.native import address, distance_function, kinematics_function
+
+
+def test_the_c_function_computes_what_the_bindings_call_computes(robot, rng):
+    function = kinematics_function()
+    assert function is not None  # the wheel ships its library beside the bindings
+    model = robot.mj_model
+    ours, theirs = mujoco.MjData(model), mujoco.MjData(model)
+    for _ in range(5):
+        q = rng.uniform(-1.0, 1.0, model.nq)
+        ours.qpos[:] = theirs.qpos[:] = q
+        function(address(model), address(ours))
+        mujoco.mj_kinematics(model, theirs)
+        for name in ("xpos", "xmat", "xquat", "geom_xpos", "geom_xmat"):
+            assert getattr(ours, name).tobytes() == getattr(theirs, name).tobytes(), name
+
+
+def test_an_address_is_that_of_the_struct_itself(robot):
+    data = mujoco.MjData(robot.mj_model)
+    # mjData's first field is its arena's size in bytes (narena, a size_t).
+    assert ctypes.c_size_t.from_address(address(data)).value == data.narena
+    assert address(data) != address(mujoco.MjData(robot.mj_model))
+
+
+def test_without_the_bindings_addresses_there_is_no_function(monkeypatch):
+    bare = SimpleNamespace(MjData=object, MjModel=object, __file__=mujoco.__file__)
+    for function in (kinematics_function, distance_function):
+        function.cache_clear()
+    monkeypatch.setattr(native, "mujoco", bare)
+    try:
+        assert kinematics_function() is None
+        assert distance_function() is None
+    finally:
+        monkeypatch.undo()
+        for function in (kinematics_function, distance_function):
+            function.cache_clear()
+    assert kinematics_function() is not None
+    assert distance_function() is not None
+
+
+def test_the_c_distance_is_what_the_bindings_distance_is(robot, rng):
+    function = distance_function()
+    assert function is not None
+    model = robot.mj_model
+    data = mujoco.MjData(model)
+    data.qpos[:] = rng.uniform(-0.5, 0.5, model.nq)
+    mujoco.mj_kinematics(model, data)
+    for a, b in [(0, 5), (3, 40), (10, 20)]:
+        ours = function(address(model), address(data), a, b, 1.0, 0)
+        assert ours == mujoco.mj_geomDistance(model, data, a, b, 1.0, None)  # exact
