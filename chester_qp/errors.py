@@ -96,7 +96,8 @@ class InfeasibleStep(ChesterError):
 
 class ConcurrentUseError(ChesterError, RuntimeError):
     """An object that steps one call at a time (a controller) was called from a second
-    thread while a call was running: use one controller per thread, or processes."""
+    thread while a call was running (use one controller per thread, or processes), or
+    after it left its data to another (``Controller.release``)."""
 
 
 class SolverError(ChesterError):

@@ -238,6 +238,7 @@ class Controller:
             self._stepper = _qp_stepper(self, self._stack, kinematics, report, backends, first)
         self._input = StepInput(robot, self.tasks)
         self._stepping = threading.Lock()
+        self._released = False  # its MuJoCo data left to another controller (release)
         # The policies, as the step reads them.
         self._clip = self.outside_limits == "clip"
         self._relax = self.on_infeasible == "relax"
@@ -289,9 +290,13 @@ class Controller:
 
     def release(self) -> None:
         """Leave this controller's MuJoCo data to the next controller built in this
-        thread for the same model (which then spares allocating one); for a caller
-        done with it (a run, at its end): this controller must not step again."""
-        release(self.configuration)
+        thread for the same model (which then spares allocating one), for a caller
+        done with it (a run, at its end). The controller steps no more: a step after
+        this raises :class:`~chester_qp.errors.ConcurrentUseError` (its data may be
+        another controller's by then)."""
+        if not self._released:
+            self._released = True
+            release(self.configuration)
 
     def step(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         """Advance one control step.
@@ -319,6 +324,11 @@ class Controller:
         SolverError
             Every backend failed on a level.
         """
+        if self._released:
+            raise ConcurrentUseError(
+                "Controller.step was called after Controller.release: its MuJoCo data "
+                "may be another controller's now; build a new controller"
+            )
         # One step at a time: the task targets, the backends' workspaces and the
         # kinematics scratch belong to the step under way.
         if not self._stepping.acquire(blocking=False):

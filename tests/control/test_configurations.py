@@ -6,6 +6,7 @@ import threading
 import mink
 import mujoco
 import numpy as np
+import pytest
 
 import chester_qp as cq
 from chester_qp.control.configurations import configuration_for, release
@@ -57,3 +58,17 @@ def test_a_controller_on_a_released_configuration_steps_as_a_new_one(robot):
         runs.append(q)
     assert runs[2] is runs[0]  # the second controller took the first's
     assert np.asarray(runs[1]).tobytes() == np.asarray(runs[3]).tobytes()
+
+
+def test_a_released_controller_steps_no_more(robot):
+    # Its data may serve another controller by then: a step is refused by name, and a
+    # second release hands nothing on again.
+    skate = cq.load_scenario("skate")
+    controller, _ = skate.copy().build_controller(mode="dls")
+    controller.release()
+    controller.release()
+    taken = configuration_for(skate.robot.mj_model)
+    assert taken is controller.configuration
+    assert configuration_for(skate.robot.mj_model) is not taken  # released once only
+    with pytest.raises(cq.ConcurrentUseError, match="release"):
+        controller.step(skate.q_start, skate.dt)
