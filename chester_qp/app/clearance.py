@@ -22,7 +22,7 @@ from ..constraints.collision_avoidance import CollisionAvoidance
 from ..errors import InvalidInputError
 from ..jit import kernel
 from ..model.collision import collision_geoms, select_geoms
-from ..model.native import address, distance_function
+from ..model.native import ANALYTIC_SHAPES, address, distance_function
 from ..model.robot import Robot
 
 __all__ = ["GUARD_PREFIX", "Clearance", "guard_figures"]
@@ -143,6 +143,14 @@ class Clearance:
             )
             for key in self.keys
         }
+        # The keys whose every pair is of analytic shapes: measured by MuJoCo's C
+        # function in a compiled loop (the others through the bindings, which turn
+        # MuJoCo's errors into exceptions).
+        self._native_keys = {
+            key
+            for key, (a, b) in self._pair_arrays.items()
+            if {int(t) for t in m.geom_type[np.concatenate([a, b])]} <= ANALYTIC_SHAPES
+        }
         # What the pairs' bounds read of every shape (pair_bounds): its kind, half
         # sizes, bounding radius and the radius of a ball inside it about its centre.
         kinds = np.zeros(m.ngeom, dtype=np.int64)
@@ -234,7 +242,7 @@ class Clearance:
             pair_bounds(centres, axes, a, b, kinds, sizes, radius, inner, bound)
             order = np.argsort(bound, axis=1, kind="stable")
             low = np.take_along_axis(bound, order, axis=1) - _BOUND_SLACK
-            if native is not None:
+            if native is not None and key in self._native_keys:
                 # Every row of the key in one compiled call: the same queries, in
                 # the same order, of the same function.
                 nearest_pairs(

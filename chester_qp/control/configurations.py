@@ -6,9 +6,8 @@ whose MuJoCo data a new one allocates and clears (about 0.6 ms for Chester's, a 
 of a µs per step of a 20 s run). A run builds a controller, steps it, and is done
 with it: :func:`release` leaves its configuration to the next controller built in the
 same thread for the same model, which :func:`configuration_for` gives it set back to
-where a new one starts (the model's ``qpos0``, its kinematics computed). Nothing else
-of its data is read before a step writes it: a step sets ``qpos`` and computes what it
-reads from there.
+where a new one starts: its data reset to the model's defaults, then its kinematics
+at ``qpos0``.
 """
 
 from __future__ import annotations
@@ -30,7 +29,11 @@ def configuration_for(model: mujoco.MjModel) -> mink.Configuration:
     if spare is None or spare.model is not model:
         return mink.Configuration(model)
     _SPARE.configuration = None  # its new controller's alone until released again
-    spare.update(model.qpos0)  # what a new one computes: the kinematics at qpos0
+    # As a new one starts: every state of the data at the model's defaults (mocap
+    # poses, active equalities, no contacts, zero velocities; mj_resetData, a few µs
+    # where a new MjData's allocation is about 1 ms), then the kinematics at qpos0.
+    mujoco.mj_resetData(model, spare.data)
+    spare.update(model.qpos0)
     return spare
 
 

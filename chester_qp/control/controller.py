@@ -294,9 +294,18 @@ class Controller:
         done with it (a run, at its end). The controller steps no more: a step after
         this raises :class:`~chester_qp.errors.ConcurrentUseError` (its data may be
         another controller's by then)."""
-        if not self._released:
-            self._released = True
-            release(self.configuration)
+        # Not while a step runs in another thread: the data is that step's until it ends.
+        if not self._stepping.acquire(blocking=False):
+            raise ConcurrentUseError(
+                "Controller.release was called while a step was running in another "
+                "thread: release a controller once its steps are done"
+            )
+        try:
+            if not self._released:
+                self._released = True
+                release(self.configuration)
+        finally:
+            self._stepping.release()
 
     def step(self, q: np.ndarray, dt: float) -> tuple[np.ndarray, StepInfo]:
         """Advance one control step.
@@ -324,11 +333,6 @@ class Controller:
         SolverError
             Every backend failed on a level.
         """
-        if self._released:
-            raise ConcurrentUseError(
-                "Controller.step was called after Controller.release: its MuJoCo data "
-                "may be another controller's now; build a new controller"
-            )
         # One step at a time: the task targets, the backends' workspaces and the
         # kinematics scratch belong to the step under way.
         if not self._stepping.acquire(blocking=False):
@@ -338,6 +342,11 @@ class Controller:
                 "thread (with its own tasks and constraints), or use processes"
             )
         try:
+            if self._released:  # its data handed on (release)
+                raise ConcurrentUseError(
+                    "Controller.step was called after Controller.release: its MuJoCo "
+                    "data may be another controller's now; build a new controller"
+                )
             return self._step(q, dt)
         finally:
             self._stepping.release()

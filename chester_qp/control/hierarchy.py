@@ -359,7 +359,9 @@ class CompiledCascade:
     fixed_rows
         Whether every step's ``C`` is one array whose rows never change (the joints'
         position bounds): its :func:`~chester_qp.kernels.box_columns` are then found
-        at the first step only.
+        at the first step only, and again only for another array (a ``C`` edited in
+        place would keep the columns of its first rows: a caller of ``fixed_rows``
+        never edits it).
     """
 
     def __init__(

@@ -21,28 +21,57 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import os
 from pathlib import Path
 from typing import Any
 
 import mujoco
 
-__all__ = ["address", "distance_function", "kinematics_function"]
+__all__ = ["ANALYTIC_SHAPES", "address", "distance_function", "kinematics_function"]
+
+#: The shapes whose pairs' distances MuJoCo finds by its analytic colliders, which take
+#: no memory of the data's stack: a query of two of them cannot end in MuJoCo's error
+#: (its stack run out) inside a compiled loop, where no Python handler is in place
+#: (the bindings turn that error into an exception around their own calls only). A
+#: caller queries other pairs through the bindings.
+ANALYTIC_SHAPES = frozenset(
+    int(t)
+    for t in (
+        mujoco.mjtGeom.mjGEOM_SPHERE,
+        mujoco.mjtGeom.mjGEOM_CAPSULE,
+        mujoco.mjtGeom.mjGEOM_BOX,
+    )
+)
 
 
 def _library() -> ctypes.CDLL | None:
-    """The MuJoCo library the bindings load, or None where it or the structs'
-    addresses cannot be had (asked once by each function, which keeps its answer)."""
+    """The MuJoCo library the bindings have loaded, or None where it or the structs'
+    addresses cannot be had.
+
+    Only a library already in the process is taken (``RTLD_NOLOAD``: another copy
+    beside the bindings is never loaded), and only if it reports the bindings' own
+    version: a library of another version would read the bindings' structs with
+    another layout."""
     if not hasattr(mujoco.MjData, "_address") or not hasattr(mujoco.MjModel, "_address"):
         return None
+    version = mujoco.mj_versionString()
     folder = Path(mujoco.__file__).parent
-    # The file the bindings link: loading it again gives the library already loaded.
-    libraries = sorted(folder.glob("libmujoco.so*")) + sorted(folder.glob("libmujoco*.dylib"))
-    if not libraries:
+    # The library file of this version (Linux, then macOS); others: none.
+    candidates = [folder / f"libmujoco.so.{version}", folder / f"libmujoco.{version}.dylib"]
+    no_load = getattr(os, "RTLD_NOLOAD", None)
+    if no_load is None:
         return None
-    try:
-        return ctypes.CDLL(str(libraries[0]))
-    except OSError:
-        return None
+    for path in candidates:
+        if not path.is_file():
+            continue
+        try:
+            library = ctypes.CDLL(str(path), mode=no_load | ctypes.RTLD_GLOBAL)
+        except OSError:  # not the library the bindings loaded
+            continue
+        library.mj_versionString.restype = ctypes.c_char_p
+        if library.mj_versionString().decode() == version:
+            return library
+    return None
 
 
 @functools.lru_cache(maxsize=1)

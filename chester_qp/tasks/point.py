@@ -540,15 +540,13 @@ class PointTargets:
             )
         # The whole table at once (a reduction along its rows is several times
         # slower); the rows only to name the first bad sample.
-        if np.all(np.abs(table) <= TARGET_BOUND):
+        within = np.abs(table) <= TARGET_BOUND  # NaN is not
+        if within.all():
             return table
-        bad = np.flatnonzero(~np.all(np.abs(table) <= TARGET_BOUND, axis=1))
-        if bad.size:
-            raise InvalidInputError(
-                f"{label} must be finite (and within ±1e150); sample {int(bad[0])} is "
-                f"{table[bad[0]]}"
-            )
-        return table
+        bad = int(np.flatnonzero(~within.all(axis=1))[0])
+        raise InvalidInputError(
+            f"{label} must be finite (and within ±1e150); sample {bad} is {table[bad]}"
+        )
 
     def set(self, position_sample: int, velocity_sample: int | None = None) -> None:
         """Make sample ``position_sample``'s position (and ``velocity_sample``'s

@@ -12,6 +12,24 @@ import chester_qp as cq
 from chester_qp.control.configurations import configuration_for, release
 
 
+@pytest.fixture(autouse=True)
+def no_spare():
+    # Each test starts without a configuration left by an earlier one in this thread
+    # (every run hands its controller's on): "a new one" is then a new one.
+    configuration_for(mujoco.MjModel.from_xml_string("<mujoco/>"))  # takes any spare
+    yield
+
+
+MOCAP = """
+<mujoco>
+  <worldbody>
+    <body name="target" mocap="true" pos="0.1 0.2 0.3"/>
+    <body name="arm"><joint name="j" type="hinge"/><geom size="0.1"/></body>
+  </worldbody>
+</mujoco>
+"""
+
+
 def test_a_released_configuration_is_the_next_one_of_its_model_as_a_new_one_starts(robot, rng):
     model = robot.mj_model
     used = configuration_for(model)
@@ -72,3 +90,33 @@ def test_a_released_controller_steps_no_more(robot):
     assert configuration_for(skate.robot.mj_model) is not taken  # released once only
     with pytest.raises(cq.ConcurrentUseError, match="release"):
         controller.step(skate.q_start, skate.dt)
+
+
+def test_a_released_data_is_reset_as_a_new_one_starts():
+    # Everything a controller's steps or a user's tasks may leave in the data (mocap
+    # poses, velocities, time) is back at the model's defaults, as in a new one.
+    model = mujoco.MjModel.from_xml_string(MOCAP)
+    used = configuration_for(model)
+    used.data.mocap_pos[:] = 5.0
+    used.data.qvel[:] = 1.0
+    used.data.time = 3.0
+    release(used)
+    again = configuration_for(model)
+    new = mink.Configuration(model)
+    for name in ("mocap_pos", "mocap_quat", "qvel", "qpos", "xpos"):
+        assert getattr(again.data, name).tobytes() == getattr(new.data, name).tobytes(), name
+    assert again.data.time == 0.0
+
+
+def test_a_controller_is_not_released_while_it_steps(robot):
+    # A step under way in another thread holds the controller: release is refused,
+    # and the data stays the controller's.
+    skate = cq.load_scenario("skate")
+    controller, _ = skate.copy().build_controller(mode="dls")
+    controller._stepping.acquire()  # as a step running in another thread holds it
+    try:
+        with pytest.raises(cq.ConcurrentUseError, match="release"):
+            controller.release()
+    finally:
+        controller._stepping.release()
+    assert configuration_for(skate.robot.mj_model) is not controller.configuration

@@ -11,6 +11,7 @@ import chester_qp as cq
 from chester_qp.control import hierarchy
 from chester_qp.control.active_set import WorkingSet
 from chester_qp.control.hierarchy import Level, solve_cascade, solve_weighted_rows
+from chester_qp.kernels import box_columns as box_columns_of
 from chester_qp.solvers import DaqpBackend, QPBackend, make_backend
 
 # Third-party noise: qpsolvers converting dense matrices for sparse backends, OSQP's
@@ -553,13 +554,15 @@ def test_the_compiled_cascade_kept_from_step_to_step_takes_cold_steps(seed):
     assert active > 10  # bounds were held, step after step
 
 
-def test_a_cascade_of_fixed_rows_finds_their_box_columns_once(rng):
+def test_a_cascade_of_fixed_rows_finds_their_box_columns_once(rng, monkeypatch):
     # fixed_rows: C is one array whose rows never change, so its box columns are found
     # at its first solve and kept: every step the same to the bit as a cascade that
     # finds them at every call; a new C (another array) gets its own.
     args = ([3, 7], 7, [daqp()] * 2, [1e-6] * 2, [1e-3] * 2, 1e-9)
     kept = hierarchy.CompiledCascade(*args, fixed_rows=True)
     found = hierarchy.CompiledCascade(*args)
+    calls = []
+    monkeypatch.setattr(hierarchy, "box_columns", lambda C: calls.append(1) or box_columns_of(C))
     for levels, C, lower, upper in _drifting(rng):
         a = kept.solve_levels([Level(M, b) for M, b in levels], C, lower, upper)
         b = found.solve_levels([Level(M, b) for M, b in levels], C, lower, upper)
@@ -569,9 +572,11 @@ def test_a_cascade_of_fixed_rows_finds_their_box_columns_once(rng):
     # differ by row: a kept box read for it would gather the wrong rows.
     order = np.arange(C.shape[0])[::-1]
     lower, upper = -np.linspace(0.01, 0.3, lower.size), np.linspace(0.3, 0.01, upper.size)
+    assert len(calls) == 1  # once over the whole drift
     a = kept.solve_levels([Level(M, b) for M, b in levels], C[order], lower, upper)
     b = found.solve_levels([Level(M, b) for M, b in levels], C[order], lower, upper)
     np.testing.assert_array_equal(a.y, b.y)
+    assert len(calls) == 2  # and again for the new C
 
 
 @pytest.mark.parametrize("seed", range(3))

@@ -1,17 +1,27 @@
 """MuJoCo's C kinematics, for compiled kernels: the function the bindings call."""
 
 import ctypes
+import sys
 from types import SimpleNamespace
 
 import mujoco
+import pytest
 
 from chester_qp.model import native
 from chester_qp.model.native import address, distance_function, kinematics_function
 
 
+def native_or_skip(function):
+    """The native function; on Linux, whose MuJoCo wheel ships its library beside the
+    bindings, it must be there; elsewhere its absence is the documented fallback."""
+    if function is None and sys.platform != "linux":
+        pytest.skip("no MuJoCo library file of the bindings' version here (the Python loops run)")
+    assert function is not None
+    return function
+
+
 def test_the_c_function_computes_what_the_bindings_call_computes(robot, rng):
-    function = kinematics_function()
-    assert function is not None  # the wheel ships its library beside the bindings
+    function = native_or_skip(kinematics_function())
     model = robot.mj_model
     ours, theirs = mujoco.MjData(model), mujoco.MjData(model)
     for _ in range(5):
@@ -47,8 +57,7 @@ def test_without_the_bindings_addresses_there_is_no_function(monkeypatch):
 
 
 def test_the_c_distance_is_what_the_bindings_distance_is(robot, rng):
-    function = distance_function()
-    assert function is not None
+    function = native_or_skip(distance_function())
     model = robot.mj_model
     data = mujoco.MjData(model)
     data.qpos[:] = rng.uniform(-0.5, 0.5, model.nq)
@@ -56,3 +65,17 @@ def test_the_c_distance_is_what_the_bindings_distance_is(robot, rng):
     for a, b in [(0, 5), (3, 40), (10, 20)]:
         ours = function(address(model), address(data), a, b, 1.0, 0)
         assert ours == mujoco.mj_geomDistance(model, data, a, b, 1.0, None)  # exact
+
+
+def test_a_library_of_another_version_is_not_taken(monkeypatch):
+    # The bindings' version names the file: one of another version is never loaded.
+    for function in (kinematics_function, distance_function):
+        function.cache_clear()
+    monkeypatch.setattr(native.mujoco, "mj_versionString", lambda: "0.0.0")
+    try:
+        assert kinematics_function() is None
+        assert distance_function() is None
+    finally:
+        monkeypatch.undo()
+        for function in (kinematics_function, distance_function):
+            function.cache_clear()
