@@ -40,18 +40,23 @@ def test_an_address_is_that_of_the_struct_itself(robot):
     assert address(data) != address(mujoco.MjData(robot.mj_model))
 
 
-def test_without_the_bindings_addresses_there_is_no_function(monkeypatch):
-    bare = SimpleNamespace(MjData=object, MjModel=object, __file__=mujoco.__file__)
+def answers_with(monkeypatch, target, name, value):
+    """The two functions' answers with ``target.name`` set to ``value`` (the answers
+    they keep cleared before, and after ``value`` is undone)."""
     for function in (kinematics_function, distance_function):
         function.cache_clear()
-    monkeypatch.setattr(native, "mujoco", bare)
+    monkeypatch.setattr(target, name, value)
     try:
-        assert kinematics_function() is None
-        assert distance_function() is None
+        return kinematics_function(), distance_function()
     finally:
         monkeypatch.undo()
         for function in (kinematics_function, distance_function):
             function.cache_clear()
+
+
+def test_without_the_bindings_addresses_there_is_no_function(monkeypatch):
+    bare = SimpleNamespace(MjData=object, MjModel=object, __file__=mujoco.__file__)
+    assert answers_with(monkeypatch, native, "mujoco", bare) == (None, None)
     assert kinematics_function() is not None
     assert distance_function() is not None
 
@@ -69,13 +74,7 @@ def test_the_c_distance_is_what_the_bindings_distance_is(robot, rng):
 
 def test_a_library_of_another_version_is_not_taken(monkeypatch):
     # The bindings' version names the file: one of another version is never loaded.
-    for function in (kinematics_function, distance_function):
-        function.cache_clear()
-    monkeypatch.setattr(native.mujoco, "mj_versionString", lambda: "0.0.0")
-    try:
-        assert kinematics_function() is None
-        assert distance_function() is None
-    finally:
-        monkeypatch.undo()
-        for function in (kinematics_function, distance_function):
-            function.cache_clear()
+    assert answers_with(monkeypatch, native.mujoco, "mj_versionString", lambda: "0.0.0") == (
+        None,
+        None,
+    )
