@@ -278,28 +278,17 @@ class Controller:
 
     def describe(self) -> str:
         """The stack and constraints in a few lines."""
-        lines = [f"mode {self.mode}, solver {self.solver}"]
-        for k, level in enumerate(self.levels):
-            lines.append(f"  level {k}: " + ", ".join(repr(t) for t in level))
-        lines.append(f"  free joints: {self.free_joints}")
-        if self.top_level_corrections and self.mode != "dls":
-            lines.append(f"  level 0 corrected {self.top_level_corrections}× after each step")
-        return "\n".join(lines)
+        return _description(self)
 
     # -- one step --------------------------------------------------------------------
 
     def release(self) -> None:
         """Leave this controller's MuJoCo data to the next controller built in this
-        thread for the same model (which then spares allocating one), for a caller
-        done with it (a run, at its end). The controller steps no more: a step after
-        this raises :class:`~chester_qp.errors.ConcurrentUseError` (its data may be
-        another controller's by then)."""
-        # Not while a step runs in another thread: the data is that step's until it ends.
-        if not self._stepping.acquire(blocking=False):
-            raise ConcurrentUseError(
-                "Controller.release was called while a step was running in another "
-                "thread: release a controller once its steps are done"
-            )
+        thread for the same model (which spares allocating one), once done with it (a
+        run, at its end). It steps no more: a step after this raises
+        :class:`~chester_qp.errors.ConcurrentUseError`."""
+        if not self._stepping.acquire(blocking=False):  # a step's data until it ends
+            raise ConcurrentUseError(_RELEASED_WHILE_STEPPING)
         try:
             if not self._released:
                 self._released = True
@@ -336,17 +325,10 @@ class Controller:
         # One step at a time: the task targets, the backends' workspaces and the
         # kinematics scratch belong to the step under way.
         if not self._stepping.acquire(blocking=False):
-            raise ConcurrentUseError(
-                "Controller.step was called from a second thread while a step was running; "
-                "a controller steps in one thread at a time: build one controller per "
-                "thread (with its own tasks and constraints), or use processes"
-            )
+            raise ConcurrentUseError(_STEPPING_ELSEWHERE)
         try:
             if self._released:  # its data handed on (release)
-                raise ConcurrentUseError(
-                    "Controller.step was called after Controller.release: its MuJoCo "
-                    "data may be another controller's now; build a new controller"
-                )
+                raise ConcurrentUseError(_STEPPED_AFTER_RELEASE)
             return self._step(q, dt)
         finally:
             self._stepping.release()
@@ -360,7 +342,9 @@ class Controller:
         if problem is not None:
             message, involved = problem
             if self._hold:
-                return q.copy(), self._held_info(message, start)
+                return q.copy(), _held_info(
+                    len(self.levels), self.mode, self.solver, message, start
+                )
             raise InfeasibleStep(message, involved)
         if self._targeted:
             self._targeted = _still_untargeted(self._targeted)
@@ -368,15 +352,43 @@ class Controller:
         info.timings["total"] = time.perf_counter() - start
         return q_next, info
 
-    def _held_info(self, problem: str, start: float) -> StepInfo:
-        held = StepDetails(level_residuals=np.full(len(self.levels), np.nan))
-        return StepInfo(
-            mode=self.mode,
-            solver=self.solver,
-            timings={"total": time.perf_counter() - start},
-            infeasible=problem,
-            details=lambda: held,
-        )
+
+_STEPPING_ELSEWHERE = (
+    "Controller.step was called from a second thread while a step was running; a "
+    "controller steps in one thread at a time: build one controller per thread (with "
+    "its own tasks and constraints), or use processes"
+)
+_STEPPED_AFTER_RELEASE = (
+    "Controller.step was called after Controller.release: its MuJoCo data may be "
+    "another controller's now; build a new controller"
+)
+_RELEASED_WHILE_STEPPING = (
+    "Controller.release was called while a step was running in another thread: "
+    "release a controller once its steps are done"
+)
+
+
+def _held_info(levels: int, mode: str, solver: str, problem: str, start: float) -> StepInfo:
+    """The record of a step held where it started (``on_infeasible="hold"``)."""
+    held = StepDetails(level_residuals=np.full(levels, np.nan))
+    return StepInfo(
+        mode=mode,
+        solver=solver,
+        timings={"total": time.perf_counter() - start},
+        infeasible=problem,
+        details=lambda: held,
+    )
+
+
+def _description(controller: Controller) -> str:
+    """:meth:`Controller.describe`."""
+    lines = [f"mode {controller.mode}, solver {controller.solver}"]
+    for k, level in enumerate(controller.levels):
+        lines.append(f"  level {k}: " + ", ".join(repr(t) for t in level))
+    lines.append(f"  free joints: {controller.free_joints}")
+    if controller.top_level_corrections and controller.mode != "dls":
+        lines.append(f"  level 0 corrected {controller.top_level_corrections}× after each step")
+    return "\n".join(lines)
 
 
 def _still_untargeted(targeted: list[tuple[str, Task]]) -> list[tuple[str, Task]]:
