@@ -12,23 +12,22 @@ at ``qpos0``.
 
 from __future__ import annotations
 
-import threading
-
 import mink
 import mujoco
 
+from ..model.spares import ThreadSpare
+
 __all__ = ["configuration_for", "release"]
 
-_SPARE = threading.local()
+_SPARE: ThreadSpare[mink.Configuration] = ThreadSpare()
 
 
 def configuration_for(model: mujoco.MjModel) -> mink.Configuration:
     """A configuration of ``model`` at its ``qpos0``: this thread's last one released
     (:func:`release`) if it is of ``model``, else a new one."""
-    spare = getattr(_SPARE, "configuration", None)
-    if spare is None or spare.model is not model:
+    spare = _SPARE.take(model)  # its new controller's alone until released again
+    if spare is None:
         return mink.Configuration(model)
-    _SPARE.configuration = None  # its new controller's alone until released again
     # As a new one starts: every state of the data at the model's defaults (mocap
     # poses, active equalities, no contacts, zero velocities; mj_resetData, a few µs
     # where a new MjData's allocation is about 1 ms), then the kinematics at qpos0.
@@ -40,4 +39,4 @@ def configuration_for(model: mujoco.MjModel) -> mink.Configuration:
 def release(configuration: mink.Configuration) -> None:
     """Leave ``configuration`` to this thread's next :func:`configuration_for` of its
     model; its controller must not step again."""
-    _SPARE.configuration = configuration
+    _SPARE.leave(configuration.model, configuration)

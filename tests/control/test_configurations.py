@@ -1,5 +1,6 @@
 """A thread's released configuration serves its next controller of the same model,
-set back to where a new one starts."""
+set back to where a new one starts. (Every test loads its own model, so a spare left
+by an earlier test is of another model and never taken here.)"""
 
 import threading
 
@@ -10,15 +11,6 @@ import pytest
 
 import chester_qp as cq
 from chester_qp.control.configurations import configuration_for, release
-
-
-@pytest.fixture(autouse=True)
-def no_spare():
-    # Each test starts without a configuration left by an earlier one in this thread
-    # (every run hands its controller's on): "a new one" is then a new one.
-    configuration_for(mujoco.MjModel.from_xml_string("<mujoco/>"))  # takes any spare
-    yield
-
 
 MOCAP = """
 <mujoco>

@@ -15,13 +15,12 @@ same data, without a row's Python.
 
 from __future__ import annotations
 
-import threading
-
 import mujoco
 import numpy as np
 
 from ...jit import kernel
 from ...model.native import address, kinematics_function
+from ...model.spares import ThreadSpare
 
 __all__ = ["RowPoses", "pose_rows"]
 
@@ -29,7 +28,7 @@ __all__ = ["RowPoses", "pose_rows"]
 # MjData clears its whole arena (about 1.5 ms for Chester's, 0.75 µs per step of a
 # 20 s run), and nothing of a previous run's state is read (qpos is written before
 # every kinematics).
-_SPARE = threading.local()
+_SPARE: ThreadSpare[mujoco.MjData] = ThreadSpare()
 
 
 class RowPoses:
@@ -66,12 +65,8 @@ class RowPoses:
     def __init__(
         self, model: mujoco.MjModel, size: int, bodies: bool, rows: int, every: int | None
     ) -> None:
-        spare = getattr(_SPARE, "data", None)
-        if spare is not None and spare[0] is model:
-            _SPARE.data = None  # this run's alone until it gives it back (release)
-            self.data = spare[1]
-        else:
-            self.data = mujoco.MjData(model)
+        spare = _SPARE.take(model)  # this run's alone until it gives it back (release)
+        self.data = mujoco.MjData(model) if spare is None else spare
         self.model = model
         self.bodies = bodies
         count = model.nbody if bodies else 0
@@ -145,7 +140,7 @@ class RowPoses:
     def release(self) -> None:
         """Leave :attr:`data` to this thread's next run of the model (once the poses,
         and the clearance measured on the data, are done with)."""
-        _SPARE.data = (self.model, self.data)
+        _SPARE.leave(self.model, self.data)
 
     def shapes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(centres, axes, posed)``: the shapes' poses of the clearance's rows, and
