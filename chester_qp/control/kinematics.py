@@ -35,6 +35,9 @@ class KinematicsUpdate:
         self.configuration = configuration
         self.needs_com = needs_com
         self._plain = configuration.model.neq == 0 or not needs_constraints
+        # The last data's qpos: MuJoCo's bindings make a new array object at every
+        # attribute read, and an MjData's buffers never move.
+        self._qpos: tuple[mujoco.MjData | None, np.ndarray] = (None, np.zeros(0))
 
     def __call__(self, q: np.ndarray) -> None:
         """Kinematics at ``q``."""
@@ -42,7 +45,11 @@ class KinematicsUpdate:
             self.configuration.update(q)
             return
         model, data = self.configuration.model, self.configuration.data
-        data.qpos[:] = q
+        seen, qpos = self._qpos
+        if seen is not data:
+            qpos = data.qpos
+            self._qpos = (data, qpos)
+        qpos[:] = q
         mujoco.mj_kinematics(model, data)
         if self.needs_com:
             mujoco.mj_comPos(model, data)

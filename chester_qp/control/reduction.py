@@ -184,6 +184,9 @@ class Reduction:
         # Without couplings Z only selects the free joints' columns: M = A Z is then
         # read from A (reduce_and_bound), not multiplied out.
         self._selected = _selected_columns(self.Z_full)
+        # Nothing fixed and nothing coupled (Z = I, x_k = 0): the reduced problem is the
+        # stack's own, M = A and b = r, and Δq = y; nothing to copy or multiply out.
+        self._whole = bool(np.array_equal(self._selected, np.arange(n)))
         self._prescribed = bool(self._prescribed_at)
         # The last start's q and its per-dof values, for the reduction of the same step
         # (the same array, not changed in between): not taken twice.
@@ -265,7 +268,9 @@ class Reduction:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Inequalities]:
         r"""The step's problem in the free unknowns: ``(known, M, b, (C, l, h))``,
         :math:`x_k`, :math:`M = A Z`, :math:`b = r - A x_k` and the inequalities
-        :math:`l \le C y \le h` (``None``s for none; see :class:`~.bounds.Bounds`)."""
+        :math:`l \le C y \le h` (``None``s for none; see :class:`~.bounds.Bounds`).
+        With nothing fixed or coupled, ``M`` and ``b`` are ``A`` and ``r`` themselves:
+        read them, do not write them."""
         if self._identity:
             at = q
         else:  # the values the step's start took of this q, or q's own
@@ -273,8 +278,15 @@ class Reduction:
             if started is not q:
                 at = self.dofs.values(q)
         known = self.couplings.known_change(at, dq_fixed)
-        M, b = np.empty((r.size, self._unknowns)), np.empty(r.size)
         box = self._box
+        if self._whole:  # M = A, b = r: read by the solvers, never written
+            if box is None:
+                return known, A, r, self.bounds.inequalities(at, known, dt, configuration)
+            bounded, lower_b, upper_b, C = box
+            lower, upper = np.empty(bounded.size), np.empty(bounded.size)
+            box_bounds(at, known, bounded, lower_b, upper_b, lower, upper)
+            return known, A, r, (C, lower, upper)
+        M, b = np.empty((r.size, self._unknowns)), np.empty(r.size)
         if box is not None:
             bounded, lower_b, upper_b, C = box
             lower, upper = np.empty(bounded.size), np.empty(bounded.size)
@@ -298,8 +310,11 @@ class Reduction:
                 q, known, self.Z_full, y, self.fixed.locked, clip, lower, upper, dq, q_next
             )
         else:  # on the manifold; the locked joints' coordinates restored exactly
-            dq = np.empty(self.dofs.nv)
-            step_change(known, self.Z_full, y, dq)
+            if self._whole:  # Δq = y
+                dq = y.copy()
+            else:
+                dq = np.empty(self.dofs.nv)
+                step_change(known, self.Z_full, y, dq)
             q_next = self.dofs.integrate(q, dq)
             finite = restore_and_clip(
                 q, q_next, self._locked_coordinates, self._clip_at, lower, upper
