@@ -13,6 +13,7 @@ Usage::
 
     python benchmarks/interleaved_robots.py G1 mjcf weighted ../main . --turns 12
     python benchmarks/interleaved_robots.py arm urdf hqp ../main .
+    python benchmarks/interleaved_robots.py G1 mjcf hqp+ff ../main .  # level 0 fed forward
 """
 
 from __future__ import annotations
@@ -48,8 +49,8 @@ if mode == "mink":
     contender = robots.Mink(
         robot, specs, weighted.ctrl.level_weights, float(weighted.ctrl.damping[0])
     )
-else:
-    contender = robots.Chester(robot, specs, mode)
+else:  # "hqp", "weighted", or "hqp+ff": hqp with level 0's curvature feedforward
+    contender = robots.Chester(robot, specs, mode.split("+")[0], feedforward=mode.endswith("+ff"))
 plan = robots.goal_plan(specs, steps)
 clock = time.process_time_ns
 q = q0.copy()
@@ -105,7 +106,7 @@ def main(argv: list[str] | None = None) -> np.ndarray:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("robot", choices=("Go1", "G1", "arm"))
     parser.add_argument("model", choices=("urdf", "mjcf"))
-    parser.add_argument("mode", choices=("hqp", "weighted"))
+    parser.add_argument("mode", choices=("hqp", "hqp+ff", "weighted"))
     parser.add_argument("trees", nargs="+", help="checkout folders")
     parser.add_argument("--turns", type=int, default=10)
     parser.add_argument("--steps", type=int, default=200, help="steps per pass")

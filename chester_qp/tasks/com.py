@@ -25,7 +25,7 @@ from ..model.robot import Robot
 from .base import Task
 from .point import AxisRows, axes_of, axis_values, compiled_target
 
-__all__ = ["ComRows", "ComTask"]
+__all__ = ["ComTask"]
 
 
 class ComTask(Task):
@@ -152,18 +152,14 @@ class ComTask(Task):
         mass = model.body_mass[bodies]
         return mass @ data.xipos[bodies] / mass.sum()
 
+    def point_request(self, model: mujoco.MjModel, frames: FrameRequests) -> int:
+        """The robot's centre of mass in a stack's kinematics (one request, shared by
+        every such task; :class:`~chester_qp.tasks.point.AxisRows`)."""
+        self.check_model(model)
+        return frames.add_com()
+
     def __repr__(self) -> str:
         return f"ComTask(axes={self.axes!r}, gain={self.gain}, name={self.name!r})"
 
 
-class ComRows(AxisRows[ComTask]):
-    """Every centre-of-mass task of a stack: a point task's rows on the centre of mass
-    (one :func:`~chester_qp.tasks.point.point_rows` call)."""
-
-    def frame_of(self, task: ComTask, model: mujoco.MjModel, frames: FrameRequests) -> int:
-        """The robot's centre of mass (one request, shared by every such task)."""
-        task.check_model(model)
-        return frames.add_com()
-
-
-ComTask.rows_type = ComRows
+ComTask.rows_type = AxisRows

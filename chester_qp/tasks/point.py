@@ -33,7 +33,6 @@ __all__ = [
     "STILL",
     "TARGET_BOUND",
     "AxisRows",
-    "PointRows",
     "PointTargets",
     "PointTask",
     "axes_of",
@@ -397,6 +396,11 @@ class PointTask(Task):
         frame, ref = self.frame_points(robot.mj_model)
         return np.array(moving_dofs(robot.mj_model, frame.body, ref.body), dtype=int)
 
+    def point_request(self, model: mujoco.MjModel, frames: FrameRequests) -> int:
+        """The task's point in a stack's kinematics (:class:`AxisRows`): its frame in
+        its reference, position only."""
+        return frames.add(*self.frame_points(model), orientation=False)
+
     def frame_points(self, model: mujoco.MjModel) -> tuple[FramePoint, FramePoint]:
         """The frame (with its offset) and its reference on ``model`` (the world's
         frame, body 0, for none); an :class:`~chester_qp.errors.UnknownNameError`
@@ -432,10 +436,11 @@ class PointTask(Task):
 
 
 class AxisRows(TaskRows[AxisTaskT]):
-    """Tasks whose rows are a point's position on chosen axes, evaluated by one
-    :func:`point_rows` call: point tasks, and any task type whose point is another
-    kinematic quantity (the centre of mass). A subclass says which point a task
-    reads, :meth:`frame_of`."""
+    """Every task of a stack whose rows are a point's position on chosen axes, of
+    whatever type (point tasks, the centre of mass, any task whose point is another
+    kinematic quantity), evaluated together by one :func:`point_rows` call. Each task
+    names its point in the stack's shared kinematics, ``point_request(model, frames)``
+    (the index :class:`~chester_qp.model.frames.FrameRequests` gives it)."""
 
     def __init__(
         self,
@@ -446,20 +451,17 @@ class AxisRows(TaskRows[AxisTaskT]):
     ) -> None:
         super().__init__(tasks, starts, model, frames)
         # Every row: (task, axis, index on the task's axes, row of the stack, frame).
+        # Every AxisRows task (PointTask, ComTask) has axis_indices and point_request;
+        # Task, the TypeVar's bound, declares neither.
         self.row_map = np.array(
             [
-                (k, axis, local, start + local, self.frame_of(task, model, frames))
+                (k, axis, local, start + local, point)
                 for k, (task, start) in enumerate(zip(tasks, self.starts))
-                # Every AxisRows task (PointTask, ComTask) has axis_indices and
-                # target_position; Task, the TypeVar's bound, declares neither.
+                for point in [task.point_request(model, frames)]  # type: ignore[attr-defined]
                 for local, axis in enumerate(task.axis_indices)  # type: ignore[attr-defined]
             ],
             dtype=np.int64,
         ).reshape(-1, 5)
-
-    def frame_of(self, task: AxisTaskT, model: mujoco.MjModel, frames: FrameRequests) -> int:
-        """The index in ``frames`` of the point ``task`` places."""
-        raise NotImplementedError
 
     def evaluate(self, configuration, frames, dt, weighted, A, r, E) -> None:
         """The tasks' rows (see :class:`TaskRows`)."""
@@ -480,15 +482,7 @@ class AxisRows(TaskRows[AxisTaskT]):
         )
 
 
-class PointRows(AxisRows[PointTask]):
-    """Every point task of a stack, evaluated by one :func:`point_rows` call."""
-
-    def frame_of(self, task: PointTask, model: mujoco.MjModel, frames: FrameRequests) -> int:
-        """The task's frame in its reference (its position only)."""
-        return frames.add(*task.frame_points(model), orientation=False)
-
-
-PointTask.rows_type = PointRows
+PointTask.rows_type = AxisRows
 
 
 class PointTargets:

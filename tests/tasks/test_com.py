@@ -12,7 +12,7 @@ from conftest import FD_STEP, JACOBIAN_TOL, bent_configuration, random_configura
 
 import chester_qp as cq
 from chester_qp.control.stack import TaskStack
-from chester_qp.tasks.com import ComRows
+from chester_qp.tasks.point import AxisRows
 
 FLOATING = Path(__file__).parent / "models" / "floating_leg.xml"
 DT = 0.01
@@ -153,8 +153,25 @@ def test_the_centre_of_mass_is_on_the_compiled_path(robot):
     task = cq.ComTask()
     task.set_target(np.zeros(3))
     stack = TaskStack([[task]], robot.mj_model)
-    assert any(isinstance(g, ComRows) for g in stack.groups)
+    assert any(isinstance(g, AxisRows) for g in stack.groups)
     assert not stack.needs_com  # no mj_comPos: the kernel reads xipos
+
+
+def test_points_and_the_centre_of_mass_share_one_evaluation(robot):
+    # One AxisRows group (one kernel call a step) for both types, each row the same as
+    # the task's alone.
+    configuration = mink.Configuration(robot.mj_model, bent_configuration(robot))
+    com = cq.ComTask(axes="xy", gain=5.0, cost=[2.0, 0.5])
+    com.set_target(com.position(configuration) + [0.01, -0.02, 0.0], [0.1, 0.0, 0.0])
+    point = cq.PointTask("front_right_toe_link", relative_to="world_yaw_d", gain=20.0)
+    point.set_target(point.position(configuration) + 0.01)
+    stack = TaskStack([[point], [com]], robot.mj_model)
+    assert [type(g) for g in stack.groups] == [AxisRows]
+    A, r = stack.evaluate(configuration, DT)
+    for task, rows in zip((point, com), stack.task_slices):
+        jac, wanted = task.rows(configuration, DT)
+        np.testing.assert_allclose(A[rows], jac, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(r[rows], wanted, rtol=0, atol=1e-15)
 
 
 def test_targets_and_definitions_are_checked():
