@@ -241,9 +241,10 @@ def _gram_upper(M, b, weights, G, g):
     for k in range(rows):
         c = 0
         for i in range(n):
-            if M[k, i] != 0.0:
-                index[k, c] = i
-                c += 1
+            # Written always, kept by counting it: no branch to mispredict on rows
+            # whose zeros fall anywhere (index has room for the row's n entries).
+            index[k, c] = i
+            c += M[k, i] != 0.0
         count[k] = c
         products += c * (c + 1) // 2
     if _LOOP_NS * products > _BLAS_CALL_NS + _BLAS_NS * rows * n * n:
