@@ -64,24 +64,27 @@ def test_a_lock_reduces_to_new_arrays_of_the_free_columns(quadruped, rng):
     np.testing.assert_array_equal(b, r)  # the lock's change is zero
 
 
-def _stack(robot, q):
+def _stack(robot, q, bounded):
     feet = [cq.PointTask(foot, gain=20.0) for foot in FEET]
     for foot in feet:
         foot.set_target(robot.frame_pose(q, foot.frame)[0])
     trunk = cq.FrameTask("trunk", gain=5.0)
     p, R = robot.frame_pose(q, "trunk")
     trunk.set_target(p + [0.02, 0.0, 0.05], R)
-    return [
-        feet,
-        [trunk],
-        [cq.PostureTask({"FR_thigh_joint": 0.8, "RL_calf_joint": -1.2}, gain=2.0, cost=1e-2)],
-    ]
+    posture = cq.PostureTask({"FR_thigh_joint": 0.8, "RL_calf_joint": -1.2}, gain=2.0, cost=1e-2)
+    levels = [feet, [trunk], [posture]]
+    if bounded:  # an inequality task in a level: its rows go to the QP as bounds too
+        floor = cq.PointTask("FL_foot", axes="z", gain=10.0, name="FL_floor")
+        floor.set_bounds(lower=robot.frame_pose(q, "FL_foot")[0][2] + 0.01)
+        levels[1].append(floor)
+    return levels
 
 
 @pytest.mark.parametrize("mode", ["hqp", "weighted"])
 @pytest.mark.parametrize("solver", ["daqp", "osqp", "proxqp", "quadprog"])
 @pytest.mark.parametrize("speed", [False, True])
-def test_no_solver_writes_the_rows_it_is_handed(quadruped, mode, solver, speed):
+@pytest.mark.parametrize("bounded", [False, True])
+def test_no_solver_writes_the_rows_it_is_handed(quadruped, mode, solver, speed, bounded):
     # The same step's rows with nothing fixed (the solvers get the stack's own arrays)
     # and with a lock (they get copies): the record's rows after the solve must agree
     # to the bit, or a solver wrote into them.
@@ -89,8 +92,9 @@ def test_no_solver_writes_the_rows_it_is_handed(quadruped, mode, solver, speed):
     extra = [cq.VelocityLimits({"FL_hip_joint": 3.0})] if speed else []
     rows = []
     for lock in ([], [cq.JointLock(["RR_calf_joint"])]):
-        ctrl = cq.Controller(quadruped, _stack(quadruped, q), [cq.JointLimits(), *extra, *lock],
-                             mode=mode, solver=solver)  # fmt: skip
+        constraints = [cq.JointLimits(), *extra, *lock]
+        stack = _stack(quadruped, q, bounded)
+        ctrl = cq.Controller(quadruped, stack, constraints, mode=mode, solver=solver)
         _, info = ctrl.step(q, DT)
         rows.append(info.details.rows)
     for whole, locked in zip(rows[0][:3], rows[1][:3]):
