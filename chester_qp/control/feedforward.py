@@ -36,7 +36,7 @@ from ..jit import kernel
 from ..tasks import ComTask, FrameTask, PointTask, Task
 from .stack import TaskStack
 
-__all__ = ["CurvatureFeedforward", "miss_taken_off", "predicted_values"]
+__all__ = ["CurvatureFeedforward", "miss_of_last_step", "miss_taken_off", "predicted_values"]
 
 
 @kernel
@@ -80,6 +80,22 @@ def predicted_values(values, A, rows, dq, inverse, predicted):
         predicted[i] = values[i] + s * inverse[i]
 
 
+@kernel
+def miss_of_last_step(E, rows, targets, q, after, A, dq, inverse, carried, costs, r, values, out):
+    r""":func:`miss_taken_off` with the last step's prediction made first: from its
+    rows ``A`` and change ``dq`` (:func:`predicted_values`, with the last step's values
+    still in ``values`` and ``inverse`` :math:`1/W`), taken off with ``costs``; or,
+    for an ``A`` of no rows, the ``carried`` miss itself (``costs`` then of size 0,
+    ``carried`` of size 0 for no miss to use). The same numbers as the two kernels one
+    after the other, the prediction made at the next step instead of at the end of
+    its own."""
+    if A.shape[0] == 0:
+        return miss_taken_off(E, rows, targets, q, after, carried, costs, r, values, out)
+    predicted = np.empty(rows.size)
+    predicted_values(values, A, rows, dq, inverse, predicted)
+    return miss_taken_off(E, rows, targets, q, after, predicted, costs, r, values, out)
+
+
 #: The task types whose first ``axis_indices.size`` rows are a position on its axes,
 #: with their target on those axes as ``target_position``.
 POSITION_TASKS = (PointTask, ComTask, FrameTask)
@@ -109,9 +125,10 @@ class CurvatureFeedforward:
         self.rows = np.concatenate(rows + [np.zeros(0, dtype=int)]).astype(int)
         self._sizes = [task.axis_indices.size for task in self._tasks]
         self._values = np.zeros(self.rows.size)
-        # The last step's prediction of the rows' values, the configuration it ended
-        # on and the costs it was taken with (None: no step to go on from).
-        self._predicted: np.ndarray | None = None
+        # The last step's rows and change (its prediction of the rows' values is made
+        # from them at the next step), the configuration it ended on and the costs it
+        # was taken with (None: no step to go on from).
+        self._last: tuple[np.ndarray, np.ndarray] | None = None
         self._after: np.ndarray | None = None
         self._kept_costs: tuple[np.ndarray, np.ndarray, bool, int] | None = None
         self._dt = 0.0  # the last step's length
@@ -119,6 +136,7 @@ class CurvatureFeedforward:
         # next step measures none of it): the next step takes it off instead.
         self._carried: np.ndarray | None = None
         self._none = np.zeros(0)
+        self._no_rows = np.zeros((0, 0))
 
     @property
     def active(self) -> bool:
@@ -147,33 +165,36 @@ class CurvatureFeedforward:
         None when the step has no miss to use (then :meth:`wanted` changed nothing and
         the caller corrects level 0 after the step). A step of another length than
         the last has none: the miss grows with the square of the step."""
-        costs, _, changed = self._row_costs()
-        last, carried, after = self._predicted, self._carried, self._after
-        self._predicted = self._carried = None
+        costs, inverse, changed = self._row_costs()
+        last, carried, after = self._last, self._carried, self._after
+        self._last = self._carried = None
         none = self._none
-        miss, weights = (carried, none) if carried is not None else (last, costs)
-        if miss is None or after is None or changed or dt != self._dt:
-            miss = after = none  # no miss to use: the values alone
+        A, dq, weights = self._no_rows, none, costs
+        if carried is not None:
+            weights = none
+        elif last is not None:
+            A, dq = last
+        if (last is None and carried is None) or after is None or changed or dt != self._dt:
+            A, dq, carried, after = self._no_rows, none, none, none  # the values alone
         out = np.empty(r.size)
         targets = tuple([task.target_position for task in self._tasks])
-        taken = miss_taken_off(E, self.rows, targets, q, after, miss, weights, r, self._values, out)
+        taken = miss_of_last_step(E, self.rows, targets, q, after, A, dq, inverse,
+                                  none if carried is None else carried, weights, r,
+                                  self._values, out)  # fmt: skip
         return out if taken else None
 
     def predict(self, q_next: np.ndarray, A: np.ndarray, dq: np.ndarray, dt: float) -> None:
-        """Keep the step's prediction of the rows' values, :math:`p + J\\,\\Delta q`,
-        from its rows ``A`` (cost-weighted, :math:`W J`) at its start and its change
-        ``dq``, for the next step from ``q_next`` of the same length ``dt``; rows of
-        cost 0 (not controlled) predict no miss."""
-        _, inverse, _ = self._row_costs()
-        predicted = np.empty(self.rows.size)
-        predicted_values(self._values, A, self.rows, dq, inverse, predicted)
-        self._predicted, self._dt = predicted, dt
-        self._after = q_next.copy()
+        r"""Keep what the next step predicts the rows' values from, :math:`p + J\,\Delta q`
+        (:func:`miss_of_last_step`): this step's rows ``A`` (cost-weighted, :math:`W J`)
+        at its start and its change ``dq``, for the next step from ``q_next`` of the
+        same length ``dt``; rows of cost 0 (not controlled) predict no miss. All three
+        are kept as they are: the caller hands over arrays nothing writes again."""
+        self._last, self._dt, self._after = (A, dq), dt, q_next
 
     def carry(self, q_next: np.ndarray, miss: np.ndarray) -> None:
         """After a step whose level 0 was corrected to ``q_next``: the next step from
         there takes off the step's own ``miss`` (its curvature error :math:`d` on
         level 0's rows, cost-weighted, as the correction measured it)."""
-        self._carried = miss[self.rows].copy()
-        self._predicted = None
-        self._after = q_next.copy()
+        self._carried = miss[self.rows]
+        self._last = None
+        self._after = q_next  # as predict's, kept as it is

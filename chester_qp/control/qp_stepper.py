@@ -359,19 +359,19 @@ class QPStepper:
             "qp": sum(result.solve_times),
         }
         feedforward = self._feedforward
-        if feedforward is not None:
-            feedforward.predict(q_next, A, dq, dt)
         correction = None
-        if self._corrector is not None and (feedforward is None or fed is None):
+        corrector = self._corrector if feedforward is None or fed is None else None
+        if corrector is not None:
             # The record's rows and residuals stay the QP step's (its linear account);
             # the correction says what it did apart.
             top = self._level0
-            q_next, correction, timings["correction"] = self._corrector(
-                q_next, dq, A[top], E[top], dt
-            )
-            if feedforward is not None:
-                feedforward.carry(q_next, self._corrector.first_miss)
-        q_seen = q_next.copy()  # q_next is the caller's: the details keep their own
+            q_next, correction, timings["correction"] = corrector(q_next, dq, A[top], E[top], dt)
+        # q_next is the caller's: the details and the feedforward keep their own.
+        q_seen = q_next.copy()
+        if feedforward is not None:
+            feedforward.predict(q_seen, A, dq, dt)
+            if corrector is not None:
+                feedforward.carry(q_seen, corrector.first_miss)
         info = StepInfo(
             mode=self.settings.mode,
             solver=self.settings.solver,

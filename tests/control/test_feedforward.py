@@ -10,7 +10,7 @@ import pytest
 from conftest import QUADRUPED_FEET, quadruped_stack
 
 import chester_qp as cq
-from chester_qp.control.feedforward import miss_taken_off, predicted_values
+from chester_qp.control.feedforward import miss_of_last_step, miss_taken_off, predicted_values
 
 MODEL = Path(__file__).parent / "models" / "floating_quadruped.xml"
 FEET = QUADRUPED_FEET
@@ -57,6 +57,39 @@ def test_predicted_values_are_numpys(rng):
     predicted = np.empty(3)
     predicted_values(values, A, rows, dq, inverse, predicted)
     np.testing.assert_allclose(predicted, values + (A[rows] @ dq) * inverse, rtol=1e-14, atol=1e-15)
+
+
+def test_the_last_steps_miss_is_its_two_kernels_bit_for_bit(rng):
+    # The prediction made at the next step from the last one's rows and change, then
+    # taken off: the same numbers as predicted_values at the end of the last step and
+    # miss_taken_off at the start of this one.
+    E, r = rng.normal(size=12), rng.normal(size=12)
+    rows = np.array([1, 2, 3, 7, 8], dtype=np.int64)
+    targets = (rng.normal(size=3), rng.normal(size=2))
+    q, A, dq = rng.normal(size=6), rng.normal(size=(12, 6)), rng.normal(size=6)
+    costs = rng.uniform(0.5, 2.0, size=5)
+    inverse = 1.0 / costs
+    last_values = rng.normal(size=5)
+    predicted, values, out = np.empty(5), last_values.copy(), np.empty(12)
+    predicted_values(last_values, A, rows, dq, inverse, predicted)
+    assert miss_taken_off(E, rows, targets, q, q.copy(), predicted, costs, r, values, out)
+    fused_values, fused = last_values.copy(), np.empty(12)
+    none = np.zeros(0)
+    args = (E, rows, targets, q, q.copy(), A, dq, inverse, none, costs, r, fused_values, fused)
+    assert miss_of_last_step(*args)
+    np.testing.assert_array_equal(fused, out)
+    np.testing.assert_array_equal(fused_values, values)
+    # A carried miss (no rows): taken off as it is; no miss at all: r as it is.
+    carried = rng.normal(size=5)
+    rows_none = np.zeros((0, 0))
+    assert miss_of_last_step(E, rows, targets, q, q.copy(), rows_none, none, inverse, carried,
+                             none, r, fused_values, fused)  # fmt: skip
+    expected = r.copy()
+    expected[rows] -= carried
+    np.testing.assert_array_equal(fused, expected)
+    assert not miss_of_last_step(E, rows, targets, q, none, rows_none, none, inverse, none,
+                                 costs, r, fused_values, fused)  # fmt: skip
+    np.testing.assert_array_equal(fused, r)
 
 
 def _run(robot, mode="hqp", steps=STEPS, disturb=None, retune=None, retime=None, **options):
