@@ -1,6 +1,8 @@
 """Shared fixtures: one Chester per test session (loading it takes a few ms, but tests
 that step controllers reuse it so that MuJoCo scratch data is warmed)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -99,8 +101,16 @@ def skate_stack(robot: cq.Robot, q: np.ndarray, offset=(0.02, -0.01, -0.03), spe
 
 SKATE_DAMPING = [2e-4, 1e-6]
 
-#: The floating quadruped of the level-0 tests (tests/control/models), and its feet.
+#: The floating quadruped of the floating-base tests (a free trunk, a ball-jointed
+#: tail, three hinges a leg), and its feet.
+QUADRUPED_MODEL = Path(__file__).parent / "control" / "models" / "floating_quadruped.xml"
 QUADRUPED_FEET = ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
+
+
+@pytest.fixture(scope="module")
+def quadruped() -> cq.Robot:
+    """The floating quadruped (:data:`QUADRUPED_MODEL`), one per test module."""
+    return cq.Robot(QUADRUPED_MODEL)
 
 
 def quadruped_stack(robot: cq.Robot):

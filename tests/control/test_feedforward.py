@@ -3,8 +3,6 @@ NumPy, and on a floating-base robot the feet held far closer than without it, fo
 correction of level 0 at the first step (and after any step that leaves no miss to
 use), the lower levels as they were."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 from conftest import QUADRUPED_FEET, quadruped_stack
@@ -12,15 +10,9 @@ from conftest import QUADRUPED_FEET, quadruped_stack
 import chester_qp as cq
 from chester_qp.control.feedforward import miss_of_last_step, miss_taken_off, predicted_values
 
-MODEL = Path(__file__).parent / "models" / "floating_quadruped.xml"
 FEET = QUADRUPED_FEET
 DT = 0.01
 STEPS = 60
-
-
-@pytest.fixture(scope="module")
-def quadruped():
-    return cq.Robot(MODEL)
 
 
 def test_miss_taken_off_is_numpys(rng):

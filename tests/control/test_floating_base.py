@@ -2,21 +2,14 @@
 integrated on the manifold, locks of any joint exact, and strict priority keeping the
 feet where they are while a lower level pushes the trunk out of reach."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import QUADRUPED_FEET
 
 import chester_qp as cq
 
-MODEL = Path(__file__).parent / "models" / "floating_quadruped.xml"
-FEET = ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
+FEET = QUADRUPED_FEET
 DT = 0.01
-
-
-@pytest.fixture(scope="module")
-def quadruped():
-    return cq.Robot(MODEL)
 
 
 def _stand(robot):

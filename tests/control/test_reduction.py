@@ -1,23 +1,16 @@
 """The reduction of a step: with nothing fixed or coupled, the stack's own rows are the
 problem (nothing copied), and no solver writes them."""
 
-from pathlib import Path
-
 import mink
 import numpy as np
 import pytest
+from conftest import QUADRUPED_FEET
 
 import chester_qp as cq
 from chester_qp.control.reduction import Reduction
 
-MODEL = Path(__file__).parent / "models" / "floating_quadruped.xml"
-FEET = ["FR_foot", "FL_foot", "RR_foot", "RL_foot"]
+FEET = QUADRUPED_FEET
 DT = 0.01
-
-
-@pytest.fixture(scope="module")
-def quadruped():
-    return cq.Robot(MODEL)
 
 
 def _problem(robot, constraints, rng):

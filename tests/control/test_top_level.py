@@ -3,7 +3,6 @@ held to second order on a floating-base robot, the lower levels, the hard bounds
 the fixed joints as they were, and the option checked."""
 
 import warnings
-from pathlib import Path
 
 import mink
 import numpy as np
@@ -19,7 +18,6 @@ from chester_qp.control.top_level import (
     predicted_values,
 )
 
-MODEL = Path(__file__).parent / "models" / "floating_quadruped.xml"
 FEET = QUADRUPED_FEET
 DT = 0.01
 STEPS = 60
@@ -30,11 +28,6 @@ G1_BENT = {
     "ankle_pitch_joint": -0.3,
     "elbow_joint": 0.8,
 }
-
-
-@pytest.fixture(scope="module")
-def quadruped():
-    return cq.Robot(MODEL)
 
 
 def _sway(p0, t):
