@@ -16,9 +16,20 @@ import mujoco
 import numpy as np
 
 from ..jit import kernel
+from .native import address, call_integrate, function_address
 from .robot import Robot
 
 __all__ = ["Dofs"]
+
+
+@kernel
+def integrated(function, model, q, dq, out):
+    """``out = q ⊕ Δq``: ``q`` copied into ``out``, then MuJoCo's ``mj_integratePos``
+    (``function``, :func:`~chester_qp.model.native.function_address`, on the model's
+    address) in place on it, as :meth:`Dofs.integrate` through the bindings."""
+    for i in range(q.size):
+        out[i] = q[i]
+    call_integrate(function, model, out.ctypes.data, dq.ctypes.data, 1.0)
 
 
 @kernel
@@ -51,6 +62,11 @@ class Dofs:
     names
         A name per dof: the joint's, with ``[k]`` for the k-th dof of a ball or free
         joint.
+    native_integration
+        ``(function, model)``: the addresses of MuJoCo's ``mj_integratePos`` and of the
+        model's struct, for a kernel to integrate with
+        (:func:`~chester_qp.model.native.call_integrate`); None where they cannot be
+        had (the bindings integrate then).
     """
 
     def __init__(self, robot: Robot) -> None:
@@ -66,6 +82,10 @@ class Dofs:
             names[j] if self.scalar[d] else f"{names[j]}[{d - model.jnt_dofadr[j]}]"
             for d, j in enumerate(joint)
         ]
+        # MuJoCo's integration called from compiled code, (function, model) addresses
+        # (model.native), or None: the bindings' call costs more than its own work.
+        function = function_address("mj_integratePos")
+        self.native_integration = (function, address(model)) if function else None
 
     def values(self, q: np.ndarray) -> np.ndarray:
         """The hinge and slide values of ``q``, one per dof (0 on ball and free dofs)."""
@@ -88,6 +108,10 @@ class Dofs:
         as :meth:`Robot.integrate` without its checks: a step's ``q`` and ``Δq`` are
         float arrays of the right sizes already (a controller checked ``q``, and ``Δq``
         is its solution)."""
+        if self.native_integration is not None and dq.flags.c_contiguous:
+            out = np.empty(q.size)
+            integrated(*self.native_integration, q, dq, out)
+            return out
         out = q.copy()
         mujoco.mj_integratePos(self.model, out, dq, 1.0)
         return out

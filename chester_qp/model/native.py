@@ -10,6 +10,12 @@ the Python bindings ship, :func:`distance_function` ``mj_geomDistance`` (a run's
 clearance measures hundreds of rows of a few pairs each), and :func:`address` the
 address of a model's or a data's C struct, to hand to them.
 
+A step's own calls (its forward kinematics, its integration on the manifold) go
+through :func:`function_address` and the two calls a kernel makes with it,
+:func:`call_model_data` and :func:`call_integrate`: the function's address is a plain
+integer argument, which a kernel takes at the cost of a number (a ctypes function
+argument costs a few µs a call, more than those functions' own work on a robot).
+
 Why this reads a private name of the bindings (``_address``): they have no public
 way to hand their structs to compiled code, and this is the address they keep for
 that purpose (``MjModel`` and ``MjData`` each have one). Where either is missing (a
@@ -26,8 +32,19 @@ from pathlib import Path
 from typing import Any
 
 import mujoco
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
 
-__all__ = ["ANALYTIC_SHAPES", "address", "distance_function", "kinematics_function"]
+__all__ = [
+    "ANALYTIC_SHAPES",
+    "address",
+    "call_integrate",
+    "call_model_data",
+    "distance_function",
+    "function_address",
+    "kinematics_function",
+]
 
 #: The shapes whose pairs' distances MuJoCo finds by its analytic colliders, which take
 #: no memory of the data's stack: a query of two of them cannot end in MuJoCo's error
@@ -116,3 +133,66 @@ def address(struct: mujoco.MjModel | mujoco.MjData) -> int:
     """The address of a model's or a data's C struct, for :func:`kinematics_function`
     and :func:`distance_function` (valid while ``struct`` lives)."""
     return int(struct._address)
+
+
+@functools.cache
+def function_address(name: str) -> int:
+    """The address of the C function ``name`` (``"mj_kinematics"``,
+    ``"mj_integratePos"``) of the MuJoCo library the bindings load, for
+    :func:`call_model_data` or :func:`call_integrate` in a kernel; 0 where it cannot be
+    had (then callers use the bindings)."""
+    library = _library()
+    function = None if library is None else getattr(library, name, None)
+    if function is None:
+        return 0
+    return int(ctypes.cast(function, ctypes.c_void_p).value or 0)
+
+
+def _pointer(builder: ir.IRBuilder, value: ir.Value, to: ir.Type) -> ir.Value:
+    return builder.inttoptr(value, to.as_pointer())
+
+
+@intrinsic
+def call_model_data(typingctx: Any, function: Any, model: Any, data: Any) -> Any:
+    """``function(model, data)`` inside a kernel: a ``void f(const mjModel*, mjData*)``
+    of MuJoCo (``mj_kinematics``) by its :func:`function_address`, on the structs'
+    :func:`address` (three integers)."""
+    if not all(isinstance(t, types.Integer) for t in (function, model, data)):
+        return None
+
+    def codegen(context: Any, builder: ir.IRBuilder, signature: Any, args: Any) -> Any:
+        byte = ir.IntType(8)
+        kind = ir.FunctionType(ir.VoidType(), [byte.as_pointer(), byte.as_pointer()])
+        call = _pointer(builder, args[0], kind)
+        builder.call(call, [_pointer(builder, args[1], byte), _pointer(builder, args[2], byte)])
+        return context.get_dummy_value()
+
+    return types.void(function, model, data), codegen
+
+
+@intrinsic
+def call_integrate(typingctx: Any, function: Any, model: Any, qpos: Any, qvel: Any, dt: Any) -> Any:
+    """``function(model, qpos, qvel, dt)`` inside a kernel: MuJoCo's
+    ``mj_integratePos`` by its :func:`function_address`, on the model's
+    :func:`address` and two float64 arrays' data addresses (``a.ctypes.data``), in
+    place on ``qpos``."""
+    if not all(isinstance(t, types.Integer) for t in (function, model, qpos, qvel)):
+        return None
+    if not isinstance(dt, types.Float):
+        return None
+
+    def codegen(context: Any, builder: ir.IRBuilder, signature: Any, args: Any) -> Any:
+        byte, real = ir.IntType(8), ir.DoubleType()
+        kind = ir.FunctionType(
+            ir.VoidType(), [byte.as_pointer(), real.as_pointer(), real.as_pointer(), real]
+        )
+        call = _pointer(builder, args[0], kind)
+        pointers = [
+            _pointer(builder, args[1], byte),
+            _pointer(builder, args[2], real),
+            _pointer(builder, args[3], real),
+        ]
+        builder.call(call, [*pointers, args[4]])  # dt, a float64 by the signature
+        return context.get_dummy_value()
+
+    return types.void(function, model, qpos, qvel, types.float64), codegen

@@ -5,6 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from chester_qp.control import kinematics
 from chester_qp.control.kinematics import KinematicsUpdate
 
 # Two hinges tied by an equality constraint (a mimic joint, as a gripper's fingers).
@@ -34,3 +35,25 @@ def test_the_equality_rows_are_made_only_when_something_reads_them(needs_constra
     reference.update(q)
     np.testing.assert_array_equal(data.xpos, reference.data.xpos)
     np.testing.assert_array_equal(data.xmat, reference.data.xmat)
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_the_compiled_call_and_the_bindings_give_the_same_poses(
+    quadruped, rng, monkeypatch, native
+):
+    # MuJoCo's mj_kinematics from compiled code (model.native) where the library can be
+    # had, else the bindings': the same function on the same data, byte for byte, on
+    # a free trunk and a ball-jointed tail.
+    if not native:
+        monkeypatch.setattr(kinematics, "function_address", lambda name: 0)
+    configuration = mink.Configuration(quadruped.mj_model)
+    update = KinematicsUpdate(configuration, False)
+    reference = mujoco.MjData(quadruped.mj_model)
+    for _ in range(5):
+        q = quadruped.q_keyframe("stand")
+        mujoco.mj_integratePos(quadruped.mj_model, q, 0.3 * rng.normal(size=quadruped.nv), 1.0)
+        update(q)
+        reference.qpos[:] = q
+        mujoco.mj_kinematics(quadruped.mj_model, reference)
+        for name in ("qpos", "xpos", "xmat", "xanchor", "xaxis", "xipos", "site_xpos"):
+            assert getattr(configuration.data, name).tobytes() == getattr(reference, name).tobytes()

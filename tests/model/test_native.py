@@ -5,9 +5,11 @@ import sys
 from types import SimpleNamespace
 
 import mujoco
+import numpy as np
 import pytest
 
 from chester_qp.model import native
+from chester_qp.model.dofs import Dofs
 from chester_qp.model.native import address, distance_function, kinematics_function
 
 
@@ -78,3 +80,36 @@ def test_a_library_of_another_version_is_not_taken(monkeypatch):
         None,
         None,
     )
+
+
+def test_a_functions_address_is_the_librarys_function():
+    address_of = native.function_address("mj_integratePos")
+    if not address_of and sys.platform != "linux":
+        pytest.skip("no MuJoCo library file of the bindings' version here (the bindings run)")
+    library = native._library()
+    expected = ctypes.cast(library.mj_integratePos, ctypes.c_void_p).value
+    assert address_of == expected
+    assert native.function_address("mj_no_such_function") == 0
+
+
+def test_the_compiled_integration_is_mujocos(quadruped, rng):
+    # Dofs.integrate from compiled code against the bindings' mj_integratePos, byte for
+    # byte, over a free joint, a ball joint and hinges; the quaternions stay unit.
+    dofs = Dofs(quadruped)
+    if dofs.native_integration is None:
+        native_or_skip(None)
+    model = quadruped.mj_model
+    q = quadruped.q_keyframe("stand")
+    for _ in range(20):
+        dq = rng.normal(size=quadruped.nv)
+        ours = dofs.integrate(q, dq)
+        theirs = q.copy()
+        mujoco.mj_integratePos(model, theirs, dq, 1.0)
+        assert ours.tobytes() == theirs.tobytes()
+        q = ours
+    # A view that is not contiguous goes to the bindings, with the same numbers.
+    wide = np.zeros((quadruped.nv, 2))
+    wide[:, 0] = rng.normal(size=quadruped.nv)
+    theirs = q.copy()
+    mujoco.mj_integratePos(model, theirs, np.ascontiguousarray(wide[:, 0]), 1.0)
+    assert dofs.integrate(q, wide[:, 0]).tobytes() == theirs.tobytes()
