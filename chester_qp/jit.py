@@ -39,8 +39,9 @@ compiles in the kernels it calls from other modules (the cascade's call compiles
 ``kernels.hand_down``): after an edit of ``kernels.py`` alone, a caller's cache in
 another file would still load the old code. So every locator of chester_qp's kernels
 here stamps a cache with the contents of all the package's modules that define
-kernels (:func:`package_stamp`): an edit of any of them makes every kernel compile
-again, once.
+kernels or intrinsics (the calls :mod:`~chester_qp.model.native` gives kernels are
+compiled into them) (:func:`package_stamp`): an edit of any of them makes every kernel
+compile again, once.
 """
 
 from __future__ import annotations
@@ -70,8 +71,8 @@ def _caching(name: str) -> Any:
 
 def package_stamp(root: str = _PACKAGE) -> bytes:
     """A digest of the contents of every module under ``root`` that defines kernels
-    (by path, in order): what a kernel's cache is valid for, since a kernel compiles
-    in the kernels it calls, wherever they are. Modules are read again only when
+    or intrinsics (by path, in order): what a kernel's cache is valid for, since a
+    kernel compiles in the kernels and intrinsics it calls, wherever they are. Modules are read again only when
     their size or modification time changes."""
     files = sorted(Path(root).rglob("*.py"))
     stats = tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) for f in files)
@@ -83,7 +84,9 @@ def _digest(root: str, stats: tuple[tuple[str, int, int], ...]) -> bytes:
     digest = hashlib.sha256()
     for path, _, _ in stats:
         source = Path(path).read_bytes()
-        if b"@kernel" in source:  # a module without kernels changes no compiled code
+        # A module without kernels or intrinsics (compiled into the kernels that call
+        # them, as model.native's calls of MuJoCo) changes no compiled code.
+        if b"@kernel" in source or b"@intrinsic" in source:
             digest.update(str(Path(path).relative_to(root)).encode())
             digest.update(source)
     return digest.digest()

@@ -64,7 +64,15 @@ def test_the_cache_stamp_follows_every_module_that_defines_kernels(tmp_path):
     second = jit.package_stamp(root)
     assert second != first
     caller.write_text("@kernel\ndef g(x):\n    return f(x) + 1\n")
-    assert jit.package_stamp(root) not in (first, second)
+    third = jit.package_stamp(root)
+    assert third not in (first, second)
+    # An intrinsic is compiled into the kernels that call it: a module of intrinsics
+    # only (model.native's calls of MuJoCo) is followed too.
+    calls = _write(tmp_path, "model/native.py", "@intrinsic\ndef h(typingctx, x):\n    pass\n")
+    fourth = jit.package_stamp(root)
+    assert fourth not in (first, second, third)
+    calls.write_text("@intrinsic\ndef h(typingctx, x):\n    return None\n")
+    assert jit.package_stamp(root) not in (first, second, third, fourth)
 
 
 def test_the_package_kernels_are_cached_under_the_package_stamp():
