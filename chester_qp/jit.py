@@ -72,8 +72,8 @@ def _caching(name: str) -> Any:
 def package_stamp(root: str = _PACKAGE) -> bytes:
     """A digest of the contents of every module under ``root`` that defines kernels
     or intrinsics (by path, in order): what a kernel's cache is valid for, since a
-    kernel compiles in the kernels and intrinsics it calls, wherever they are. Modules are read again only when
-    their size or modification time changes."""
+    kernel compiles in the kernels and intrinsics it calls, wherever they are.
+    Modules are read again only when their size or modification time changes."""
     files = sorted(Path(root).rglob("*.py"))
     stats = tuple((str(f), f.stat().st_mtime_ns, f.stat().st_size) for f in files)
     return _digest(root, stats)
