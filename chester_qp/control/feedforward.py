@@ -169,18 +169,19 @@ class CurvatureFeedforward:
         last, carried, after = self._last, self._carried, self._after
         self._last = self._carried = None
         none = self._none
-        A, dq, weights = self._no_rows, none, costs
-        if carried is not None:
-            weights = none
+        A, dq, miss, weights = self._no_rows, none, none, costs
+        if after is None or changed or dt != self._dt:
+            after = none  # no miss to use: the values alone
+        elif carried is not None:
+            miss, weights = carried, none
         elif last is not None:
             A, dq = last
-        if (last is None and carried is None) or after is None or changed or dt != self._dt:
-            A, dq, carried, after = self._no_rows, none, none, none  # the values alone
+        else:
+            after = none
         out = np.empty(r.size)
         targets = tuple([task.target_position for task in self._tasks])
-        taken = miss_of_last_step(E, self.rows, targets, q, after, A, dq, inverse,
-                                  none if carried is None else carried, weights, r,
-                                  self._values, out)  # fmt: skip
+        taken = miss_of_last_step(E, self.rows, targets, q, after, A, dq, inverse, miss,
+                                  weights, r, self._values, out)  # fmt: skip
         return out if taken else None
 
     def predict(self, q_next: np.ndarray, A: np.ndarray, dq: np.ndarray, dt: float) -> None:
